@@ -1,0 +1,22 @@
+"""What the gateway hands back to be logged: a topic, the time the value was produced, a message.
+
+Times are seconds on the run's clock (simulated time in lockstep and replay, monotonic on the
+boat); the log maps them to epoch nanoseconds. See hil/contract.py for the topics.
+"""
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+from hil.contract import LOG_LEVEL
+
+
+class Record(NamedTuple):
+    topic: str
+    t_s: float
+    message: dict[str, Any]
+
+
+def event(t_s: float, level: str, name: str, message: str) -> Record:
+    """An /events record (foxglove.Log; the log adds the timestamp)."""
+    return Record("/events", t_s, {"level": LOG_LEVEL[level], "name": name, "message": message,
+                                   "file": "", "line": 0})

@@ -1,0 +1,19 @@
+"""MCAP metadata that every run writes: the mission (its TOML text) and the software version."""
+from __future__ import annotations
+
+import platform
+
+from hil import __version__
+from hil.mission import Mission
+
+
+def run_metadata(mission: Mission, mode: str) -> dict[str, dict[str, str]]:
+    return {
+        "mission": {"name": mission.name, "source_path": mission.source_path,
+                    "toml": mission.source_text, "controller": mission.controller,
+                    "estimator": mission.estimator, "rate_hz": repr(mission.rate_hz),
+                    "legs_total": str(mission.route.legs)},
+        "software": {"name": "bluelady-hil", "version": __version__,
+                     "python": platform.python_version()},
+        "run": {"mode": mode},
+    }
