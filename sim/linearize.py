@@ -24,6 +24,13 @@ X_u = −96.95, Y_v = −1175.45, Y_r = 3920.95, N_r = −27 807, all within 2 %
 because Table 2 has N_|u|v = 0 (Table 3's N_v = 196.2 cannot come from Table 2). For sway and yaw
 the quasi-linear coefficient equals the tangent (perturbation) derivative, since the |v|, |r| terms
 vanish to first order at v = r = 0; for surge the tangent of X_|u|u u|u| is twice X_u (−193.9).
+
+Numerical linearization (``linearize_plant``): central differences of the simulator's own right-hand
+side (``BlueLadyPlant.state_derivative``, the code the RK4 runs) about the steady state ν0 = [u0, 0, 0],
+δ = 0, n0 = f(u0), in still water. The sway–yaw derivatives are recovered from the Jacobian by
+removing the known Coriolis terms of N(u0); X_u is the paper's quasi-linear one (surge damping force
+at u0 over u0, from the plant with zero thrust); Y_δ, N_δ, X_n are the Jacobian of the actuator forces.
+The surge perturbation derivatives (hull tangent −2 X_|u|u u0, thrust ∂T/∂u) are reported beside them.
 """
 from __future__ import annotations
 
@@ -32,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.blue_lady import BLUE_LADY, HullParameters
+from sim.blue_lady import BLUE_LADY, HullParameters, hull_terms
 
 
 @dataclass(frozen=True, slots=True)
@@ -136,3 +143,72 @@ def nomoto_first_order(a1: np.ndarray, b1: np.ndarray) -> tuple[float, float]:
     """First-order Nomoto (K 1/s, T s) with T = T1 + T2 − T3 (eq. 38)."""
     gain, t1, t2, t3 = nomoto_second_order(a1, b1)
     return gain, t1 + t2 - t3
+
+
+@dataclass(frozen=True, slots=True)
+class PlantLinearization:
+    """Linearization of the nonlinear plant about ν0 = [u0, 0, 0], δ = 0, n0 = f(u0), still water.
+
+    nu_jacobian: ∂ν̇/∂ν (3×3, ν = [u m/s, v m/s, r rad/s]); input_jacobian: ∂ν̇/∂[δ rad, n] (3×2).
+    derivatives: Table 3's quantities in the paper's convention (module docstring).
+    surge_hull_tangent: ∂(−X_|u|u u|u|)/∂u (kg/s); surge_thrust_tangent: ∂T/∂u at (n0, u0) (kg/s);
+    their sum times 1/(m − X_u̇) is nu_jacobian[0, 0].
+    """
+    u0_m_s: float
+    propeller0: float
+    nu_jacobian: np.ndarray
+    input_jacobian: np.ndarray
+    derivatives: LinearDerivatives
+    surge_hull_tangent: float
+    surge_thrust_tangent: float
+
+
+def linearize_plant(plant_or_hull=BLUE_LADY, u0_m_s: float = 0.5) -> PlantLinearization:
+    """Numerical Jacobian linearization of the simulator at u0 (m/s).
+
+    plant_or_hull: a ``sim.plant.BlueLadyPlant`` (its hull and actuators are used, its state and
+    environment are not touched) or a ``HullParameters`` (default actuators).
+    """
+    from sim.plant import BlueLadyPlant  # local import: the plant module imports nothing from here
+    if isinstance(plant_or_hull, BlueLadyPlant):
+        plant = BlueLadyPlant(hull=plant_or_hull.hull, actuators=plant_or_hull.actuators,
+                              step_s=plant_or_hull.step_s)
+    else:
+        plant = BlueLadyPlant(hull=plant_or_hull)
+    hull = plant.hull
+    terms = hull_terms(hull)
+    n0 = plant.steady_state_propeller(u0_m_s)
+    operating = np.array([u0_m_s, 0.0, 0.0, 0.0, n0])  # u, v, r, δ, n
+
+    def accelerations(x: np.ndarray) -> np.ndarray:
+        return np.array(plant.state_derivative(0.0, x[0], x[1], x[2], x[3], x[4])[3:])
+
+    # small v, r steps: the |v|v, |r|r terms bias a central difference by Y_|v|v·h
+    steps = np.array([1e-6, 1e-8, 1e-9, 1e-6, 1e-4])
+    jacobian = np.empty((3, 5))
+    for column, step in enumerate(steps):
+        offset = np.zeros(5)
+        offset[column] = step
+        jacobian[:, column] = (accelerations(operating + offset)
+                               - accelerations(operating - offset)) / (2.0 * step)
+    force_jacobian = terms.mass_matrix @ jacobian  # ∂(τ − C ν − D ν)/∂[ν, δ, n]
+
+    model = plant.actuators.propulsion
+    shifted = n0 - model.zero_thrust_propeller
+    thrust_tangent = -model.thrust_nu * abs(shifted)  # ∂T/∂u, analytic: the plant's is inside jacobian
+    zero_thrust_decel = plant.state_derivative(0.0, u0_m_s, 0.0, 0.0, 0.0, model.zero_thrust_propeller)[3]
+    derivatives = LinearDerivatives(
+        X_u=float(terms.m11 * zero_thrust_decel / u0_m_s),
+        Y_v=float(force_jacobian[1, 1]),
+        Y_r=float(force_jacobian[1, 2] + (hull.m - hull.X_udot) * u0_m_s),
+        N_v=float(force_jacobian[2, 1] + (hull.X_udot - hull.Y_vdot) * u0_m_s),
+        N_r=float(force_jacobian[2, 2] + (hull.m * hull.x_G - hull.Y_rdot) * u0_m_s),
+        Y_delta=float(-force_jacobian[1, 3]),
+        N_delta=float(-force_jacobian[2, 3]),
+        X_n=float(force_jacobian[0, 4]),
+    )
+    return PlantLinearization(
+        u0_m_s=u0_m_s, propeller0=n0, nu_jacobian=jacobian[:, :3], input_jacobian=jacobian[:, 3:],
+        derivatives=derivatives, surge_hull_tangent=float(force_jacobian[0, 0] - thrust_tangent),
+        surge_thrust_tangent=thrust_tangent,
+    )

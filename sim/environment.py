@@ -1,0 +1,83 @@
+"""Constant wind and current on Lake Silm, and the wind force on the Blue Lady's topsides.
+
+Usage::
+
+    env = Environment(wind_speed_m_s=4.0, wind_from_deg=270.0)
+    x_n, y_n, n_nm = env.wind_forces(psi_rad, u_m_s, v_m_s)
+
+Directions follow their trades: wind is given by where it blows FROM (meteorological, degrees
+clockwise from north), current by where it flows TO (oceanographic). Both are constant in time and
+uniform in space (the current is irrotational, so ``sim.blue_lady`` can apply it through ν_r = ν − ν_c).
+
+Wind load (Fossen 2021, §10.1; Isherwood 1972 for the shape of the coefficients)::
+
+    u_rw = u − u_w,  v_rw = v − v_w             wind velocity [u_w, v_w] in body axes
+    V_rw² = u_rw² + v_rw²,  γ_rw = −atan2(v_rw, u_rw)   angle of attack, 0 = wind on the bow
+    X = ½ ρ_a V_rw² C_X(γ) A_F,   C_X = −0.6 cos γ
+    Y = ½ ρ_a V_rw² C_Y(γ) A_L,   C_Y =  0.8 sin γ
+    N = ½ ρ_a V_rw² C_N(γ) A_L L, C_N =  0.1 sin 2γ
+
+so a head wind pushes the boat astern and a wind from port (γ = +90°) pushes it to starboard.
+The coefficients are the middle of Fossen's ranges for merchant ships (c_x 0.50–0.90, c_y 0.70–0.95,
+c_n 0.05–0.20).
+
+Windage areas (the paper gives none): the model represents a ≈ 330 m tanker at full load. Freeboard
+≈ 0.30 m over the 13.78 m hull gives 4.1 m² of side, the aft deckhouse where the trainees sit ≈ 1.5 m
+long × 1.0 m high adds 1.5 m²: A_L = 5.5 m². Ahead, 2.38 m beam × 0.30 m plus the 1.6 m wide × 1.0 m
+deckhouse: A_F = 2.0 m² (A_F/A_L = 0.36, in the range of tankers with an aft house; the Mariner's is
+0.27). A 4 m/s beam wind then gives 43 N, which the sway damping balances at ≈ 0.08 m/s of drift.
+
+Still air gives no load: Table 2's damping, identified on the lake, already holds the boat's own air
+drag, and keeping it out keeps the speed map exact. In wind the own-motion part is counted twice, which
+is 0.2 N at 0.5 m/s against 48.5 N of surge damping (< 0.5 %).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+AIR_DENSITY_KG_M3 = 1.225  # ISA sea level, 15 °C
+
+
+@dataclass(frozen=True, slots=True)
+class Environment:
+    """Constant wind (FROM, deg, m/s) and current (TO, deg, m/s); windage of the hull.
+
+    frontal_area_m2 A_F, lateral_area_m2 A_L, windage_length_m L (m), wind coefficients c_x, c_y, c_n.
+    """
+    wind_speed_m_s: float = 0.0
+    wind_from_deg: float = 0.0
+    current_speed_m_s: float = 0.0
+    current_to_deg: float = 0.0
+    frontal_area_m2: float = 2.0
+    lateral_area_m2: float = 5.5
+    windage_length_m: float = 13.78
+    c_x: float = 0.6
+    c_y: float = 0.8
+    c_n: float = 0.1
+    air_density_kg_m3: float = AIR_DENSITY_KG_M3
+
+    def current_ned_m_s(self) -> tuple[float, float]:
+        """Current velocity (north m/s, east m/s)."""
+        direction = math.radians(self.current_to_deg)
+        return self.current_speed_m_s * math.cos(direction), self.current_speed_m_s * math.sin(direction)
+
+    def wind_ned_m_s(self) -> tuple[float, float]:
+        """Wind velocity (north m/s, east m/s): the air moves towards wind_from_deg + 180°."""
+        direction = math.radians(self.wind_from_deg)
+        return -self.wind_speed_m_s * math.cos(direction), -self.wind_speed_m_s * math.sin(direction)
+
+    def wind_forces(self, psi_rad: float, u_m_s: float, v_m_s: float) -> tuple[float, float, float]:
+        """Wind load τ_wind = [X N, Y N, N N·m] on a hull at heading ψ (rad) with ground velocities u, v."""
+        if self.wind_speed_m_s == 0.0:
+            return 0.0, 0.0, 0.0  # still air: the boat's own air drag is inside Table 2's damping
+        wind_north, wind_east = self.wind_ned_m_s()
+        c, s = math.cos(psi_rad), math.sin(psi_rad)
+        u_rw = u_m_s - (c * wind_north + s * wind_east)
+        v_rw = v_m_s - (-s * wind_north + c * wind_east)
+        dynamic_pressure = 0.5 * self.air_density_kg_m3 * (u_rw * u_rw + v_rw * v_rw)
+        gamma = -math.atan2(v_rw, u_rw)
+        return (-self.c_x * math.cos(gamma) * dynamic_pressure * self.frontal_area_m2,
+                self.c_y * math.sin(gamma) * dynamic_pressure * self.lateral_area_m2,
+                self.c_n * math.sin(2.0 * gamma) * dynamic_pressure * self.lateral_area_m2
+                * self.windage_length_m)

@@ -1,0 +1,190 @@
+"""The simulated Blue Lady: hull, actuators and environment integrated at the plant's own rate.
+
+Usage::
+
+    plant = BlueLadyPlant(initial=PlantState(u_m_s=0.5, propeller=230.8))
+    plant.set_command(rudder_cmd_deg=10.0, propeller_cmd=230.8)
+    plant.advance(0.1)              # any duration; the plant steps at step_s internally
+    truth = plant.truth()
+
+Integration: fixed-step classical Runge–Kutta (RK4) at ``step_s`` (default 0.02 s, 50 Hz) on the
+hull state [x_north, y_east, ψ, u, v, r] of ``sim.blue_lady``, independent of the rate at which the
+caller commands and advances. A duration that is not a multiple of step_s ends with one shorter step,
+and the clock is set to t_start + duration, so time is exact whatever the caller's rate.
+
+Actuators are not RK4 states: over a step the commands are constant (zero-order hold since the
+last ``set_command``) and both actuators then have closed-form trajectories, which the RK4 stages
+sample exactly at τ = 0, h/2, h:
+
+    rudder     δ(τ) = δ0 + clip(δ_c − δ0, −ρ τ, ρ τ),   δ_c = clip(command, ±δ_max), ρ the rate limit
+    propeller  n(τ) = n_c + (n0 − n_c) e^{−τ/T_n},       n_c = clip(command, n_min, n_max)
+
+The rudder's kink when it reaches δ_c inside a step costs RK4 its fourth order on that one step only
+(the force stays continuous); the comparison with an adaptive solver in the tests bounds the effect.
+
+Forces: τ = τ_propulsion(δ, n, u_r) + τ_wind(ψ, u, v) with u_r the surge speed through the water
+(``sim.actuators``, ``sim.environment``). Per-step cost is kept to plain-float arithmetic (no numpy).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from hil.frames import wrap_deg
+from sim.actuators import ActuatorConfig, steady_state_propeller
+from sim.blue_lady import BLUE_LADY, HullParameters, hull_terms, relative_accelerations
+from sim.environment import Environment
+from sim.truth import Truth
+
+
+@dataclass(frozen=True, slots=True)
+class PlantState:
+    """Plant state: position north/east (m), heading ψ (rad, clockwise from north), body velocities
+    over ground u, v (m/s), yaw rate r (rad/s), rudder angle (deg, + turns the bow to port) and
+    propeller speed (the paper's propeller units)."""
+    north_m: float = 0.0
+    east_m: float = 0.0
+    psi_rad: float = 0.0
+    u_m_s: float = 0.0
+    v_m_s: float = 0.0
+    r_rad_s: float = 0.0
+    rudder_deg: float = 0.0
+    propeller: float = 0.0
+
+
+class BlueLadyPlant:
+    """Blue Lady in the water: ``set_command`` then ``advance``; read ``state`` or ``truth()``."""
+
+    def __init__(self, hull: HullParameters = BLUE_LADY, actuators: ActuatorConfig = ActuatorConfig(),
+                 environment: Environment = Environment(), step_s: float = 0.02,
+                 initial: PlantState = PlantState(), t_s: float = 0.0) -> None:
+        if not step_s > 0.0:
+            raise ValueError(f"step_s must be positive, got {step_s}")
+        self.hull = hull
+        self.actuators = actuators
+        self.environment = environment
+        self.step_s = step_s
+        self._terms = hull_terms(hull)
+        self._current_north, self._current_east = environment.current_ned_m_s()
+        self._has_wind = environment.wind_speed_m_s != 0.0
+        self._t = float(t_s)
+        self._north, self._east, self._psi = initial.north_m, initial.east_m, initial.psi_rad
+        self._u, self._v, self._r = initial.u_m_s, initial.v_m_s, initial.r_rad_s
+        self._rudder = math.radians(initial.rudder_deg)
+        self._propeller = initial.propeller
+        self._rudder_target = self._rudder
+        self._propeller_target = initial.propeller
+        self.set_command(initial.rudder_deg, initial.propeller)
+        self._full_step_decays = self._propeller_decays(step_s)
+
+    @property
+    def t_s(self) -> float:
+        """Simulated time (s)."""
+        return self._t
+
+    @property
+    def state(self) -> PlantState:
+        """Current state (ψ wrapped to [−π, π])."""
+        return PlantState(self._north, self._east, self._psi, self._u, self._v, self._r,
+                          math.degrees(self._rudder), self._propeller)
+
+    def set_command(self, rudder_cmd_deg: float, propeller_cmd: float) -> None:
+        """Hold a rudder command (deg, + turns the bow to port) and propeller command until the next call;
+        both are clipped to the actuator limits."""
+        limit = self.actuators.rudder_limit_deg
+        self._rudder_target = math.radians(min(max(rudder_cmd_deg, -limit), limit))
+        self._propeller_target = min(max(propeller_cmd, self.actuators.propeller_min),
+                                     self.actuators.propeller_max)
+
+    def steady_state_propeller(self, u_m_s: float) -> float:
+        """Propeller that holds u (m/s) in still water: the speed map f(u) = 292.0 u + 84.8 (eq. 47)."""
+        return steady_state_propeller(u_m_s, self.hull, self.actuators.propulsion)
+
+    def advance(self, duration_s: float) -> None:
+        """Integrate for duration_s (s ≥ 0): whole steps of step_s, then one step of the remainder."""
+        if duration_s < 0.0:
+            raise ValueError(f"cannot advance by a negative duration {duration_s}")
+        t_end = self._t + duration_s
+        whole_steps = math.floor(duration_s / self.step_s + 1e-9)
+        remainder_s = duration_s - whole_steps * self.step_s
+        for _ in range(whole_steps):
+            self._step(self.step_s, self._full_step_decays)
+        if remainder_s > 1e-12:
+            self._step(remainder_s, self._propeller_decays(remainder_s))
+        self._psi = math.remainder(self._psi, math.tau)
+        self._t = t_end
+
+    def truth(self) -> Truth:
+        """True state for sensors and log: ψ in degrees wrapped, r in deg/s, SOG/COG including current."""
+        c, s = math.cos(self._psi), math.sin(self._psi)
+        north_rate = c * self._u - s * self._v
+        east_rate = s * self._u + c * self._v
+        speed = math.hypot(north_rate, east_rate)
+        psi_deg = wrap_deg(math.degrees(self._psi))
+        course = wrap_deg(math.degrees(math.atan2(east_rate, north_rate))) if speed > 1e-9 else psi_deg
+        return Truth(t_s=self._t, north_m=self._north, east_m=self._east, psi_deg=psi_deg,
+                     u_m_s=self._u, v_m_s=self._v, r_deg_s=math.degrees(self._r),
+                     speed_over_ground_m_s=speed, course_over_ground_deg=course,
+                     rudder_deg=math.degrees(self._rudder), propeller=self._propeller)
+
+    def _propeller_decays(self, h: float) -> tuple[float, float]:
+        """(e^{−h/2T}, e^{−h/T}) of the propeller lag over a step h."""
+        time_constant = self.actuators.propeller_time_constant_s
+        if time_constant <= 0.0:
+            return 0.0, 0.0
+        half = math.exp(-0.5 * h / time_constant)
+        return half, half * half
+
+    def state_derivative(self, psi: float, u: float, v: float, r: float, rudder: float,
+                     propeller: float) -> tuple[float, float, float, float, float, float]:
+        """(ẋ_north, ẏ_east, ψ̇, u̇, v̇, ṙ) at heading ψ (rad), ν = [u, v, r] over ground (m/s, rad/s),
+        rudder (rad) and propeller: the right-hand side the RK4 stages evaluate."""
+        c, s = math.cos(psi), math.sin(psi)
+        u_c = c * self._current_north + s * self._current_east
+        v_c = -s * self._current_north + c * self._current_east
+        u_r = u - u_c
+        model = self.actuators.propulsion
+        # propulsion_forces written out (same equations) to keep the inner loop call-free
+        shifted = propeller - model.zero_thrust_propeller
+        thrust = model.thrust_nn * shifted * abs(shifted) - model.thrust_nu * abs(shifted) * u_r
+        ratio = u_r / model.design_speed_m_s
+        lift = rudder * ratio * abs(ratio)
+        tau_x, tau_y, tau_n = thrust, -model.rudder_y_delta * lift, -model.rudder_n_delta * lift
+        if self._has_wind:
+            wind_x, wind_y, wind_n = self.environment.wind_forces(psi, u, v)
+            tau_x += wind_x
+            tau_y += wind_y
+            tau_n += wind_n
+        du, dv, dr = relative_accelerations(self._terms, self.hull, u_r, v - v_c, r, tau_x, tau_y, tau_n)
+        return c * u - s * v, s * u + c * v, r, du + r * v_c, dv - r * u_c, dr
+
+    def _step(self, h: float, decays: tuple[float, float]) -> None:
+        """One RK4 step of length h with the actuators on their closed-form trajectories."""
+        rudder0 = self._rudder
+        rudder_error = self._rudder_target - rudder0
+        rate = math.radians(self.actuators.rudder_rate_deg_s)
+        half_move = min(max(rudder_error, -0.5 * rate * h), 0.5 * rate * h)
+        full_move = min(max(rudder_error, -rate * h), rate * h)
+        rudder_mid, rudder_end = rudder0 + half_move, rudder0 + full_move
+        target = self._propeller_target
+        propeller0 = self._propeller
+        propeller_mid = target + (propeller0 - target) * decays[0]
+        propeller_end = target + (propeller0 - target) * decays[1]
+
+        x0, y0, p0, u0, v0, r0 = self._north, self._east, self._psi, self._u, self._v, self._r
+        k1 = self.state_derivative(p0, u0, v0, r0, rudder0, propeller0)
+        half = 0.5 * h
+        k2 = self.state_derivative(p0 + half * k1[2], u0 + half * k1[3], v0 + half * k1[4], r0 + half * k1[5],
+                               rudder_mid, propeller_mid)
+        k3 = self.state_derivative(p0 + half * k2[2], u0 + half * k2[3], v0 + half * k2[4], r0 + half * k2[5],
+                               rudder_mid, propeller_mid)
+        k4 = self.state_derivative(p0 + h * k3[2], u0 + h * k3[3], v0 + h * k3[4], r0 + h * k3[5],
+                               rudder_end, propeller_end)
+        sixth = h / 6.0
+        self._north = x0 + sixth * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+        self._east = y0 + sixth * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+        self._psi = p0 + sixth * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
+        self._u = u0 + sixth * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
+        self._v = v0 + sixth * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
+        self._r = r0 + sixth * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
+        self._rudder, self._propeller = rudder_end, propeller_end
