@@ -19,7 +19,7 @@ import numpy as np
 from hil.intake import Intake
 from hil.mcaplog import McapLog
 from hil.mission import Mission
-from hil.records import Record
+from hil.records import Record, quantize_s
 from hil.runmeta import run_metadata
 from hil.samples import ActuatorState
 from hil.step import Gateway
@@ -77,12 +77,12 @@ def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | Non
     wall_start = time.perf_counter()
     tick = 0
     finished = False
-    with McapLog(log_path, run_metadata(mission, "sim"), epoch_ns=epoch_ns) as log:
+    with McapLog(log_path, run_metadata(mission, "sim", epoch_ns), epoch_ns=epoch_ns) as log:
         truth = plant.truth()
         for source, sensor in sensors:
-            in_flight.extend((t, source, line) for t, line in sensor.poll(truth))
+            in_flight.extend((quantize_s(t), source, line) for t, line in sensor.poll(truth))
         while True:
-            t_tick = tick * dt_s
+            t_tick = quantize_s(tick * dt_s)
             samples = []
             for t_emit, source, line in in_flight:
                 sample, records = intake.receive(source, t_emit, line)
@@ -110,7 +110,7 @@ def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | Non
                 plant.advance(min(mission.sim.plant_step_s, t_next - plant.t_s))
                 truth = plant.truth()
                 for source, sensor in sensors:
-                    in_flight.extend((t, source, line) for t, line in sensor.poll(truth))
+                    in_flight.extend((quantize_s(t), source, line) for t, line in sensor.poll(truth))
     return LockstepResult(log_path=Path(log_path), sim_seconds=tick * dt_s,
                           wall_seconds=time.perf_counter() - wall_start, ticks=tick + 1,
                           finished=finished, legs_completed=gateway.legs_completed,

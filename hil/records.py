@@ -10,6 +10,15 @@ from typing import Any, NamedTuple
 from hil.contract import LOG_LEVEL
 
 
+def quantize_s(t_s: float) -> float:
+    """A run-clock time rounded to whole nanoseconds, the log's resolution.
+
+    Every time the gateway sees is quantized so, which makes a replay from the log (times read back
+    as integer ns) feed the step bit-identical floats: n / 1e9 is the same float on both sides.
+    """
+    return round(t_s * 1e9) / 1e9
+
+
 class Record(NamedTuple):
     topic: str
     t_s: float

@@ -7,7 +7,8 @@ from hil import __version__
 from hil.mission import Mission
 
 
-def run_metadata(mission: Mission, mode: str) -> dict[str, dict[str, str]]:
+def run_metadata(mission: Mission, mode: str, epoch_ns: int) -> dict[str, dict[str, str]]:
+    """epoch_ns: epoch time of t_s = 0 on the run's clock (log_time = epoch_ns + t_s in ns)."""
     return {
         "mission": {"name": mission.name, "source_path": mission.source_path,
                     "toml": mission.source_text, "controller": mission.controller,
@@ -15,5 +16,5 @@ def run_metadata(mission: Mission, mode: str) -> dict[str, dict[str, str]]:
                     "legs_total": str(mission.route.legs)},
         "software": {"name": "bluelady-hil", "version": __version__,
                      "python": platform.python_version()},
-        "run": {"mode": mode},
+        "run": {"mode": mode, "epoch_ns": str(epoch_ns)},
     }
