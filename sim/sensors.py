@@ -1,0 +1,295 @@
+"""Simulated DGPS receiver and gyrocompass that speak real NMEA 0183.
+
+Each simulator is polled with the true state at every plant step. It samples the truth at its own
+instants t_k = k / rate_hz (the first poll at or after t_k supplies the state, so the sampling error
+is at most one plant step), adds Gaussian noise, and hands back the sentences whose emission time
+t_k + latency_s has come, as (t_emit_s, sentence bytes with CR LF). Sentences are generated with
+pynmeagps (``NMEAMessage(...).serialize()``), so the bytes are what a receiver would put on the
+wire, and the decoder (:mod:`drivers.nmea`) reads them exactly as it reads a real one.
+
+Noise is white and Gaussian, drawn from the ``numpy.random.Generator`` given: the same seed and
+the same sequence of polls give the same bytes.
+
+Settings not in the papers (the brief lists the DGPS and gyro accuracy among the lost figures),
+chosen here and kept as settings:
+
+- DGPS: 2 Hz, σ = 0.5 m per horizontal axis (north and east each; DRMS = √2 σ = 0.71 m,
+  2DRMS ≈ 1.4 m at 95 %), 0.1 s latency. That is a code-phase receiver with beacon or SBAS
+  corrections on an open lake; 2 Hz gives a fix every 0.4 m at the trial speed of 0.8 m/s, finer
+  than the noise, and leaves the filter (about 10 Hz) to predict between fixes. The latency is the
+  receiver's solution and output delay; the sentence's UTC time is the measurement instant
+  (epoch + t_k), so a consumer can see it.
+- Gyrocompass: 10 Hz, σ = 0.1°, 0.02 s latency; ROT at 5 Hz with σ = 0.02 °/s (1.2 °/min).
+  Marine gyrocompasses are commonly specified at 0.1° · sec(latitude) static, ≈ 0.17° at 53.6° N,
+  so 0.1° is a good unit; raise sigma_deg to study a worse one. ROT at half the heading rate keeps
+  the three sentences (about 55 bytes per heading sample) well inside a 38 400 Bd link.
+
+Outages (intervals [t_start, t_end) of sample time) model a receiver that has lost its fix or a
+gyro that has lost its reference: the DGPS sends GGA with quality 0 and empty position and RMC with
+status V (as u-blox and Trimble receivers do; no GST), the gyro sends THS with mode V and ROT with
+status V and no HDT (HDT has no validity field, so gyros stop sending it).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from datetime import datetime, timedelta, timezone
+
+import numpy as np
+from pynmeagps import NMEAMessage
+from pynmeagps.nmeatypes_core import GET
+
+from hil.frames import LocalFrame
+from sim.truth import Truth
+
+KNOT_M_S = 1852.0 / 3600.0
+"""One international knot in m/s (exact by definition of the nautical mile)."""
+
+_SCHEDULE_TOLERANCE_S = 1e-9  # k / rate_hz and the plant's t_s are floats: a sample is not missed by an ulp
+
+Sentence = tuple[float, bytes]
+"""(t_emit_s, sentence bytes with CR LF)."""
+
+
+def _check_outages(outages: tuple[tuple[float, float], ...]) -> None:
+    for t_start_s, t_end_s in outages:
+        if not t_start_s < t_end_s:
+            raise ValueError(f"outage ({t_start_s}, {t_end_s}) does not end after it starts")
+
+
+def _check_talker(talker: str) -> None:
+    if len(talker) != 2 or not talker.isalpha() or not talker.isupper():
+        raise ValueError(f"talker {talker!r} is not two upper-case letters")
+
+
+@dataclass(frozen=True)
+class DgpsConfig:
+    """DGPS receiver settings (see the module docstring for why these defaults).
+
+    sigma_m is the 1-σ error of each horizontal axis (north, east), reported as GST σlat = σlon;
+    sigma_velocity_m_s the 1-σ error of each axis of the velocity behind SOG/COG; sigma_altitude_m
+    the vertical 1-σ (GGA altitude, GST σalt). altitude_m is the antenna height above the geoid
+    (Lake Silm's surface lies about 100 m above sea level), geoid_separation_m the geoid above the
+    WGS-84 ellipsoid (about 29 m in northern Poland). diff_age_s and diff_station_id fill the GGA
+    differential fields. range_rms_m is GST's RMS of the pseudorange residuals.
+    """
+    rate_hz: float = 2.0
+    sigma_m: float = 0.5
+    latency_s: float = 0.1
+    quality: int = 2
+    num_satellites: int = 9
+    hdop: float = 0.9
+    talker: str = "GP"
+    outages: tuple[tuple[float, float], ...] = ()
+    sigma_velocity_m_s: float = 0.05
+    sigma_altitude_m: float = 1.0
+    altitude_m: float = 100.0
+    geoid_separation_m: float = 29.0
+    diff_age_s: float = 1.0
+    diff_station_id: int = 0
+    range_rms_m: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.rate_hz <= 0.0 or self.latency_s < 0.0:
+            raise ValueError(f"rate_hz {self.rate_hz} must be > 0 and latency_s {self.latency_s} >= 0")
+        if min(self.sigma_m, self.sigma_velocity_m_s, self.sigma_altitude_m) < 0.0:
+            raise ValueError("noise sigmas must be >= 0")
+        if not 1 <= self.quality <= 8:
+            raise ValueError(f"quality {self.quality} is not a fix (1-8); use outages for 0")
+        _check_talker(self.talker)
+        _check_outages(self.outages)
+
+
+@dataclass(frozen=True)
+class GyroConfig:
+    """Gyrocompass settings: heading (HDT, THS) at rate_hz with 1-σ sigma_deg; rate of turn (ROT)
+    at rot_rate_hz with 1-σ rot_sigma_deg_s (sent in °/min, + turning to starboard)."""
+    rate_hz: float = 10.0
+    sigma_deg: float = 0.1
+    talker: str = "HE"
+    rot_rate_hz: float = 5.0
+    rot_sigma_deg_s: float = 0.02
+    latency_s: float = 0.02
+    outages: tuple[tuple[float, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.rate_hz <= 0.0 or self.rot_rate_hz <= 0.0 or self.latency_s < 0.0:
+            raise ValueError("rates must be > 0 and latency_s >= 0")
+        if min(self.sigma_deg, self.rot_sigma_deg_s) < 0.0:
+            raise ValueError("noise sigmas must be >= 0")
+        _check_talker(self.talker)
+        _check_outages(self.outages)
+
+
+class _Schedule:
+    """Sample instants k / rate_hz; the first poll starts at the first instant not yet past."""
+
+    def __init__(self, rate_hz: float) -> None:
+        self._rate_hz = rate_hz
+        self._next_index: int | None = None
+
+    def due(self, t_s: float) -> list[float]:
+        """Sample instants reached by t_s and not yet taken, in order."""
+        if self._next_index is None:
+            self._next_index = max(0, math.ceil(t_s * self._rate_hz - _SCHEDULE_TOLERANCE_S))
+        instants = []
+        while self._next_index / self._rate_hz <= t_s + _SCHEDULE_TOLERANCE_S:
+            instants.append(self._next_index / self._rate_hz)
+            self._next_index += 1
+        return instants
+
+
+class _Outbox:
+    """Sentences waiting for their emission time."""
+
+    def __init__(self) -> None:
+        self._pending: list[Sentence] = []
+
+    def put(self, t_emit_s: float, sentences: list[bytes]) -> None:
+        self._pending.extend((t_emit_s, sentence) for sentence in sentences)
+
+    def take(self, t_s: float) -> list[Sentence]:
+        """Sentences with t_emit_s <= t_s, by emission time (stable: sentence order kept)."""
+        self._pending.sort(key=lambda entry: entry[0])
+        n_due = 0
+        while n_due < len(self._pending) and self._pending[n_due][0] <= t_s + _SCHEDULE_TOLERANCE_S:
+            n_due += 1
+        due, self._pending = self._pending[:n_due], self._pending[n_due:]
+        return due
+
+
+def _in_outage(t_s: float, outages: tuple[tuple[float, float], ...]) -> bool:
+    return any(t_start_s <= t_s < t_end_s for t_start_s, t_end_s in outages)
+
+
+def _utc(epoch_utc: datetime) -> datetime:
+    """The epoch as an aware UTC datetime (a naive one is taken to be UTC already)."""
+    if epoch_utc.tzinfo is None:
+        return epoch_utc.replace(tzinfo=timezone.utc)
+    return epoch_utc.astimezone(timezone.utc)
+
+
+def _nmea_time(utc: datetime) -> tuple[str, datetime]:
+    """hhmmss.ss rounded to the centisecond, and the rounded instant (for the RMC date)."""
+    rounded = utc + timedelta(microseconds=5000)
+    rounded = rounded.replace(microsecond=rounded.microsecond // 10000 * 10000)
+    return f"{rounded:%H%M%S}.{rounded.microsecond // 10000:02d}", rounded
+
+
+def _angle_field(angle_deg: float) -> str:
+    """An angle as NMEA sends it: [0, 360) with two decimals (never "360.00")."""
+    return f"{round(angle_deg % 360.0, 2) % 360.0:.2f}"
+
+
+def _on_dmm_grid(angle_deg: float) -> float:
+    """Round to the 0.00001' grid of NMEA ddmm.mmmmm before pynmeagps formats it.
+
+    pynmeagps formats divmod(deg · 60, 60) with 5 decimals; a value within 0.5e-5' below a whole
+    degree would print as "..60.00000" minutes. On the grid, no value lies in that gap.
+    """
+    return math.copysign(round(abs(angle_deg) * 6.0e6) / 6.0e6, angle_deg)
+
+
+_RMC_MODE = {1: "A", 2: "D", 4: "R", 5: "F", 6: "E"}
+"""RMC mode indicator for a GGA quality: autonomous, differential, RTK fixed, RTK float, DR."""
+
+
+class DgpsSim:
+    """DGPS receiver: per fix GGA, RMC, GST (UTC = epoch_utc + sample time)."""
+
+    def __init__(self, config: DgpsConfig, frame: LocalFrame, rng: np.random.Generator,
+                 epoch_utc: datetime) -> None:
+        self.config = config
+        self._frame = frame
+        self._rng = rng
+        self._epoch_utc = _utc(epoch_utc)
+        self._schedule = _Schedule(config.rate_hz)
+        self._outbox = _Outbox()
+
+    def poll(self, truth: Truth) -> list[Sentence]:
+        """Sample the truth at any fix instant reached; return sentences now due."""
+        for t_sample_s in self._schedule.due(truth.t_s):
+            self._outbox.put(t_sample_s + self.config.latency_s, self._fix(truth, t_sample_s))
+        return self._outbox.take(truth.t_s)
+
+    def _fix(self, truth: Truth, t_sample_s: float) -> list[bytes]:
+        cfg = self.config
+        time_field, utc = _nmea_time(self._epoch_utc + timedelta(seconds=t_sample_s))
+        if _in_outage(t_sample_s, cfg.outages):
+            return self._no_fix(time_field, utc)
+        north_err_m, east_err_m, up_err_m = self._rng.normal(
+            0.0, [cfg.sigma_m, cfg.sigma_m, cfg.sigma_altitude_m])
+        lat_deg, lon_deg = self._frame.to_geodetic(truth.north_m + north_err_m,
+                                                   truth.east_m + east_err_m)
+        lat_deg, lon_deg = _on_dmm_grid(lat_deg), _on_dmm_grid(lon_deg)
+        course_rad = math.radians(truth.course_over_ground_deg)
+        north_vel_err, east_vel_err = self._rng.normal(0.0, cfg.sigma_velocity_m_s, 2)
+        velocity_north_m_s = truth.speed_over_ground_m_s * math.cos(course_rad) + north_vel_err
+        velocity_east_m_s = truth.speed_over_ground_m_s * math.sin(course_rad) + east_vel_err
+        speed_kn = math.hypot(velocity_north_m_s, velocity_east_m_s) / KNOT_M_S
+        course_deg = math.degrees(math.atan2(velocity_east_m_s, velocity_north_m_s))
+        sigma = f"{cfg.sigma_m:.3f}"
+        gga = NMEAMessage(
+            cfg.talker, "GGA", GET, time=time_field, lat=lat_deg, lon=lon_deg,
+            quality=cfg.quality, numSV=f"{cfg.num_satellites:02d}", HDOP=f"{cfg.hdop:.2f}",
+            alt=f"{cfg.altitude_m + up_err_m:.2f}", altUnit="M",
+            sep=f"{cfg.geoid_separation_m:.1f}", sepUnit="M",
+            diffAge=f"{cfg.diff_age_s:.1f}", diffStation=f"{cfg.diff_station_id:04d}")
+        rmc = NMEAMessage(
+            cfg.talker, "RMC", GET, time=time_field, status="A", lat=lat_deg, lon=lon_deg,
+            spd=f"{speed_kn:.3f}", cog=_angle_field(course_deg), date=utc.date(), mv="", mvEW="",
+            posMode=_RMC_MODE.get(cfg.quality, "A"), navStatus="")
+        gst = NMEAMessage(
+            cfg.talker, "GST", GET, time=time_field, rangeRms=f"{cfg.range_rms_m:.3f}",
+            stdMajor=sigma, stdMinor=sigma, orient="0.0", stdLat=sigma, stdLong=sigma,
+            stdAlt=f"{cfg.sigma_altitude_m:.3f}")
+        return [gga.serialize(), rmc.serialize(), gst.serialize()]
+
+    def _no_fix(self, time_field: str, utc: datetime) -> list[bytes]:
+        """What a receiver without a fix sends. The payload form is used because pynmeagps's
+        keyword form fills N/S and E/W even when the position is empty."""
+        gga = NMEAMessage(self.config.talker, "GGA", GET, payload=[
+            time_field, "", "", "", "", "0", "00", "99.99", "", "", "", "", "", ""])
+        rmc = NMEAMessage(self.config.talker, "RMC", GET, payload=[
+            time_field, "V", "", "", "", "", "", "", f"{utc:%d%m%y}", "", "", "N", ""])
+        return [gga.serialize(), rmc.serialize()]
+
+
+class GyroSim:
+    """Gyrocompass: per heading sample HDT and THS (mode A), ROT at its own rate.
+
+    epoch_utc is not used by these sentences (none carries a time); it is taken so both sensors
+    are built alike.
+    """
+
+    def __init__(self, config: GyroConfig, rng: np.random.Generator, epoch_utc: datetime) -> None:
+        self.config = config
+        self._rng = rng
+        self._epoch_utc = _utc(epoch_utc)
+        self._heading_schedule = _Schedule(config.rate_hz)
+        self._rot_schedule = _Schedule(config.rot_rate_hz)
+        self._outbox = _Outbox()
+
+    def poll(self, truth: Truth) -> list[Sentence]:
+        """Sample the truth at any heading or ROT instant reached; return sentences now due."""
+        for t_sample_s in self._heading_schedule.due(truth.t_s):
+            self._outbox.put(t_sample_s + self.config.latency_s, self._heading(truth, t_sample_s))
+        for t_sample_s in self._rot_schedule.due(truth.t_s):
+            self._outbox.put(t_sample_s + self.config.latency_s, self._rate_of_turn(truth, t_sample_s))
+        return self._outbox.take(truth.t_s)
+
+    def _heading(self, truth: Truth, t_sample_s: float) -> list[bytes]:
+        cfg = self.config
+        if _in_outage(t_sample_s, cfg.outages):
+            return [NMEAMessage(cfg.talker, "THS", GET, headt="", mi="V").serialize()]
+        heading = _angle_field(truth.psi_deg + self._rng.normal(0.0, cfg.sigma_deg))
+        return [NMEAMessage(cfg.talker, "HDT", GET, headingT=heading, headingTu="T").serialize(),
+                NMEAMessage(cfg.talker, "THS", GET, headt=heading, mi="A").serialize()]
+
+    def _rate_of_turn(self, truth: Truth, t_sample_s: float) -> list[bytes]:
+        cfg = self.config
+        if _in_outage(t_sample_s, cfg.outages):
+            return [NMEAMessage(cfg.talker, "ROT", GET, rot="", valid="V").serialize()]
+        rate_deg_s = truth.r_deg_s + self._rng.normal(0.0, cfg.rot_sigma_deg_s)
+        return [NMEAMessage(cfg.talker, "ROT", GET, rot=f"{rate_deg_s * 60.0:.2f}",
+                            valid="A").serialize()]
