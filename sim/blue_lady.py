@@ -24,9 +24,10 @@ u0 = 0.5 m/s (d11 = 96.95 ≈ −X_u = 97.2, d22 = 1175 ≈ −Y_v = 1193, d33 =
 
 Current: a constant, irrotational current of body-frame velocity ν_c = R(ψ)ᵀ [V_N, V_E, 0] enters
 through the relative velocity ν_r = ν − ν_c (Fossen 2021, §10.3). The rigid-body part satisfies
-M_RB ν̇ + C_RB(ν) ν = M_RB ν̇_r + C_RB(ν_r) ν_r for such a current (Fossen 2021, Property 10.1),
-so the whole left side may be written in ν_r, and ν̇ = ν̇_r + ν̇_c with ν̇_c = [r v_c, −r u_c, 0]
-(the NED current is constant; only its body components turn). Kinematics use the absolute ν.
+M_RB ν̇ + C_RB(ν) ν = M_RB ν̇_r + C_RB(ν_r) ν_r for such a current (Fossen's property of irrotational
+constant currents, ibid.), so the whole left side may be written in ν_r, and ν̇ = ν̇_r + ν̇_c with
+ν̇_c = [r v_c, −r u_c, 0] (the NED current is constant; only its body components turn). Kinematics
+use the absolute ν.
 
 Units: SI, angles in radians, yaw rate in rad/s, forces N, moment N·m. τ = [X N, Y N, N N·m] with Y
 positive to starboard and N positive turning the bow to starboard.
