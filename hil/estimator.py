@@ -272,6 +272,7 @@ class FilterpyKalman:
         self._t_s: float | None = None
         self._have_position = False
         self._have_heading = False
+        self.last_position_noise_m2: np.ndarray | None = None
 
     @property
     def initialised(self) -> bool:
@@ -303,6 +304,7 @@ class FilterpyKalman:
                         sigma_north_m: float | None = None, sigma_east_m: float | None = None) -> None:
         self.predict(t_s)
         r = self.position_noise(sigma_north_m, sigma_east_m)
+        self.last_position_noise_m2 = r
         if not self._have_position:
             self.kf.x[0, 0], self.kf.x[1, 0], self.kf.x[2, 0], self.kf.x[3, 0] = north_m, 0.0, east_m, 0.0
             speed_var = self.initial_speed_sigma_m_s ** 2
