@@ -16,6 +16,10 @@ THS    heading, mode                                       Heading (mode V → "
 ROT    rate deg/min (+ starboard), status                  RateOfTurn deg/s (V → "invalid")
 =====  ==================================================  ==================================
 
+A gyro that sends HDT and THS for one measurement (as :class:`sim.sensors.GyroSim` does) gives
+two Heading samples with the same angle; a consumer wanting one per measurement can keep those
+with a mode (THS) when the source sends THS.
+
 Any talker is accepted (GP, GN, HE, HC, IN, ...); proprietary ``$P...`` and encapsulated ``!...``
 sentences are "unsupported".
 
@@ -28,22 +32,24 @@ Checks, in order, each with its rejection reason (the keys of ``counts`` besides
    accepting ``*4b`` for ``*4B`` would let a single flipped bit (0x20) through;
 3. "bad header", "unsupported", "field count" (RMC may have 11, 12 or 13 fields: NMEA 2.0, 2.3,
    4.10; the others exactly their count);
-4. "bad field": a field that is not the strict NMEA syntax for its type (digits, one point, a
-   minus only where the value may be negative; ``ddmm.mm`` and ``dddmm.mm`` positions; hhmmss.ss),
-   or a flag letter that is not one the sentence defines. Python's float() would accept "nan",
-   "1e3", " 5" and "1_0"; the syntax check keeps those out;
+4. "bad field": a field that is not the strict NMEA syntax for its type (an optional minus,
+   digits, one point; ``ddmm.mm`` and ``dddmm.mm`` positions; ``hhmmss.ss``; ``ddmmyy``), or a flag
+   letter that is not one the sentence defines. Python's float() would accept "nan", "inf",
+   "1e3", " 5" and "1_0"; the syntax check keeps those out, so every number is finite;
 5. "parse error": pynmeagps (NMEAReader.parse with checksum validation) refused it;
 6. validity, honoured before anything else in the payload is required: "no fix", "invalid";
 7. "missing field" (a field the sample needs is empty), "out of range" (latitude beyond ±90°,
    longitude beyond ±180°, minutes ≥ 60, heading or course beyond [0, 360], quality beyond 0–8,
-   |ROT| above :data:`MAX_RATE_OF_TURN_DEG_MIN`, anything not finite).
+   a negative speed, σ, HDOP or satellite count, |ROT| above :data:`MAX_RATE_OF_TURN_DEG_MIN`, a
+   date that is not on the calendar).
 
 Angles in the samples follow :mod:`hil.frames`: heading and course over ground are wrapped to
 (-180, 180] (NMEA sends [0, 360)). Speed over ground is converted from knots to m/s with the exact
 international knot, 1852 m / 3600 s.
 
-Cost: about 60 µs for a GGA and 20 µs for a THS on this machine, most of it inside pynmeagps
-(measured in tests/test_nmea.py, not asserted there: no wall-clock checks in tests).
+Cost (timeit on the development machine; the tests do no wall-clock timing): GGA 57 µs, RMC
+64 µs, GST 40 µs, HDT/THS/ROT 17 µs, most of it inside pynmeagps; a line rejected before parsing
+(framing, checksum, unsupported type) costs 2–4 µs.
 """
 from __future__ import annotations
 
@@ -81,10 +87,8 @@ _TIME = r"\d{6}(?:\.\d{1,6})?"
 _DATE = r"\d{6}"
 _LAT = r"\d{4}\.\d+"
 _LON = r"\d{5}\.\d+"
-_UNSIGNED = r"(?:\d+(?:\.\d*)?|\.\d+)"
-_SIGNED = r"-?" + _UNSIGNED
-_INT = r"\d+"
-_ANY = r"[^,]*"
+_DECIMAL = r"-?(?:\d+(?:\.\d*)?|\.\d+)"  # signed, so a negative speed is "out of range"
+_INT = r"-?\d+"
 
 
 def _syntax(*patterns: str) -> re.Pattern[str]:
@@ -92,16 +96,16 @@ def _syntax(*patterns: str) -> re.Pattern[str]:
     return re.compile(",".join(f"(?:{pattern})?" for pattern in patterns))
 
 
-_RMC_FIELDS = (_TIME, "[AV]", _LAT, "[NS]", _LON, "[EW]", _UNSIGNED, _UNSIGNED, _DATE,
-               _UNSIGNED, "[EW]", "[A-Z]", "[A-Z]")
+_RMC_FIELDS = (_TIME, "[AV]", _LAT, "[NS]", _LON, "[EW]", _DECIMAL, _DECIMAL, _DATE,
+               _DECIMAL, "[EW]", "[A-Z]", "[A-Z]")
 _PAYLOAD_SYNTAX: dict[str, dict[int, re.Pattern[str]]] = {
-    "GGA": {14: _syntax(_TIME, _LAT, "[NS]", _LON, "[EW]", r"\d", _INT, _UNSIGNED, _SIGNED, "M",
-                        _SIGNED, "M", _UNSIGNED, _INT)},
+    "GGA": {14: _syntax(_TIME, _LAT, "[NS]", _LON, "[EW]", _INT, _INT, _DECIMAL, _DECIMAL, "M",
+                        _DECIMAL, "M", _DECIMAL, _INT)},
     "RMC": {n: _syntax(*_RMC_FIELDS[:n]) for n in (11, 12, 13)},
-    "GST": {8: _syntax(_TIME, *[_UNSIGNED] * 7)},
-    "HDT": {2: _syntax(_UNSIGNED, "T")},
-    "THS": {2: _syntax(_UNSIGNED, "[AEMSV]")},
-    "ROT": {2: _syntax(_SIGNED, "[AV]")},
+    "GST": {8: _syntax(_TIME, *[_DECIMAL] * 7)},
+    "HDT": {2: _syntax(_DECIMAL, "T")},
+    "THS": {2: _syntax(_DECIMAL, "[AEMSV]")},
+    "ROT": {2: _syntax(_DECIMAL, "[AV]")},
 }
 """Per supported sentence: accepted field counts, each with the strict syntax of its payload."""
 
@@ -236,8 +240,8 @@ def _frames_deg(nmea_deg: float) -> float:
 def _utc_s(message: NMEAMessage) -> float:
     """Seconds since midnight UTC from the sentence's hhmmss.ss time field."""
     time = message.time
-    if not _present(time):
-        raise _Rejected("missing field")
+    if not _present(time):  # pynmeagps gives "" for an empty field and for e.g. 246060
+        raise _Rejected("out of range" if message.payload[0] else "missing field")
     return time.hour * 3600.0 + time.minute * 60.0 + time.second + time.microsecond * 1e-6
 
 

@@ -195,7 +195,12 @@ _RMC_MODE = {1: "A", 2: "D", 4: "R", 5: "F", 6: "E"}
 
 
 class DgpsSim:
-    """DGPS receiver: per fix GGA, RMC, GST (UTC = epoch_utc + sample time)."""
+    """DGPS receiver: per fix GGA, RMC, GST (UTC = epoch_utc + sample time).
+
+    Field resolutions: time 0.01 s, position 0.00001' (1.9 cm north, 1.1 cm east here), HDOP and
+    altitude 0.1, SOG 0.001 kn, COG 0.01°, σ 0.001 m. With them a GGA is 81 bytes with CR LF,
+    inside NMEA's 82.
+    """
 
     def __init__(self, config: DgpsConfig, frame: LocalFrame, rng: np.random.Generator,
                  epoch_utc: datetime) -> None:
@@ -231,8 +236,8 @@ class DgpsSim:
         sigma = f"{cfg.sigma_m:.3f}"
         gga = NMEAMessage(
             cfg.talker, "GGA", GET, time=time_field, lat=lat_deg, lon=lon_deg,
-            quality=cfg.quality, numSV=f"{cfg.num_satellites:02d}", HDOP=f"{cfg.hdop:.2f}",
-            alt=f"{cfg.altitude_m + up_err_m:.2f}", altUnit="M",
+            quality=cfg.quality, numSV=f"{cfg.num_satellites:02d}", HDOP=f"{cfg.hdop:.1f}",
+            alt=f"{cfg.altitude_m + up_err_m:.1f}", altUnit="M",
             sep=f"{cfg.geoid_separation_m:.1f}", sepUnit="M",
             diffAge=f"{cfg.diff_age_s:.1f}", diffStation=f"{cfg.diff_station_id:04d}")
         rmc = NMEAMessage(
