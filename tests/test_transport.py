@@ -379,7 +379,8 @@ def test_tcp_eof_is_a_loss_and_the_socket_url_reconnects() -> None:
                 second.sendall(SENTENCES[2])
                 collector.wait_lines(3)
         finally:
-            assert reader.stop()
+            # pyserial's socket:// close() pauses 0.3 s itself, on top of the read timeout
+            assert reader.stop(timeout_s=1.0)
     assert [line for _, line in collector.lines] == [s.rstrip(b"\r\n") for s in SENTENCES[:3]]
     assert reader.stats.losses >= 1 and reader.stats.reconnects >= 1
 
