@@ -128,17 +128,31 @@ def paper_gain(interval_s: float) -> tuple[float, float]:
     return constant_velocity_gain(interval_s, PAPER_NOISE_RATIO_PER_S3)
 
 
+INTERVAL_SAMPLES = 5
+"""Update intervals a PaperKalman axis measures before freezing its design interval (their median)."""
+INTERVAL_RESOLUTION_S = 0.01
+"""A measured interval is rounded to this (s): receive-time jitter of a few ms must not move the gain."""
+
+
 class _Axis:
-    """One [position, rate] pair of the stationary filter; ``angle`` wraps innovation and state."""
+    """One [position, rate] pair of the stationary filter; ``angle`` wraps innovation and state.
 
-    __slots__ = ("gain", "angle", "position", "rate", "initialised")
+    The gain is ``paper_gain(interval)`` for the design interval: given (``interval_s``), or else the
+    median of the first INTERVAL_SAMPLES measured update intervals rounded to INTERVAL_RESOLUTION_S
+    (the median of those seen so far until then), after which it is frozen.
+    """
 
-    def __init__(self, gain: tuple[float, float], angle: bool) -> None:
-        self.gain = gain
+    __slots__ = ("angle", "interval_s", "gain", "position", "rate", "initialised", "_last_t_s", "_seen")
+
+    def __init__(self, angle: bool, interval_s: float | None) -> None:
         self.angle = angle
+        self.interval_s = interval_s
+        self.gain: tuple[float, float] | None = paper_gain(interval_s) if interval_s is not None else None
         self.position = 0.0
         self.rate = 0.0
         self.initialised = False
+        self._last_t_s = 0.0
+        self._seen: list[float] = []
 
     def predict(self, dt_s: float) -> None:
         if self.initialised:
@@ -146,10 +160,23 @@ class _Axis:
             if self.angle:
                 self.position = wrap_deg(self.position)
 
-    def correct(self, measured: float) -> None:
+    def _learn_interval(self, t_s: float) -> None:
+        if t_s <= self._last_t_s:
+            return
+        self._seen.append(t_s - self._last_t_s)
+        steps = max(1, round(float(np.median(self._seen)) / INTERVAL_RESOLUTION_S))
+        self.gain = paper_gain(steps * INTERVAL_RESOLUTION_S)
+        if len(self._seen) == INTERVAL_SAMPLES:
+            self.interval_s = steps * INTERVAL_RESOLUTION_S
+
+    def correct(self, t_s: float, measured: float) -> None:
         if not self.initialised:
             self.position, self.rate, self.initialised = measured, 0.0, True
         else:
+            if self.interval_s is None:
+                self._learn_interval(t_s)
+            if self.gain is None:
+                return  # a second sample stamped with the first's time: no interval, nothing to learn
             innovation = measured - self.position
             if self.angle:
                 innovation = wrap_deg(innovation)
@@ -157,6 +184,7 @@ class _Axis:
             self.rate += self.gain[1] * innovation
         if self.angle:
             self.position = wrap_deg(self.position)
+        self._last_t_s = t_s
 
 
 class PaperKalman:
@@ -167,34 +195,56 @@ class PaperKalman:
         predict:  p ← p + ṗ Δt
         correct:  ν = z − p (ψ: wrapped to ±180°),  p ← p + L1 ν,  ṗ ← ṗ + L2 ν   (ψ wrapped)
 
-    The filtered form's closed-loop determinant is 1 − L1 for any interval, so it is always stable
-    (brief). Every call predicts all axes; a measurement corrects only its own axes. The gain of an axis
-    is the stationary gain for that sensor's own update interval (``paper_gain``): the printed L for a
-    0.1 s sensor (the 10 Hz gyrocompass of the default loop), the Kalman gain of the model fitted to L1
-    for others (e.g. a 2 Hz DGPS: position_interval_s = 0.5 gives L = [0.2418, 0.0667]). The intervals
-    are settings because a stationary filter is designed for a rate, not measured from jittery stamps.
+    The filtered form's closed-loop determinant is 1 − L1 for any interval (brief). Every call predicts
+    all axes; a measurement corrects only its own axes. The gain of an axis is the stationary gain for
+    that sensor's own update interval (``paper_gain``): the printed L for a 0.1 s sensor (a 10 Hz
+    gyrocompass), the Kalman gain of the model fitted to L1 otherwise (a 2 Hz DGPS: L = [0.2418, 0.0667]
+    1/s; the printed L applied every 0.5 s would leave a 0.48 m/s velocity noise with σ = 0.5 m).
 
-    Parameters: sample_time_s, the loop period (s); position_interval_s and heading_interval_s, the
-    sensors' update intervals (s), each defaulting to sample_time_s. The sigma arguments of
+    The interval is a setting (position_interval_s, heading_interval_s, s) or, when left None, measured:
+    the median of the axis's first 5 update intervals rounded to 10 ms, then frozen, so a stationary
+    gain results whatever the receiver's rate and its stamps' jitter. sample_time_s (s) is the loop
+    period, kept for reference: prediction is exact for any step. The sigma arguments of
     ``update_position`` are accepted and ignored: a stationary gain does not follow the sensor's noise.
     """
 
     def __init__(self, sample_time_s: float = PAPER_GAIN_INTERVAL_S, position_interval_s: float | None = None,
                  heading_interval_s: float | None = None) -> None:
-        if sample_time_s <= 0.0:
-            raise ValueError(f"sample time must be > 0, got {sample_time_s}")
+        for name, value in (("sample_time_s", sample_time_s), ("position_interval_s", position_interval_s),
+                            ("heading_interval_s", heading_interval_s)):
+            if value is not None and not value > 0.0:
+                raise ValueError(f"{name} must be > 0, got {value}")
         self.sample_time_s = sample_time_s
-        self.position_interval_s = position_interval_s if position_interval_s is not None else sample_time_s
-        self.heading_interval_s = heading_interval_s if heading_interval_s is not None else sample_time_s
-        self.position_gain = paper_gain(self.position_interval_s)
-        self.heading_gain = paper_gain(self.heading_interval_s)
+        self._position_interval_s = position_interval_s
+        self._heading_interval_s = heading_interval_s
         self.reset()
 
     def reset(self) -> None:
-        self._north = _Axis(self.position_gain, angle=False)
-        self._east = _Axis(self.position_gain, angle=False)
-        self._psi = _Axis(self.heading_gain, angle=True)
+        """Back to no estimate; measured intervals are measured again."""
+        self._north = _Axis(angle=False, interval_s=self._position_interval_s)
+        self._east = _Axis(angle=False, interval_s=self._position_interval_s)
+        self._psi = _Axis(angle=True, interval_s=self._heading_interval_s)
         self._t_s: float | None = None
+
+    @property
+    def position_gain(self) -> tuple[float, float] | None:
+        """(L1, L2 1/s) of the north and east axes (None until an interval is known)."""
+        return self._north.gain
+
+    @property
+    def heading_gain(self) -> tuple[float, float] | None:
+        """(L1, L2 1/s) of the heading axis (None until an interval is known)."""
+        return self._psi.gain
+
+    @property
+    def position_interval_s(self) -> float | None:
+        """Design interval of the position axes (None while still being measured)."""
+        return self._north.interval_s
+
+    @property
+    def heading_interval_s(self) -> float | None:
+        """Design interval of the heading axis (None while still being measured)."""
+        return self._psi.interval_s
 
     @property
     def initialised(self) -> bool:
@@ -211,12 +261,12 @@ class PaperKalman:
     def update_position(self, t_s: float, north_m: float, east_m: float,
                         sigma_north_m: float | None = None, sigma_east_m: float | None = None) -> None:
         self.predict(t_s)
-        self._north.correct(north_m)
-        self._east.correct(east_m)
+        self._north.correct(self._t_s, north_m)
+        self._east.correct(self._t_s, east_m)
 
     def update_heading(self, t_s: float, psi_deg: float) -> None:
         self.predict(t_s)
-        self._psi.correct(wrap_deg(psi_deg))
+        self._psi.correct(self._t_s, wrap_deg(psi_deg))
 
     def estimate(self) -> Estimate | None:
         if not self.initialised:

@@ -153,9 +153,27 @@ def test_filtered_form_is_stable(interval_s: float) -> None:
 # -- recovery on a noisy turn -------------------------------------------------------------------------
 
 def test_paper_kalman_recovers_the_turn() -> None:
-    est = PaperKalman(sample_time_s=0.1, position_interval_s=DGPS_INTERVAL_S)
+    est = PaperKalman(sample_time_s=0.1, position_interval_s=DGPS_INTERVAL_S,
+                      heading_interval_s=GYRO_INTERVAL_S)
     assert est.position_gain == paper_gain(DGPS_INTERVAL_S) and est.heading_gain == PRINTED_L
     check_turn(est, est.position_gain, est.heading_gain, seed=11)
+
+
+def test_paper_kalman_measures_each_sensors_interval_through_jitter() -> None:
+    est = PaperKalman(sample_time_s=0.1)
+    assert est.position_gain is None and est.position_interval_s is None
+    rng = np.random.default_rng(2)
+    for k in range(0, 101):
+        t = k * 0.1 + rng.uniform(-0.003, 0.003)  # receive-time jitter of a few ms
+        est.predict(t)
+        if k % 5 == 0:
+            est.update_position(t, 0.0, 0.0)
+        est.update_heading(t, 0.0)
+    assert est.position_interval_s == pytest.approx(0.5) and est.heading_interval_s == pytest.approx(0.1)
+    assert est.position_gain == paper_gain(0.5)
+    assert est.heading_gain == PRINTED_L
+    # a setting wins over measuring
+    assert PaperKalman(position_interval_s=1.0).position_gain == paper_gain(1.0)
 
 
 def test_filterpy_kalman_recovers_the_turn() -> None:
@@ -165,7 +183,7 @@ def test_filterpy_kalman_recovers_the_turn() -> None:
     check_turn(est, position_gain, heading_gain, seed=12)
 
 
-@pytest.mark.parametrize("make", [lambda: PaperKalman(0.1, position_interval_s=0.5), FilterpyKalman])
+@pytest.mark.parametrize("make", [PaperKalman, FilterpyKalman])  # PaperKalman measures its intervals
 def test_errors_are_small_enough_to_steer_by(make) -> None:
     # absolute sanity: with σ 0.5 m at 2 Hz the sway estimate is good to a few cm/s. Theory above for
     # this turn: rate σ 0.051 m/s and v bias −0.024 m/s with the paper-derived gain, 0.034 and −0.031
