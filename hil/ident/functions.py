@@ -122,6 +122,12 @@ class Shape:
     expr: sympy.Expr
     label: str
     _cache: dict[int, Callable[[np.ndarray], np.ndarray]] = field(default_factory=dict, repr=False)
+    polynomial_degree: int | None = field(init=False, default=None)
+
+    def __post_init__(self) -> None:
+        # Known polynomial degree lets the quadrature use one exact Gauss panel per interval.
+        if self.expr.is_polynomial(S):
+            self.polynomial_degree = int(sympy.degree(self.expr, S)) if self.expr.has(S) else 0
 
     def derivative(self, order: int) -> Callable[[np.ndarray], np.ndarray]:
         """g⁽ᵒʳᵈᵉʳ⁾ as a numpy function of s (always returns an array the shape of s)."""

@@ -39,6 +39,8 @@ DEFAULT_GAUSS_NODES = 6
 DEFAULT_MAX_CONDITION = 1e8
 DEFAULT_GAP_FACTOR = 5.0
 GLS_ITERATIONS = 3
+# A support of fewer samples cannot average the noise; the fit would be noise, not dynamics.
+MIN_SUPPORT_INTERVALS = 8
 
 
 class IdentificationError(ValueError):
@@ -117,12 +119,15 @@ class WeakSolution:
 
 
 def hat_moments(t_s: np.ndarray, function: ModulatingFunction, max_order: int,
-                nodes: int = DEFAULT_GAUSS_NODES) -> tuple[int, np.ndarray]:
+                nodes: int = DEFAULT_GAUSS_NODES, rtol: float = 1e-12) -> tuple[int, np.ndarray]:
     """∫ f⁽ⁱ⁾ φ_j dt for i = 0 … max_order and the samples j touching the support.
 
     Returns (first sample index, array (max_order + 1, samples)). Gauss–Legendre with ``nodes``
-    points per sample interval clipped to the support, exact for f⁽ⁱ⁾ polynomial of degree
-    ≤ 2·nodes − 2.
+    points per panel, each sample interval (clipped to the support) split into P panels. A
+    polynomial shape needs P = 1 when 2·nodes − 1 ≥ its degree + 1 (exact); any other shape is
+    refined, P = 1, 2, 4, … 256, until two successive results agree to ``rtol`` of their scale,
+    so a function oscillating faster than the sampling is still integrated against the linear
+    interpolant correctly.
     """
     a, b = function.support_s
     span = t_s[-1] - t_s[0]
@@ -131,16 +136,37 @@ def hat_moments(t_s: np.ndarray, function: ModulatingFunction, max_order: int,
             f"modulating function support [{a:g}, {b:g}] s is outside the data [{t_s[0]:g}, {t_s[-1]:g}] s")
     lo = max(int(np.searchsorted(t_s, a, side="right")) - 1, 0)
     hi = min(int(np.searchsorted(t_s, b, side="left")), len(t_s) - 1)
-    if hi - lo < 3:
+    if hi - lo < MIN_SUPPORT_INTERVALS:
         raise IdentificationError(
-            f"modulating function support [{a:g}, {b:g}] s spans only {hi - lo} sample intervals; "
-            "the window is too short for the sampling")
+            f"modulating function support [{a:g}, {b:g}] s spans only {hi - lo} sample intervals "
+            f"(at least {MIN_SUPPORT_INTERVALS} are needed): the window is too short for the sampling")
+    degree = function.shape.polynomial_degree
+    if degree is not None and 2 * nodes - 1 >= degree + 1:
+        return lo, _panel_moments(t_s, lo, hi, function, max_order, nodes, 1)
+    previous = _panel_moments(t_s, lo, hi, function, max_order, nodes, 1)
+    panels = 1
+    while panels < 256:
+        panels *= 2
+        current = _panel_moments(t_s, lo, hi, function, max_order, nodes, panels)
+        scale = np.max(np.abs(current), axis=1, keepdims=True)
+        if np.all(np.abs(current - previous) <= rtol * np.maximum(scale, 1e-300)):
+            return lo, current
+        previous = current
+    raise IdentificationError(f"modulating function {function.label!r}: quadrature did not converge "
+                              "(the function oscillates too fast for the window)")
+
+
+def _panel_moments(t_s: np.ndarray, lo: int, hi: int, function: ModulatingFunction, max_order: int,
+                   nodes: int, panels: int) -> np.ndarray:
+    a, b = function.support_s
     left, right = t_s[lo:hi], t_s[lo + 1:hi + 1]
     clip_l, clip_r = np.maximum(left, a), np.minimum(right, b)
     x_g, w_g = _gauss_legendre(nodes)
-    half = 0.5 * (clip_r - clip_l)
-    x = (0.5 * (clip_l + clip_r))[:, None] + half[:, None] * x_g[None, :]
-    qw = half[:, None] * w_g[None, :]
+    # panel p of P covers [clip_l + p·Δ, clip_l + (p + 1)·Δ], Δ = (clip_r − clip_l)/P
+    sub = (np.arange(panels)[:, None] + 0.5 * (x_g[None, :] + 1.0)).ravel() / panels
+    length = (clip_r - clip_l)[:, None]
+    x = clip_l[:, None] + length * sub[None, :]
+    qw = 0.5 * length / panels * np.tile(w_g, panels)[None, :]
     h = (right - left)[:, None]
     to_left, to_right = qw * (right[:, None] - x) / h, qw * (x - left[:, None]) / h
     out = np.zeros((max_order + 1, hi - lo + 1))
@@ -148,7 +174,7 @@ def hat_moments(t_s: np.ndarray, function: ModulatingFunction, max_order: int,
         f = function.derivative(order, x)
         out[order, :-1] += np.sum(f * to_left, axis=1)
         out[order, 1:] += np.sum(f * to_right, axis=1)
-    return lo, out
+    return out
 
 
 @functools.lru_cache(maxsize=8)

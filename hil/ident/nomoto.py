@@ -174,11 +174,12 @@ def identify(segments: Sequence[Segment], order: int = 1, output: str = "r", bia
     return _result(solution, model, order, output, bias, segments, system.windows_s, labels)
 
 
-def identify_record(t_s: np.ndarray, delta_deg: np.ndarray, output: np.ndarray,
+def identify_record(t_s: np.ndarray, delta_deg: np.ndarray, response: np.ndarray,
                     windows_s: Sequence[tuple[float, float]] | None = None, **options: Any
                     ) -> NomotoResult:
-    """``identify`` on windows of one record (default: the whole record)."""
-    return identify(segments_from_record(t_s, delta_deg, output, windows_s), **options)
+    """``identify`` on windows of one record (default: the whole record); response is r or ψ
+    as ``options["output"]`` says."""
+    return identify(segments_from_record(t_s, delta_deg, response, windows_s), **options)
 
 
 def physical_parameters(alpha: np.ndarray, order: int, bias: bool) -> dict[str, float]:
