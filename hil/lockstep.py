@@ -23,6 +23,7 @@ from hil.records import Record, quantize_s
 from hil.runmeta import run_metadata
 from hil.samples import ActuatorState
 from hil.step import Gateway
+from sim.actuators import steady_state_propeller
 from sim.plant import BlueLadyPlant, PlantState
 from sim.sensors import DgpsSim, GyroSim
 from sim.truth import Truth
@@ -46,6 +47,12 @@ def truth_record(truth: Truth) -> Record:
         "u_m_s": truth.u_m_s, "v_m_s": truth.v_m_s, "r_deg_s": truth.r_deg_s})
 
 
+def poll_sensors(sensors, truth: Truth) -> list[tuple[float, str, bytes]]:
+    """Sentences the sensors emit up to truth.t_s: (emission time on the run clock, source, bytes)."""
+    return [(quantize_s(t_s), source, line) for source, sensor in sensors
+            for t_s, line in sensor.poll(truth)]
+
+
 def build_plant(mission: Mission) -> BlueLadyPlant:
     initial = mission.sim.initial
     return BlueLadyPlant(actuators=mission.sim.actuators, environment=mission.sim.environment,
@@ -54,8 +61,7 @@ def build_plant(mission: Mission) -> BlueLadyPlant:
                                             psi_rad=np.radians(initial.psi_deg),
                                             u_m_s=initial.u_m_s, v_m_s=0.0, r_rad_s=0.0,
                                             rudder_deg=0.0,
-                                            propeller=mission.speed.map_a * initial.u_m_s
-                                            + mission.speed.map_b if initial.u_m_s > 0 else 0.0))
+                                            propeller=steady_state_propeller(initial.u_m_s)))
 
 
 def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | None = None,
@@ -79,8 +85,7 @@ def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | Non
     finished = False
     with McapLog(log_path, run_metadata(mission, "sim", epoch_ns), epoch_ns=epoch_ns) as log:
         truth = plant.truth()
-        for source, sensor in sensors:
-            in_flight.extend((quantize_s(t), source, line) for t, line in sensor.poll(truth))
+        in_flight.extend(poll_sensors(sensors, truth))
         while True:
             t_tick = quantize_s(tick * dt_s)
             samples = []
@@ -109,9 +114,8 @@ def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | Non
             while plant.t_s < t_next - 1e-9:
                 plant.advance(min(mission.sim.plant_step_s, t_next - plant.t_s))
                 truth = plant.truth()
-                for source, sensor in sensors:
-                    in_flight.extend((quantize_s(t), source, line) for t, line in sensor.poll(truth))
+                in_flight.extend(poll_sensors(sensors, truth))
     return LockstepResult(log_path=Path(log_path), sim_seconds=tick * dt_s,
                           wall_seconds=time.perf_counter() - wall_start, ticks=tick + 1,
                           finished=finished, legs_completed=gateway.legs_completed,
-                          legs_total=mission.route.legs, rejected=dict(intake.rejected))
+                          legs_total=mission.route.legs_total, rejected=dict(intake.rejected))

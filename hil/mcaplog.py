@@ -11,7 +11,6 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
@@ -98,25 +97,41 @@ class McapLog:
         self.close()
 
 
-def read_messages(path: str | Path, topics: Iterable[str] | None = None
-                  ) -> Iterator[tuple[str, int, dict[str, Any]]]:
-    """(topic, log_time_ns, message) in log-time order for the given topics (all when None)."""
+def _unreadable(path: Path, exc: BaseException) -> LogError:
+    """The one message for a file the mcap library cannot read (truncated, foreign, not MCAP)."""
+    if isinstance(exc, FileNotFoundError):
+        return LogError(f"{path}: no such file")
+    if isinstance(exc, IsADirectoryError):
+        return LogError(f"{path}: is a directory, not an MCAP log")
+    return LogError(f"{path}: not a readable MCAP log ({type(exc).__name__}: {exc})")
+
+
+def iter_log(path: str | Path, topics: Iterable[str] | None = None
+             ) -> Iterator[tuple[str, int, int, dict[str, Any]]]:
+    """(topic, log_time_ns, sequence, message) in log-time order for the given topics (all when None).
+
+    Any failure of the file itself (missing, truncated, foreign, not JSON) is a LogError."""
     path = Path(path)
+    wanted = list(topics) if topics is not None else None
     try:
         with open(path, "rb") as stream:
             reader = make_reader(stream)
-            wanted = list(topics) if topics is not None else None
             for _schema, channel, message in reader.iter_messages(topics=wanted, log_time_order=True):
                 if channel.message_encoding != "json":
                     raise LogError(f"{path}: topic {channel.topic} is not JSON-encoded "
                                    f"({channel.message_encoding!r}); not a log of this gateway")
-                yield channel.topic, message.log_time, json.loads(message.data)
-    except FileNotFoundError:
-        raise LogError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise LogError(f"{path}: is a directory, not an MCAP log") from None
-    except (McapError, ValueError, EOFError, OSError) as exc:
-        raise LogError(f"{path}: not a readable MCAP log ({type(exc).__name__}: {exc})") from None
+                yield channel.topic, message.log_time, message.sequence, json.loads(message.data)
+    except LogError:
+        raise
+    except Exception as exc:  # the mcap library raises struct.error, McapError, EOFError ... on bad files
+        raise _unreadable(path, exc) from None
+
+
+def read_messages(path: str | Path, topics: Iterable[str] | None = None
+                  ) -> Iterator[tuple[str, int, dict[str, Any]]]:
+    """(topic, log_time_ns, message) in log-time order for the given topics (all when None)."""
+    for topic, log_time_ns, _sequence, message in iter_log(path, topics):
+        yield topic, log_time_ns, message
 
 
 def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
@@ -126,7 +141,5 @@ def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
         with open(path, "rb") as stream:
             reader = make_reader(stream)
             return {record.name: dict(record.metadata) for record in reader.iter_metadata()}
-    except FileNotFoundError:
-        raise LogError(f"{path}: no such file") from None
-    except (McapError, ValueError, EOFError, OSError) as exc:
-        raise LogError(f"{path}: not a readable MCAP log ({type(exc).__name__}: {exc})") from None
+    except Exception as exc:  # see iter_log
+        raise _unreadable(path, exc) from None

@@ -35,6 +35,13 @@ class InitialState:
 
 
 @dataclass(frozen=True)
+class EstimatorSettings:
+    """The sensors' nominal update intervals (s): a stationary filter is designed for a rate."""
+    position_interval_s: float = 0.5
+    heading_interval_s: float = 0.1
+
+
+@dataclass(frozen=True)
 class SimSettings:
     """Everything only the simulator needs."""
     seed: int = 1
@@ -57,6 +64,7 @@ class Mission:
     rate_hz: float = 10.0
     controller: str = "lqg"
     estimator: str = "paper"
+    estimator_settings: EstimatorSettings = EstimatorSettings()
     max_duration_s: float = 3600.0
     lqg: LqgGains = LqgGains()
     pdpi: PdpiGains = PdpiGains()
@@ -108,6 +116,7 @@ def parse_mission(root: Table, path: str | Path) -> Mission:
         name=name, origin_lat_deg=lat, origin_lon_deg=lon, route=route, rate_hz=rate_hz,
         controller=controller, estimator=estimator, max_duration_s=max_duration_s,
         rudder_limit_deg=rudder_limit_deg,
+        estimator_settings=dataclass_from_table(EstimatorSettings, root.table("estimator")),
         lqg=dataclass_from_table(LqgGains, root.table("lqg")),
         pdpi=dataclass_from_table(PdpiGains, root.table("pdpi")),
         speed=dataclass_from_table(SpeedGains, root.table("speed")),

@@ -10,19 +10,15 @@ configuration it reproduces the recorded commands bit for bit.
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from mcap.exceptions import McapError
-from mcap.reader import make_reader
-
 from hil.config import ConfigError, Table
 from hil.intake import Intake
-from hil.mcaplog import LogError, McapLog, read_metadata
+from hil.mcaplog import LogError, McapLog, iter_log, read_metadata
 from hil.mission import Mission, parse_mission
 from hil.records import Record
 from hil.runmeta import run_metadata
@@ -66,25 +62,19 @@ def load_recorded(path: str | Path) -> RecordedRun:
         epoch_ns = int(metadata.get("run", {})["epoch_ns"])
     except (KeyError, ValueError):
         raise LogError(f"{path}: no run clock (metadata run.epoch_ns); log too old to replay") from None
-    rows = []
-    try:
-        with open(path, "rb") as stream:
-            for _, channel, message in make_reader(stream).iter_messages(topics=list(INPUT_TOPICS)):
-                rows.append((message.log_time, message.sequence, channel.topic,
-                             json.loads(message.data)))
-    except (McapError, ValueError, EOFError, OSError) as exc:
-        raise LogError(f"{path}: not a readable MCAP log ({type(exc).__name__}: {exc})") from None
-    rows.sort(key=lambda row: (row[0], row[1]))
-    controls = [row for row in rows if row[2] == "/control"]
+    rows = list(iter_log(path, INPUT_TOPICS))
+    rows.sort(key=lambda row: (row[1], row[2]))
+    controls = [row for row in rows if row[0] == "/control"]
     if not controls:
         raise LogError(f"{path}: no /control messages; nothing to replay")
-    if not any(row[2].endswith("/nmea") for row in rows):
+    if not any(row[0].endswith("/nmea") for row in rows):
         raise LogError(f"{path}: no /dgps/nmea or /gyro/nmea sentences; nothing to replay")
     return RecordedRun(path=path, mission=mission, epoch_ns=epoch_ns,
-                       tick_ns=[row[0] for row in controls],
+                       tick_ns=[row[1] for row in controls],
                        recorded_commands=[(row[3]["rudder_cmd_deg"], row[3]["propeller_cmd"])
                                           for row in controls],
-                       inputs=[row for row in rows if row[2] != "/control"])
+                       inputs=[(t, seq, topic, msg) for topic, t, seq, msg in rows
+                               if topic != "/control"])
 
 
 @dataclass(frozen=True)

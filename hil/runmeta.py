@@ -13,7 +13,7 @@ def run_metadata(mission: Mission, mode: str, epoch_ns: int) -> dict[str, dict[s
         "mission": {"name": mission.name, "source_path": mission.source_path,
                     "toml": mission.source_text, "controller": mission.controller,
                     "estimator": mission.estimator, "rate_hz": repr(mission.rate_hz),
-                    "legs_total": str(mission.route.legs)},
+                    "legs_total": str(mission.route.legs_total)},
         "software": {"name": "bluelady-hil", "version": __version__,
                      "python": platform.python_version()},
         "run": {"mode": mode, "epoch_ns": str(epoch_ns)},

@@ -22,6 +22,9 @@ PROPELLER_STOP = 0.0
 SAFE_COMMAND = ActuatorCommand(rudder_cmd_deg=0.0, propeller_cmd=PROPELLER_STOP)
 # A GST older than this no longer describes the current fix (s).
 SIGMA_MAX_AGE_S = 5.0
+# A gyrocompass sending both HDT and THS reports each sample twice: while THS (which carries a
+# validity mode) keeps arriving, HDT is ignored, so the filter takes each measurement once (s).
+THS_PREFERRED_S = 1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -35,7 +38,10 @@ class StepResult:
 def make_estimator(mission: Mission) -> PaperKalman | FilterpyKalman:
     if mission.estimator == "filterpy":
         return FilterpyKalman()
-    return PaperKalman(sample_time_s=1.0 / mission.rate_hz)
+    settings = mission.estimator_settings
+    return PaperKalman(sample_time_s=1.0 / mission.rate_hz,
+                       position_interval_s=settings.position_interval_s,
+                       heading_interval_s=settings.heading_interval_s)
 
 
 def make_track_controller(mission: Mission) -> LqgTrackController | PdpiTrackController:
@@ -60,6 +66,7 @@ class Gateway:
         self.legs_completed = 0
         self._sigma: PositionSigma | None = None
         self._rate_of_turn_deg_s: float | None = None
+        self._last_ths_s: float | None = None
         self._have_position = False
         self._have_heading = False
         self._waiting_reported = False
@@ -77,6 +84,10 @@ class Gateway:
             self._have_position = True
             records.append(Record("/dgps/fix", sample.t_s, _location_fix(sample, sigma)))
         elif isinstance(sample, Heading):
+            if sample.mode:
+                self._last_ths_s = sample.t_s
+            elif self._last_ths_s is not None and sample.t_s - self._last_ths_s <= THS_PREFERRED_S:
+                return  # the same gyro sample already came as THS, which carries its validity
             self.estimator.predict(sample.t_s)
             self.estimator.update_heading(sample.t_s, sample.heading_deg)
             self._have_heading = True
@@ -117,7 +128,7 @@ class Gateway:
         if guidance.switched:
             self.legs_completed += 1
             records.append(event(t_s, "info", "guidance.leg",
-                                 f"waypoint {guidance.leg} reached: leg {guidance.leg} of "
+                                 f"waypoint {guidance.leg + 1} reached: leg {guidance.leg + 1} of "
                                  f"{guidance.legs_total} done"
                                  if guidance.finished else
                                  f"leg {guidance.leg + 1} of {guidance.legs_total} "

@@ -1,0 +1,23 @@
+"""Shared fixtures: a lockstep run of the bundled mission per controller, made once per session."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+@pytest.fixture(scope="session")
+def default_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The bundled 3-leg mission sailed to the end with each controller: {controller: log path}."""
+    from hil.lockstep import run_lockstep
+    from hil.mission import load_mission
+
+    out = tmp_path_factory.mktemp("runs")
+    logs = {}
+    for controller in ("lqg", "pdpi"):
+        mission = load_mission().with_controller(controller)
+        logs[controller] = run_lockstep(mission, out / f"{controller}.mcap").log_path
+    return logs
