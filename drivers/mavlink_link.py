@@ -344,16 +344,6 @@ class MavlinkActuatorLink:
         """(system, component) commands are addressed to."""
         return self._target
 
-    def local_address(self) -> tuple[str, int] | None:
-        """The (host, port) of a UDP connection's own socket (for tests and diagnostics)."""
-        conn = self._conn
-        if conn is None or not hasattr(conn, "udp_server"):
-            return None
-        try:
-            return conn.port.getsockname()
-        except OSError:
-            return None
-
     def stop(self, timeout_s: float = 2.0) -> None:
         """Command midships and stop once more, close the connection, join the thread."""
         with self._lock:
@@ -379,6 +369,7 @@ class MavlinkActuatorLink:
                     if not failing:
                         self._event("warning", "mavlink.open_failed", f"{self.url}: {exc}; retrying")
                     failing = True
+                    self._check_link(self._clock())  # a lost link is reported while reopening too
                     self._stopping.wait(backoff_s)
                     backoff_s = min(2.0 * backoff_s, BACKOFF_MAX_S)
                     continue
