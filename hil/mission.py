@@ -42,6 +42,17 @@ class EstimatorSettings:
 
 
 @dataclass(frozen=True)
+class FailsafeSettings:
+    """First failsafes (s, m/s). No valid fix for dgps_timeout_s: alarm, dead reckoning on the
+    filter's prediction; dead_reckoning_max_s later: hold the heading the boat had. No heading for
+    heading_timeout_s: alarm, rudder midships, propeller at the feed-forward of slow_speed_m_s."""
+    dgps_timeout_s: float = 3.0
+    dead_reckoning_max_s: float = 30.0
+    heading_timeout_s: float = 2.0
+    slow_speed_m_s: float = 0.3
+
+
+@dataclass(frozen=True)
 class SimSettings:
     """Everything only the simulator needs."""
     seed: int = 1
@@ -70,6 +81,7 @@ class Mission:
     pdpi: PdpiGains = PdpiGains()
     speed: SpeedGains = SpeedGains()
     rudder_limit_deg: float = 35.0
+    failsafe: FailsafeSettings = FailsafeSettings()
     sim: SimSettings = SimSettings()
     source_path: str = ""
     source_text: str = field(default="", repr=False)
@@ -120,6 +132,7 @@ def parse_mission(root: Table, path: str | Path) -> Mission:
         lqg=dataclass_from_table(LqgGains, root.table("lqg")),
         pdpi=dataclass_from_table(PdpiGains, root.table("pdpi")),
         speed=dataclass_from_table(SpeedGains, root.table("speed")),
+        failsafe=dataclass_from_table(FailsafeSettings, root.table("failsafe")),
         sim=_parse_sim(root.table("sim")),
     )
 

@@ -6,6 +6,8 @@ run's clock, in; actuator commands and the records to log, out. Only transports 
 """
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -33,6 +35,17 @@ class StepResult:
     records: list[Record]
     guidance: GuidanceOutput | None
     finished: bool
+    mode: str
+
+
+# Failsafe modes, in the order they take over (see hil.mission.FailsafeSettings).
+NORMAL, DEAD_RECKONING, HOLD_HEADING, NO_HEADING = "normal", "dead_reckoning", "hold_heading", "no_heading"
+_MODE_EVENTS = {
+    DEAD_RECKONING: ("warning", "failsafe.dgps_lost", "no valid DGPS fix: dead reckoning"),
+    HOLD_HEADING: ("error", "failsafe.hold_heading", "no valid DGPS fix: holding heading"),
+    NO_HEADING: ("error", "failsafe.heading_lost", "no heading: rudder midships, propeller slow"),
+    NORMAL: ("info", "failsafe.cleared", "position and heading valid again: back on the route"),
+}
 
 
 def make_estimator(mission: Mission) -> PaperKalman | FilterpyKalman:
@@ -67,6 +80,11 @@ class Gateway:
         self._sigma: PositionSigma | None = None
         self._rate_of_turn_deg_s: float | None = None
         self._last_ths_s: float | None = None
+        self._last_fix_s = -math.inf
+        self._last_heading_s = -math.inf
+        self.mode = NORMAL
+        self._hold_heading_deg = 0.0
+        self._last_guidance: GuidanceOutput | None = None
         self._have_position = False
         self._have_heading = False
         self._waiting_reported = False
@@ -82,6 +100,7 @@ class Gateway:
                                            sigma.sigma_lat_m if sigma else None,
                                            sigma.sigma_lon_m if sigma else None)
             self._have_position = True
+            self._last_fix_s = sample.t_s
             records.append(Record("/dgps/fix", sample.t_s, _location_fix(sample, sigma)))
         elif isinstance(sample, Heading):
             if sample.mode:
@@ -91,6 +110,7 @@ class Gateway:
             self.estimator.predict(sample.t_s)
             self.estimator.update_heading(sample.t_s, sample.heading_deg)
             self._have_heading = True
+            self._last_heading_s = sample.t_s
             records.append(Record("/gyro/heading", sample.t_s,
                                   {"heading_deg": sample.heading_deg,
                                    "rate_of_turn_deg_s": self._rate_of_turn_deg_s}))
@@ -113,18 +133,31 @@ class Gateway:
         self.tick += 1
         if self.finished:
             return StepResult(SAFE_COMMAND, records + self._control_records(t_s, SAFE_COMMAND),
-                              None, True)
+                              None, True, self.mode)
         if not (self._have_position and self._have_heading):
             if not self._waiting_reported:
                 records.append(event(t_s, "info", "gateway.waiting",
                                      "waiting for a first position fix and heading"))
                 self._waiting_reported = True
             return StepResult(SAFE_COMMAND, records + self._control_records(t_s, SAFE_COMMAND),
-                              None, False)
+                              None, False, self.mode)
 
         self.estimator.predict(t_s)
         estimate = self.estimator.estimate()
-        guidance = self.guidance.update(estimate.north_m, estimate.east_m)
+        mode = self._failsafe_mode(t_s)
+        if mode != self.mode:
+            if mode == HOLD_HEADING:
+                self._hold_heading_deg = estimate.psi_deg
+            level, name, text = _MODE_EVENTS[mode]
+            records.append(event(t_s, level, name, text))
+            self.mode = mode
+        if mode == HOLD_HEADING and self._last_guidance is not None:
+            # the position is no longer trusted: steer the held heading, no cross-track feedback
+            guidance = dataclasses.replace(self._last_guidance, psi_k_deg=self._hold_heading_deg,
+                                           cross_track_m=0.0, switched=False)
+        else:
+            guidance = self.guidance.update(estimate.north_m, estimate.east_m)
+            self._last_guidance = guidance
         if guidance.switched:
             self.legs_completed += 1
             records.append(event(t_s, "info", "guidance.leg",
@@ -137,6 +170,10 @@ class Gateway:
             self.finished = True
             records.append(event(t_s, "info", "mission.finished", "last waypoint reached"))
             command = SAFE_COMMAND
+        elif mode == NO_HEADING:
+            command = ActuatorCommand(
+                rudder_cmd_deg=0.0,
+                propeller_cmd=self.speed.feed_forward(self.mission.failsafe.slow_speed_m_s))
         else:
             command = ActuatorCommand(
                 rudder_cmd_deg=self.track.update(self.dt_s, estimate, guidance),
@@ -151,7 +188,18 @@ class Gateway:
             "speed_set_m_s": guidance.speed_set_m_s,
             "distance_to_waypoint_m": guidance.distance_to_waypoint_m}))
         records += self._control_records(t_s, command)
-        return StepResult(command, records, guidance, self.finished)
+        return StepResult(command, records, guidance, self.finished, mode)
+
+    def _failsafe_mode(self, t_s: float) -> str:
+        settings = self.mission.failsafe
+        if t_s - self._last_heading_s > settings.heading_timeout_s:
+            return NO_HEADING
+        fix_age_s = t_s - self._last_fix_s
+        if fix_age_s > settings.dgps_timeout_s + settings.dead_reckoning_max_s:
+            return HOLD_HEADING
+        if fix_age_s > settings.dgps_timeout_s:
+            return DEAD_RECKONING
+        return NORMAL
 
     def _control_records(self, t_s: float, command: ActuatorCommand) -> list[Record]:
         return [Record("/control", t_s, {"controller": self.mission.controller,

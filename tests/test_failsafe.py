@@ -1,0 +1,60 @@
+"""First failsafes, in lockstep with the receivers' own outage reports (quality-0 GGA, THS mode V)."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from hil.lockstep import run_lockstep
+from hil.mission import load_mission
+from hil.report import load_run
+
+
+def sail_with(tmp_path, **sim_changes):
+    mission = load_mission()
+    mission = dataclasses.replace(mission, sim=dataclasses.replace(mission.sim, **sim_changes))
+    return load_run(run_lockstep(mission, tmp_path / "f.mcap", duration_s=150.0).log_path), mission
+
+
+def event_times(run, name):
+    return [t for t, event_name, _ in run.events if event_name == name]
+
+
+def test_dgps_outage_dead_reckons_then_holds_heading_then_recovers(tmp_path):
+    mission = load_mission()
+    run, mission = sail_with(tmp_path, dgps=dataclasses.replace(mission.sim.dgps, outages=((40.0, 110.0),)))
+    settings = mission.failsafe
+    lost, = event_times(run, "failsafe.dgps_lost")
+    hold, = event_times(run, "failsafe.hold_heading")
+    cleared, = event_times(run, "failsafe.cleared")
+    # the last good fix is the one sampled just before 40 s (2 Hz, 0.1 s latency)
+    assert lost == pytest.approx(40.0 + settings.dgps_timeout_s, abs=0.7)
+    assert hold - lost == pytest.approx(settings.dead_reckoning_max_s, abs=0.2)
+    assert cleared == pytest.approx(110.0, abs=0.8)
+    assert any("no fix" in text for _, name, text in run.events if name == "dgps.rejected")
+    # while holding heading the rudder keeps the boat straight: heading stays within a few degrees
+    estimate = run.topic("/estimate")
+    holding = (estimate["t_s"] > hold + 5) & (estimate["t_s"] < cleared)
+    assert np.ptp(estimate["psi_deg"][holding]) < 3.0
+    # dead reckoning kept the position estimate close to the truth through the outage
+    truth = run.topic("/sim/truth")
+    at = np.searchsorted(truth["t_s"], estimate["t_s"][holding] - 1e-6)
+    drift = np.hypot(estimate["x_m"][holding] - truth["x_m"][at], estimate["y_m"][holding] - truth["y_m"][at])
+    assert np.max(drift) < 10.0
+
+
+def test_heading_loss_puts_rudder_midships_and_propeller_slow(tmp_path):
+    mission = load_mission()
+    run, mission = sail_with(tmp_path, gyro=dataclasses.replace(mission.sim.gyro, outages=((50.0, 80.0),)))
+    lost, = event_times(run, "failsafe.heading_lost")
+    assert lost == pytest.approx(50.0 + mission.failsafe.heading_timeout_s, abs=0.3)
+    cleared, = event_times(run, "failsafe.cleared")
+    assert cleared == pytest.approx(80.0, abs=0.3)
+    control = run.topic("/control")
+    during = (control["t_s"] > lost + 0.05) & (control["t_s"] < cleared - 0.05)
+    assert during.sum() > 200
+    assert np.all(control["rudder_cmd_deg"][during] == 0.0)
+    slow = 292.0 * mission.failsafe.slow_speed_m_s + 84.8  # f(u) of eq. 47
+    assert np.allclose(control["propeller_cmd"][during], slow)
+    assert np.any(control["rudder_cmd_deg"][control["t_s"] > cleared + 1] != 0.0)
