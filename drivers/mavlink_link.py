@@ -11,7 +11,8 @@ Usage::
 Protocol: MAVLink 2, chosen explicitly. pymavlink picks the wire version from the environment variable
 MAVLINK20 when ``mavutil`` is imported (and when ``set_dialect`` runs), and the dialect from
 MAVLINK_DIALECT (default ``all`` in pymavlink 2.4.50). This module sets MAVLINK20=1 before importing
-mavutil and then selects the **ardupilotmega** dialect (ArduPilot's: the common set plus ArduPilot's
+mavutil (process-wide: any other pymavlink user in the process speaks MAVLink 2 too) and then
+selects the **ardupilotmega** dialect (ArduPilot's: the common set plus ArduPilot's
 messages; the boat's board is an ArduPilot Rover), and every connection it opens is checked to speak
 "2.0" with that dialect's parser.
 
@@ -301,6 +302,8 @@ class MavlinkActuatorLink:
         self._thread: threading.Thread | None = None
         self._conn: mavutil.mavfile | None = None
         self._started_s = 0.0
+        self._next_heartbeat_s = 0.0          # both reset each time a connection opens
+        self._last_command_out_s = -math.inf
         self._last_bad_event_s = -math.inf
 
     # --- the loop's side: cheap, non-blocking -----------------------------------------------------

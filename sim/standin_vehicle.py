@@ -67,7 +67,8 @@ class StandinVehicle:
     """A MAVLink surface-boat autopilot on its own thread: commands in, feedback and heartbeats out.
 
     ``counts``: "commands", "heartbeats_in" (from GCS or companion computers), "heartbeats_out",
-    "feedback_out", "watchdog", "bad_data", "ignored" (commands for another system or group).
+    "feedback_out", "watchdog", "bad_data", "ignored" (commands for another system or group),
+    "errors" (exceptions caught in the thread), "callback_errors".
     """
 
     def __init__(self, url: str, calibration: ActuatorCalibration, on_command: OnCommand,
