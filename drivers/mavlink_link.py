@@ -2,7 +2,7 @@
 
 Usage::
 
-    link = MavlinkActuatorLink("udpout:192.168.4.1:14550", ActuatorCalibration(), on_message, on_event)
+    link = MavlinkActuatorLink("/dev/ttyACM0?baud=115200", ActuatorCalibration(), on_message, on_event)
     link.start()
     link.send_command(rudder_cmd_deg=5.0, propeller_cmd=318.0)   # every tick of the loop
     state = link.latest_state()                                   # hil.samples.ActuatorState | None
