@@ -17,6 +17,8 @@ from mcap.writer import CompressionType, Writer
 from hil.contract import LOCATION_FIX, LOG, foxglove_time, schema_for
 from hil.records import Record
 
+_encode = json.JSONEncoder(separators=(",", ":"), check_circular=False).encode
+
 # Topics whose schema carries its own foxglove timestamp, filled in from the log time.
 _STAMPED = {title for title in (LOCATION_FIX["title"], LOG["title"])}
 
@@ -63,7 +65,7 @@ class McapLog:
         """Append one message; log_time_ns is when the value was produced (ns since the epoch)."""
         self._sequence += 1
         self._writer.add_message(self._channel(topic), log_time=log_time_ns,
-                                 data=json.dumps(message, separators=(",", ":")).encode(),
+                                 data=_encode(message).encode(),
                                  publish_time=log_time_ns, sequence=self._sequence)
         self.messages_written += 1
 

@@ -102,9 +102,13 @@ class DgpsConfig:
 
 @dataclass(frozen=True)
 class GyroConfig:
-    """Gyrocompass settings: heading (HDT, THS) at rate_hz with 1-σ sigma_deg; rate of turn (ROT)
-    at rot_rate_hz with 1-σ rot_sigma_deg_s (sent in °/min, + turning to starboard)."""
+    """Gyrocompass settings: heading as THS (with its validity mode) at rate_hz with 1-σ sigma_deg,
+    and as HDT with every hdt_every-th sample (the legacy sentence, at 1 Hz by default, as a
+    gyrocompass set up for a THS-aware gateway and an older chart plotter on one line would send);
+    rate of turn (ROT) at rot_rate_hz with 1-σ rot_sigma_deg_s (sent in °/min, + to starboard).
+    hdt_every = 1 sends HDT with every sample, 0 never."""
     rate_hz: float = 10.0
+    hdt_every: int = 10
     sigma_deg: float = 0.1
     talker: str = "HE"
     rot_rate_hz: float = 5.0
@@ -115,6 +119,8 @@ class GyroConfig:
     def __post_init__(self) -> None:
         if self.rate_hz <= 0.0 or self.rot_rate_hz <= 0.0 or self.latency_s < 0.0:
             raise ValueError("rates must be > 0 and latency_s >= 0")
+        if self.hdt_every < 0:
+            raise ValueError("hdt_every must be >= 0")
         if min(self.sigma_deg, self.rot_sigma_deg_s) < 0.0:
             raise ValueError("noise sigmas must be >= 0")
         _check_talker(self.talker)
@@ -261,7 +267,7 @@ class DgpsSim:
 
 
 class GyroSim:
-    """Gyrocompass: per heading sample HDT and THS (mode A), ROT at its own rate.
+    """Gyrocompass: per heading sample THS (mode A), HDT with every hdt_every-th, ROT at its own rate.
 
     epoch_utc is not used by these sentences (none carries a time); it is taken so both sensors
     are built alike.
@@ -288,8 +294,11 @@ class GyroSim:
         if _in_outage(t_sample_s, cfg.outages):
             return [NMEAMessage(cfg.talker, "THS", GET, headt="", mi="V").serialize()]
         heading = _angle_field(truth.psi_deg + self._rng.normal(0.0, cfg.sigma_deg))
-        return [NMEAMessage(cfg.talker, "HDT", GET, headingT=heading, headingTu="T").serialize(),
-                NMEAMessage(cfg.talker, "THS", GET, headt=heading, mi="A").serialize()]
+        sentences = [NMEAMessage(cfg.talker, "THS", GET, headt=heading, mi="A").serialize()]
+        if cfg.hdt_every and round(t_sample_s * cfg.rate_hz) % cfg.hdt_every == 0:
+            sentences.insert(0, NMEAMessage(cfg.talker, "HDT", GET, headingT=heading,
+                                            headingTu="T").serialize())
+        return sentences
 
     def _rate_of_turn(self, truth: Truth, t_sample_s: float) -> list[bytes]:
         cfg = self.config

@@ -233,8 +233,9 @@ def test_gyro_rates_latency_and_sentence_set():
     times: dict[str, list[float]] = {"HEHDT": [], "HETHS": [], "HEROT": []}
     for _, t_emit, sentence in emitted:
         times[decoder.decode(sentence, t_emit).talker_sentence].append(t_emit)
-    assert times["HEHDT"] == pytest.approx([k / 10.0 + 0.05 for k in range(100)], abs=1e-9)
-    assert times["HETHS"] == times["HEHDT"]
+    assert times["HETHS"] == pytest.approx([k / 10.0 + 0.05 for k in range(100)], abs=1e-9)
+    # HDT rides along with every hdt_every-th (default 10th) sample: 1 Hz
+    assert times["HEHDT"] == pytest.approx([k + 0.05 for k in range(10)], abs=1e-9)
     assert times["HEROT"] == pytest.approx([k / 2.0 + 0.05 for k in range(20)], abs=1e-9)
     assert [t for _, t, _ in emitted] == sorted(t for _, t, _ in emitted)
 

@@ -1,0 +1,86 @@
+"""Benchmark (not a test): lockstep speed-up and the gateway step's CPU time.
+
+    .venv/bin/python tests/bench/bench_lockstep.py [--minutes 30]
+
+1. A 30-minute mission (the bundled route sailed on and back, full logging to MCAP) in lockstep:
+   simulated seconds per wall second (issue 2 target >= 300).
+2. The gateway step alone, fed the recorded inputs of that log: CPU time per step
+   (time.thread_time_ns, median and p99; target median <= 0.5 ms), for each controller/estimator.
+Prints markdown tables.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from hil.guidance import Route
+from hil.lockstep import run_lockstep
+from hil.mission import load_mission
+from hil.replay import load_recorded
+from hil.intake import Intake
+from hil.samples import ActuatorState
+from hil.step import Gateway
+
+# The bundled route and back along a parallel line: about 1 460 m, 30 minutes at 0.8 m/s.
+LONG_ROUTE = ((0.0, 0.0), (400.0, 0.0), (600.0, 120.0), (700.0, 400.0), (500.0, 500.0), (200.0, 450.0))
+
+
+def long_mission(controller: str, estimator: str):
+    mission = load_mission().with_controller(controller)
+    route = Route(waypoints_m=LONG_ROUTE, acceptance_radii_m=(30.0,) * len(LONG_ROUTE),
+                  leg_speeds_m_s=(0.8,) * (len(LONG_ROUTE) - 1))
+    return dataclasses.replace(mission, route=route, estimator=estimator, max_duration_s=1e9)
+
+
+def step_cpu_times_ns(log_path: Path, mission) -> list[int]:
+    """CPU time of each Gateway.step over the recorded inputs (decoding excluded)."""
+    recorded = load_recorded(log_path)
+    gateway, intake = Gateway(mission), Intake()
+    inputs, i, times = recorded.inputs, 0, []
+    for tick_ns in recorded.tick_ns:
+        samples = []
+        while i < len(inputs) and inputs[i][0] <= tick_ns:
+            log_time_ns, _, topic, message = inputs[i]
+            i += 1
+            t_s = (log_time_ns - recorded.epoch_ns) / 1e9
+            if topic == "/actuators/state":
+                samples.append(ActuatorState(t_s, message["rudder_deg"], message["propeller"]))
+            else:
+                sample, _ = intake.receive(topic.split("/")[1], t_s, message["sentence"].encode())
+                if sample is not None:
+                    samples.append(sample)
+        start = time.thread_time_ns()
+        gateway.step((tick_ns - recorded.epoch_ns) / 1e9, samples)
+        times.append(time.thread_time_ns() - start)
+    return times
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--minutes", type=float, default=30.0)
+    args = parser.parse_args()
+    duration_s = args.minutes * 60.0
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for controller, estimator in (("lqg", "paper"), ("pdpi", "paper"), ("lqg", "filterpy")):
+            mission = long_mission(controller, estimator)
+            log = Path(tmp, f"{controller}-{estimator}.mcap")
+            result = run_lockstep(mission, log, duration_s=duration_s)
+            cpu = sorted(step_cpu_times_ns(log, mission))
+            rows.append((controller, estimator, result.sim_seconds, result.wall_seconds,
+                         result.sim_seconds / result.wall_seconds, log.stat().st_size / 1e6,
+                         statistics.median(cpu) / 1e6, cpu[int(0.99 * (len(cpu) - 1))] / 1e6))
+    print(f"| controller | estimator | simulated s | wall s | speed-up (sim s / wall s) | log MB "
+          f"| step CPU median ms | step CPU p99 ms |")
+    print("|---|---|---|---|---|---|---|---|")
+    for c, e, sim_s, wall_s, speedup, mb, median_ms, p99_ms in rows:
+        print(f"| {c} | {e} | {sim_s:.0f} | {wall_s:.2f} | {speedup:.0f} | {mb:.1f} | {median_ms:.3f} "
+              f"| {p99_ms:.3f} |")
+
+
+if __name__ == "__main__":
+    main()
