@@ -16,6 +16,7 @@ from hil.config import ConfigError, Table, dataclass_from_table, load_toml
 from hil.controllers import LqgGains, PdpiGains, SpeedGains
 from hil.frames import LocalFrame
 from hil.guidance import Route
+from hil.trials import TRIAL_KINDS, TrialSettings
 from sim.actuators import ActuatorConfig
 from sim.environment import Environment
 from sim.sensors import DgpsConfig, GyroConfig
@@ -82,6 +83,7 @@ class Mission:
     speed: SpeedGains = SpeedGains()
     rudder_limit_deg: float = 35.0
     failsafe: FailsafeSettings = FailsafeSettings()
+    trial: TrialSettings | None = None
     sim: SimSettings = SimSettings()
     source_path: str = ""
     source_text: str = field(default="", repr=False)
@@ -133,6 +135,7 @@ def parse_mission(root: Table, path: str | Path) -> Mission:
         pdpi=dataclass_from_table(PdpiGains, root.table("pdpi")),
         speed=dataclass_from_table(SpeedGains, root.table("speed")),
         failsafe=dataclass_from_table(FailsafeSettings, root.table("failsafe")),
+        trial=_parse_trial(root) if root.has("trial") else None,
         sim=_parse_sim(root.table("sim")),
     )
 
@@ -161,6 +164,16 @@ def _parse_route(table: Table, frame: LocalFrame) -> Route:
                      leg_speeds_m_s=tuple(speeds))
     except ValueError as exc:
         raise table.error("waypoint", str(exc)) from None
+
+
+def _parse_trial(root: Table) -> TrialSettings:
+    table = root.table("trial")
+    trial = dataclass_from_table(TrialSettings, table)
+    if trial.kind not in TRIAL_KINDS:
+        raise table.error("kind", f"must be one of {', '.join(TRIAL_KINDS)}, got {trial.kind!r}")
+    if not 0.0 < trial.amplitude_deg <= 35.0:
+        raise table.error("amplitude_deg", f"must be in (0, 35], got {trial.amplitude_deg}")
+    return trial
 
 
 def _parse_sim(table: Table) -> SimSettings:

@@ -18,6 +18,7 @@ from hil.mission import Mission
 from hil.records import Record, event
 from hil.samples import (ActuatorCommand, ActuatorState, CourseSpeed, Heading, PositionFix,
                          PositionSigma, RateOfTurn, Sample)
+from hil.trials import make_manoeuvre
 
 # Propeller command when stopped or finished: no shaft speed.
 PROPELLER_STOP = 0.0
@@ -74,6 +75,7 @@ class Gateway:
         self.guidance = WaypointGuidance(mission.route)
         self.track = make_track_controller(mission)
         self.speed = SpeedController(mission.speed)
+        self.manoeuvre = make_manoeuvre(mission.trial) if mission.trial is not None else None
         self.tick = 0
         self.finished = False
         self.legs_completed = 0
@@ -170,6 +172,8 @@ class Gateway:
             self.finished = True
             records.append(event(t_s, "info", "mission.finished", "last waypoint reached"))
             command = SAFE_COMMAND
+        elif self.manoeuvre is not None and mode != NO_HEADING:
+            command = self._manoeuvre_command(t_s, estimate, records)
         elif mode == NO_HEADING:
             command = ActuatorCommand(
                 rudder_cmd_deg=0.0,
@@ -189,6 +193,18 @@ class Gateway:
             "distance_to_waypoint_m": guidance.distance_to_waypoint_m}))
         records += self._control_records(t_s, command)
         return StepResult(command, records, guidance, self.finished, mode)
+
+    def _manoeuvre_command(self, t_s: float, estimate, records: list[Record]) -> ActuatorCommand:
+        """A trial's tick: rudder from the manoeuvre, propeller held at f(approach speed)."""
+        output = self.manoeuvre.update(t_s, estimate)
+        if output.event:
+            records.append(event(t_s, "info", "trial.phase", output.event))
+        if output.finished:
+            self.finished = True
+            records.append(event(t_s, "info", "mission.finished", "trial complete"))
+            return SAFE_COMMAND
+        return ActuatorCommand(rudder_cmd_deg=output.rudder_cmd_deg,
+                               propeller_cmd=self.speed.feed_forward(self.mission.trial.approach_speed_m_s))
 
     def _failsafe_mode(self, t_s: float) -> str:
         settings = self.mission.failsafe
