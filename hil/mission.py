@@ -57,7 +57,7 @@ class FailsafeSettings:
 class SimSettings:
     """Everything only the simulator needs."""
     seed: int = 1
-    plant_step_s: float = 0.02
+    plant_step_s: float = 0.05  # RK4 step; the fastest plant pole is -0.2 1/s, sensors sample on a 0.1 s grid
     start_utc: datetime = datetime(2016, 6, 1, 10, 0, 0, tzinfo=timezone.utc)
     initial: InitialState = InitialState()
     dgps: DgpsConfig = DgpsConfig()
