@@ -217,7 +217,7 @@ def _modal_responses(a: np.ndarray, b: np.ndarray, dt: float, u: np.ndarray, met
         modes[:, i] = scipy.signal.lfilter([1.0], [1.0, -li], drive)
         powers[:, i] = li ** steps
     forced = np.real(modes @ vec.T)
-    free = np.real(np.einsum("ni,ki,ij->nkj", powers, vec, inv))
+    free = np.real((powers[:, None, :] * vec[None, :, :]) @ inv)  # V Λ^j V⁻¹ for every j
     return forced, free
 
 
@@ -232,7 +232,7 @@ def response_with_free_basis(plant: Plant, t_s: np.ndarray, delta_deg: np.ndarra
     dt = np.diff(t)
     if dt.size and np.ptp(dt) <= 1e-9 * dt[0]:
         forced, free = _modal_responses(a, b, float(dt[0]), u, "foh")
-        return forced @ c.T, np.einsum("ok,nkj->noj", c, free)
+        return forced @ c.T, c[None, :, :] @ free
     forced = simulate(plant, t, u)
     n = len(a)
     free = [simulate(plant, t, np.zeros_like(u), x0=np.eye(n)[j]) for j in range(n)]

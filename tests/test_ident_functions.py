@@ -127,3 +127,16 @@ def test_support_outside_data_is_refused():
     f = expression_function("t*(t-20)", WINDOW, degree=1)
     with pytest.raises(IdentificationError, match="outside the data"):
         hat_moments(np.linspace(0.0, 10.0, 101), f, max_order=1)
+
+
+def test_shared_moments_of_translates_match_direct_quadrature():
+    """The uniform-grid shortcut (one quadrature for all translates) changes nothing."""
+    t = np.linspace(0.0, 300.0, 3001)
+    functions = compact_support_family((0.0, 300.0), degree=2, width_s=60.0, grid_step_s=0.1)
+    shared = moment_matrices(t, functions, max_order=2)
+    for nu, f in enumerate(functions):
+        lo, direct = hat_moments(t, f, max_order=2)
+        for order in range(3):
+            row = shared[order].getrow(nu).toarray()[0]
+            assert np.allclose(row[lo:lo + direct.shape[1]], direct[order], rtol=1e-9, atol=1e-12)
+            assert np.count_nonzero(row) <= direct.shape[1]

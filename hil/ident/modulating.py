@@ -317,9 +317,12 @@ def row_covariance(system: WeakSystem, alpha: np.ndarray) -> np.ndarray:
     cov_u = sum(c_u[i] * c_u[j] * products[i, j] for i in orders for j in orders)
     cov = (system.noise_y[:, None] * cov_y * system.noise_y[None, :]
            + system.noise_u[:, None] * cov_u * system.noise_u[None, :])
-    # A floor keeps Σ invertible for noise-free data (σ estimates of rounding size).
-    floor = 1e-12 * max(float(np.trace(cov)) / len(cov), 1e-300)
-    return cov + floor * np.eye(len(cov))
+    scale = float(np.trace(cov)) / len(cov)
+    if not scale > 0.0:
+        # noise-free samples (exact records): no noise to weight by, fall back to equal weights
+        return np.eye(len(cov))
+    # A floor keeps Σ invertible when noise estimates are of rounding size.
+    return cov + 1e-12 * scale * np.eye(len(cov))
 
 
 def solve(system: WeakSystem, solver: str = "lstsq", weighting: str = "gls",
@@ -344,9 +347,9 @@ def solve(system: WeakSystem, solver: str = "lstsq", weighting: str = "gls",
     if weighting == "gls" and k > p:
         for _ in range(GLS_ITERATIONS):
             whiten = scipy.linalg.cholesky(row_covariance(system, alpha), lower=True)
-            alpha, condition = _least_squares(scipy.linalg.solve_triangular(whiten, a, lower=True),
-                                              scipy.linalg.solve_triangular(whiten, w, lower=True),
-                                              solver, max_condition)
+            white = scipy.linalg.solve_triangular(whiten, np.column_stack([a, w]), lower=True,
+                                                  check_finite=False)
+            alpha, condition = _least_squares(white[:, :-1], white[:, -1], solver, max_condition)
     residual = a @ alpha - w
     dof = k - p
     covariance = np.full((p, p), np.nan)
@@ -359,8 +362,9 @@ def solve(system: WeakSystem, solver: str = "lstsq", weighting: str = "gls",
             bread = np.linalg.pinv(a.T @ a)
             covariance = scale * bread @ a.T @ sigma @ a @ bread
         else:
-            wa = scipy.linalg.solve_triangular(whiten, a, lower=True)
-            we = scipy.linalg.solve_triangular(whiten, residual, lower=True)
+            white = scipy.linalg.solve_triangular(whiten, np.column_stack([a, residual]), lower=True,
+                                                  check_finite=False)
+            wa, we = white[:, :-1], white[:, -1]
             covariance = float(we @ we) / dof * np.linalg.pinv(wa.T @ wa)
     return WeakSolution(alpha, covariance, dof, float(np.linalg.norm(residual)), condition,
                         gram_condition, residual, system.model.parameter_names)

@@ -107,9 +107,12 @@ def default_functions(window_s: tuple[float, float], degree: int, family: str = 
     """Built-in functions for one window.
 
     compact (default): bumps (4 s (1 − s))^{n+2} of support min(60 s, window/3) with stride a
-    quarter of the support — measured best on simulated zig-zags (see tests/bench); a support of
-    about half the ship's time constant T suits both the Mariner (T ≈ 106 s) and the Blue Lady
-    (T ≈ 41 s) well. loeb-cahen and hartley: ``count`` (default 2 (n + 2)) functions spanning
+    quarter of the support (every instant under four functions). On simulated Mariner zig-zags
+    (5 % yaw-rate noise, 30 seeds) supports of 30, 60, 100 and 150 s gave median errors of K and T
+    within 0.11–0.18 % from r and 0.02–0.04 % from ψ, so the choice is not critical; 60 s is
+    short enough for the Blue Lady (T ≈ 41 s) and keeps second-order fits unbiased under noise
+    (30 s supports without the noise weighting biased T1, T3 by ~3 %). The paper's setting (a few
+    functions spanning the window) gave about 0.5 % at 5 % noise (issue 5, design note). loeb-cahen and hartley: ``count`` (default 2 (n + 2)) functions spanning
     the whole window, the paper's setting.
     """
     if family not in FAMILIES:

@@ -6,7 +6,7 @@ ignored. MCAP (log contract of hil/contract.py, message encoding ``json``, log_t
   {rudder_cmd_deg} (the command: a rate-limited rudder lags it);
 - yaw: ``/gyro/heading`` {heading_deg, rate_of_turn_deg_s (may be null)} or ``/estimate``
   {psi_deg, r_deg_s}, selectable.
-The time base is the yaw topic's log times, in seconds from the first message of the log, within
+The time base is the yaw topic's log times, in seconds from the first rudder or yaw message, within
 the span the rudder covers; the rudder is interpolated linearly onto it. Heading is unwrapped
 (a continuous angle, degrees), since the identification integrates it.
 """
