@@ -16,7 +16,8 @@ from hil.guidance import Route
 from hil.mission import InitialState, load_mission
 from hil.report import load_run, summarize
 
-CONTRACT_TOPICS = set(SCHEMAS)
+# every topic of the contract but the MAVLink traffic, which only a run over real transports has
+CONTRACT_TOPICS = set(SCHEMAS) - {"/mavlink/in", "/mavlink/out"}
 
 
 @pytest.mark.parametrize("controller", ["lqg", "pdpi"])
