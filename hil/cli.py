@@ -103,6 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("--json", action="store_true", help="print one JSON summary object")
     report.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     report.set_defaults(func=cmd_report)
+    from hil.cli_replay import register as register_replay; register_replay(commands)  # noqa: E702
     return parser
 
 

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from hil.config import ConfigError, Table
 from hil.intake import Intake
+from hil.loginfo import check_complete
 from hil.mcaplog import LogError, McapLog, iter_log, read_metadata
 from hil.mission import Mission, parse_mission
 from hil.records import Record
@@ -55,7 +56,9 @@ def recorded_mission(path: Path, metadata: dict[str, dict[str, str]]) -> Mission
 
 
 def load_recorded(path: str | Path) -> RecordedRun:
-    path = Path(path)
+    """The mission, clock, inputs and commands of a gateway log; LogError (one line) if the file is
+    missing, truncated, not MCAP, not ours, or lacks the topics replay needs."""
+    path = check_complete(path)
     metadata = read_metadata(path)
     mission = recorded_mission(path, metadata)
     try:
