@@ -8,6 +8,9 @@ $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test]'
+	# MAVProxy is the tests' outside MAVLink peer; headless it needs only pymavlink, pyserial, numpy,
+	# pynmeagps and defusedxml, so its 1 GB of map and GUI extras (vtk, opencv) are left out
+	$(PY) -m pip install --quiet --no-deps 'MAVProxy==1.8.75'
 	touch $(STAMP)
 
 demo: $(STAMP)
