@@ -158,6 +158,8 @@ class WirePlayer:
         self._stop = threading.Event()
         self._start_s: float | None = None
         self.writers: dict[str, LineWriter] = {}
+        self.actuators: RecordedActuators | None = None
+        self.vehicle = None
         shared: dict[str, LineWriter] = {}
         try:
             for source, spec in outputs.items():
@@ -170,8 +172,6 @@ class WirePlayer:
         except Exception:
             self.close()
             raise
-        self.actuators: RecordedActuators | None = None
-        self.vehicle = None
         if actuators_url is not None:
             from sim.standin_vehicle import StandinVehicle  # pymavlink only when asked for
 

@@ -1,0 +1,352 @@
+"""Replay of recorded logs: gateway mode bit for bit, the other controller compared on the same data,
+sim mode against the recorded truth, wire mode through real ptys, UDP and MAVLink, bad input."""
+from __future__ import annotations
+
+import bisect
+import json
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.writer import Writer
+
+from drivers.calibration import ActuatorCalibration
+from drivers.mavlink_link import MavlinkActuatorLink
+from drivers.transport import LineReader
+from hil.intake import Intake
+from hil.lockstep import run_lockstep
+from hil.mcaplog import LogError, McapLog, read_messages
+from hil.mission import load_mission
+from hil.replay import load_recorded, replay_gateway
+from hil.replay_sim import (NomotoParameters, compare_tracks, fit_percent, load_signals,
+                            nomoto_from_json, replay_sim)
+from hil.replay_wire import WirePlayer, load_wire_recording
+from hil.runmeta import run_metadata
+from hil.samples import ActuatorState
+from hil.step import Gateway
+from sim.nomoto import NomotoFirstOrder
+
+DURATION_S = 120.0
+# sim/sensors.py DgpsConfig default: 1-sigma of each horizontal axis of the DGPS fix (m)
+DGPS_SIGMA_M = 0.5
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory) -> Path:
+    """The bundled mission sailed for 120 s with its own controller (LQG)."""
+    path = tmp_path_factory.mktemp("replay") / "recorded.mcap"
+    run_lockstep(load_mission(), path, duration_s=DURATION_S)
+    return path
+
+
+def hil(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "hil.cli", *args], cwd=cwd, capture_output=True,
+                          text=True, timeout=120,
+                          env={"MPLBACKEND": "Agg", "PATH": "/usr/bin:/bin"})
+
+
+# -- gateway mode --------------------------------------------------------------------------------
+def test_gateway_replay_with_recorded_configuration_is_bit_identical(recorded, tmp_path):
+    done = hil("replay", str(recorded), "--mode", "gateway", "--json", "--out",
+               str(tmp_path / "again.mcap"), cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    assert report["identical"] is True
+    assert report["max_rudder_difference_deg"] == 0.0
+    assert report["log"] == str(tmp_path / "again.mcap")
+    assert report["ticks"] == round(DURATION_S * 10) + 1
+    assert report["comparison"]["recorded"] == report["comparison"]["replayed"]
+    # the new log holds the replayed outputs: every /estimate equal to the recorded one, bit for bit
+    estimates = [m for _, _, m in read_messages(recorded, ["/estimate"])]
+    replayed = [m for _, _, m in read_messages(tmp_path / "again.mcap", ["/estimate"])]
+    assert len(estimates) > 1000 and replayed == estimates
+
+
+def test_other_controller_is_compared_on_the_same_data(recorded, tmp_path):
+    done = hil("replay", str(recorded), "--controller", "pdpi", "--json", "--out",
+               str(tmp_path / "pdpi.mcap"), cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    assert report["controller"] == {"recorded": "lqg", "replayed": "pdpi"}
+    assert report["identical"] is False and report["max_rudder_difference_deg"] > 0.5
+    recorded_i, replayed_i = report["comparison"]["recorded"], report["comparison"]["replayed"]
+    # same sensor data: the filter's state indices agree, the commanded rudder does not
+    for key in ("v_E", "r_E", "psi_E", "e_yE"):
+        assert replayed_i[key] == pytest.approx(recorded_i[key], rel=1e-12)
+    assert replayed_i["delta_E"] != pytest.approx(recorded_i["delta_E"], rel=0.05)
+    controls = {m["controller"] for _, _, m in read_messages(tmp_path / "pdpi.mcap", ["/control"])}
+    assert controls == {"pdpi"}
+    text = hil("replay", str(recorded), "--controller", "pdpi", "--out", str(tmp_path / "t.mcap"),
+               cwd=tmp_path)
+    assert "replayed pdpi" in text.stdout and "delta_E" in text.stdout
+
+
+def test_changed_gain_changes_commands_and_is_reported(recorded, tmp_path):
+    recorded_run = load_recorded(recorded)
+    mission = load_mission()
+    import dataclasses
+    changed = dataclasses.replace(mission, rudder_limit_deg=1.0)
+    result = replay_gateway(recorded_run, tmp_path / "limited.mcap", mission=changed)
+    assert not result.identical
+    assert max(abs(r) for r, _ in result.replayed_commands) <= 1.0
+
+
+# -- sim mode ------------------------------------------------------------------------------------
+def test_open_loop_sim_replay_reproduces_the_recorded_track(recorded, tmp_path):
+    done = hil("replay", str(recorded), "--mode", "sim", "--json", "--out",
+               str(tmp_path / "sim.mcap"), cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    assert report["loop"] == "open" and report["initial_state_from"] == "/sim/truth"
+    truth = report["comparison"]["truth"]
+    # the recorded commands through the same plant from the recorded true state: the true track
+    # again, far inside the sensor noise
+    assert truth["track"]["max_deviation_m"] < 0.1 * DGPS_SIGMA_M
+    assert truth["heading"]["max_deviation_deg"] < 0.01
+    assert truth["track"]["fit_percent"] > 99.9
+    # and the gateway's estimate is within the DGPS noise of it
+    estimate = report["comparison"]["estimate"]
+    assert estimate["track"]["rms_deviation_m"] < DGPS_SIGMA_M
+    assert estimate["track"]["max_deviation_m"] < 4 * DGPS_SIGMA_M
+    assert Path(report["plots"][0]).stat().st_size > 10_000
+
+
+def test_closed_loop_and_nomoto_plant(recorded, tmp_path):
+    signals = load_signals(recorded)
+    closed = replay_sim(signals, tmp_path / "closed.mcap", loop="closed", plots=False)
+    # same mission, seed and initial state: the lockstep run again
+    assert closed.comparison["truth"]["track"]["max_deviation_m"] < 1e-6
+    other = replay_sim(signals, tmp_path / "pdpi.mcap", loop="closed", plots=False,
+                       mission=signals.mission.with_controller("pdpi"))
+    assert other.comparison["truth"]["track"]["max_deviation_m"] > 1e-3
+    # a Nomoto yaw model K, T of the simulator's linearization; a wrong-signed K turns the wrong way
+    nomoto = replay_sim(signals, tmp_path / "nomoto.mcap", plant="nomoto", plots=False)
+    assert nomoto.plant == "nomoto1" and nomoto.nomoto["K_per_s"] < 0
+    good = nomoto.comparison["truth"]
+    model = NomotoFirstOrder(-nomoto.nomoto["K_per_s"], nomoto.nomoto["T_s"])
+    wrong = replay_sim(signals, tmp_path / "wrong.mcap", plant="nomoto", plots=False,
+                       nomoto=NomotoParameters(model)).comparison["truth"]
+    assert good["track"]["max_deviation_m"] < 1.0
+    assert wrong["heading"]["max_deviation_deg"] > 3 * good["heading"]["max_deviation_deg"]
+    assert good["yaw_rate"]["fit_percent"] > wrong["yaw_rate"]["fit_percent"] + 20
+
+
+def test_nomoto_parameters_from_identify_json(tmp_path):
+    path = tmp_path / "id.json"
+    path.write_text(json.dumps({"model": "nomoto2", "K": -0.022, "T": 41.3, "T1": 48.47,
+                                "T2": 5.20, "T3": 12.41, "bias_deg": 0.3, "fit_percent": 97.0}))
+    params = nomoto_from_json(path)
+    assert params.model.T1_s == 48.47 and params.bias_deg == 0.3
+    path.write_text(json.dumps({"model": "nomoto1", "K": -0.02}))
+    with pytest.raises(Exception, match="T: must be a finite number"):
+        nomoto_from_json(path)
+
+
+def test_fit_percent_and_comparison_measures():
+    t = np.linspace(0.0, 10.0, 101)
+    y = np.sin(t)
+    assert fit_percent(y, y) == 100.0
+    assert fit_percent(y, np.full_like(y, y.mean())) == pytest.approx(0.0)
+    state = {"t_s": t, "x_m": t, "y_m": 0 * t, "psi_deg": 179.0 + t, "r_deg_s": 1.0 + 0 * t}
+    shifted = dict(state, y_m=state["y_m"] + 0.3, psi_deg=(state["psi_deg"] + 180.5) % 360 - 180)
+    c = compare_tracks(shifted, state)
+    assert c["track"]["max_deviation_m"] == pytest.approx(0.3)
+    assert c["heading"]["max_deviation_deg"] == pytest.approx(0.5)  # across the ±180° wrap
+    assert c["yaw_rate"]["max_deviation_deg_s"] == 0.0
+
+
+# -- wire mode -----------------------------------------------------------------------------------
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def wait_until(predicate, what: str, timeout_s: float = 5.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.01)
+
+
+def test_wire_replay_reproduces_the_recorded_estimates(recorded):
+    """The recorded sentences over a pty (DGPS) and UDP (gyro), 20x faster, into the gateway's own
+    LineReader + Intake + Gateway; actuator feedback from the MAVLink stand-in (hil/boat.py's
+    `hil run` was not in the tree when this was written; this is its receive path)."""
+    speed = 20.0
+    recording = load_wire_recording(recorded, duration_s=60.0)
+    arrived: list[tuple[float, str, bytes]] = []
+    lock = threading.Lock()
+    opened = set()
+
+    def on_line(source):
+        def take(t_s: float, line: bytes) -> None:
+            with lock:
+                arrived.append((t_s, source, line))
+        return take
+
+    def on_event(level, name, message):
+        if name.endswith(".opened"):
+            opened.add(name.split(".")[0])
+
+    gyro_reader = LineReader("udp://127.0.0.1:0", "gyro", on_line("gyro"), on_event).start()
+    wait_until(lambda: gyro_reader.local_address is not None, "the UDP reader")
+    mav_port = free_udp_port()
+    feedback: list[tuple[float, float]] = []
+    player = WirePlayer(recording, {"dgps": "pty",
+                                    "gyro": f"udpout://127.0.0.1:{gyro_reader.local_address[1]}"},
+                        speed=speed, actuators_url=f"udpin:127.0.0.1:{mav_port}")
+    link = MavlinkActuatorLink(f"udpout:127.0.0.1:{mav_port}", ActuatorCalibration(),
+                               lambda *a: None, lambda *a: None)
+    dgps_reader = LineReader(player.endpoints["dgps"], "dgps", on_line("dgps"), on_event)
+    try:
+        dgps_reader.start()
+        link.start()
+        link.send_command(0.0, 0.0)
+        wait_until(lambda: opened == {"dgps", "gyro"}, "both readers")
+        stop = threading.Event()
+
+        def sample_feedback():
+            while not stop.wait(0.01):
+                state = link.latest_state()
+                if state is not None and player.start_monotonic_s is not None:
+                    feedback.append((player.run_time(), state.rudder_deg))
+
+        sampler = threading.Thread(target=sample_feedback, daemon=True)
+        sampler.start()
+        result = player.play(start_delay_s=0.3)
+        time.sleep(0.2)
+        stop.set()
+        sampler.join()
+    finally:
+        dgps_reader.stop()
+        gyro_reader.stop()
+        link.stop()
+        player.close()
+    assert result.dropped_bytes == 0 and result.max_late_s < 0.05
+    assert result.wall_seconds == pytest.approx(60.0 / speed, abs=0.5)
+    # every recorded sentence arrived, byte for byte, in order per source
+    for source in ("dgps", "gyro"):
+        sent = [line[:-2] for _, s, line in recording.sentences if s == source]
+        got = [line for _, s, line in arrived if s == source]
+        assert got == sent
+    # arrival stamps back on the recording's clock; then the gateway's step at the recorded ticks
+    start, t_first = result.start_monotonic_s, recording.t_first_s
+    rows = sorted((t_first + (t - start) * speed, source, line) for t, source, line in arrived)
+    run = load_recorded(recorded)
+    epoch = run.epoch_ns
+    actuators = [(t, m) for t, _, topic, m in run.inputs if topic == "/actuators/state"]
+    gateway, intake, estimates, i, j = Gateway(run.mission), Intake(), {}, 0, 0
+    for tick_ns in run.tick_ns:
+        t_tick = (tick_ns - epoch) / 1e9
+        if t_tick > t_first + 60.0:
+            break
+        samples = []
+        while i < len(rows) and rows[i][0] <= t_tick:
+            sample, _ = intake.receive(rows[i][1], rows[i][0], rows[i][2])
+            samples += [sample] if sample is not None else []
+            i += 1
+        while j < len(actuators) and actuators[j][0] <= tick_ns:
+            m = actuators[j][1]
+            samples.append(ActuatorState((actuators[j][0] - epoch) / 1e9, m["rudder_deg"],
+                                         m["propeller"]))
+            j += 1
+        for record in gateway.step(t_tick, samples).records:
+            if record.topic == "/estimate":
+                m = record.message
+                estimates[tick_ns] = (m["x_m"], m["y_m"], m["psi_deg"])
+    recorded_estimates = [(t, m) for _, t, m in read_messages(recorded, ["/estimate"])
+                          if t in estimates]
+    assert len(recorded_estimates) > 500
+    position = np.array([np.hypot(m["x_m"] - estimates[t][0], m["y_m"] - estimates[t][1])
+                         for t, m in recorded_estimates])
+    heading = np.array([abs((m["psi_deg"] - estimates[t][2] + 180) % 360 - 180)
+                        for t, m in recorded_estimates])
+    # The DGPS's 0.1 s latency puts its sentences exactly on the tick grid: the lockstep run took
+    # each fix at that tick, over the wire any lateness (ms of wall time, x20 on the recording's
+    # clock) moves it to the next, so every fifth estimate lacks its fix for one tick. The others
+    # agree to millimetres, and all stay inside the DGPS noise.
+    assert np.median(position) < 0.02
+    assert np.sqrt(np.mean(position ** 2)) < 0.25 * DGPS_SIGMA_M
+    assert position.max() < DGPS_SIGMA_M and heading.max() < 0.2
+    # the stand-in served the recorded rudder: within a PWM step (0.09 deg) and the rudder's motion
+    # over the feedback's delay
+    assert len(feedback) > 50
+    t_act = [(t - epoch) / 1e9 for t, _ in actuators]
+    rudder = [m["rudder_deg"] for _, m in actuators]
+    errors = []
+    for t_run, value in feedback[len(feedback) // 10:]:
+        k = bisect.bisect_right(t_act, t_run) - 1
+        window = rudder[max(k - 3, 0):k + 1]
+        errors.append(min(abs(value - r) for r in window))
+    assert np.median(errors) < 0.1 and max(errors) < 0.5
+    assert result.commands_received > 0
+
+
+# -- bad input -----------------------------------------------------------------------------------
+def foreign_mcap(path: Path) -> Path:
+    with open(path, "wb") as stream:
+        writer = Writer(stream)
+        writer.start(profile="ros2", library="someone else")
+        schema = writer.register_schema("sensor_msgs/msg/Imu", "ros2msg", b"float64 x")
+        channel = writer.register_channel("/imu", "cdr", schema)
+        for k in range(10):
+            writer.add_message(channel, log_time=k * 10**8, data=b"\x00" * 8, publish_time=k * 10**8)
+        writer.finish()
+    return path
+
+
+def log_without_sentences(path: Path) -> Path:
+    mission = load_mission()
+    with McapLog(path, run_metadata(mission, "sim", 0)) as log:
+        for k in range(20):
+            log.write("/control", k * 10**8, {"controller": "lqg", "rudder_cmd_deg": 0.0,
+                                               "propeller_cmd": 0.0})
+    return path
+
+
+@pytest.mark.parametrize("mode", ["gateway", "sim", "wire"])
+def test_bad_input_is_one_line_and_status_2(recorded, tmp_path, mode):
+    data = recorded.read_bytes()
+    half = tmp_path / "half.mcap"
+    half.write_bytes(data[: len(data) // 2])
+    cases = {half: "truncated MCAP log", foreign_mcap(tmp_path / "foreign.mcap"): "no mission metadata",
+             tmp_path / "missing.mcap": "no such file",
+             log_without_sentences(tmp_path / "bare.mcap"):
+                 {"gateway": "no /dgps/nmea or /gyro/nmea", "sim": "no /estimate or /sim/truth",
+                  "wire": "no /dgps/nmea or /gyro/nmea"}[mode]}
+    for path, fragment in cases.items():
+        if mode == "wire" and fragment == "no mission metadata":
+            fragment = "no /dgps/nmea or /gyro/nmea"  # wire mode needs no mission, only sentences
+        done = hil("replay", str(path), "--mode", mode, "--start-delay", "0", cwd=tmp_path)
+        assert done.returncode == 2, (path, done.stdout)
+        assert fragment in done.stderr, done.stderr
+        assert len(done.stderr.strip().splitlines()) == 1 and "Traceback" not in done.stderr
+
+
+def test_bad_options_are_refused(recorded, tmp_path, capsys):
+    from hil.cli import main
+    for args, fragment in ((("--mode", "wire", "--speed", "0"), "--speed"),
+                           (("--mode", "gateway", "--plant", "nomoto"), "apply to --mode sim"),
+                           (("--mode", "sim", "--nomoto", "x.json"), "needs --plant nomoto"),
+                           (("--mode", "sim", "--plant", "nomoto", "--nomoto", "x.json"),
+                            "x.json: no such file"),
+                           (("--mode", "sim", "--loop", "closed", "--plant", "nomoto"),
+                            "blue-lady plant only"),
+                           (("--mode", "wire", "--dgps", "/nonexistent/tty"), "cannot open")):
+        assert main(["replay", str(recorded), "--out", str(tmp_path / "x.mcap"), *args]) == 2
+        stderr = capsys.readouterr().err
+        assert fragment in stderr and len(stderr.strip().splitlines()) == 1, (args, stderr)
+
+
+def test_load_functions_raise_log_error_for_foreign_files(tmp_path):
+    path = foreign_mcap(tmp_path / "foreign.mcap")
+    for load in (load_recorded, load_signals):
+        with pytest.raises(LogError, match="not a log of this gateway"):
+            load(path)
