@@ -104,6 +104,8 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     report.set_defaults(func=cmd_report)
     from hil.cli_replay import register as register_replay; register_replay(commands)  # noqa: E702
+    from hil.cli_hil import register as register_realtime; register_realtime(commands)  # noqa: E702
+    from hil.cli_ident import register as register_ident; register_ident(commands)  # noqa: E702
     return parser
 
 

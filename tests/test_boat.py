@@ -1,0 +1,317 @@
+"""The real-time gateway end to end: real pseudo-terminals, UDP on 127.0.0.1, the stand-in MAVLink
+vehicle as the actuator board, no mocks.
+
+One 30 s `hil run --sim` subprocess sails a 60 m leg in the background (started when the module
+starts); the unplug test (in-process) and the SIGTERM test (a second subprocess) run meanwhile, and
+the tests that read the 30 s run's logs wait for it. Every wait has a deadline; nothing asserts how
+fast anything ran, only what the logs hold, so a loaded machine makes the file slower, not red.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from drivers.calibration import ActuatorCalibration
+from hil.boat import BoatRun
+from hil.devices import devices_toml, load_devices
+from hil.lockstep import run_lockstep
+from hil.mcaplog import read_messages
+from hil.mission import load_mission
+from hil.report import load_run, summarize
+from sim.standin_devices import StandinDevices, plan_from_devices
+
+SAIL_SECONDS = 30.0
+WAIT_S = 120.0  # deadline for a subprocess that should take about SAIL_SECONDS + 5 s
+INDEX_NAMES = ("v_E", "r_E", "psi_E", "e_yE", "delta_E")
+
+# A 60 m leg north at 0.8 m/s, the boat starting 3 m to starboard of it (cross-track +3 m).
+MISSION = """
+[mission]
+name = "short-leg"
+origin_lat_deg = 53.5960
+origin_lon_deg = 19.5630
+rate_hz = 10.0
+max_duration_s = 120.0
+
+[route]
+leg_speeds_m_s = [0.8]
+
+[[route.waypoint]]
+north_m = 0.0
+east_m = 0.0
+acceptance_radius_m = 10.0
+
+[[route.waypoint]]
+north_m = 60.0
+east_m = 0.0
+acceptance_radius_m = 10.0
+
+[sim]
+seed = 7
+
+[sim.initial]
+north_m = 0.0
+east_m = 3.0
+psi_deg = 0.0
+u_m_s = 0.8
+"""
+
+
+def hil_popen(*args: str, cwd: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "hil.cli", *args], cwd=cwd, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env={"MPLBACKEND": "Agg", "PATH": "/usr/bin:/bin"})
+
+
+def wait_until(predicate, what: str, timeout_s: float = 20.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+        time.sleep(0.02)
+
+
+def topic_arrays(path: Path, topic: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    rows = [(t, m) for _, t, m in read_messages(path, [topic])]
+    assert rows, f"no {topic} in {path}"
+    times = np.array([t for t, _ in rows], dtype=float) * 1e-9
+    return times, {key: np.array([m[key] for _, m in rows]) for key, value in rows[0][1].items()
+                   if isinstance(value, (int, float))}
+
+
+def events(path: Path) -> list[tuple[int, str, str]]:
+    return [(t, m["name"], m["message"]) for _, t, m in read_messages(path, ["/events"])]
+
+
+class Sail:
+    """The background `hil run --sim --duration 30` of the module."""
+
+    def __init__(self, workdir: Path) -> None:
+        self.workdir = workdir
+        self.mission_path = workdir / "short.toml"
+        self.mission_path.write_text(MISSION)
+        self.log = workdir / "sail.mcap"
+        self.truth = workdir / "sail-truth.mcap"
+        self.process = hil_popen("run", str(self.mission_path), "--sim", "--duration",
+                                 str(SAIL_SECONDS), "--json", "--no-plots", "--log", str(self.log),
+                                 cwd=workdir)
+        self._summary: dict | None = None
+
+    def summary(self) -> dict:
+        if self._summary is None:
+            out, err = self.process.communicate(timeout=WAIT_S)
+            assert self.process.returncode == 0, err
+            self._summary = json.loads(out)
+        return self._summary
+
+
+@pytest.fixture(scope="module", autouse=True)
+def sail(tmp_path_factory):
+    run = Sail(tmp_path_factory.mktemp("sail"))
+    yield run
+    if run.process.poll() is None:
+        run.process.kill()
+        run.process.communicate()
+
+
+# --- meanwhile: unplugging and SIGTERM ------------------------------------------------------------
+
+def write_devices(workdir: Path, port: int) -> Path:
+    path = workdir / "devices.toml"
+    path.write_text(devices_toml(f"{workdir / 'dgps'}?baud=38400", f"{workdir / 'gyro'}?baud=38400",
+                                 f"udpout:127.0.0.1:{port}", realtime_priority=0))
+    return path
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def test_unplugging_a_pty_mid_run_never_stops_the_loop(tmp_path):
+    """The DGPS pty closed for 1 s and reopened behind the same symlink, at the gateway level: the
+    reader reconnects, the loop ticks through the outage, and both the driver's events and the
+    gateway's failsafe events are logged in order."""
+    mission = load_mission(_write(tmp_path / "m.toml", MISSION))
+    devices = load_devices(write_devices(tmp_path, free_udp_port()))
+    standins = StandinDevices(mission, plan_from_devices(devices))
+    standins.start()
+    plant = threading.Thread(target=standins.run, kwargs={"manage_gc": False}, daemon=True)
+    plant.start()
+    boat = BoatRun(mission, devices, tmp_path / "unplug.mcap", mode="test")
+    unplugged_at: list[float] = []
+
+    def unplug_and_replug() -> None:
+        wait_until(lambda: boat.status().leg is not None, "the gateway estimating")
+        standins.unplug("dgps")
+        unplugged_at.append(boat.run_clock())
+        time.sleep(1.0)
+        standins.replug("dgps")
+
+    operator = threading.Thread(target=unplug_and_replug, daemon=True)
+    operator.start()
+    try:
+        result = boat.run(duration_s=8.0)
+    finally:
+        operator.join(25.0)
+        standins.close()
+        plant.join(5.0)
+    assert unplugged_at, "the pty was never unplugged"
+    names = [name for _, name, _ in events(result.log_path)]
+    sequence = [n for n in names if n in ("dgps.lost", "failsafe.transport_lost", "dgps.reopened",
+                                          "failsafe.transport_reopened")]
+    assert sequence == ["dgps.lost", "failsafe.transport_lost", "dgps.reopened",
+                        "failsafe.transport_reopened"], names
+    times = {name: t for t, name, _ in events(result.log_path)}
+    loop_t, loop = topic_arrays(result.log_path, "/loop")
+    # the loop never stopped: ticks all through the outage, never a gap of 10 periods
+    assert np.max(np.diff(loop_t)) < 1.0
+    lost_s, reopened_s = times["dgps.lost"] * 1e-9, times["dgps.reopened"] * 1e-9
+    assert np.sum((loop_t > lost_s) & (loop_t < reopened_s)) >= 5
+    nmea_t, _ = topic_arrays(result.log_path, "/dgps/nmea")
+    assert np.sum(nmea_t > reopened_s) >= 3, "no DGPS sentences after the reopen"
+    assert result.ticks == loop["tick"].size and result.stopped_by == "duration"
+
+
+def test_sigterm_mid_run_commands_midships_and_stop_and_closes_the_log(tmp_path):
+    mission_path = _write(tmp_path / "short.toml", MISSION)
+    log, truth = tmp_path / "term.mcap", tmp_path / "term-truth.mcap"
+    process = hil_popen("run", str(mission_path), "--sim", "--duration", "60", "--json",
+                        "--no-plots", "--log", str(log), cwd=tmp_path)
+    try:
+        wait_until(lambda: truth.exists() and log.exists(), "both logs opened", 30.0)
+        time.sleep(4.0)   # let it sail: guidance starts after the first fix and heading
+        process.send_signal(signal.SIGTERM)
+        out, err = process.communicate(timeout=60.0)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 128 + signal.SIGTERM, err
+    summary = json.loads(out)
+    assert summary["stopped_by"] == "SIGTERM"
+    assert summary["sim_seconds"] < 60.0
+    with open(log, "rb") as stream:  # finished properly: summary section and footer present
+        assert make_reader(stream).get_summary().statistics.message_count > 100
+    overrides = [m for _, _, m in read_messages(log, ["/mavlink/out"])
+                 if m["mavpackettype"] == "RC_CHANNELS_OVERRIDE"]
+    cal = ActuatorCalibration()
+    steering, throttle = f"chan{cal.rudder.channel}_raw", f"chan{cal.throttle.channel}_raw"
+    assert any(m[throttle] > cal.throttle.trim_us for m in overrides), "it never sailed"
+    # the last commands sent: rudder and throttle at trim, i.e. midships and propeller stop
+    assert (overrides[-1][steering], overrides[-1][throttle]) == (cal.rudder.trim_us,
+                                                                  cal.throttle.trim_us)
+    stop_events = [text for _, name, text in events(log) if name == "gateway.stop"]
+    assert len(stop_events) == 1 and "SIGTERM" in stop_events[0]
+    # and the stand-in boat took them: its last command is midships, stop
+    commands = [m for _, _, m in read_messages(truth, ["/standin/command"])]
+    assert (commands[-1]["rudder_cmd_deg"], commands[-1]["propeller_cmd"]) == (0.0, 0.0)
+
+
+def test_bad_devices_file_gets_one_line_and_status_2(tmp_path):
+    mission_path = _write(tmp_path / "short.toml", MISSION)
+    bad = _write(tmp_path / "bad.toml", '[dgps]\nendpoint = "/dev/ttyUSB0?baud=fast"\n')
+    done = subprocess.run([sys.executable, "-m", "hil.cli", "run", str(mission_path), "--devices",
+                           str(bad)], cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        f"hil: error: {bad}: dgps.endpoint: bad endpoint '/dev/ttyUSB0?baud=fast': baud must be a "
+        "positive whole number, not 'fast'"]
+    for args, fragment in ((("run", str(mission_path)), "--devices FILE"),
+                           (("run", "--devices", str(bad)), "MISSION is required"),
+                           (("run", "--sim", "--devices", str(bad)), "not allowed with")):
+        done = subprocess.run([sys.executable, "-m", "hil.cli", *args], cwd=tmp_path,
+                              capture_output=True, text=True, timeout=60)
+        assert done.returncode == 2 and fragment in done.stderr, done.stderr
+        assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_lockstep_and_real_time_indices_agree_within_the_noise(sail, tmp_path):
+    """Tolerance from the noise itself: the same mission in lockstep with 8 sensor-noise seeds
+    gives each index a seed-to-seed standard deviation; the real-time run (seed 7, over the wire)
+    must lie within 3 of those of the lockstep run with the same seed. (From short runs: the
+    real-time/lockstep differences were 0.01-1.1 sigma, the largest in delta_E and psi_E, from the
+    stand-in's 20 ms sentence timing and the gateway's ticks not being on the sensors' grid.)"""
+    mission = load_mission(sail.mission_path)
+    def lockstep(seed: int) -> dict[str, float]:
+        changed = dataclasses.replace(mission, sim=dataclasses.replace(mission.sim, seed=seed))
+        log = run_lockstep(changed, tmp_path / f"seed{seed}.mcap", duration_s=SAIL_SECONDS).log_path
+        return summarize(load_run(log))["indices"]
+    same_seed = lockstep(mission.sim.seed)
+    spread = np.array([[lockstep(seed)[name] for name in INDEX_NAMES] for seed in range(1, 9)])
+    sigma = spread.std(axis=0, ddof=1)
+    real_time = sail.summary()["indices"]   # computed meanwhile in the background
+    for name, s in zip(INDEX_NAMES, sigma):
+        assert abs(real_time[name] - same_seed[name]) <= 3.0 * s, (name, real_time[name],
+                                                                   same_seed[name], s)
+
+
+# --- the 30 s sail ----------------------------------------------------------------------------------
+
+def test_sim_run_logs_raw_nmea_mavlink_both_ways_and_every_tick(sail):
+    summary = sail.summary()
+    assert summary["stopped_by"] == "duration" and summary["mission"] == "short-leg"
+    assert summary["sim_seconds"] == pytest.approx(SAIL_SECONDS, abs=0.2)
+    assert summary["rejected_sentences"] == {}
+    assert set(summary["indices"]) == set(INDEX_NAMES) == set(summary["indices_truth"])
+    counts: Counter[str] = Counter()
+    kinds: dict[str, Counter[str]] = {"/dgps/nmea": Counter(), "/gyro/nmea": Counter(),
+                                      "/mavlink/in": Counter(), "/mavlink/out": Counter()}
+    for topic, _, message in read_messages(sail.log):
+        counts[topic] += 1
+        if topic.endswith("/nmea"):
+            kinds[topic][message["sentence"][3:6]] += 1
+        elif topic.startswith("/mavlink/"):
+            kinds[topic][message["mavpackettype"]] += 1
+    assert {"GGA", "RMC", "GST"} <= set(kinds["/dgps/nmea"])
+    assert {"THS", "HDT", "ROT"} <= set(kinds["/gyro/nmea"])
+    ticks = counts["/control"]
+    assert counts["/loop"] == ticks == summary["loop"]["ticks"]
+    # a command every tick (plus the stop commands), heartbeats both ways, feedback back
+    assert kinds["/mavlink/out"]["RC_CHANNELS_OVERRIDE"] >= ticks
+    assert kinds["/mavlink/out"]["HEARTBEAT"] >= 10 and kinds["/mavlink/in"]["HEARTBEAT"] >= 10
+    assert kinds["/mavlink/in"]["SERVO_OUTPUT_RAW"] >= 0.5 * ticks
+    assert counts["/actuators/state"] >= 0.5 * ticks
+    assert counts["/estimate"] > 0.8 * ticks and counts["/guidance"] == counts["/estimate"]
+    names = [name for _, name, _ in events(sail.log)]
+    assert "mavlink.link_up" in names and "gateway.scheduling" in names
+    assert "failsafe.actuator_link_lost" not in names and "failsafe.transport_lost" not in names
+
+
+def test_estimate_follows_the_standin_truth(sail):
+    """After 10 s of settling, the gateway's estimate of the stand-in's true state, both logs on one
+    time axis: position within the DGPS's own 1-sigma (0.5 m per axis; the filter must beat a raw
+    fix), heading within the gyro's 0.1 deg, surge speed within 0.15 m/s."""
+    sail.summary()
+    t_est, estimate = topic_arrays(sail.log, "/estimate")
+    t_truth, truth = topic_arrays(sail.truth, "/sim/truth")
+    assert t_truth[0] < t_est[0] and t_truth[-1] > t_est[-1] - 0.1
+    settled = t_est > t_est[0] + 10.0
+    def rms(name):
+        error = estimate[name][settled] - np.interp(t_est[settled], t_truth, truth[name])
+        return float(np.sqrt(np.mean(error ** 2)))
+    assert rms("x_m") < 0.5 and rms("y_m") < 0.5
+    assert rms("psi_deg") < 0.1
+    assert rms("u_m_s") < 0.15
+    # the fed-back rudder is the stand-in's actual rudder (PWM steps of 0.0875 deg, 0.1 s of motion)
+    t_state, state = topic_arrays(sail.log, "/actuators/state")
+    t_actual, actual = topic_arrays(sail.truth, "/actuators/state")
+    assert np.max(np.abs(state["rudder_deg"] - np.interp(t_state, t_actual, actual["rudder_deg"]))
+                  ) < 1.0
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
