@@ -20,7 +20,7 @@ from drivers.mavlink_link import MavlinkActuatorLink
 from drivers.transport import LineReader
 from hil.intake import Intake
 from hil.lockstep import run_lockstep
-from hil.mcaplog import LogError, McapLog, read_messages
+from hil.mcaplog import LogError, McapLog, read_messages, read_metadata
 from hil.mission import load_mission
 from hil.replay import load_recorded, replay_gateway
 from hil.replay_sim import (NomotoParameters, compare_tracks, fit_percent, load_signals,
@@ -177,8 +177,8 @@ def wait_until(predicate, what: str, timeout_s: float = 5.0) -> None:
 
 def test_wire_replay_reproduces_the_recorded_estimates(recorded):
     """The recorded sentences over a pty (DGPS) and UDP (gyro), 20x faster, into the gateway's own
-    LineReader + Intake + Gateway; actuator feedback from the MAVLink stand-in (hil/boat.py's
-    `hil run` was not in the tree when this was written; this is its receive path)."""
+    LineReader + Intake + Gateway stepped at the recorded ticks (the receive path of `hil run`,
+    faster than real time); actuator feedback from the MAVLink stand-in into the actuator link."""
     speed = 20.0
     recording = load_wire_recording(recorded, duration_s=60.0)
     arrived: list[tuple[float, str, bytes]] = []
@@ -350,3 +350,55 @@ def test_load_functions_raise_log_error_for_foreign_files(tmp_path):
     for load in (load_recorded, load_signals):
         with pytest.raises(LogError, match="not a log of this gateway"):
             load(path)
+
+
+def test_wire_replay_into_the_real_time_run_reproduces_the_recorded_estimates(recorded, tmp_path):
+    """10 recorded seconds at the recorded timing into `hil run`'s BoatRun: DGPS over a pty, gyro
+    over UDP, actuator feedback from the MAVLink stand-in; its estimates against the recorded ones."""
+    boat = pytest.importorskip("hil.boat")
+    from hil.devices import load_devices
+
+    gyro_port, mav_port = free_udp_port(), free_udp_port()
+    recording = load_wire_recording(recorded, duration_s=10.0)
+    player = WirePlayer(recording, {"dgps": "pty", "gyro": f"udpout://127.0.0.1:{gyro_port}"},
+                        actuators_url=f"udpin:127.0.0.1:{mav_port}")
+    devices_path = tmp_path / "devices.toml"
+    devices_path.write_text(f'[dgps]\nendpoint = "{player.endpoints["dgps"]}"\n'
+                            f'[gyro]\nendpoint = "udp://127.0.0.1:{gyro_port}"\n'
+                            f'[actuators]\nendpoint = "udpout:127.0.0.1:{mav_port}"\n'
+                            '[loop]\nrealtime_priority = 0\n')
+    run = boat.BoatRun(load_recorded(recorded).mission, load_devices(devices_path),
+                       tmp_path / "boat.mcap")
+    boat_t0 = time.monotonic() - run.run_clock()
+    played = {}
+    playing = threading.Thread(target=lambda: played.update(result=player.play(start_delay_s=0.5)))
+    try:
+        playing.start()
+        outcome = run.run(duration_s=11.0)
+        playing.join()
+    finally:
+        player.close()
+    result = played["result"]
+    assert result.dropped_bytes == 0 and outcome.ticks > 100
+    assert sum(outcome.rejected.values()) == 0 and result.commands_received > 0
+    # the boat's run clock mapped onto the recording's: t_rec = t_first + (t0_boat + t − start)
+    shift = recording.t_first_s + boat_t0 - result.start_monotonic_s
+    epoch = int(read_metadata(recorded)["run"]["epoch_ns"])
+    recorded_estimates = {f: np.array(v) for f, v in zip(
+        ("t", "x", "y", "psi"), zip(*[((t - epoch) / 1e9, m["x_m"], m["y_m"], m["psi_deg"])
+                                      for _, t, m in read_messages(recorded, ["/estimate"])]))}
+    boat_rows = list(read_messages(tmp_path / "boat.mcap", ["/estimate"]))
+    boat_epoch = int(read_metadata(tmp_path / "boat.mcap")["run"]["epoch_ns"])
+    t_rec = np.array([(t - boat_epoch) / 1e9 + shift for _, t, _ in boat_rows])
+    keep = (t_rec > recording.t_first_s + 2.0) & (t_rec < recording.t_first_s + 10.0)
+    assert keep.sum() > 50
+    x = np.interp(t_rec[keep], recorded_estimates["t"], recorded_estimates["x"])
+    y = np.interp(t_rec[keep], recorded_estimates["t"], recorded_estimates["y"])
+    psi = np.interp(t_rec[keep], recorded_estimates["t"], recorded_estimates["psi"])
+    rows = [m for (_, _, m), k in zip(boat_rows, keep) if k]
+    position = np.hypot([m["x_m"] for m in rows] - x, [m["y_m"] for m in rows] - y)
+    heading = np.abs((np.array([m["psi_deg"] for m in rows]) - psi + 180) % 360 - 180)
+    # as in the test above: millimetres, except at a fix that fell on the other side of a tick
+    assert np.median(position) < 0.02
+    assert np.sqrt(np.mean(position ** 2)) < 0.25 * DGPS_SIGMA_M
+    assert position.max() < DGPS_SIGMA_M and heading.max() < 0.1
