@@ -13,7 +13,7 @@ The JSON object is NomotoResult.to_json_dict (and "plot" with --plot).
 
 Any input the identification cannot use — a log without the topics, NaN, gaps, a window the data
 cannot support, functions that break eq. (2), a bad number — is one line on stderr and exit 2
-(hil.cli.main turns UsageError into that).
+(each command hands the message to its own parser's ``error``, which hil.cli.main prints).
 """
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ import math
 import sys
 from pathlib import Path
 
-from hil.cli import UsageError, default_log_path
+from hil.cli import default_log_path
 
 DEFAULT_TRIAL_MISSION = "silm-trial"
 # Each kind's own defaults when the mission's [trial] is of another kind (deg, s).
@@ -33,6 +33,15 @@ KIND_DEFAULTS = {"zigzag": {"amplitude_deg": 10.0, "duration_s": 600.0},
                  "turn": {"amplitude_deg": 35.0, "duration_s": 3600.0}}
 PAPER_BANDWIDTH_RAD_S = 0.0247  # Tomera 2016, the ω_b used with eq. 41–43
 PAPER_DAMPING = 0.83
+
+
+class InputError(ValueError):
+    """An option or file the command cannot use; str() is the one-line message."""
+
+
+def _fail(args: argparse.Namespace, exc: Exception) -> None:
+    # the parser of the running hil.cli (its UsageError class, whether run as `hil` or `-m hil.cli`)
+    args.command_parser.error(str(exc))
 
 
 def finite(text: str) -> float:
@@ -59,18 +68,18 @@ def parse_windows(raw: list[list[str]] | None) -> list[tuple[float, float]] | st
         return None
     if any(w == ["auto"] for w in raw):
         if len(raw) > 1:
-            raise UsageError("hil identify: --window auto cannot be combined with other windows")
+            raise InputError("--window auto cannot be combined with other windows")
         return "auto"
     windows = []
     for w in raw:
         if len(w) != 2:
-            raise UsageError(f"hil identify: --window takes T0 TK (two times in s) or auto, got {w}")
+            raise InputError(f"--window takes T0 TK (two times in s) or auto, got {w}")
         try:
             t0, tk = float(w[0]), float(w[1])
         except ValueError:
-            raise UsageError(f"hil identify: --window {' '.join(w)}: times must be numbers") from None
+            raise InputError(f"--window {' '.join(w)}: times must be numbers") from None
         if not (math.isfinite(t0) and math.isfinite(tk)) or tk <= t0:
-            raise UsageError(f"hil identify: --window {' '.join(w)}: need finite T0 < TK")
+            raise InputError(f"--window {' '.join(w)}: need finite T0 < TK")
         windows.append((t0, tk))
     return windows
 
@@ -85,7 +94,7 @@ def identify_source(args: argparse.Namespace):
     if windows == "auto":
         windows = find_manoeuvre_windows(record)
         if not windows:
-            raise UsageError(f"hil identify: {args.source}: --window auto found no manoeuvre (the "
+            raise InputError(f"{args.source}: --window auto found no manoeuvre (the "
                              "rudder never left its neutral by more than 2 deg)")
     segments = segments_from_record(record.t_s, record.delta_deg, record.output(args.output), windows)
     result = identify(segments, order=args.order, output=args.output, bias=args.bias,
@@ -94,12 +103,10 @@ def identify_source(args: argparse.Namespace):
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
-    from hil.ident import IdentificationError
-
     try:
         _, segments, result = identify_source(args)
-    except IdentificationError as exc:
-        raise UsageError(str(exc)) from None
+    except ValueError as exc:  # IdentificationError, SourceError, InputError: the input's fault
+        _fail(args, exc)
     out = result.to_json_dict()
     if args.plot is not None:
         path = Path(args.plot) if args.plot else Path(args.source).with_name(
@@ -187,7 +194,7 @@ def trial_settings(mission, kind: str, amplitude_deg: float | None = None,
         settings = dataclasses.replace(settings, first_to_starboard=False)
     problems = settings.problems()
     if problems:
-        raise UsageError(f"hil trial: {problems[0]}")
+        raise InputError(problems[0])
     return settings
 
 
@@ -211,8 +218,11 @@ def cmd_trial(args: argparse.Namespace) -> int:
     from hil.trial_report import format_trial_report
 
     mission = load_mission(args.mission or bundled_mission_path(DEFAULT_TRIAL_MISSION))
-    settings = trial_settings(mission, args.kind, args.amplitude, args.speed, args.duration,
-                              args.reversals, args.port)
+    try:
+        settings = trial_settings(mission, args.kind, args.amplitude, args.speed, args.duration,
+                                  args.reversals, args.port)
+    except InputError as exc:
+        _fail(args, exc)
     name = f"{mission.name}-{settings.kind}{settings.amplitude_deg:g}"
     log_path = Path(args.log) if args.log else default_log_path(name, Path(args.logs_dir))
     log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -234,14 +244,14 @@ def nomoto_from_json(path: str) -> tuple[float, float]:
     try:
         data = json.loads(Path(path).read_text(encoding="utf-8"))
     except OSError as exc:
-        raise UsageError(f"hil tune: {path}: cannot read ({exc.strerror})") from None
+        raise InputError(f"{path}: cannot read ({exc.strerror})") from None
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise UsageError(f"hil tune: {path}: not JSON ({exc})") from None
+        raise InputError(f"{path}: not JSON ({exc})") from None
     values = []
     for key in ("K", "T"):
         value = data.get(key) if isinstance(data, dict) else None
         if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-            raise UsageError(f"hil tune: {path}: needs a number {key!r} (the JSON of hil identify "
+            raise InputError(f"{path}: needs a number {key!r} (the JSON of hil identify "
                              f"--json), got {value!r}")
         values.append(float(value))
     return values[0], values[1]
@@ -252,12 +262,12 @@ def tuned_gains(K: float, T: float, bandwidth_rad_s: float, damping: float) -> d
     from hil.controllers import pd_gains_from_nomoto
 
     if K == 0.0 or T <= 0.0:
-        raise UsageError(f"hil tune: need K != 0 and T > 0 s, got K = {K:g}, T = {T:g}")
+        raise InputError(f"need K != 0 and T > 0 s, got K = {K:g}, T = {T:g}")
     gains = pd_gains_from_nomoto(K, T, bandwidth_rad_s=bandwidth_rad_s, damping=damping)
     z2 = damping * damping
     natural = bandwidth_rad_s / math.sqrt(1.0 - 2.0 * z2 + math.sqrt(4.0 * z2 * z2 - 4.0 * z2 + 2.0))
     if gains.kd <= 0.0:
-        raise UsageError(f"hil tune: K_D = {gains.kd:.4g} <= 0: the bandwidth {bandwidth_rad_s:g} "
+        raise InputError(f"K_D = {gains.kd:.4g} <= 0: the bandwidth {bandwidth_rad_s:g} "
                          f"rad/s is too low for T = {T:g} s (need 2 ζ ω_n T > 1)")
     return {"K": K, "T": T, "bandwidth_rad_s": bandwidth_rad_s, "damping": damping,
             "natural_frequency_rad_s": natural, "pdpi": dataclasses.asdict(gains)}
@@ -279,18 +289,26 @@ def mission_snippet(tuned: dict) -> str:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
+    try:
+        tuned = _tune(args)
+    except InputError as exc:
+        _fail(args, exc)
+    print(json.dumps(tuned) if args.json else tuned["snippet"])
+    return 0
+
+
+def _tune(args: argparse.Namespace) -> dict:
     if args.from_json:
         if args.K is not None or args.T is not None:
-            raise UsageError("hil tune: give either --K and --T or --from-json, not both")
+            raise InputError("give either --K and --T or --from-json, not both")
         K, T = nomoto_from_json(args.from_json)
     elif args.K is None or args.T is None:
-        raise UsageError("hil tune: needs --K and --T (or --from-json FILE)")
+        raise InputError("needs --K and --T (or --from-json FILE)")
     else:
         K, T = args.K, args.T
     tuned = tuned_gains(K, T, args.bandwidth, args.damping)
     tuned["snippet"] = mission_snippet(tuned)
-    print(json.dumps(tuned) if args.json else tuned["snippet"])
-    return 0
+    return tuned
 
 
 # -- registration ------------------------------------------------------------------------------
@@ -314,7 +332,7 @@ def register(commands) -> None:
     ident.add_argument("--json", action="store_true", help="print one JSON object")
     ident.add_argument("--plot", nargs="?", const="", default=None, metavar="PNG",
                        help="write measured vs model response (default: beside SOURCE)")
-    ident.set_defaults(func=cmd_identify)
+    ident.set_defaults(func=cmd_identify, command_parser=ident)
 
     trial = commands.add_parser("trial", help="sail a standard manoeuvre in the simulator and report it")
     trial.add_argument("kind", choices=("zigzag", "step", "turn"))
@@ -327,7 +345,7 @@ def register(commands) -> None:
     trial.add_argument("--json", action="store_true", help="print the trial report as one JSON object")
     trial.add_argument("--log", help="log path (default: logs/<mission>-<kind><amplitude>-<UTC>.mcap)")
     trial.add_argument("--logs-dir", default="logs", help="directory for logs (default: logs)")
-    trial.set_defaults(func=cmd_trial)
+    trial.set_defaults(func=cmd_trial, command_parser=trial)
 
     tune = commands.add_parser("tune", help="PD heading gains from a Nomoto model (eq. 41-43)")
     tune.add_argument("--K", type=finite, help="Nomoto gain K (1/s; its sign is ignored)")
@@ -338,7 +356,7 @@ def register(commands) -> None:
     tune.add_argument("--damping", type=positive, default=PAPER_DAMPING, metavar="Z",
                       help=f"damping ratio zeta (default {PAPER_DAMPING})")
     tune.add_argument("--json", action="store_true", help="print one JSON object")
-    tune.set_defaults(func=cmd_tune)
+    tune.set_defaults(func=cmd_tune, command_parser=tune)
 
 
 if __name__ == "__main__":  # pragma: no cover
