@@ -13,7 +13,8 @@ and the rudder (0.1°). Methods, all on the same noisy samples:
   K = 200, plain least squares); second order with state [r, ṙ] and input [δ, δ̇] (derivatives
   by Savitzky–Golay), the only way to pose it in PySINDy's first-order form.
 Prints a markdown table: bias and spread (mean and standard deviation of the relative error, %),
-median |error| (%), failures and the median time per estimate; then the one-hour 10 Hz record.
+median |error| (%), failures and the median CPU time per estimate (one BLAS thread); then the
+one-hour 10 Hz record.
 
 Run:  .venv/bin/python tests/bench/bench_identify.py [--seeds 50]
 (needs the bench extra: .venv/bin/pip install pysindy)
@@ -22,8 +23,13 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import time
 import warnings
+
+# One BLAS thread: comparable timings between methods, and on a machine shared with other work.
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 from typing import Callable
 
 import numpy as np
@@ -165,13 +171,13 @@ def monte_carlo(order: int, seeds: int, methods: list[str]) -> list[dict]:
             run = METHODS[name](order)
             errors, times, failures = [], [], 0
             for sample in data:
-                start = time.perf_counter()
+                start = time.process_time()  # CPU time: robust to other load on the machine
                 try:
                     est = run(*sample)
                 except (IdentificationError, ArithmeticError, ValueError, np.linalg.LinAlgError):
                     failures += 1
                     continue
-                times.append(time.perf_counter() - start)
+                times.append(time.process_time() - start)
                 errors.append([est[k] / v - 1.0 for k, v in true.items()])
             e = np.array(errors) * 100 if errors else np.full((1, len(true)), np.nan)
             rows.append({"order": order, "noise": level, "method": name, "params": list(true),
@@ -189,12 +195,13 @@ def one_hour() -> list[tuple[str, float, dict]]:
         t, delta, r, psi = noisy(record, 0.05, 0)
         for output, y in (("r", r), ("psi", psi)):
             identify([Segment(t, delta, y)], order=order, output=output)  # warm caches (lambdify)
-            best, res = math.inf, None
+            best, best_cpu, res = math.inf, math.inf, None
             for _ in range(5):
-                start = time.perf_counter()
+                start, start_cpu = time.perf_counter(), time.process_time()
                 res = identify([Segment(t, delta, y)], order=order, output=output)
                 best = min(best, time.perf_counter() - start)
-            out.append((f"order {order} from {output} ({t.size} samples)", best,
+                best_cpu = min(best_cpu, time.process_time() - start_cpu)
+            out.append((f"order {order} from {output} ({t.size} samples)", best, best_cpu,
                         {k: getattr(res, k) for k in truth(order)}))
     return out
 
@@ -204,7 +211,7 @@ def markdown(rows: list[dict]) -> str:
     for order in sorted({r["order"] for r in rows}):
         params = next(r["params"] for r in rows if r["order"] == order)
         lines.append(f"\n**Order {order}** (true {', '.join(f'{k} = {v}' for k, v in truth(order).items())}); "
-                     "cells: bias ± spread (median |error|), % of the true value\n")
+                     "cells: bias ± spread (median |error|), % of the true value; ms: median CPU time\n")
         lines.append("| noise r | method | " + " | ".join(params) + " | failed | ms/estimate |")
         lines.append("|---|---|" + "---|" * len(params) + "---|---|")
         for r in (r for r in rows if r["order"] == order):
@@ -223,9 +230,10 @@ def main() -> None:
     report = [f"Mariner 10/10 zig-zag, {DURATION_S:.0f} s at {1 / DT_S:.0f} Hz, {args.seeds} seeds; "
               f"noise: r as listed (% of rms), ψ {PSI_NOISE_DEG}°, δ {RUDDER_NOISE_DEG}°", markdown(rows),
               "\n**One-hour 10 Hz record** (5 % r noise; best of 5, includes the fit measure)\n",
-              "| record | time (s) | estimate |", "|---|---|---|"]
-    for label, seconds, est in one_hour():
-        report.append(f"| {label} | {seconds:.3f} | " + ", ".join(f"{k} = {v:.4g}" for k, v in est.items()) + " |")
+              "| record | wall time (s) | CPU time (s) | estimate |", "|---|---|---|---|"]
+    for label, seconds, cpu, est in one_hour():
+        report.append(f"| {label} | {seconds:.3f} | {cpu:.3f} | "
+                      + ", ".join(f"{k} = {v:.4g}" for k, v in est.items()) + " |")
     print("\n".join(report))
 
 
