@@ -439,7 +439,7 @@ def plot_comparison(signals: RecordedSignals, result: SimReplayResult, path: Pat
     for topic, state in signals.states.items():
         color, label = styles[topic]
         ax_map.plot(state["y_m"], state["x_m"], color=color, lw=1.0, label=label)
-        axes[0].plot(state["t_s"], state["psi_deg"], color=color, lw=0.8, label=label)
+        axes[0].plot(state["t_s"], _unwrap_deg(state["psi_deg"]), color=color, lw=0.8, label=label)
         axes[1].plot(state["t_s"], state["r_deg_s"], color=color, lw=0.8, label=label)
         keep = (state["t_s"] >= sim["t_s"][0]) & (state["t_s"] <= sim["t_s"][-1])
         t = state["t_s"][keep]
@@ -448,13 +448,13 @@ def plot_comparison(signals: RecordedSignals, result: SimReplayResult, path: Pat
         axes[2].plot(t, gap, color=color, lw=0.8, label=f"vs {label}")
     name = f"re-simulated ({result.loop} loop, {result.plant})"
     ax_map.plot(sim["y_m"], sim["x_m"], "--", color="tab:red", lw=1.0, label=name)
-    axes[0].plot(sim["t_s"], sim["psi_deg"], "--", color="tab:red", lw=0.8, label=name)
+    axes[0].plot(sim["t_s"], _unwrap_deg(sim["psi_deg"]), "--", color="tab:red", lw=0.8, label=name)
     axes[1].plot(sim["t_s"], sim["r_deg_s"], "--", color="tab:red", lw=0.8, label=name)
     ax_map.set_xlabel("east y (m)")
     ax_map.set_ylabel("north x (m)")
     ax_map.set_aspect("equal", adjustable="datalim")
     ax_map.legend(loc="best", fontsize=8)
-    for ax, label in zip(axes, ("heading ψ (deg)", "yaw rate r (deg/s)", "track deviation (m)")):
+    for ax, label in zip(axes, ("heading ψ, unwrapped (deg)", "yaw rate r (deg/s)", "track deviation (m)")):
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=7)
