@@ -8,7 +8,7 @@ normal ship.
 - zig-zag A/S: the n-th overshoot angle is the largest heading change beyond the switch S on the
   side the ship turned to, between the n-th and the next rudder reversal (first: max c − S after
   reversal 1; second: max (−c) − S after reversal 2).
-- initial turning: time (and distance sailed along the track) from execute until c = 10°.
+- initial turning: time (and distance sailed, as the chord) from execute until c = 10°.
 - turning circle: advance and transfer are the displacements along and across the base course
   when c = 90°, the tactical diameter the displacement across it when c = 180°; the steady turning
   radius is a least-squares circle (Kåsa's algebraic fit) through the track once c >= 270°, the
@@ -165,7 +165,7 @@ def trial_report(run: RunData, kind: str | None = None, length_m: float = BLUE_L
     t10 = first_crossing_s(t[during], change[during], INITIAL_TURN_DEG) if during.any() else None
     distance = None
     if t10 is not None:
-        path = _path_length(t, track["x_m"], track["y_m"], execute_s, t10)
+        path = _displacement(t, track["x_m"], track["y_m"], execute_s, t10)
         distance = path / length_m
         report["initial_turning"] = {"time_s": t10 - execute_s,
                                      "time_full_scale_s": (t10 - execute_s) * root_scale,
@@ -199,11 +199,13 @@ def trial_report(run: RunData, kind: str | None = None, length_m: float = BLUE_L
     return report
 
 
-def _path_length(t: np.ndarray, north: np.ndarray, east: np.ndarray, t0: float, t1: float) -> float:
-    inside = (t >= t0) & (t <= t1)
-    n = np.concatenate([[np.interp(t0, t, north)], north[inside], [np.interp(t1, t, north)]])
-    e = np.concatenate([[np.interp(t0, t, east)], east[inside], [np.interp(t1, t, east)]])
-    return float(np.sum(np.hypot(np.diff(n), np.diff(e))))
+def _displacement(t: np.ndarray, north: np.ndarray, east: np.ndarray, t0: float, t1: float) -> float:
+    """Straight-line distance (m) between the positions at t0 and t1. Used as the distance sailed
+    while the heading turns 10 deg: the chord of an arc turning 10 deg is 0.13 % shorter than the
+    arc, while summing a noisy estimated track's steps would add the noise (20 m in 40 m at 10 Hz)."""
+    dn = np.interp(t1, t, north) - np.interp(t0, t, north)
+    de = np.interp(t1, t, east) - np.interp(t0, t, east)
+    return float(math.hypot(dn, de))
 
 
 def _turning_circle(t, track, change, execute_s, last_s, base_course_deg, direction, length_m) -> dict:

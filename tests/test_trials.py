@@ -2,7 +2,6 @@
 synthetic heading, then zig-zag and turning circle sailed in lockstep by the simulated Blue Lady."""
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -12,6 +11,7 @@ from hil.estimator import Estimate
 from hil.mission import bundled_mission_path, load_mission
 from hil.trial_report import (first_crossing_s, fit_circle, format_trial_report, overshoot_limits_deg,
                               trial_report, zigzag_overshoots)
+from hil.report import load_run
 from hil.trials import TrialSettings, make_manoeuvre
 
 DT_S = 0.1
@@ -157,6 +157,14 @@ def test_zigzag_10_10_in_lockstep(tmp_path):
     assert limits["10/10 zig-zag: second overshoot"] == 40.0
     text = format_trial_report(report)
     assert "overshoots" in text and "MSC.137(76)" in text
+    # on the boat there is no /sim/truth: the report uses what the gateway estimated, and finds the
+    # trial's kind in its first event
+    run = load_run(result.log_path)
+    del run.signals["/sim/truth"]
+    estimated = trial_report(run)
+    assert estimated["track"] == "/estimate" and estimated["kind"] == "zigzag"
+    assert estimated["zigzag"]["overshoots_deg"] == pytest.approx(z["overshoots_deg"], abs=0.3)
+    assert estimated["initial_turning"]["distance_m"] == pytest.approx(turning["distance_m"], rel=0.05)
 
 
 def test_turning_circle_in_lockstep(tmp_path):
