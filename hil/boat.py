@@ -36,10 +36,12 @@ failsafes beyond the step's (which handles DGPS and heading loss from the sample
   stop commands as sent.
 
 Timing policy: after start-up the loop thread asks for SCHED_FIFO (devices file
-``loop.realtime_priority``; helper threads are started before, so they stay SCHED_OTHER), and the
+``loop.realtime_priority``) and, when granted, puts the run's helper threads (readers, link, log
+writer, status line) on SCHED_FIFO one priority below: otherwise a helper holding the GIL can be
+preempted by another process while the loop waits for the GIL (a priority inversion). The
 interpreter's thread switch interval is lowered from 5 ms to :data:`SWITCH_INTERVAL_S`, because a
 helper thread holding the GIL (the log writer serializing JSON) otherwise delays the loop's wake-up
-by up to the switch interval. Both are restored when the run ends.
+by up to the switch interval. Both are undone for the loop thread when the run ends.
 """
 from __future__ import annotations
 
@@ -401,6 +403,9 @@ class BoatRun:
         priority = self.devices.loop.realtime_priority
         text = (request_realtime_priority(priority) if priority > 0
                 else "SCHED_FIFO not asked for (loop.realtime_priority = 0)")
+        if priority > 0 and os.sched_getscheduler(0) == os.SCHED_FIFO:
+            helpers = _helpers_to_fifo(max(1, priority - 1))
+            text += f"; {helpers} helper threads at SCHED_FIFO priority {max(1, priority - 1)}"
         self._log_event("info", "gateway.scheduling", f"{text}; GIL switch interval "
                                                       f"{SWITCH_INTERVAL_S * 1e3:g} ms")
         return text
@@ -418,6 +423,27 @@ class BoatRun:
         self._writer.close()
         if self._writer.error is not None:
             raise OSError(f"{self.log_path}: writing the log failed: {self._writer.error}")
+
+
+def _helpers_to_fifo(priority: int) -> int:
+    """Put this process's other threads on SCHED_FIFO just below the loop; return how many.
+
+    Why: the loop needs the GIL to run, and a SCHED_OTHER thread holding it (the log writer, a
+    reader) can be preempted by any other process for a whole time slice while the loop waits:
+    a priority inversion through the GIL, measured at up to 57 ms of lateness with a CPU hog on
+    the other core. On SCHED_FIFO those threads finish their short work at once; they block on
+    I/O or a queue the rest of the time, so they cannot monopolize a core.
+    """
+    count = 0
+    for thread in threading.enumerate():
+        if thread is threading.current_thread() or thread.native_id is None:
+            continue
+        try:
+            os.sched_setscheduler(thread.native_id, os.SCHED_FIFO, os.sched_param(priority))
+            count += 1
+        except OSError:  # a thread that has just ended, or no permission: stays SCHED_OTHER
+            pass
+    return count
 
 
 def _back_to_sched_other() -> None:

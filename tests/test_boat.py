@@ -315,3 +315,14 @@ def test_estimate_follows_the_standin_truth(sail):
 def _write(path: Path, text: str) -> Path:
     path.write_text(text)
     return path
+
+
+def test_replay_of_the_real_time_log_reproduces_its_commands_bit_for_bit(sail, tmp_path):
+    """The tick rule (lines stamped in (t_{k-1}, t_k] go to tick k) is replay's rule, so the boat's
+    log replays through a fresh gateway to the very same commands."""
+    from hil.replay import load_recorded, replay_gateway
+
+    sail.summary()
+    result = replay_gateway(load_recorded(sail.log), tmp_path / "replayed.mcap")
+    assert result.ticks == sail.summary()["loop"]["ticks"]
+    assert result.identical, (result.max_rudder_difference_deg, result.max_propeller_difference)
