@@ -171,8 +171,10 @@ def _parse_trial(root: Table) -> TrialSettings:
     trial = dataclass_from_table(TrialSettings, table)
     if trial.kind not in TRIAL_KINDS:
         raise table.error("kind", f"must be one of {', '.join(TRIAL_KINDS)}, got {trial.kind!r}")
-    if not 0.0 < trial.amplitude_deg <= 35.0:
-        raise table.error("amplitude_deg", f"must be in (0, 35], got {trial.amplitude_deg}")
+    problems = trial.problems()
+    if problems:
+        name, reason = problems[0].split(": ", 1)
+        raise table.error(name, reason)
     return trial
 
 

@@ -105,6 +105,8 @@ class Gateway:
             self._last_fix_s = sample.t_s
             records.append(Record("/dgps/fix", sample.t_s, _location_fix(sample, sigma)))
         elif isinstance(sample, Heading):
+            if sample.t_s == self._last_heading_s:
+                return  # HDT and THS of one gyro sample, stamped by the same read
             if sample.mode:
                 self._last_ths_s = sample.t_s
             elif self._last_ths_s is not None and sample.t_s - self._last_ths_s <= THS_PREFERRED_S:

@@ -296,8 +296,8 @@ class GyroSim:
         heading = _angle_field(truth.psi_deg + self._rng.normal(0.0, cfg.sigma_deg))
         sentences = [NMEAMessage(cfg.talker, "THS", GET, headt=heading, mi="A").serialize()]
         if cfg.hdt_every and round(t_sample_s * cfg.rate_hz) % cfg.hdt_every == 0:
-            sentences.insert(0, NMEAMessage(cfg.talker, "HDT", GET, headingT=heading,
-                                            headingTu="T").serialize())
+            sentences.append(NMEAMessage(cfg.talker, "HDT", GET, headingT=heading,
+                                         headingTu="T").serialize())
         return sentences
 
     def _rate_of_turn(self, truth: Truth, t_sample_s: float) -> list[bytes]:

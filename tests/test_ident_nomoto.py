@@ -63,9 +63,15 @@ def test_rudder_bias_is_estimated(order, output):
     assert result.bias_deg == pytest.approx(bias_deg, abs=1e-3)
     assert result.K == pytest.approx(plant.K_per_s, rel=1e-3)
     assert result.T == pytest.approx(plant.T_s, rel=1e-3)
-    unbiased = identify([Segment(z.t_s, z.delta_deg, y)], order=order, output=output)
+    assert "bias_deg" in result.to_json_dict()
+    try:
+        unbiased = identify([Segment(z.t_s, z.delta_deg, y)], order=order, output=output)
+    except IdentificationError as refused:
+        # without the bias term the second-order fit has no positive time constants: refused
+        assert order == 2 and "not a positive time constant" in str(refused)
+        return
     assert abs(unbiased.K / plant.K_per_s - 1) > 10 * abs(result.K / plant.K_per_s - 1)
-    assert "bias_deg" in result.to_json_dict() and "bias_deg" not in unbiased.to_json_dict()
+    assert "bias_deg" not in unbiased.to_json_dict()
 
 
 def test_second_order_time_constants_from_zigzag():

@@ -167,7 +167,7 @@ def test_mcap_gap_is_reported(tmp_path, trial):
 def test_mcap_foreign_encoding(tmp_path, trial):
     path = tmp_path / "log.mcap"
     write_mcap(path, trial_topics(trial), encoding="cdr")
-    with pytest.raises(SourceError, match="not json"):
+    with pytest.raises(SourceError, match="not JSON-encoded"):
         read_mcap(path)
 
 
@@ -177,7 +177,7 @@ def test_truncated_and_foreign_files(tmp_path, trial):
     data = good.read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: len(data) // 2])
-    with pytest.raises(SourceError, match="not a readable MCAP file \\(truncated"):
+    with pytest.raises(SourceError, match="not a readable MCAP log"):
         read_record(cut)
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"\x89MCAP0\r\n" + bytes(range(256)) * 4)

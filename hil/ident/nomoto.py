@@ -209,6 +209,18 @@ def physical_parameters(alpha: np.ndarray, order: int, bias: bool) -> dict[str, 
     return out
 
 
+def _refuse_unstable(params: dict[str, float], order: int) -> None:
+    """A steering model with a non-positive time constant describes no ship: refuse it rather than
+    report it (it comes from records too short or too quiet for the model's order)."""
+    names = ("T",) if order == 1 else ("T1", "T2")
+    for name in names:
+        if not params[name] > 0.0:
+            raise IdentificationError(
+                f"identified {name} = {params[name]:.4g} s is not a positive time constant: the data "
+                f"does not support a {'first' if order == 1 else 'second'}-order Nomoto model "
+                "(window too short or too little rudder activity); use a longer window or order 1")
+
+
 def _delta_method(alpha: np.ndarray, covariance: np.ndarray, order: int, bias: bool
                   ) -> dict[str, float]:
     """Standard errors of the physical parameters: sqrt(diag(J Σ_α Jᵀ)), J by central differences."""
@@ -233,6 +245,7 @@ def _result(solution: WeakSolution, model: WeakModel, order: int, output: str, b
             labels: list[str]) -> NomotoResult:
     alpha = solution.alpha
     params = physical_parameters(alpha, order, bias)
+    _refuse_unstable(params, order)
     errors = _delta_method(alpha, solution.covariance, order, bias)
     quantile = scipy.stats.t.ppf(0.975, solution.dof) if solution.dof > 0 else math.nan
     ci95 = {n: ([params[n] - quantile * errors[n], params[n] + quantile * errors[n]]

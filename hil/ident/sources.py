@@ -13,7 +13,6 @@ the span the rudder covers; the rudder is interpolated linearly onto it. Heading
 from __future__ import annotations
 
 import csv
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from hil.ident.modulating import IdentificationError
+from hil.mcaplog import LogError, iter_log
 
 HEADING_TOPICS = {"gyro": ("/gyro/heading", "heading_deg", "rate_of_turn_deg_s"),
                   "estimate": ("/estimate", "psi_deg", "r_deg_s")}
@@ -141,42 +141,29 @@ def read_mcap(path: str | Path, heading: str = "gyro", allow_gaps: bool = False)
     inside = (t_yaw >= t_rud[0]) & (t_yaw <= t_rud[-1])
     if inside.sum() < 8:
         raise SourceError(f"{path}: {yaw_topic} and {rudder_topic} overlap in fewer than 8 samples")
+    rate = rate[inside]
+    if not np.all(np.isnan(rate)) and np.isnan(rate[0]):
+        # the gyro's rate of turn arrives after its first headings: start the record with it
+        first = int(np.argmax(~np.isnan(rate)))
+        inside[np.flatnonzero(inside)[:first]] = False
+        rate = rate[first:]
     t = t_yaw[inside]
     _check_time(t, f"{path} {yaw_topic}", allow_gaps)
-    rate = rate[inside]
     r = None if np.all(np.isnan(rate)) else rate
     return SteeringLog(t, np.interp(t, t_rud, rudder), r, _unwrap_deg(psi[inside]),
                        str(path), f"{rudder_topic}.{rudder_field}")
 
 
 def _read_topics(path: Path, topics: set[str]) -> dict[str, tuple[list[int], list[dict[str, Any]]]]:
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
+    """Messages of the topics by topic: (log times ns, bodies), read with the gateway's log reader."""
     out: dict[str, tuple[list[int], list[dict[str, Any]]]] = {}
     try:
-        with path.open("rb") as f:
-            reader = make_reader(f)
-            for _schema, channel, message in reader.iter_messages(topics=sorted(topics),
-                                                                  log_time_order=True):
-                if channel.message_encoding != "json":
-                    raise SourceError(f"{path}: {channel.topic} is encoded {channel.message_encoding!r}, "
-                                      "not json: not a log of this gateway")
-                try:
-                    payload = json.loads(message.data)
-                except (UnicodeDecodeError, json.JSONDecodeError):
-                    raise SourceError(f"{path}: {channel.topic} at log time {message.log_time} ns "
-                                      "is not valid JSON") from None
-                times, msgs = out.setdefault(channel.topic, ([], []))
-                times.append(int(message.log_time))
-                msgs.append(payload)
-    except SourceError:
-        raise
-    except OSError as exc:
-        raise SourceError(f"{path}: cannot read ({exc.strerror})") from None
-    except (McapError, EOFError, ValueError, KeyError, IndexError, AssertionError, RuntimeError) as exc:
-        # mcap raises a variety of errors for truncated or foreign bytes; all mean the same here.
-        raise SourceError(f"{path}: not a readable MCAP file (truncated or foreign: "
-                          f"{type(exc).__name__}: {exc})") from None
+        for topic, log_time_ns, _sequence, payload in iter_log(path, sorted(topics)):
+            times, msgs = out.setdefault(topic, ([], []))
+            times.append(int(log_time_ns))
+            msgs.append(payload)
+    except LogError as exc:
+        raise SourceError(str(exc)) from None
     return out
 
 
@@ -223,8 +210,10 @@ def find_manoeuvre_windows(record: SteeringLog, threshold_deg: float = 2.0, smoo
                            min_duration_s: float = 60.0) -> list[tuple[float, float]]:
     """Segments with rudder activity, for ``--window auto``.
 
-    Active: the rudder, smoothed over ``smooth_s`` (noise), departs from its median over the record
-    (the neutral rudder) by more than ``threshold_deg``. Active runs closer than ``merge_gap_s``
+    Active: the rudder, smoothed over ``smooth_s`` (noise), departs from the neutral rudder by more
+    than ``threshold_deg``. Neutral: the median of the samples within ``threshold_deg`` of midships
+    (a small rudder bias), or midships when there are too few of them — not the record's median,
+    which in a zig-zag is ±A. Active runs closer than ``merge_gap_s``
     merge; each is widened by ``lead_s`` before and ``settle_s`` after (the response outlasts the
     rudder) within the record; windows shorter than ``min_duration_s`` are dropped. Returns
     [(t0, tk), …] in s, possibly empty.
@@ -233,7 +222,9 @@ def find_manoeuvre_windows(record: SteeringLog, threshold_deg: float = 2.0, smoo
     dt = float(np.median(np.diff(t)))
     width = max(1, int(round(smooth_s / dt)))
     smooth = np.convolve(delta, np.ones(width) / width, mode="same")
-    active = np.abs(smooth - np.median(delta)) > threshold_deg
+    near_midships = np.abs(delta) <= threshold_deg
+    neutral = float(np.median(delta[near_midships])) if near_midships.mean() > 0.05 else 0.0
+    active = np.abs(smooth - neutral) > threshold_deg
     if not active.any():
         return []
     edges = np.diff(np.concatenate([[0], active.astype(int), [0]]))
