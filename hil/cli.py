@@ -64,7 +64,6 @@ def cmd_sim(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary))
     else:
-        from hil.report import format_report
         print(format_report(summary))
         print(f"\nsimulated {result.sim_seconds:.0f} s in {result.wall_seconds:.1f} s wall "
               f"({summary['speedup']:.0f}x real time); plots: {', '.join(summary['plots']) or 'none'}")
@@ -103,9 +102,10 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("--json", action="store_true", help="print one JSON summary object")
     report.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     report.set_defaults(func=cmd_report)
-    from hil.cli_replay import register as register_replay; register_replay(commands)  # noqa: E702
-    from hil.cli_hil import register as register_realtime; register_realtime(commands)  # noqa: E702
-    from hil.cli_ident import register as register_ident; register_ident(commands)  # noqa: E702
+    # the other command groups register themselves; imported here so `hil sim` loads none of them
+    from hil import cli_hil, cli_ident, cli_replay
+    for group in (cli_hil, cli_replay, cli_ident):
+        group.register(commands)
     return parser
 
 
