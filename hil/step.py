@@ -87,8 +87,6 @@ class Gateway:
         self.mode = NORMAL
         self._hold_heading_deg = 0.0
         self._last_guidance: GuidanceOutput | None = None
-        self._have_position = False
-        self._have_heading = False
         self._waiting_reported = False
 
     # -- samples -------------------------------------------------------------------------------
@@ -101,7 +99,6 @@ class Gateway:
             self.estimator.update_position(sample.t_s, north, east,
                                            sigma.sigma_lat_m if sigma else None,
                                            sigma.sigma_lon_m if sigma else None)
-            self._have_position = True
             self._last_fix_s = sample.t_s
             records.append(Record("/dgps/fix", sample.t_s, _location_fix(sample, sigma)))
         elif isinstance(sample, Heading):
@@ -113,7 +110,6 @@ class Gateway:
                 return  # the same gyro sample already came as THS, which carries its validity
             self.estimator.predict(sample.t_s)
             self.estimator.update_heading(sample.t_s, sample.heading_deg)
-            self._have_heading = True
             self._last_heading_s = sample.t_s
             records.append(Record("/gyro/heading", sample.t_s,
                                   {"heading_deg": sample.heading_deg,
@@ -138,7 +134,7 @@ class Gateway:
         if self.finished:
             return StepResult(SAFE_COMMAND, records + self._control_records(t_s, SAFE_COMMAND),
                               None, True, self.mode)
-        if not (self._have_position and self._have_heading):
+        if self._last_fix_s == -math.inf or self._last_heading_s == -math.inf:
             if not self._waiting_reported:
                 records.append(event(t_s, "info", "gateway.waiting",
                                      "waiting for a first position fix and heading"))
