@@ -121,7 +121,7 @@ class Table:
     def refuse_unknown(self) -> None:
         unknown = sorted(set(self.data) - self._read)
         if unknown:
-            raise self.error(unknown[0], "unknown field (check the spelling; see docs/mission.md)")
+            raise self.error(unknown[0], "unknown field (check the spelling)")
 
 
 T = TypeVar("T")

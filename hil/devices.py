@@ -1,5 +1,5 @@
 """Devices files (TOML): where the boat's DGPS, gyrocompass and actuator board are, how they speak,
-and how actuator values map to PWM. docs/hil.md documents every field; hil/devices/boat.example.toml
+and how actuator values map to PWM. docs/hil.md documents every field; hil/missions/boat.devices.example.toml
 is a commented example.
 
 ::

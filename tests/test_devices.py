@@ -28,7 +28,7 @@ from sim.standin_devices import (BITS_PER_BYTE_8N1, StandinDevices, check_budget
                                  measured_bytes_per_second, mirror_mavlink_url, mirror_nmea,
                                  plan_from_devices)
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "hil" / "devices" / "boat.example.toml"
+EXAMPLE = Path(__file__).resolve().parents[1] / "hil" / "missions" / "boat.devices.example.toml"
 GOOD = """
 [dgps]
 endpoint = "/dev/ttyUSB0?baud=38400"
