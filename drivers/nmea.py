@@ -62,7 +62,7 @@ from operator import xor
 from typing import Any, Callable
 
 from pynmeagps import NMEAMessage, NMEAReader
-from pynmeagps.nmeatypes_core import GET, VALCKSUM
+from pynmeagps.nmeatypes_core import GET
 
 from drivers.lines import MAX_SENTENCE_BYTES
 from hil.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn, Sample
@@ -211,7 +211,8 @@ def _to_sample(data: bytes, header: str, payload: str, t_s: float) -> Sample:
         raise _Rejected("field count")
     if not syntax.fullmatch(payload):
         raise _Rejected("bad field")
-    message = NMEAReader.parse(data, msgmode=GET, validate=VALCKSUM)
+    # the checksum was verified above (and required, which pynmeagps does not insist on)
+    message = NMEAReader.parse(data, msgmode=GET, validate=0)
     if message is None:
         raise _Rejected("parse error")
     return _TO_SAMPLE[header[2:]](message, t_s)

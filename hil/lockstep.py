@@ -9,6 +9,7 @@ until the next tick (zero computation delay).
 """
 from __future__ import annotations
 
+import gc
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -69,6 +70,21 @@ def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | Non
     """Sail the mission in simulated time until it finishes or duration_s (default: the mission's
     max_duration_s) has passed; every signal goes to the MCAP log at log_path."""
     duration_s = mission.max_duration_s if duration_s is None else duration_s
+    # the run allocates many short-lived objects and no cycles worth collecting during it: freeze
+    # what start-up made and collect rarely (as the real-time loop does, hil/realtime.py)
+    thresholds = gc.get_threshold()
+    gc.collect()
+    gc.freeze()
+    gc.set_threshold(50_000, 50, 50)
+    try:
+        return _sail(mission, log_path, duration_s, progress)
+    finally:
+        gc.set_threshold(*thresholds)
+        gc.unfreeze()
+
+
+def _sail(mission: Mission, log_path: str | Path, duration_s: float,
+          progress: Callable[[float], None] | None) -> LockstepResult:
     seed = mission.sim.seed
     plant = build_plant(mission)
     sensors = (("dgps", DgpsSim(mission.sim.dgps, mission.frame, np.random.default_rng([seed, 1]),
