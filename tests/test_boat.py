@@ -31,6 +31,7 @@ from hil.mcaplog import read_messages
 from hil.mission import load_mission
 from hil.report import load_run, summarize
 from sim.standin_devices import StandinDevices, plan_from_devices
+from support import wait_until
 
 SAIL_SECONDS = 30.0
 WAIT_S = 120.0  # deadline for a subprocess that should take about SAIL_SECONDS + 5 s
@@ -73,14 +74,6 @@ def hil_popen(*args: str, cwd: Path) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "hil.cli", *args], cwd=cwd, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             env={"MPLBACKEND": "Agg", "PATH": "/usr/bin:/bin"})
-
-
-def wait_until(predicate, what: str, timeout_s: float = 20.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
-        time.sleep(0.02)
 
 
 def topic_arrays(path: Path, topic: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:

@@ -10,7 +10,6 @@ import socket
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 import pytest
@@ -27,6 +26,7 @@ from hil.samples import PositionFix
 from sim.standin_devices import (BITS_PER_BYTE_8N1, StandinDevices, check_budgets, default_plan,
                                  measured_bytes_per_second, mirror_mavlink_url, mirror_nmea,
                                  plan_from_devices)
+from support import free_port, wait_until
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "hil" / "missions" / "boat.devices.example.toml"
 GOOD = """
@@ -42,20 +42,6 @@ endpoint = "udpout:127.0.0.1:14550"
 def write(path: Path, text: str) -> Path:
     path.write_text(text)
     return path
-
-
-def free_port(kind: int) -> int:
-    with socket.socket(socket.AF_INET, kind) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
-def wait_until(predicate, what: str, timeout_s: float = 20.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
-        time.sleep(0.02)
 
 
 # --- reading devices files ------------------------------------------------------------------------

@@ -23,25 +23,12 @@ from drivers.calibration import ActuatorCalibration, PwmChannel, calibration_fro
 from drivers.mavlink_link import (RESEND_PERIOD_S, UINT16_MAX, MavlinkActuatorLink, mavlink2,
                                   open_mavlink, parse_url)
 from sim.standin_vehicle import StandinVehicle
+from support import free_port, wait_until
 
 DEADLINE_S = 8.0
 HALF_PWM_STEP_DEG = 35.0 / 400 / 2      # rudder resolution of 1 µs over 1500..1100 µs, halved
 HALF_PWM_STEP_UNITS = 700.0 / 400 / 2   # propeller resolution of 1 µs over 1500..1900 µs, halved
 FLOAT32_ABS = 1e-4                      # normalized values travel as float32
-
-
-def wait_until(predicate, what: str, timeout_s: float = DEADLINE_S) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
-        time.sleep(0.01)
-
-
-def free_port(kind: int) -> int:
-    with socket.socket(socket.AF_INET, kind) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
 
 
 class Recorder:

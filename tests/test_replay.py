@@ -30,6 +30,7 @@ from hil.runmeta import run_metadata
 from hil.samples import ActuatorState
 from hil.step import Gateway
 from sim.nomoto import NomotoFirstOrder
+from support import wait_until
 
 DURATION_S = 120.0
 # sim/sensors.py DgpsConfig default: 1-sigma of each horizontal axis of the DGPS fix (m)
@@ -165,14 +166,6 @@ def free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
         probe.bind(("127.0.0.1", 0))
         return probe.getsockname()[1]
-
-
-def wait_until(predicate, what: str, timeout_s: float = 5.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.01)
 
 
 def test_wire_replay_reproduces_the_recorded_estimates(recorded):

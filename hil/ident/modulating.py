@@ -250,15 +250,25 @@ def check_samples(t_s: np.ndarray, signals: dict[str, np.ndarray],
             where = t_s[np.argmax(bad)] if name != "t" else np.argmax(bad)
             raise IdentificationError(f"{name} has {int(bad.sum())} NaN/inf values (first at "
                                       f"{'index' if name == 't' else 't ='} {where:g})")
+    problem = time_base_problem(t_s, gap_factor)
+    if problem:
+        raise IdentificationError(f"{problem}; split the record into windows")
+
+
+def time_base_problem(t_s: np.ndarray, gap_factor: float | None = DEFAULT_GAP_FACTOR) -> str | None:
+    """What is wrong with a sampled time base, or None: time not increasing, or (unless gap_factor
+    is None) a gap longer than gap_factor × the median sampling interval."""
     dt = np.diff(t_s)
     if np.any(dt <= 0):
-        raise IdentificationError(f"time is not increasing at t = {t_s[np.argmax(dt <= 0)]:g} s")
+        return f"time is not increasing at t = {t_s[1:][np.argmax(dt <= 0)]:g} s"
+    if gap_factor is None:
+        return None
     median = float(np.median(dt))
     gaps = dt > gap_factor * median
     if gaps.any():
         j = int(np.argmax(gaps))
-        raise IdentificationError(f"gap of {dt[j]:.3g} s in the data at t = {t_s[j]:g} s "
-                                  f"(median interval {median:.3g} s); split the record into windows")
+        return f"gap of {dt[j]:.3g} s at t = {t_s[j]:g} s (median interval {median:.3g} s)"
+    return None
 
 
 def build_system(t_s: np.ndarray, u: np.ndarray, y: np.ndarray, model: WeakModel,

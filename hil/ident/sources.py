@@ -20,13 +20,12 @@ from typing import Any
 
 import numpy as np
 
-from hil.ident.modulating import IdentificationError
+from hil.ident.modulating import DEFAULT_GAP_FACTOR, IdentificationError, time_base_problem
 from hil.mcaplog import LogError, iter_log
 
 HEADING_TOPICS = {"gyro": ("/gyro/heading", "heading_deg", "rate_of_turn_deg_s"),
                   "estimate": ("/estimate", "psi_deg", "r_deg_s")}
 RUDDER_TOPICS = (("/actuators/state", "rudder_deg"), ("/control", "rudder_cmd_deg"))
-DEFAULT_GAP_FACTOR = 5.0
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 
@@ -189,16 +188,9 @@ def _field(messages: list[dict[str, Any]], name: str, topic: str, path: Path,
 def _check_time(t: np.ndarray, where: str, allow_gaps: bool) -> None:
     if t.size < 8:
         raise SourceError(f"{where}: {t.size} samples; at least 8 are needed")
-    dt = np.diff(t)
-    if np.any(dt <= 0):
-        raise SourceError(f"{where}: time is not increasing at t = {t[1:][np.argmax(dt <= 0)]:g} s")
-    if not allow_gaps:
-        median = float(np.median(dt))
-        gaps = dt > DEFAULT_GAP_FACTOR * median
-        if gaps.any():
-            j = int(np.argmax(gaps))
-            raise SourceError(f"{where}: gap of {dt[j]:.3g} s at t = {t[j]:g} s (median interval "
-                              f"{median:.3g} s); choose windows that avoid it")
+    problem = time_base_problem(t, None if allow_gaps else DEFAULT_GAP_FACTOR)
+    if problem:
+        raise SourceError(f"{where}: {problem}; choose windows that avoid it")
 
 
 def _unwrap_deg(psi_deg: np.ndarray) -> np.ndarray:
