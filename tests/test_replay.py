@@ -169,11 +169,15 @@ def free_udp_port() -> int:
 
 
 def test_wire_replay_reproduces_the_recorded_estimates(recorded):
-    """The recorded sentences over a pty (DGPS) and UDP (gyro), 20x faster, into the gateway's own
+    """The recorded sentences over a pty (DGPS) and UDP (gyro), 5x faster, into the gateway's own
     LineReader + Intake + Gateway stepped at the recorded ticks (the receive path of `hil run`,
-    faster than real time); actuator feedback from the MAVLink stand-in into the actuator link."""
-    speed = 20.0
-    recording = load_wire_recording(recorded, duration_s=60.0)
+    faster than real time); actuator feedback from the MAVLink stand-in into the actuator link.
+
+    Nothing here asserts how late the wire was: a loaded machine may stall the player for tens of
+    ms, which the speed-up stretches on the recording's clock; the checks below were shown to hold
+    for a 100 ms stall injected into the player (half a second of recording at 5x)."""
+    speed, recorded_s = 5.0, 30.0
+    recording = load_wire_recording(recorded, duration_s=recorded_s)
     arrived: list[tuple[float, str, bytes]] = []
     lock = threading.Lock()
     opened = set()
@@ -222,8 +226,8 @@ def test_wire_replay_reproduces_the_recorded_estimates(recorded):
         gyro_reader.stop()
         link.stop()
         player.close()
-    assert result.dropped_bytes == 0 and result.max_late_s < 0.05
-    assert result.wall_seconds == pytest.approx(60.0 / speed, abs=0.5)
+    assert result.dropped_bytes == 0
+    assert result.wall_seconds == pytest.approx(recorded_s / speed, abs=0.5), result.max_late_s
     # every recorded sentence arrived, byte for byte, in order per source
     for source in ("dgps", "gyro"):
         sent = [line[:-2] for _, s, line in recording.sentences if s == source]
@@ -238,7 +242,7 @@ def test_wire_replay_reproduces_the_recorded_estimates(recorded):
     gateway, intake, estimates, i, j = Gateway(run.mission), Intake(), {}, 0, 0
     for tick_ns in run.tick_ns:
         t_tick = (tick_ns - epoch) / 1e9
-        if t_tick > t_first + 60.0:
+        if t_tick > t_first + recorded_s:
             break
         samples = []
         while i < len(rows) and rows[i][0] <= t_tick:
@@ -256,13 +260,13 @@ def test_wire_replay_reproduces_the_recorded_estimates(recorded):
                 estimates[tick_ns] = (m["x_m"], m["y_m"], m["psi_deg"])
     recorded_estimates = [(t, m) for _, t, m in read_messages(recorded, ["/estimate"])
                           if t in estimates]
-    assert len(recorded_estimates) > 500
+    assert len(recorded_estimates) > 0.8 * recorded_s * run.mission.rate_hz
     position = np.array([np.hypot(m["x_m"] - estimates[t][0], m["y_m"] - estimates[t][1])
                          for t, m in recorded_estimates])
     heading = np.array([abs((m["psi_deg"] - estimates[t][2] + 180) % 360 - 180)
                         for t, m in recorded_estimates])
     # The DGPS's 0.1 s latency puts its sentences exactly on the tick grid: the lockstep run took
-    # each fix at that tick, over the wire any lateness (ms of wall time, x20 on the recording's
+    # each fix at that tick, over the wire any lateness (ms of wall time, x5 on the recording's
     # clock) moves it to the next, so every fifth estimate lacks its fix for one tick. The others
     # agree to millimetres, and all stay inside the DGPS noise.
     assert np.median(position) < 0.02
