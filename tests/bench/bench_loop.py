@@ -8,6 +8,12 @@ rate_hz set to the case's rate; the figures are read back from the run's /loop t
 execution time. The hog is a busy Python subprocess pinned to the last CPU; the gateway is not
 pinned (the kernel keeps it off the busy core; SCHED_FIFO when permitted makes it preempt anyway).
 
+Beside every case a bare C loop at the same rate runs on each CPU (machine_probe.py, clock_probe.c,
+one SCHED_FIFO priority above the gateway so the gateway never delays it): its own overruns and
+worst lateness are what the machine alone allows, and each gateway overrun is checked against its
+stalls ("machine's" = a bare-loop stall covers the tick's excess over one period). Without a C
+compiler those columns are left out.
+
     .venv/bin/python tests/bench/bench_loop.py                 # 10 minutes per case (the issue's)
     .venv/bin/python tests/bench/bench_loop.py --duration 60   # a quicker look
 
@@ -30,6 +36,9 @@ import numpy as np
 
 from hil.mcaplog import read_messages
 from hil.mission import bundled_mission_path
+from machine_probe import build_probe, probing
+
+PROBE_PRIORITY = 11     # above the gateway's SCHED_FIFO 10: the gateway's own work never delays it
 
 HOG = "while True: pass"
 
@@ -60,9 +69,10 @@ def mission_at(rate_hz: float, directory: Path) -> Path:
     return path
 
 
-def run_case(rate_hz: float, hog: bool, duration_s: float, directory: Path) -> dict:
+def run_case(rate_hz: float, hog: bool, duration_s: float, directory: Path,
+             probe: Path | None) -> dict:
     log = directory / f"loop-{rate_hz:g}hz-{'hog' if hog else 'idle'}.mcap"
-    with cpu_hog(hog):
+    with cpu_hog(hog), probing(probe, 1.0 / rate_hz, duration_s + 120.0, PROBE_PRIORITY) as bare:
         done = subprocess.run([sys.executable, "-m", "hil.cli", "run", str(mission_at(rate_hz, directory)),
                                "--sim", "--duration", repr(duration_s), "--json", "--no-plots",
                                "--no-status", "--log", str(log)],
@@ -70,10 +80,20 @@ def run_case(rate_hz: float, hog: bool, duration_s: float, directory: Path) -> d
     if done.returncode != 0:
         raise RuntimeError(f"hil run failed ({done.returncode}): {done.stderr.strip()[-500:]}")
     summary = json.loads(done.stdout)
-    ticks = [m for _, _, m in read_messages(log, ["/loop"])]
+    stamped = [(t, m) for _, t, m in read_messages(log, ["/loop"])]
+    ticks = [m for _, m in stamped]
     lateness_ms = np.array([m["latency_s"] for m in ticks]) * 1e3
     exec_ms = np.array([m["exec_s"] for m in ticks]) * 1e3
-    return {"rate_hz": rate_hz, "load": "CPU hog" if hog else "idle", "ticks": len(ticks),
+    machine = {}
+    if bare is not None:
+        first_ns, last_ns = stamped[0][0], stamped[-1][0]
+        machine = {"machine_overruns": sum(bare.explains(t, round(m["latency_s"] * 1e9),
+                                                         round(m["exec_s"] * 1e9))
+                                           for t, m in stamped if m["overrun"]),
+                   "bare_overruns": bare.overruns_between(first_ns, last_ns),
+                   "bare_max_ms": bare.max_lateness_ns_between(first_ns, last_ns) / 1e6,
+                   "bare_cpus": len(bare.ticks)}
+    return machine | {"rate_hz": rate_hz, "load": "CPU hog" if hog else "idle", "ticks": len(ticks),
             "p50_ms": float(np.percentile(lateness_ms, 50)),
             "p99_ms": float(np.percentile(lateness_ms, 99)),
             "p999_ms": float(np.percentile(lateness_ms, 99.9)),
@@ -85,17 +105,31 @@ def run_case(rate_hz: float, hog: bool, duration_s: float, directory: Path) -> d
 
 
 def markdown(rows: list[dict], duration_s: float, load_before: tuple[float, ...]) -> str:
-    lines = ["| rate | load | ticks | lateness p50 | p99 | p99.9 | max | overruns | exec p99 |",
-             "|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
+    probed = all("bare_overruns" in r for r in rows)
+    head = "| rate | load | ticks | lateness p50 | p99 | p99.9 | max | overruns | exec p99 |"
+    rule = "|---:|---|---:|---:|---:|---:|---:|---:|---:|"
+    if probed:
+        head += " overruns during a machine stall | bare C loop: overruns | max |"
+        rule += "---:|---:|---:|"
+    lines = [head, rule]
     for r in rows:
-        lines.append(f"| {r['rate_hz']:g} Hz | {r['load']} | {r['ticks']} | {r['p50_ms']:.3f} ms | "
-                     f"{r['p99_ms']:.3f} ms | {r['p999_ms']:.3f} ms | {r['max_ms']:.3f} ms | "
-                     f"{r['overruns']} | {r['exec_p99_ms']:.3f} ms |")
+        line = (f"| {r['rate_hz']:g} Hz | {r['load']} | {r['ticks']} | {r['p50_ms']:.3f} ms | "
+                f"{r['p99_ms']:.3f} ms | {r['p999_ms']:.3f} ms | {r['max_ms']:.3f} ms | "
+                f"{r['overruns']} | {r['exec_p99_ms']:.3f} ms |")
+        if probed:
+            line += (f" {r['machine_overruns']} of {r['overruns']} | {r['bare_overruns']} | "
+                     f"{r['bare_max_ms']:.3f} ms |")
+        lines.append(line)
     schedulings = sorted({r["scheduling"] for r in rows})
     lines.append("")
     lines.append(f"{duration_s:g} s per case, full logging; {'; '.join(schedulings)}; "
                  f"{os.cpu_count()} CPUs; load average before: "
                  f"{', '.join(f'{x:.2f}' for x in load_before)} (1, 5, 15 min)")
+    if probed:
+        lines.append("")
+        lines.append(f"bare C loop (tests/bench/clock_probe.c) at the case's rate on each of "
+                     f"{rows[0]['bare_cpus']} CPUs, SCHED_FIFO {PROBE_PRIORITY}, memory locked; its "
+                     f"columns count the gateway's run only (first to last tick)")
     return "\n".join(lines)
 
 
@@ -110,10 +144,11 @@ def main(argv: list[str] | None = None) -> int:
     loads = [x.strip() for x in args.loads.split(",")]
     rows, load_before = [], os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="bench-loop-") as tmp:
+        probe = build_probe(Path(tmp))
         for load in loads:
             for rate in rates:
                 started = time.perf_counter()
-                rows.append(run_case(rate, load == "hog", args.duration, Path(tmp)))
+                rows.append(run_case(rate, load == "hog", args.duration, Path(tmp), probe))
                 print(f"{rate:g} Hz {load}: {time.perf_counter() - started:.0f} s", file=sys.stderr)
     print(markdown(rows, args.duration, load_before))
     if args.json:
