@@ -6,6 +6,8 @@ step the sensors are polled and emit sentences stamped with their emission time.
 tick t_k = k / rate_hz, every sentence emitted since the previous tick is decoded (receive time =
 emission time), the actuators' actual state is sampled, the gateway steps, and its command holds
 until the next tick (zero computation delay).
+
+The log is written by a child process (hil/logprocess.py), so the run uses both cores.
 """
 from __future__ import annotations
 
@@ -18,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from hil.intake import Intake
-from hil.mcaplog import McapLog
+from hil.logprocess import LogProcess
 from hil.mission import Mission
 from hil.records import Record, quantize_s
 from hil.runmeta import run_metadata
@@ -99,7 +101,7 @@ def _sail(mission: Mission, log_path: str | Path, duration_s: float,
     wall_start = time.perf_counter()
     tick = 0
     finished = False
-    with McapLog(log_path, run_metadata(mission, "sim", epoch_ns), epoch_ns=epoch_ns) as log:
+    with LogProcess(log_path, run_metadata(mission, "sim", epoch_ns), epoch_ns=epoch_ns) as log:
         truth = plant.truth()
         in_flight.extend(poll_sensors(sensors, truth))
         while True:

@@ -19,7 +19,8 @@ from pathlib import Path
 from hil.config import ConfigError, Table
 from hil.intake import Intake
 from hil.loginfo import check_complete
-from hil.mcaplog import LogError, McapLog, iter_log, read_metadata
+from hil.logprocess import LogProcess
+from hil.mcaplog import LogError, iter_log, read_metadata
 from hil.mission import Mission, parse_mission
 from hil.records import Record
 from hil.runmeta import run_metadata
@@ -100,7 +101,8 @@ def replay_gateway(recorded: RecordedRun, out_path: str | Path, mission: Mission
     wall_start = time.perf_counter()
     replayed: list[tuple[float, float]] = []
     inputs, n_inputs, next_input = recorded.inputs, len(recorded.inputs), 0
-    with McapLog(out_path, run_metadata(mission, "replay-gateway", epoch_ns), epoch_ns=epoch_ns) as log:
+    with LogProcess(out_path, run_metadata(mission, "replay-gateway", epoch_ns),
+                    epoch_ns=epoch_ns) as log:
         for k, tick_ns in enumerate(recorded.tick_ns):
             samples = []
             while next_input < n_inputs and inputs[next_input][0] <= tick_ns:
