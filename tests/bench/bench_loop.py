@@ -70,7 +70,7 @@ def mission_at(rate_hz: float, directory: Path) -> Path:
 
 
 def run_case(rate_hz: float, hog: bool, duration_s: float, directory: Path,
-             probe: Path | None) -> dict:
+             probe: Path | None, explain: bool = False) -> dict:
     log = directory / f"loop-{rate_hz:g}hz-{'hog' if hog else 'idle'}.mcap"
     with cpu_hog(hog), probing(probe, 1.0 / rate_hz, duration_s + 120.0, PROBE_PRIORITY) as bare:
         done = subprocess.run([sys.executable, "-m", "hil.cli", "run", str(mission_at(rate_hz, directory)),
@@ -93,6 +93,8 @@ def run_case(rate_hz: float, hog: bool, duration_s: float, directory: Path,
                    "bare_overruns": bare.overruns_between(first_ns, last_ns),
                    "bare_max_ms": bare.max_lateness_ns_between(first_ns, last_ns) / 1e6,
                    "bare_cpus": len(bare.ticks)}
+        if explain:
+            print_overruns(stamped, bare)
     return machine | {"rate_hz": rate_hz, "load": "CPU hog" if hog else "idle", "ticks": len(ticks),
             "p50_ms": float(np.percentile(lateness_ms, 50)),
             "p99_ms": float(np.percentile(lateness_ms, 99)),
@@ -102,6 +104,18 @@ def run_case(rate_hz: float, hog: bool, duration_s: float, directory: Path,
             "exec_p99_ms": float(np.percentile(exec_ms, 99)),
             "dropped_records": summary["loop"]["dropped_records"],
             "scheduling": summary["loop"]["scheduling"]}
+
+
+def print_overruns(stamped: list[tuple[int, dict]], bare) -> None:
+    """Each overrun tick beside how long the bare loops were stalled in its window (to stderr)."""
+    for t, m in stamped:
+        if not m["overrun"]:
+            continue
+        lateness_ns, exec_ns = round(m["latency_s"] * 1e9), round(m["exec_s"] * 1e9)
+        stalled_ns = bare.stalled_ns_within(t - lateness_ns, t + exec_ns)
+        print(f"  overrun at tick {m['tick']}: late {lateness_ns / 1e6:.1f} ms, exec "
+              f"{exec_ns / 1e6:.1f} ms; bare loops stalled {stalled_ns / 1e6:.1f} ms of it; "
+              f"the machine's: {bare.explains(t, lateness_ns, exec_ns)}", file=sys.stderr)
 
 
 def markdown(rows: list[dict], duration_s: float, load_before: tuple[float, ...]) -> str:
@@ -139,6 +153,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rates", default="10,50,100", help="loop rates in Hz (10,50,100)")
     parser.add_argument("--loads", default="idle,hog", help="idle, hog or both (idle,hog)")
     parser.add_argument("--json", action="store_true", help="also print the rows as JSON")
+    parser.add_argument("--explain", action="store_true",
+                        help="list each overrun beside the bare loop's stalls (stderr)")
     args = parser.parse_args(argv)
     rates = [float(x) for x in args.rates.split(",")]
     loads = [x.strip() for x in args.loads.split(",")]
@@ -148,7 +164,8 @@ def main(argv: list[str] | None = None) -> int:
         for load in loads:
             for rate in rates:
                 started = time.perf_counter()
-                rows.append(run_case(rate, load == "hog", args.duration, Path(tmp), probe))
+                rows.append(run_case(rate, load == "hog", args.duration, Path(tmp), probe,
+                                     args.explain))
                 print(f"{rate:g} Hz {load}: {time.perf_counter() - started:.0f} s", file=sys.stderr)
     print(markdown(rows, args.duration, load_before))
     if args.json:

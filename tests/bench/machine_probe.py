@@ -4,9 +4,10 @@ the gateway, one pinned to each CPU, and the gateway's overruns matched against 
 A virtual machine can stop a vCPU (or all of them) for tens of ms; no user-space program, C or
 Python, SCHED_FIFO or not, is woken during such a stop. The probe shows when it happened: a wake-up
 of the bare loop later than the threshold is a stall [deadline, deadline + lateness] on that CPU.
-A gateway overrun is the machine's when a stall of the bare loop overlaps the overrun tick's delay
-window [start − lateness, start + execution] by at least the tick's excess over one period
-(lateness + execution − period): without that stall the tick would have ended in time.
+A gateway overrun is the machine's when the bare loops' stalls (on any CPU: a thread holding the GIL
+on a stopped CPU stops the loop too) cover at least the tick's excess over one period (lateness +
+execution − period) of its window [start − lateness, start + execution]: without those stalls the
+tick would have ended in time.
 """
 from __future__ import annotations
 
@@ -37,15 +38,25 @@ class ProbeRun:
     def max_lateness_ns_between(self, start_ns: int, end_ns: int) -> int:
         return max((late for _, t, late in self.stalls if start_ns <= t <= end_ns), default=0)
 
+    def stalled_ns_within(self, start_ns: int, end_ns: int) -> int:
+        """How much of [start_ns, end_ns] some CPU's bare loop was stalled (the union, clipped)."""
+        pieces = sorted((max(t, start_ns), min(t + late, end_ns)) for _, t, late in self.stalls
+                        if t < end_ns and t + late > start_ns)
+        covered, reach = 0, start_ns
+        for lo, hi in pieces:
+            lo = max(lo, reach)
+            if hi > lo:
+                covered += hi - lo
+                reach = hi
+        return covered
+
     def explains(self, tick_start_ns: int, lateness_ns: int, exec_ns: int) -> bool:
-        """Whether a stall of the bare loop covers this overrun tick's excess over one period."""
-        window = (tick_start_ns - lateness_ns, tick_start_ns + exec_ns)
+        """Whether the machine's stalls cover this overrun tick's excess over one period: the
+        window from its deadline to its end, less the time some CPU was stalled, fits a period.
+        Any CPU counts: a thread holding the GIL on a stopped CPU stops the loop as well."""
         excess_ns = lateness_ns + exec_ns - self.period_s * 1e9
-        for _, t, late in self.stalls:
-            overlap = min(window[1], t + late) - max(window[0], t)
-            if overlap >= excess_ns:
-                return True
-        return False
+        return self.stalled_ns_within(tick_start_ns - lateness_ns,
+                                      tick_start_ns + exec_ns) >= excess_ns
 
 
 def build_probe(directory: Path) -> Path | None:
