@@ -30,7 +30,7 @@ from hil.runmeta import run_metadata
 from hil.samples import ActuatorState
 from hil.step import Gateway
 from sim.nomoto import NomotoFirstOrder
-from support import wait_until
+from support import free_port, wait_until
 
 DURATION_S = 120.0
 # sim/sensors.py DgpsConfig default: 1-sigma of each horizontal axis of the DGPS fix (m)
@@ -163,9 +163,7 @@ def test_fit_percent_and_comparison_measures():
 
 # -- wire mode -----------------------------------------------------------------------------------
 def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
+    return free_port(socket.SOCK_DGRAM)
 
 
 def test_wire_replay_reproduces_the_recorded_estimates(recorded):
