@@ -155,6 +155,16 @@ def _serve(path: str, epoch_ns: int, requests: BinaryIO, answers: BinaryIO) -> N
         pass  # the caller is gone; the file is finished all the same
 
 
-if __name__ == "__main__":
+def main(argv: list[str]) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _serve(sys.argv[1], int(sys.argv[2]), sys.stdin.buffer, sys.stdout.buffer)
+    try:
+        _serve(argv[0], int(argv[1]), sys.stdin.buffer, sys.stdout.buffer)
+    except Exception as exc:  # the caller reports it as a LogError naming the file
+        sys.stdout.buffer.write(f"error {argv[0]}: the log writer failed "
+                                f"({type(exc).__name__}: {exc})\n".encode())
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
