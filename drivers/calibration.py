@@ -10,7 +10,7 @@ Usage::
 One signed *command value* c ∈ [-1, 1] per actuator sits between the physical unit and the wire:
 
 - Rudder: c = -δ / δ_max, so c > 0 steers to starboard. The project's δ is positive when it turns the
-  bow to port (hil/frames.py, SNAME sign); ArduPilot Rover's steering input and PX4's yaw control are
+  bow to port (hil/base/frames.py, SNAME sign); ArduPilot Rover's steering input and PX4's yaw control are
   positive to the right (starboard), hence the minus sign. On an unreversed channel full port rudder
   (+35°) is ``min_us`` and full starboard rudder (-35°) is ``max_us``.
 - Propeller: c = n / n_max for n ≥ 0 and c = n / |n_min| for n < 0 (astern), in the paper's propeller

@@ -5,7 +5,7 @@ Usage::
     link = MavlinkActuatorLink("/dev/ttyACM0?baud=115200", ActuatorCalibration(), on_message, on_event)
     link.start()
     link.send_command(rudder_cmd_deg=5.0, propeller_cmd=318.0)   # every tick of the loop
-    state = link.latest_state()                                   # hil.samples.ActuatorState | None
+    state = link.latest_state()                                   # hil.base.samples.ActuatorState | None
     link.stop()                                                   # midships, stop, close
 
 Protocol: MAVLink 2, chosen explicitly. pymavlink picks the wire version from the environment variable
@@ -77,7 +77,7 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2  # noqa: E402
 
 from drivers.calibration import ActuatorCalibration  # noqa: E402
-from hil.samples import ActuatorState  # noqa: E402
+from hil.base.samples import ActuatorState  # noqa: E402
 
 DIALECT = "ardupilotmega"
 mavutil.set_dialect(DIALECT)  # in case mavutil was imported before MAVLINK20 was set

@@ -2,7 +2,7 @@
 
 :class:`NmeaDecoder` takes one line (as framed by :class:`drivers.lines.LineSplitter`, with or
 without CR LF) and returns a :class:`Decoded`: the raw text for the log, the sentence's identity
-and either a :mod:`hil.samples` sample or the reason it was rejected. It never raises, whatever
+and either a :mod:`hil.base.samples` sample or the reason it was rejected. It never raises, whatever
 the bytes; every outcome is counted in ``decoder.counts``.
 
 Sentences and what they become (NMEA 0183 v4.11 field layouts, as in pynmeagps):
@@ -43,7 +43,7 @@ Checks, in order, each with its rejection reason (the keys of ``counts`` besides
    a negative speed, σ, HDOP or satellite count, |ROT| above :data:`MAX_RATE_OF_TURN_DEG_MIN`, a
    date that is not on the calendar).
 
-Angles in the samples follow :mod:`hil.frames`: heading and course over ground are wrapped to
+Angles in the samples follow :mod:`hil.base.frames`: heading and course over ground are wrapped to
 (-180, 180] (NMEA sends [0, 360)). Speed over ground is converted from knots to m/s with the exact
 international knot, 1852 m / 3600 s.
 
@@ -65,7 +65,7 @@ from pynmeagps import NMEAMessage, NMEAReader
 from pynmeagps.nmeatypes_core import GET
 
 from drivers.lines import MAX_SENTENCE_BYTES
-from hil.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn, Sample
+from hil.base.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn, Sample
 
 KNOT_M_S = 1852.0 / 3600.0
 """One international knot in m/s (exact by definition of the nautical mile)."""
@@ -234,7 +234,7 @@ def _number(value: Any, low: float = -math.inf, high: float = math.inf) -> float
 
 
 def _frames_deg(nmea_deg: float) -> float:
-    """An NMEA angle in [0, 360] as hil.frames wants it, (-180, 180] (exact, unlike fmod)."""
+    """An NMEA angle in [0, 360] as hil.base.frames wants it, (-180, 180] (exact, unlike fmod)."""
     return nmea_deg - 360.0 if nmea_deg > 180.0 else nmea_deg
 
 

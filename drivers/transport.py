@@ -18,7 +18,7 @@ the log with lost/reopened pairs. A device path is reopened by name, so a symlin
 test) repoints at a new device is followed.
 
 Events go to ``on_event(level, name, message)`` with level one of debug/info/warning/error (the
-keys of hil.contract.LOG_LEVEL) and name ``"<reader name>.<kind>"``, kind one of :data:`EVENT_KINDS`:
+keys of hil.core.records.LOG_LEVEL) and name ``"<reader name>.<kind>"``, kind one of :data:`EVENT_KINDS`:
 ``opened`` (first successful open), ``open_failed`` (the first open failed; retrying),
 ``lost``, ``reconnect_attempt`` (an open attempt failed; the message names the error and the next
 wait), ``reopened`` (open again after a loss), ``callback_failed`` (on_line raised; reported once,

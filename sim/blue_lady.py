@@ -43,7 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hil.frames import rotation_body_to_ned
+from hil.base.frames import rotation_body_to_ned
 
 
 @dataclass(frozen=True, slots=True)

@@ -39,7 +39,7 @@ import numpy as np
 from pynmeagps import NMEAMessage
 from pynmeagps.nmeatypes_core import GET
 
-from hil.frames import LocalFrame
+from hil.base.frames import LocalFrame
 from sim.truth import Truth
 
 KNOT_M_S = 1852.0 / 3600.0

@@ -12,8 +12,8 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 @pytest.fixture(scope="session")
 def default_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """The bundled 3-leg mission sailed to the end with each controller: {controller: log path}."""
-    from hil.lockstep import run_lockstep
-    from hil.mission import load_mission
+    from hil.run.lockstep import run_lockstep
+    from hil.config.mission import load_mission
 
     out = tmp_path_factory.mktemp("runs")
     logs = {}

@@ -24,13 +24,13 @@ import pytest
 from mcap.reader import make_reader
 
 from drivers.calibration import ActuatorCalibration
-from hil.boat import BoatRun
-from hil.devices import devices_toml, load_devices
-from hil.lockstep import run_lockstep
-from hil.mcaplog import read_messages
-from hil.mission import load_mission
-from hil.report import load_run, summarize
-from sim.standin_devices import StandinDevices, plan_from_devices
+from hil.run.boat import BoatRun
+from hil.config.devices import devices_toml, load_devices
+from hil.run.lockstep import run_lockstep
+from hil.log.mcaplog import read_messages
+from hil.config.mission import load_mission
+from hil.report.run_report import load_run, summarize
+from hil.run.standins import StandinDevices, plan_from_devices
 from support import wait_until
 
 SAIL_SECONDS = 30.0
@@ -313,7 +313,7 @@ def _write(path: Path, text: str) -> Path:
 def test_replay_of_the_real_time_log_reproduces_its_commands_bit_for_bit(sail, tmp_path):
     """The tick rule (lines stamped in (t_{k-1}, t_k] go to tick k) is replay's rule, so the boat's
     log replays through a fresh gateway to the very same commands."""
-    from hil.replay import load_recorded, replay_gateway
+    from hil.replay.gateway import load_recorded, replay_gateway
 
     sail.summary()
     result = replay_gateway(load_recorded(sail.log), tmp_path / "replayed.mcap")

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from hil.mission import bundled_mission_path
+from hil.config.mission import bundled_mission_path
 
 
 def hil(*args: str, cwd: Path) -> subprocess.CompletedProcess:

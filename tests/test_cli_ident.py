@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hil.cli import main
-from hil.mission import load_mission
+from hil.cli.main import main
+from hil.config.mission import load_mission
 from sim.nomoto import NomotoFirstOrder, NomotoSecondOrder, ramp_step_response, simulate, zigzag
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -140,8 +140,8 @@ BAD_CSV_ROWS = {
 
 @pytest.fixture(scope="module")
 def bad_inputs(tmp_path_factory) -> Path:
-    from hil.mcaplog import McapLog
-    from hil.records import Record
+    from hil.log.mcaplog import McapLog
+    from hil.core.records import Record
     folder = tmp_path_factory.mktemp("bad")
     for name, text in BAD_CSV_ROWS.items():
         (folder / f"{name}.csv").write_text(text)
@@ -191,7 +191,7 @@ def test_bad_input_in_process(capsys, bad_inputs, zigzag_csv, args, says):
 
 @pytest.fixture(scope="module")
 def bad_input_runs(bad_inputs, zigzag_csv) -> dict[int, subprocess.CompletedProcess]:
-    """Every bad-input command as its own `python -m hil.cli` process, two at a time (each spends
+    """Every bad-input command as its own `python -m hil.cli.main` process, two at a time (each spends
     most of its second importing numpy/scipy/sympy; the suite runs on two cores)."""
     from concurrent.futures import ThreadPoolExecutor
 

@@ -1,10 +1,10 @@
 """The track controllers on the linearized sway–yaw model: stable where the brief says, unstable otherwise.
 
-Plant (Tomera 2016, eq. 17–19 and 25, 28), SI with angles in rad, y + to starboard (hil/frames.py):
+Plant (Tomera 2016, eq. 17–19 and 25, 28), SI with angles in rad, y + to starboard (hil/base/frames.py):
 
     [v̇, ṙ] = A1 [v, r] + B1 δ_rad,   ψ̇ = r,   ẏ = u0 ψ + v,   ẏ_I = y
 
-Controller: δ_deg = K · x_deg over hil.controllers.STATE_NAMES, with x_deg = D x_SI, D = diag(1, 180/π,
+Controller: δ_deg = K · x_deg over hil.core.controllers.STATE_NAMES, with x_deg = D x_SI, D = diag(1, 180/π,
 180/π, 1, 1), so δ_rad = (π/180) K D x_SI and the closed loop is A + B (π/180) K D. K comes from the gain
 dataclasses (one source of the numbers) and test_controllers checks that update() computes K · x.
 A1, B1 come from sim.linearize (Table 3 at 0.5 m/s; Table 2 re-linearized with the actuator model's
@@ -17,7 +17,7 @@ import math
 import numpy as np
 import pytest
 
-from hil.controllers import LqgGains, PdpiGains
+from hil.core.controllers import LqgGains, PdpiGains
 from sim.blue_lady import BLUE_LADY
 from sim.linearize import TABLE3, derivatives_from_hull, sway_yaw_matrices
 

@@ -1,4 +1,4 @@
-"""Track and speed controllers (hil/controllers.py): gains, signs, saturation, anti-windup, tuning rule."""
+"""Track and speed controllers (hil/core/controllers.py): gains, signs, saturation, anti-windup, tuning rule."""
 from __future__ import annotations
 
 import math
@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from hil.controllers import (STATE_NAMES, LqgGains, LqgTrackController, PdpiGains, PdpiTrackController,
+from hil.core.controllers import (STATE_NAMES, LqgGains, LqgTrackController, PdpiGains, PdpiTrackController,
                              SpeedController, SpeedGains, pd_gains_from_nomoto)
-from hil.estimator import Estimate
-from hil.guidance import GuidanceOutput
+from hil.core.estimator import Estimate
+from hil.core.guidance import GuidanceOutput
 
 
 def est(psi_deg: float = 0.0, v_m_s: float = 0.0, r_deg_s: float = 0.0, u_m_s: float = 0.8) -> Estimate:
@@ -71,7 +71,7 @@ def test_pdpi_law_in_degrees() -> None:
 
 @pytest.mark.parametrize("make", [LqgTrackController, PdpiTrackController])
 def test_signs_positive_rudder_turns_back_towards_the_leg(make) -> None:
-    # positive δ turns the bow to port (hil/frames.py): a boat to starboard of the leg, or heading
+    # positive δ turns the bow to port (hil/base/frames.py): a boat to starboard of the leg, or heading
     # to starboard of it, or turning to starboard, gets positive rudder
     assert make().update(0.0, est(), guide(cross_track_m=2.0)) > 0.0
     assert make().update(0.0, est(), guide(cross_track_m=-2.0)) < 0.0

@@ -19,16 +19,16 @@ from drivers.endpoint import parse_endpoint
 from drivers.mavlink_link import MavlinkActuatorLink
 from drivers.nmea import NmeaDecoder
 from drivers.transport import LineReader
-from hil.config import ConfigError
-from hil.devices import devices_toml, load_devices
-from hil.mission import bundled_mission_path, load_mission
-from hil.samples import PositionFix
-from sim.standin_devices import (BITS_PER_BYTE_8N1, StandinDevices, check_budgets, default_plan,
+from hil.config.strict_toml import ConfigError
+from hil.config.devices import devices_toml, load_devices
+from hil.config.mission import bundled_mission_path, load_mission
+from hil.base.samples import PositionFix
+from hil.run.standins import (BITS_PER_BYTE_8N1, StandinDevices, check_budgets, default_plan,
                                  measured_bytes_per_second, mirror_mavlink_url, mirror_nmea,
                                  plan_from_devices)
 from support import free_port, wait_until
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "hil" / "missions" / "boat.devices.example.toml"
+EXAMPLE = Path(__file__).resolve().parents[1] / "hil" / "config" / "missions" / "boat.devices.example.toml"
 GOOD = """
 [dgps]
 endpoint = "/dev/ttyUSB0?baud=38400"

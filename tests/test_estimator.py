@@ -1,4 +1,4 @@
-"""Estimators (hil/estimator.py): gains, noise statistics against theory, wrap, gaps, GST sigmas.
+"""Estimators (hil/core/estimator.py): gains, noise statistics against theory, wrap, gaps, GST sigmas.
 
 Error bounds are not guessed: for a stationary per-axis gain L at measurement interval T the posterior
 error obeys e⁺ ← (I − L H)(F e⁺ − d) + L n (d: what a constant-velocity model misses, [aT²/2, aT] for
@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_are, solve_discrete_lyapunov
 
-from hil.estimator import (PAPER_GAIN, PAPER_NOISE_RATIO_PER_S3, FilterpyKalman, PaperKalman,
+from hil.core.estimator import (PAPER_GAIN, PAPER_NOISE_RATIO_PER_S3, FilterpyKalman, PaperKalman,
                            constant_velocity_gain, noise_ratio_for_position_gain, paper_gain)
-from hil.frames import wrap_deg
+from hil.base.frames import wrap_deg
 
 PRINTED_L = (0.07945, 0.36869)  # Tomera 2016, eq. 49
 H = np.array([[1.0, 0.0]])

@@ -6,9 +6,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hil.lockstep import run_lockstep
-from hil.mission import load_mission
-from hil.report import load_run
+from hil.run.lockstep import run_lockstep
+from hil.config.mission import load_mission
+from hil.report.run_report import load_run
 
 
 def sail_with(tmp_path, **sim_changes):

@@ -1,12 +1,12 @@
-"""Waypoint guidance (hil/guidance.py): route validation, eq. 4 course, eq. 5 switching, cross-track sign."""
+"""Waypoint guidance (hil/core/guidance.py): route validation, eq. 4 course, eq. 5 switching, cross-track sign."""
 from __future__ import annotations
 
 import math
 
 import pytest
 
-from hil.frames import wrap_deg
-from hil.guidance import Route, WaypointGuidance
+from hil.base.frames import wrap_deg
+from hil.core.guidance import Route, WaypointGuidance
 
 SQUARE = Route(waypoints_m=((0.0, 0.0), (100.0, 0.0), (100.0, 100.0)), acceptance_radii_m=(5.0, 10.0, 10.0),
                leg_speeds_m_s=(0.8, 0.5))

@@ -8,9 +8,9 @@ import pytest
 
 from hil.ident.nomoto import identify_record
 from hil.ident.sources import find_manoeuvre_windows, read_record
-from hil.lockstep import run_lockstep
-from hil.mission import load_mission
-from hil.trials import TrialSettings, trial_mission
+from hil.run.lockstep import run_lockstep
+from hil.config.mission import load_mission
+from hil.core.trials import TrialSettings, trial_mission
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,7 @@
 """Identifying the simulated Blue Lady from `hil trial zigzag` logs at 0.5 m/s (issue 5, "Done when").
 
 Zig-zags A/A at A = 1, 5, 10, 20 deg, 400 s after execute, logged to MCAP by the trial command's
-own code (hil.cli_ident.run_trial), identified by `hil identify LOG --order 2 --json` from the
+own code (hil.cli.ident.run_trial), identified by `hil identify LOG --order 2 --json` from the
 gyrocompass heading (second order: a zig-zag excites frequencies near 1/T, where the first-order
 model is not the low-frequency one, so first-order fits give a K and T a few % lower still).
 
@@ -52,10 +52,10 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from hil.cli import main
-from hil.cli_ident import run_trial
-from hil.mission import bundled_mission_path, load_mission
-from hil.trials import TrialSettings
+from hil.cli.main import main
+from hil.cli.ident import run_trial
+from hil.config.mission import bundled_mission_path, load_mission
+from hil.core.trials import TrialSettings
 from sim.blue_lady import BLUE_LADY, HullParameters
 from sim.linearize import derivatives_from_hull, nomoto_second_order, sway_yaw_matrices
 from sim.plant import BlueLadyPlant

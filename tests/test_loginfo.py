@@ -12,10 +12,10 @@ import pytest
 from mcap.writer import Writer
 
 from hil import __version__
-from hil.lockstep import run_lockstep
-from hil.loginfo import ProgressBar, log_info
-from hil.mcaplog import LogError, read_messages
-from hil.mission import bundled_mission_path, load_mission
+from hil.run.lockstep import run_lockstep
+from hil.log.loginfo import ProgressBar, log_info
+from hil.log.mcaplog import LogError, read_messages
+from hil.config.mission import bundled_mission_path, load_mission
 
 DURATION_S = 60.0
 OUTAGE_S = (30.0, 40.0)  # a DGPS outage [start, end) of sample time, s

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from hil.logprocess import BATCH_RECORDS, LogProcess
-from hil.mcaplog import LogError, McapLog, read_messages
-from hil.records import Record, event
+from hil.log.logprocess import BATCH_RECORDS, LogProcess
+from hil.log.mcaplog import LogError, McapLog, read_messages
+from hil.core.records import Record, event
 from support import wait_until
 
 METADATA = {"mission": {"name": "test", "rate_hz": "10.0"}}
@@ -83,8 +83,8 @@ def test_sim_with_an_unwritable_log_gets_one_line_and_status_2(tmp_path):
 
 CALLER = """\
 import os, signal, sys
-from hil.logprocess import LogProcess
-from hil.records import Record
+from hil.log.logprocess import LogProcess
+from hil.core.records import Record
 with LogProcess(sys.argv[1]) as log:
     for k in range(5000):
         log.write_record(Record('/estimate', k * 0.1, {'x_m': float(k)}))

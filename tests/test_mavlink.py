@@ -22,7 +22,7 @@ import pytest
 from drivers.calibration import ActuatorCalibration, PwmChannel, calibration_from_mapping
 from drivers.mavlink_link import (RESEND_PERIOD_S, UINT16_MAX, MavlinkActuatorLink, mavlink2,
                                   open_mavlink, parse_url)
-from sim.standin_vehicle import StandinVehicle
+from sim.standins.vehicle import StandinVehicle
 from support import free_port, wait_until
 
 DEADLINE_S = 8.0
@@ -84,7 +84,7 @@ def rig():
 
 def test_default_calibration_maps_ardupilot_rover_pwm_with_the_project_rudder_sign():
     cal = ActuatorCalibration()
-    # + rudder turns the bow to port (hil/frames.py) = steer left = below trim on Rover's steering
+    # + rudder turns the bow to port (hil/base/frames.py) = steer left = below trim on Rover's steering
     assert cal.rudder_deg_to_pwm(35.0) == 1100
     assert cal.rudder_deg_to_pwm(-35.0) == 1900
     assert cal.rudder_deg_to_pwm(0.0) == 1500

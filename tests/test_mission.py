@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from hil.config import ConfigError
-from hil.mission import bundled_mission_path, load_mission
+from hil.config.strict_toml import ConfigError
+from hil.config.mission import bundled_mission_path, load_mission
 
 GOOD = bundled_mission_path().read_text()
 

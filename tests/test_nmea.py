@@ -8,7 +8,7 @@ import pytest
 
 from drivers.lines import MAX_SENTENCE_BYTES, LineSplitter
 from drivers.nmea import REASONS, Decoded, NmeaDecoder
-from hil.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn
+from hil.base.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn
 
 KNOT_M_S = 1852.0 / 3600.0
 
@@ -80,7 +80,7 @@ def test_gst_heading_and_rate_of_turn():
     sigma = decode(GST_TRIMBLE).sample
     assert sigma == PositionSigma(t_s=12.5, sigma_lat_m=0.023, sigma_lon_m=0.020,
                                   utc_s=17 * 3600 + 28 * 60 + 14.0)
-    # 274.07° in NMEA's [0, 360) is -85.93° in hil.frames' (-180, 180]
+    # 274.07° in NMEA's [0, 360) is -85.93° in hil.base.frames' (-180, 180]
     assert decode(HDT_LAKE).sample == Heading(t_s=12.5, heading_deg=pytest.approx(-85.93), mode="")
     assert decode(THS_LAKE).sample == Heading(t_s=12.5, heading_deg=pytest.approx(-85.93), mode="A")
     assert decode(ROT_LAKE).sample == RateOfTurn(t_s=12.5, rate_of_turn_deg_s=pytest.approx(-0.21))

@@ -18,17 +18,17 @@ from mcap.writer import Writer
 from drivers.calibration import ActuatorCalibration
 from drivers.mavlink_link import MavlinkActuatorLink
 from drivers.transport import LineReader
-from hil.intake import Intake
-from hil.lockstep import run_lockstep
-from hil.mcaplog import LogError, McapLog, read_messages, read_metadata
-from hil.mission import load_mission
-from hil.replay import load_recorded, replay_gateway
-from hil.replay_sim import (NomotoParameters, compare_tracks, fit_percent, load_signals,
+from hil.run.intake import Intake
+from hil.run.lockstep import run_lockstep
+from hil.log.mcaplog import LogError, McapLog, read_messages, read_metadata
+from hil.config.mission import load_mission
+from hil.replay.gateway import load_recorded, replay_gateway
+from hil.replay.sim import (NomotoParameters, compare_tracks, fit_percent, load_signals,
                             nomoto_from_json, replay_sim)
-from hil.replay_wire import WirePlayer, load_wire_recording
-from hil.runmeta import run_metadata
-from hil.samples import ActuatorState
-from hil.step import Gateway
+from hil.replay.wire import WirePlayer, load_wire_recording
+from hil.log.runmeta import run_metadata
+from hil.base.samples import ActuatorState
+from hil.core.step import Gateway
 from sim.nomoto import NomotoFirstOrder
 from support import free_port, wait_until
 
@@ -326,7 +326,7 @@ def test_bad_input_is_one_line_and_status_2(recorded, tmp_path, mode):
 
 
 def test_bad_options_are_refused(recorded, tmp_path, capsys):
-    from hil.cli import main
+    from hil.cli.main import main
     for args, fragment in ((("--mode", "wire", "--speed", "0"), "--speed"),
                            (("--mode", "gateway", "--plant", "nomoto"), "apply to --mode sim"),
                            (("--mode", "sim", "--nomoto", "x.json"), "needs --plant nomoto"),
@@ -350,8 +350,8 @@ def test_load_functions_raise_log_error_for_foreign_files(tmp_path):
 def test_wire_replay_into_the_real_time_run_reproduces_the_recorded_estimates(recorded, tmp_path):
     """10 recorded seconds at the recorded timing into `hil run`'s BoatRun: DGPS over a pty, gyro
     over UDP, actuator feedback from the MAVLink stand-in; its estimates against the recorded ones."""
-    boat = pytest.importorskip("hil.boat")
-    from hil.devices import load_devices
+    boat = pytest.importorskip("hil.run.boat")
+    from hil.config.devices import load_devices
 
     gyro_port, mav_port = free_udp_port(), free_udp_port()
     recording = load_wire_recording(recorded, duration_s=10.0)

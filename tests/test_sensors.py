@@ -10,8 +10,8 @@ from pynmeagps import NMEAReader
 from pynmeagps.nmeatypes_core import VALCKSUM, VALMSGID
 
 from drivers.nmea import NmeaDecoder
-from hil.frames import LocalFrame, wrap_deg
-from hil.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn
+from hil.base.frames import LocalFrame, wrap_deg
+from hil.base.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn
 from sim.sensors import DgpsConfig, DgpsSim, GyroConfig, GyroSim
 from sim.truth import Truth
 

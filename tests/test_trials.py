@@ -1,4 +1,4 @@
-"""Standard manoeuvres (hil/trials.py) and their reports (hil/trial_report.py): the rudder laws on a
+"""Standard manoeuvres (hil/core/trials.py) and their reports (hil/report/trial_report.py): the rudder laws on a
 synthetic heading, then zig-zag and turning circle sailed in lockstep by the simulated Blue Lady."""
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from hil.estimator import Estimate
-from hil.mission import bundled_mission_path, load_mission
-from hil.trial_report import (first_crossing_s, fit_circle, format_trial_report, overshoot_limits_deg,
+from hil.core.estimator import Estimate
+from hil.config.mission import bundled_mission_path, load_mission
+from hil.report.trial_report import (first_crossing_s, fit_circle, format_trial_report, overshoot_limits_deg,
                               trial_report, zigzag_overshoots)
-from hil.report import load_run
-from hil.trials import TrialSettings, make_manoeuvre
+from hil.report.run_report import load_run
+from hil.core.trials import TrialSettings, make_manoeuvre
 
 DT_S = 0.1
 
@@ -134,7 +134,7 @@ def test_imo_overshoot_bands():
 
 # -- sailed in lockstep ------------------------------------------------------------------------
 def sail(tmp_path, settings: TrialSettings):
-    from hil.cli_ident import run_trial
+    from hil.cli.ident import run_trial
     mission = load_mission(bundled_mission_path("silm-trial"))
     return run_trial(mission, settings, tmp_path / f"{settings.kind}.mcap")
 

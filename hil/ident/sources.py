@@ -1,7 +1,7 @@
 """Steering records for identification: CSV files and the gateway's MCAP logs.
 
 CSV: a header naming ``t`` (s), ``delta_deg`` and ``r_deg_s`` and/or ``psi_deg``; other columns are
-ignored. MCAP (log contract of hil/contract.py, message encoding ``json``, log_time in ns):
+ignored. MCAP (log contract of hil/log/contract.py, message encoding ``json``, log_time in ns):
 - rudder: ``/actuators/state`` {rudder_deg} (the measured rudder, preferred), else ``/control``
   {rudder_cmd_deg} (the command: a rate-limited rudder lags it);
 - yaw: ``/gyro/heading`` {heading_deg, rate_of_turn_deg_s (may be null)} or ``/estimate``
@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from hil.ident.modulating import DEFAULT_GAP_FACTOR, IdentificationError, time_base_problem
-from hil.mcaplog import LogError, iter_log
+from hil.log.mcaplog import LogError, iter_log
 
 HEADING_TOPICS = {"gyro": ("/gyro/heading", "heading_deg", "rate_of_turn_deg_s"),
                   "estimate": ("/estimate", "psi_deg", "r_deg_s")}

@@ -17,13 +17,13 @@ import tempfile
 import time
 from pathlib import Path
 
-from hil.guidance import Route
-from hil.lockstep import run_lockstep
-from hil.mission import load_mission
-from hil.replay import load_recorded
-from hil.intake import Intake
-from hil.samples import ActuatorState
-from hil.step import Gateway
+from hil.core.guidance import Route
+from hil.run.lockstep import run_lockstep
+from hil.config.mission import load_mission
+from hil.replay.gateway import load_recorded
+from hil.run.intake import Intake
+from hil.base.samples import ActuatorState
+from hil.core.step import Gateway
 
 # The bundled route and back along a parallel line: about 1 460 m, 30 minutes at 0.8 m/s.
 LONG_ROUTE = ((0.0, 0.0), (400.0, 0.0), (600.0, 120.0), (700.0, 400.0), (500.0, 500.0), (200.0, 450.0))

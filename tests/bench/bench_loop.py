@@ -34,8 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hil.mcaplog import read_messages
-from hil.mission import bundled_mission_path
+from hil.log.mcaplog import read_messages
+from hil.config.mission import bundled_mission_path
 from machine_probe import build_probe, probing
 
 PROBE_PRIORITY = 11     # above the gateway's SCHED_FIFO 10: the gateway's own work never delays it

@@ -1,0 +1,6 @@
+"""`python -m hil.cli`: the same as the `hil` console script."""
+import sys
+
+from hil.cli.main import main
+
+sys.exit(main())

@@ -1,0 +1,68 @@
+"""The lockstep subcommands of `hil`: ``sim`` (sail a mission on the simulated boat) and ``report``
+(quality indices and plots of a recorded log)."""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from hil.cli.common import default_log_path, positive_seconds
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    from hil.run.lockstep import run_lockstep
+    from hil.config.mission import load_mission
+    from hil.report.plots import write_plots
+    from hil.report.run_report import format_report, load_run, summarize
+
+    mission = load_mission(args.mission)
+    if args.controller:
+        mission = mission.with_controller(args.controller)
+    log_path = Path(args.log) if args.log else default_log_path(mission.name, Path(args.logs_dir))
+    result = run_lockstep(mission, log_path, duration_s=args.duration)
+    run = load_run(result.log_path)
+    summary = summarize(run)
+    summary["wall_seconds"] = result.wall_seconds
+    summary["speedup"] = result.sim_seconds / result.wall_seconds if result.wall_seconds else None
+    summary["rejected_sentences"] = result.rejected
+    summary["plots"] = [str(p) for p in write_plots(run)] if not args.no_plots else []
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(format_report(summary))
+        print(f"\nsimulated {result.sim_seconds:.0f} s in {result.wall_seconds:.1f} s wall "
+              f"({summary['speedup']:.0f}x real time); plots: {', '.join(summary['plots']) or 'none'}")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from hil.report.plots import write_plots
+    from hil.report.run_report import format_report, load_run, summarize
+
+    start = time.perf_counter()
+    run = load_run(args.log)
+    summary = summarize(run)
+    summary["plots"] = [str(p) for p in write_plots(run)] if not args.no_plots else []
+    summary["wall_seconds"] = time.perf_counter() - start
+    print(json.dumps(summary) if args.json else format_report(summary))
+    return 0
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    """Add ``sim`` and ``report`` to the `hil` command's subparsers."""
+    sim = commands.add_parser("sim", help="sail a mission on the simulated boat in lockstep")
+    sim.add_argument("mission", nargs="?", help="mission TOML (default: the bundled silm-3leg)")
+    sim.add_argument("--controller", choices=("lqg", "pdpi"), help="override the mission's controller")
+    sim.add_argument("--duration", type=positive_seconds, help="stop after S simulated seconds")
+    sim.add_argument("--json", action="store_true", help="print one JSON summary object")
+    sim.add_argument("--log", help="log path (default: logs/<mission>-<UTC time>.mcap)")
+    sim.add_argument("--logs-dir", default="logs", help="directory for logs (default: logs)")
+    sim.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    sim.set_defaults(func=cmd_sim)
+
+    report = commands.add_parser("report", help="quality indices and plots of a recorded log")
+    report.add_argument("log", help="an MCAP log of a gateway run")
+    report.add_argument("--json", action="store_true", help="print one JSON summary object")
+    report.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    report.set_defaults(func=cmd_report)

@@ -1,0 +1,195 @@
+"""Devices files (TOML): where the boat's DGPS, gyrocompass and actuator board are, how they speak,
+and how actuator values map to PWM. docs/hil.md documents every field; hil/config/missions/boat.devices.example.toml
+is a commented example.
+
+::
+
+    [dgps]                                   # NMEA 0183: GGA, RMC, GST
+    endpoint = "/dev/ttyUSB0?baud=38400"     # drivers.endpoint forms: device path, socket://, udp://
+    protocol = "nmea0183"
+
+    [gyro]                                   # NMEA 0183: HDT, THS, ROT
+    endpoint = "udp://:10111"
+
+    [actuators]                              # MAVLink 2 to an ArduPilot Rover board
+    endpoint = "/dev/ttyACM0?baud=115200"    # pymavlink forms: udpin:, udpout:, tcp:, tcpin:, serial
+    protocol = "mavlink2"
+    link_timeout_s = 2.0
+    [actuators.calibration]                  # drivers.calibration.ActuatorCalibration
+    method = "rc_override"
+    rudder = { channel = 1, min_us = 1100, trim_us = 1500, max_us = 1900, reversed = false }
+    throttle = { channel = 3 }
+
+    [loop]
+    realtime_priority = 10                   # SCHED_FIFO priority asked for; 0: do not ask
+    log_queue_records = 100000               # bound of the log writer's queue
+
+Reading is strict, as for missions (hil.config.strict_toml): every value type- and range-checked, unknown keys
+refused, and a bad file raises ConfigError naming file, dotted field and reason (one line, exit 2).
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+from drivers.calibration import METHODS, ActuatorCalibration, PwmChannel
+from drivers.endpoint import Endpoint, parse_endpoint
+from drivers.mavlink_link import parse_url
+from hil.config.strict_toml import ConfigError, Table, dataclass_from_table, load_toml
+
+NMEA_SOURCES = ("dgps", "gyro")
+"""The NMEA devices, named as hil.run.intake's sources."""
+NMEA_PROTOCOLS = ("nmea0183",)
+ACTUATOR_PROTOCOLS = ("mavlink2",)
+DEVICE_NAMES = (*NMEA_SOURCES, "actuators")
+
+
+@dataclass(frozen=True)
+class NmeaDevice:
+    """A sensor speaking NMEA 0183 on one endpoint (drivers.endpoint); name is its intake source."""
+    name: str
+    endpoint: Endpoint
+    protocol: str = "nmea0183"
+
+
+@dataclass(frozen=True)
+class ActuatorDevice:
+    """The actuator board: a MAVLink 2 link (pymavlink URL), its calibration and link-lost timeout (s).
+
+    target_system: the vehicle's MAVLink system id, or None to take the first vehicle heard.
+    """
+    endpoint: str
+    calibration: ActuatorCalibration = ActuatorCalibration()
+    protocol: str = "mavlink2"
+    link_timeout_s: float = 2.0
+    target_system: int | None = None
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """Real-time loop settings: the SCHED_FIFO priority asked for (0: stay SCHED_OTHER) and the bound
+    of the log writer's queue (records; a full queue drops and counts, never blocks the loop)."""
+    realtime_priority: int = 10
+    log_queue_records: int = 100_000
+
+
+@dataclass(frozen=True)
+class Devices:
+    """A whole devices file, validated. ``source_text`` is logged as MCAP metadata."""
+    dgps: NmeaDevice
+    gyro: NmeaDevice
+    actuators: ActuatorDevice
+    loop: LoopSettings = LoopSettings()
+    source_path: str = ""
+    source_text: str = dataclasses.field(default="", repr=False)
+
+    @property
+    def nmea(self) -> tuple[NmeaDevice, NmeaDevice]:
+        return self.dgps, self.gyro
+
+
+def load_devices(path: str | Path) -> Devices:
+    """Read and validate a devices file; ConfigError naming file, field and reason if it is bad."""
+    data, text = load_toml(path)
+    devices = parse_devices(Table(data, path, ""))
+    return dataclasses.replace(devices, source_path=str(path), source_text=text)
+
+
+def parse_devices(root: Table) -> Devices:
+    """Devices from a parsed TOML root table (unknown keys anywhere refused)."""
+    dgps = _nmea_device(root, "dgps")
+    gyro = _nmea_device(root, "gyro")
+    actuators = _actuator_device(root.table("actuators"))
+    loop = _loop_settings(root.table("loop"))
+    root.refuse_unknown()
+    return Devices(dgps=dgps, gyro=gyro, actuators=actuators, loop=loop)
+
+
+def _nmea_device(root: Table, name: str) -> NmeaDevice:
+    table = root.table(name)
+    text = table.string("endpoint")
+    try:
+        endpoint = parse_endpoint(text)
+    except ValueError as exc:
+        raise table.error("endpoint", str(exc)) from None
+    if endpoint.kind == "udpout":
+        raise table.error("endpoint", f"{text!r} sends; the gateway listens for a sensor "
+                                      "(udp://HOST:PORT)")
+    protocol = table.string("protocol", "nmea0183", choices=NMEA_PROTOCOLS)
+    table.refuse_unknown()
+    return NmeaDevice(name=name, endpoint=endpoint, protocol=protocol)
+
+
+def _actuator_device(table: Table) -> ActuatorDevice:
+    url = table.string("endpoint")
+    try:
+        parse_url(url)
+    except ValueError as exc:
+        raise table.error("endpoint", str(exc)) from None
+    protocol = table.string("protocol", "mavlink2", choices=ACTUATOR_PROTOCOLS)
+    link_timeout_s = table.number("link_timeout_s", 2.0, minimum=1.0, exclusive_minimum=True,
+                                  maximum=60.0)
+    target_system = (table.integer("target_system", minimum=1) if table.has("target_system")
+                     else None)
+    if target_system is not None and target_system > 255:
+        raise table.error("target_system", f"must be a MAVLink system id 1..255, got {target_system}")
+    calibration = _calibration(table.table("calibration"))
+    table.refuse_unknown()
+    return ActuatorDevice(endpoint=url, calibration=calibration, protocol=protocol,
+                          link_timeout_s=link_timeout_s, target_system=target_system)
+
+
+def _calibration(table: Table) -> ActuatorCalibration:
+    defaults = ActuatorCalibration()
+    rudder = _channel(table.table("rudder"), defaults.rudder)
+    throttle = _channel(table.table("throttle"), defaults.throttle)
+    method = table.string("method", defaults.method, choices=METHODS)
+    rudder_limit_deg = table.number("rudder_limit_deg", defaults.rudder_limit_deg,
+                                    minimum=0.0, exclusive_minimum=True, maximum=90.0)
+    propeller_max = table.number("propeller_max", defaults.propeller_max, minimum=0.0,
+                                 exclusive_minimum=True)
+    propeller_min = table.number("propeller_min", defaults.propeller_min, maximum=0.0)
+    control_group = table.integer("control_group", defaults.control_group, minimum=0)
+    table.refuse_unknown()
+    try:
+        return ActuatorCalibration(method=method, rudder=rudder, throttle=throttle,
+                                   rudder_limit_deg=rudder_limit_deg, propeller_max=propeller_max,
+                                   propeller_min=propeller_min, control_group=control_group)
+    except ValueError as exc:  # cross-field checks (shared channel, channel beyond the method's)
+        raise ConfigError(table.path, table.where, str(exc)) from None
+
+
+def _channel(table: Table, default: PwmChannel) -> PwmChannel:
+    try:
+        return dataclass_from_table(PwmChannel, table, base=default)
+    except ValueError as exc:  # PwmChannel's own checks: range, trim inside it, 1-based channel
+        raise ConfigError(table.path, table.where, str(exc)) from None
+
+
+def _loop_settings(table: Table) -> LoopSettings:
+    settings = LoopSettings(
+        realtime_priority=table.integer("realtime_priority", LoopSettings.realtime_priority,
+                                        minimum=0),
+        log_queue_records=table.integer("log_queue_records", LoopSettings.log_queue_records,
+                                        minimum=100))
+    if settings.realtime_priority > 99:
+        raise table.error("realtime_priority", "must be a SCHED_FIFO priority 1..99 (0: do not "
+                                               f"ask), got {settings.realtime_priority}")
+    table.refuse_unknown()
+    return settings
+
+
+def devices_toml(dgps: str, gyro: str, actuators: str, *, realtime_priority: int = 10,
+                 comment: str = "") -> str:
+    """The text of a devices file naming three endpoints with default calibration (for --sim)."""
+    header = "".join(f"# {line}\n" for line in comment.splitlines())
+    return (f"{header}[dgps]\nendpoint = {_quoted(dgps)}\nprotocol = \"nmea0183\"\n\n"
+            f"[gyro]\nendpoint = {_quoted(gyro)}\nprotocol = \"nmea0183\"\n\n"
+            f"[actuators]\nendpoint = {_quoted(actuators)}\nprotocol = \"mavlink2\"\n\n"
+            f"[actuators.calibration]\nmethod = \"rc_override\"\n\n"
+            f"[loop]\nrealtime_priority = {realtime_priority}\n")
+
+
+def _quoted(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'

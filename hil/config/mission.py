@@ -1,0 +1,204 @@
+"""Mission files (TOML): the route, the controller and its gains, the loop rate, and for the
+simulator the sensors, wind, current and seed. docs/mission.md documents every field.
+
+Waypoints are given in local metres (north_m, east_m) from the origin, or as lat_deg/lon_deg.
+Every value is checked; a bad file raises hil.config.strict_toml.ConfigError naming file, field and reason.
+"""
+from __future__ import annotations
+
+import dataclasses
+import importlib.resources
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+from hil.config.strict_toml import ConfigError, Table, dataclass_from_table, load_toml
+from hil.core.controllers import LqgGains, PdpiGains, SpeedGains
+from hil.base.frames import LocalFrame
+from hil.core.guidance import Route
+from hil.core.trials import TRIAL_KINDS, TrialSettings
+from sim.actuators import ActuatorConfig
+from sim.environment import Environment
+from sim.sensors import DgpsConfig, GyroConfig
+
+CONTROLLERS = ("lqg", "pdpi")
+ESTIMATORS = ("paper", "filterpy")
+DEFAULT_MISSION = "silm-3leg"
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Where the simulated boat starts: local metres, heading deg, surge speed m/s."""
+    north_m: float = 0.0
+    east_m: float = 0.0
+    psi_deg: float = 0.0
+    u_m_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class EstimatorSettings:
+    """The sensors' nominal update intervals (s): a stationary filter is designed for a rate."""
+    position_interval_s: float = 0.5
+    heading_interval_s: float = 0.1
+
+
+@dataclass(frozen=True)
+class FailsafeSettings:
+    """First failsafes (s, m/s). No valid fix for dgps_timeout_s: alarm, dead reckoning on the
+    filter's prediction; dead_reckoning_max_s later: hold the heading the boat had. No heading for
+    heading_timeout_s: alarm, rudder midships, propeller at the feed-forward of slow_speed_m_s."""
+    dgps_timeout_s: float = 3.0
+    dead_reckoning_max_s: float = 30.0
+    heading_timeout_s: float = 2.0
+    slow_speed_m_s: float = 0.3
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """Everything only the simulator needs."""
+    seed: int = 1
+    plant_step_s: float = 0.05  # RK4 step; the fastest plant pole is -0.2 1/s, sensors sample on a 0.1 s grid
+    start_utc: datetime = datetime(2016, 6, 1, 10, 0, 0, tzinfo=timezone.utc)
+    initial: InitialState = InitialState()
+    dgps: DgpsConfig = DgpsConfig()
+    gyro: GyroConfig = GyroConfig()
+    environment: Environment = Environment()
+    actuators: ActuatorConfig = ActuatorConfig()
+
+
+@dataclass(frozen=True)
+class Mission:
+    """A whole mission, validated. ``source_text`` is logged as MCAP metadata."""
+    name: str
+    origin_lat_deg: float
+    origin_lon_deg: float
+    route: Route
+    rate_hz: float = 10.0
+    controller: str = "lqg"
+    estimator: str = "paper"
+    estimator_settings: EstimatorSettings = EstimatorSettings()
+    max_duration_s: float = 3600.0
+    lqg: LqgGains = LqgGains()
+    pdpi: PdpiGains = PdpiGains()
+    speed: SpeedGains = SpeedGains()
+    rudder_limit_deg: float = 35.0
+    failsafe: FailsafeSettings = FailsafeSettings()
+    trial: TrialSettings | None = None
+    sim: SimSettings = SimSettings()
+    source_path: str = ""
+    source_text: str = field(default="", repr=False)
+
+    @property
+    def frame(self) -> LocalFrame:
+        return LocalFrame(self.origin_lat_deg, self.origin_lon_deg)
+
+    def with_controller(self, controller: str) -> "Mission":
+        if controller not in CONTROLLERS:
+            raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {controller!r}")
+        return dataclasses.replace(self, controller=controller)
+
+
+def bundled_mission_path(name: str = DEFAULT_MISSION) -> Path:
+    """Path of a mission shipped with the package (hil/config/missions/NAME.toml)."""
+    return Path(str(importlib.resources.files("hil.config") / "missions" / f"{name}.toml"))
+
+
+def load_mission(path: str | Path | None = None) -> Mission:
+    """Read and validate a mission file (the bundled default when path is None)."""
+    path = Path(path) if path is not None else bundled_mission_path()
+    data, text = load_toml(path)
+    root = Table(data, path, "")
+    mission = parse_mission(root, path)
+    root.refuse_unknown()
+    return dataclasses.replace(mission, source_path=str(path), source_text=text)
+
+
+def parse_mission(root: Table, path: str | Path) -> Mission:
+    head = root.table("mission")
+    name = head.string("name", Path(path).stem)
+    lat = head.number("origin_lat_deg", minimum=-89.9, maximum=89.9)
+    lon = head.number("origin_lon_deg", minimum=-180.0, maximum=180.0)
+    rate_hz = head.number("rate_hz", 10.0, minimum=1.0, maximum=100.0)
+    controller = head.string("controller", "lqg", choices=CONTROLLERS)
+    estimator = head.string("estimator", "paper", choices=ESTIMATORS)
+    max_duration_s = head.number("max_duration_s", 3600.0, minimum=0.0, exclusive_minimum=True)
+    rudder_limit_deg = head.number("rudder_limit_deg", 35.0, minimum=0.0, maximum=35.0,
+                                   exclusive_minimum=True)
+    head.refuse_unknown()
+    route = _parse_route(root.table("route"), LocalFrame(lat, lon))
+    return Mission(
+        name=name, origin_lat_deg=lat, origin_lon_deg=lon, route=route, rate_hz=rate_hz,
+        controller=controller, estimator=estimator, max_duration_s=max_duration_s,
+        rudder_limit_deg=rudder_limit_deg,
+        estimator_settings=dataclass_from_table(EstimatorSettings, root.table("estimator")),
+        lqg=dataclass_from_table(LqgGains, root.table("lqg")),
+        pdpi=dataclass_from_table(PdpiGains, root.table("pdpi")),
+        speed=dataclass_from_table(SpeedGains, root.table("speed")),
+        failsafe=dataclass_from_table(FailsafeSettings, root.table("failsafe")),
+        trial=_parse_trial(root) if root.has("trial") else None,
+        sim=_parse_sim(root.table("sim")),
+    )
+
+
+def _parse_route(table: Table, frame: LocalFrame) -> Route:
+    waypoints, radii = [], []
+    for point in table.tables("waypoint"):
+        if point.has("lat_deg") or point.has("lon_deg"):
+            if point.has("north_m") or point.has("east_m"):
+                raise point.error("lat_deg", "give either north_m/east_m or lat_deg/lon_deg, not both")
+            waypoints.append(frame.to_local(point.number("lat_deg", minimum=-90, maximum=90),
+                                            point.number("lon_deg", minimum=-180, maximum=180)))
+        else:
+            waypoints.append((point.number("north_m"), point.number("east_m")))
+        radii.append(point.number("acceptance_radius_m", minimum=0.0, exclusive_minimum=True))
+        point.refuse_unknown()
+    if len(waypoints) < 2:
+        raise table.error("waypoint", f"a route needs at least 2 waypoints, got {len(waypoints)}")
+    speeds = table.numbers("leg_speeds_m_s", minimum=0.0)
+    if len(speeds) != len(waypoints) - 1:
+        raise table.error("leg_speeds_m_s", f"needs one speed per leg ({len(waypoints) - 1}), "
+                                            f"got {len(speeds)}")
+    table.refuse_unknown()
+    try:
+        return Route(waypoints_m=tuple(waypoints), acceptance_radii_m=tuple(radii),
+                     leg_speeds_m_s=tuple(speeds))
+    except ValueError as exc:
+        raise table.error("waypoint", str(exc)) from None
+
+
+def _parse_trial(root: Table) -> TrialSettings:
+    table = root.table("trial")
+    trial = dataclass_from_table(TrialSettings, table)
+    if trial.kind not in TRIAL_KINDS:
+        raise table.error("kind", f"must be one of {', '.join(TRIAL_KINDS)}, got {trial.kind!r}")
+    problems = trial.problems()
+    if problems:
+        name, reason = problems[0].split(": ", 1)
+        raise table.error(name, reason)
+    return trial
+
+
+def _parse_sim(table: Table) -> SimSettings:
+    defaults = SimSettings()
+    start = table.raw("start_utc", defaults.start_utc)
+    if isinstance(start, str):
+        try:
+            start = datetime.fromisoformat(start)
+        except ValueError:
+            raise table.error("start_utc", f"must be an ISO 8601 date-time, got {start!r}") from None
+    if not isinstance(start, datetime):
+        raise table.error("start_utc", f"must be a date-time, got {start!r}")
+    if start.tzinfo is None:
+        start = start.replace(tzinfo=timezone.utc)
+    settings = SimSettings(
+        seed=table.integer("seed", defaults.seed, minimum=0),
+        plant_step_s=table.number("plant_step_s", defaults.plant_step_s, minimum=1e-4, maximum=0.1),
+        start_utc=start,
+        initial=dataclass_from_table(InitialState, table.table("initial")),
+        dgps=dataclass_from_table(DgpsConfig, table.table("dgps")),
+        gyro=dataclass_from_table(GyroConfig, table.table("gyro")),
+        environment=dataclass_from_table(Environment, table.table("environment")),
+        actuators=dataclass_from_table(ActuatorConfig, table.table("actuators")),
+    )
+    table.refuse_unknown()
+    return settings

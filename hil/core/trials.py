@@ -1,0 +1,221 @@
+"""Standard manoeuvres as a mission mode of the gateway: zig-zag (IMO MSC.137(76)), rudder step,
+turning circle. The same trial runs in the simulator and on the boat: in a trial mission the step
+takes its rudder from the manoeuvre instead of the track controller, and holds the propeller at the
+approach speed's steady setting f(u) (IMO: engine setting constant through the manoeuvre).
+
+Phases (t from the first tick the gateway has a position and a heading):
+- approach, ``approach_s``: rudder midships, straight course (IMO: "steady approach with zero yaw
+  rate"); the heading at its end is the base course ψ0.
+- execute: the rudder goes to the amplitude A on the first side. Rudder sign (hil/base/frames.py):
+  positive δ turns the bow to port, so "to starboard" is δ = −A, and the heading change
+  Δψ = wrap(ψ − ψ0) is positive to starboard.
+- zigzag A/S (S = ``switch_heading_deg``, S = A when 0, as in 10/10 and 20/20): each time Δψ reaches
+  S on the side the rudder turns towards, the rudder is reversed to A on the other side. The trial
+  ends after ``reversals`` reversals once the heading turns back (the last overshoot is complete),
+  or ``duration_s`` after execute.
+- step: the rudder holds A for ``duration_s``.
+- turn (turning circle): the rudder holds A until the heading has turned ``turn_heading_change_deg``
+  (unwrapped; IMO: at least 540° so the steady circle is seen), or ``duration_s`` after execute.
+The end sets the mission finished (rudder midships, propeller stopped: hil/core/step.py).
+
+Event texts (the /events topic, name ``trial.phase``): the first one names the trial as
+``TRIAL_TITLE_FORMAT`` does, so a log's report knows what was sailed (hil/report/trial_report.py).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+from hil.core.estimator import Estimate
+from hil.base.frames import wrap_deg
+
+TRIAL_KINDS = ("zigzag", "step", "turn")
+# First event of a trial: "trial zigzag 10/10 deg" (parsed back by hil.report.trial_report.trial_title)
+TRIAL_TITLE_FORMAT = "trial {kind} {amplitude:g}/{switch:g} deg"
+
+
+@dataclass(frozen=True)
+class TrialSettings:
+    """A manoeuvre: kind, rudder amplitude (deg), heading change that triggers each zig-zag rudder
+    reversal (deg, 0 = the amplitude, as in 10/10 and 20/20), approach speed (m/s), first rudder to
+    starboard or port, time on a straight course before the manoeuvre (s), and its length after
+    execute (s). ``reversals``: zig-zag rudder reversals before the trial ends (0 = run for
+    duration_s; IMO's 10/10 needs 2 for both overshoots). ``turn_heading_change_deg``: heading
+    change (deg) that ends a turning circle."""
+    kind: str = "zigzag"
+    amplitude_deg: float = 10.0
+    switch_heading_deg: float = 0.0
+    approach_speed_m_s: float = 0.5
+    first_to_starboard: bool = True
+    approach_s: float = 30.0
+    duration_s: float = 600.0
+    reversals: int = 0
+    turn_heading_change_deg: float = 540.0
+
+    def problems(self) -> list[str]:
+        """What is out of range, one text per field ("field: reason"); empty when the settings are
+        sound. (Not raised from __post_init__, so a mission file's loader can name the file.)"""
+        out = [] if self.kind in TRIAL_KINDS else [
+            f"kind: must be one of {', '.join(TRIAL_KINDS)}, got {self.kind!r}"]
+        checks = {"amplitude_deg": (0.0 < self.amplitude_deg <= 35.0, "must be in (0, 35]"),
+                  "switch_heading_deg": (0.0 <= self.switch_heading_deg < 180.0, "must be in [0, 180)"),
+                  "approach_speed_m_s": (self.approach_speed_m_s > 0.0, "must be > 0"),
+                  "approach_s": (self.approach_s >= 0.0, "must be >= 0"),
+                  "duration_s": (self.duration_s > 0.0, "must be > 0"),
+                  "reversals": (self.reversals >= 0, "must be >= 0"),
+                  "turn_heading_change_deg": (self.turn_heading_change_deg > 0.0, "must be > 0")}
+        for name, (ok, reason) in checks.items():
+            value = getattr(self, name)
+            if not (ok and math.isfinite(float(value))):
+                out.append(f"{name}: {reason}, got {value!r}")
+        return out
+
+    @property
+    def switch_deg(self) -> float:
+        """The heading change that reverses a zig-zag's rudder (deg)."""
+        return self.switch_heading_deg or self.amplitude_deg
+
+    @property
+    def first_rudder_deg(self) -> float:
+        """The executed rudder angle, signed (positive turns the bow to port)."""
+        return -self.amplitude_deg if self.first_to_starboard else self.amplitude_deg
+
+    @property
+    def title(self) -> str:
+        return TRIAL_TITLE_FORMAT.format(kind=self.kind, amplitude=self.amplitude_deg,
+                                         switch=self.switch_deg if self.kind == "zigzag" else 0)
+
+
+@dataclass(frozen=True, slots=True)
+class ManoeuvreOutput:
+    rudder_cmd_deg: float
+    finished: bool
+    event: str | None = None  # a text for /events when the manoeuvre changes phase
+
+
+class Manoeuvre(Protocol):
+    def update(self, t_s: float, estimate: Estimate) -> ManoeuvreOutput: ...
+
+
+class _Trial:
+    """Approach, execute and the kind's own rudder law (module docstring)."""
+
+    def __init__(self, settings: TrialSettings) -> None:
+        self.settings = settings
+        self.start_s: float | None = None
+        self.execute_s: float | None = None
+        self.base_course_deg = 0.0
+        self.rudder_deg = 0.0
+        self.turned_deg = 0.0  # unwrapped heading change since execute (deg, + to starboard)
+        self._last_psi_deg = 0.0
+
+    def update(self, t_s: float, estimate: Estimate) -> ManoeuvreOutput:
+        s = self.settings
+        if self.start_s is None:
+            self.start_s = t_s
+            return ManoeuvreOutput(0.0, False, f"{s.title}: approach {s.approach_s:g} s at "
+                                               f"{s.approach_speed_m_s:g} m/s, rudder midships")
+        if self.execute_s is None:
+            if t_s - self.start_s < s.approach_s:
+                return ManoeuvreOutput(0.0, False)
+            self.execute_s = t_s
+            self.base_course_deg = self._last_psi_deg = estimate.psi_deg
+            self.rudder_deg = s.first_rudder_deg
+            return ManoeuvreOutput(self.rudder_deg, False,
+                                   f"execute: rudder {_side_text(self.rudder_deg)}, base course "
+                                   f"{estimate.psi_deg:.1f} deg")
+        self.turned_deg += wrap_deg(estimate.psi_deg - self._last_psi_deg)
+        self._last_psi_deg = estimate.psi_deg
+        if t_s - self.execute_s >= s.duration_s:
+            return ManoeuvreOutput(0.0, True, f"end: {s.duration_s:g} s after execute")
+        return self._law(t_s, estimate)
+
+    def _law(self, t_s: float, estimate: Estimate) -> ManoeuvreOutput:
+        return ManoeuvreOutput(self.rudder_deg, False)
+
+
+class ZigZag(_Trial):
+    """Rudder to ±A, reversed each time the heading change reaches ±S (IMO MSC.137(76), 10/10, 20/20)."""
+
+    def __init__(self, settings: TrialSettings) -> None:
+        super().__init__(settings)
+        self.reversal_count = 0
+        self._peak_deg = 0.0
+
+    def _law(self, t_s: float, estimate: Estimate) -> ManoeuvreOutput:
+        s = self.settings
+        change_deg = wrap_deg(estimate.psi_deg - self.base_course_deg)
+        # rudder to starboard (δ < 0) turns the heading change positive
+        towards = -math.copysign(1.0, self.rudder_deg)
+        if s.reversals and self.reversal_count >= s.reversals:
+            # the last overshoot ends when the heading stops moving away (its peak passed)
+            away = -towards * change_deg  # the reversed rudder pulls against the motion
+            if away > self._peak_deg:
+                self._peak_deg = away
+            elif away < self._peak_deg - 0.5:
+                return ManoeuvreOutput(0.0, True, f"end: {self.reversal_count} reversals, "
+                                                  "last overshoot complete")
+            return ManoeuvreOutput(self.rudder_deg, False)
+        if towards * change_deg >= s.switch_deg:
+            self.rudder_deg = -self.rudder_deg
+            self.reversal_count += 1
+            self._peak_deg = -math.inf
+            return ManoeuvreOutput(self.rudder_deg, False,
+                                   f"reversal {self.reversal_count}: heading change "
+                                   f"{change_deg:+.1f} deg, rudder {_side_text(self.rudder_deg)}")
+        return ManoeuvreOutput(self.rudder_deg, False)
+
+
+class TurningCircle(_Trial):
+    """Rudder held at A until the heading has turned turn_heading_change_deg."""
+
+    def _law(self, t_s: float, estimate: Estimate) -> ManoeuvreOutput:
+        if abs(self.turned_deg) >= self.settings.turn_heading_change_deg:
+            return ManoeuvreOutput(0.0, True, f"end: heading turned {self.turned_deg:+.0f} deg")
+        return ManoeuvreOutput(self.rudder_deg, False)
+
+
+def make_manoeuvre(settings: TrialSettings) -> Manoeuvre:
+    """The manoeuvre of a trial mission, fresh (its clock starts at its first update)."""
+    if settings.kind == "zigzag":
+        return ZigZag(settings)
+    if settings.kind == "turn":
+        return TurningCircle(settings)
+    return _Trial(settings)  # step: the rudder holds the executed angle
+
+
+def _side_text(rudder_deg: float) -> str:
+    side = "port" if rudder_deg > 0 else "starboard"
+    return f"{abs(rudder_deg):g} deg to {side} ({rudder_deg:+g})"
+
+
+# A trial's route: one leg along the initial heading, far longer than any trial sails, so guidance
+# (which still runs: its cross-track is logged) never finishes the mission during a manoeuvre (m).
+TRIAL_LEG_M = 10_000.0
+TRIAL_ACCEPTANCE_RADIUS_M = 30.0
+# Time allowed after the manoeuvre's own end before a run is cut off (s).
+TRIAL_MARGIN_S = 60.0
+
+
+def trial_mission(mission, settings: TrialSettings):
+    """``mission`` (a hil.config.mission.Mission) turned into a trial: the manoeuvre, a route of one long leg
+    from the simulated start along its heading at the approach speed, the simulated boat started at
+    that speed, and a duration that covers approach and manoeuvre. On the boat only the [trial]
+    table matters: the approach starts wherever the boat is."""
+    import dataclasses
+
+    from hil.core.guidance import Route
+
+    initial = dataclasses.replace(mission.sim.initial, u_m_s=settings.approach_speed_m_s)
+    heading_rad = math.radians(initial.psi_deg)
+    end = (initial.north_m + TRIAL_LEG_M * math.cos(heading_rad),
+           initial.east_m + TRIAL_LEG_M * math.sin(heading_rad))
+    route = Route(waypoints_m=((initial.north_m, initial.east_m), end),
+                  acceptance_radii_m=(TRIAL_ACCEPTANCE_RADIUS_M,) * 2,
+                  leg_speeds_m_s=(settings.approach_speed_m_s,))
+    return dataclasses.replace(
+        mission, trial=settings, route=route,
+        max_duration_s=max(mission.max_duration_s,
+                           settings.approach_s + settings.duration_s + TRIAL_MARGIN_S),
+        sim=dataclasses.replace(mission.sim, initial=initial))

@@ -1,0 +1,170 @@
+"""An MCAP log written by a process of its own, for runs bound by one core (lockstep).
+
+Encoding the records as JSON and framing them as MCAP is about a quarter of a lockstep run; here it
+happens in a child process on the other core while the caller only batches records and pickles
+them. The file is the one McapLog writes in-process, byte for byte (the child *is* an McapLog).
+
+The child is ``python -m hil.log.logprocess PATH EPOCH_NS`` in a session of its own: it does not
+re-import the caller's main module (as multiprocessing would), Ctrl-C on the terminal does not
+reach it, and when the caller dies its stdin ends and it still finishes the file. Protocol: the
+metadata and then batches of (topic, t_s, message) tuples as pickles on its stdin, None to end;
+one status line back on its stdout after opening (``ready`` or ``error TEXT``) and one at the end
+(``done MESSAGES`` or ``error TEXT``).
+
+Not for the real-time loop: there the writer must drop records when it falls behind
+(hil/run/realtime.py), whereas this one never drops and makes the caller wait when the child is busy.
+
+Errors: a log that cannot be opened raises LogError at construction; one that fails while being
+written (disk full, the child killed) raises LogError at close, after the caller's run has ended.
+"""
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import subprocess
+import sys
+from collections.abc import Iterable
+from pathlib import Path
+from typing import BinaryIO
+
+from hil.log.mcaplog import LogError, McapLog
+from hil.core.records import Record
+
+BATCH_RECORDS = 2000   # about 0.1 MB pickled: few writes, and the child starts early
+_PACKAGE_ROOT = str(Path(__file__).resolve().parents[2])
+
+
+class LogProcess:
+    """McapLog's writing interface (write_record, write_records, close, with) over a child process."""
+
+    def __init__(self, path: str | Path, metadata: dict[str, dict[str, str]] | None = None,
+                 epoch_ns: int = 0) -> None:
+        self.path = Path(path)
+        self.messages_written = 0
+        self._batch: list[tuple] = []
+        self._closed = False
+        self._child_gone = False
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+            p for p in (_PACKAGE_ROOT, os.environ.get("PYTHONPATH")) if p))
+        self._process = subprocess.Popen(
+            [sys.executable, "-m", "hil.log.logprocess", str(self.path), str(epoch_ns)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env,
+            start_new_session=True)
+        assert self._process.stdin is not None and self._process.stdout is not None
+        self._stdin: BinaryIO = self._process.stdin
+        self._send(metadata)
+        status, text = self._answer()
+        if status != "ready":
+            self._finish_process()
+            raise LogError(text)
+
+    def _answer(self) -> tuple[str, str]:
+        line = self._process.stdout.readline().decode(errors="replace").rstrip("\n")
+        if not line:
+            return "error", (f"{self.path}: the log writer process died "
+                             f"(exit code {self._process.wait(timeout=30)}); the file is incomplete")
+        status, _, text = line.partition(" ")
+        return status, text
+
+    def _send(self, item: object) -> None:
+        if self._child_gone:
+            return
+        try:
+            pickle.dump(item, self._stdin, protocol=pickle.HIGHEST_PROTOCOL)
+            self._stdin.flush()
+        except OSError:  # BrokenPipeError and kin: the child is gone, close() says so
+            self._child_gone = True
+
+    def write_record(self, record: Record) -> None:
+        self._batch.append(tuple(record))
+        if len(self._batch) >= BATCH_RECORDS:
+            self._send_batch()
+
+    def write_records(self, records: Iterable[Record]) -> None:
+        self._batch.extend(tuple(record) for record in records)
+        if len(self._batch) >= BATCH_RECORDS:
+            self._send_batch()
+
+    def _send_batch(self) -> None:
+        batch, self._batch = self._batch, []
+        self._send(batch)
+
+    def _finish_process(self) -> None:
+        try:
+            self._stdin.close()
+        except OSError:
+            pass
+        self._process.wait(timeout=30)
+        self._process.stdout.close()
+
+    def close(self) -> None:
+        """Send what is batched, let the child finish the file, wait for it. Safe to call twice."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._send_batch()
+            self._send(None)
+            status, text = self._answer()
+        finally:
+            self._finish_process()
+        if status != "done":
+            raise LogError(text)
+        self.messages_written = int(text)
+
+    def __enter__(self) -> "LogProcess":
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+
+def _serve(path: str, epoch_ns: int, requests: BinaryIO, answers: BinaryIO) -> None:
+    """The child: open the log, answer, write every batch until None or the end of the input
+    (the caller died: finish the file anyway), answer."""
+    def answer(text: str) -> None:
+        answers.write(text.encode() + b"\n")
+        answers.flush()
+
+    metadata = pickle.load(requests)
+    try:
+        log = McapLog(path, metadata, epoch_ns=epoch_ns)
+    except OSError as exc:
+        answer(f"error {path}: cannot write the log ({exc.strerror or exc})")
+        return
+    answer("ready")
+    failure = ""
+    with log:
+        while True:
+            try:
+                batch = pickle.load(requests)
+            except EOFError:
+                break
+            if batch is None:
+                break
+            if failure:
+                continue  # keep reading so the caller never blocks on a full pipe
+            try:
+                log.write_records(Record(*fields) for fields in batch)
+            except Exception as exc:  # reported to the caller at close, with the file named
+                failure = f"{path}: writing the log failed ({type(exc).__name__}: {exc})"
+    try:
+        answer(f"error {failure}" if failure else f"done {log.messages_written}")
+    except BrokenPipeError:
+        pass  # the caller is gone; the file is finished all the same
+
+
+def main(argv: list[str]) -> int:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        _serve(argv[0], int(argv[1]), sys.stdin.buffer, sys.stdout.buffer)
+    except Exception as exc:  # the caller reports it as a LogError naming the file
+        sys.stdout.buffer.write(f"error {argv[0]}: the log writer failed "
+                                f"({type(exc).__name__}: {exc})\n".encode())
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

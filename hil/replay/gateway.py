@@ -1,0 +1,133 @@
+"""Gateway-mode replay: the recorded raw sentences and actuator feedback fed through the same intake
+and gateway step at their recorded times, with the recorded configuration or a changed one.
+
+Ticks are the recorded /control times; a sentence is delivered at the first tick at or after its
+log time, as the loop that recorded it did. Inputs with equal log times keep their recorded order
+(the MCAP sequence number). Because every time on the run clock is quantized to whole nanoseconds
+(hil.core.records.quantize_s), the replayed step sees bit-identical inputs: with the recorded
+configuration it reproduces the recorded commands bit for bit.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from hil.config.strict_toml import ConfigError, Table
+from hil.run.intake import Intake
+from hil.log.loginfo import check_complete
+from hil.log.logprocess import LogProcess
+from hil.log.mcaplog import LogError, iter_log, read_metadata
+from hil.config.mission import Mission, parse_mission
+from hil.core.records import Record
+from hil.log.runmeta import run_metadata
+from hil.base.samples import ActuatorState
+from hil.core.step import Gateway
+
+INPUT_TOPICS = ("/dgps/nmea", "/gyro/nmea", "/actuators/state", "/control")
+
+
+@dataclass(frozen=True)
+class RecordedRun:
+    """What a log holds for replay: the mission, the clock, the inputs and the recorded commands."""
+    path: Path
+    mission: Mission
+    epoch_ns: int
+    tick_ns: list[int]
+    recorded_commands: list[tuple[float, float]]
+    # (log_time_ns, sequence, topic, message) for every sentence and actuator state, in order
+    inputs: list[tuple[int, int, str, dict]]
+
+
+def recorded_mission(path: Path, metadata: dict[str, dict[str, str]]) -> Mission:
+    """The mission a log was recorded with, rebuilt from its TOML in the metadata."""
+    text = metadata.get("mission", {}).get("toml")
+    if not text:
+        raise LogError(f"{path}: no mission metadata; not a log of this gateway")
+    try:
+        root = Table(tomllib.loads(text), f"{path} (recorded mission)", "")
+        mission = parse_mission(root, path)
+    except (tomllib.TOMLDecodeError, ConfigError) as exc:
+        raise LogError(f"{path}: recorded mission unreadable ({exc})") from None
+    return dataclasses.replace(mission, source_path=metadata["mission"].get("source_path", ""),
+                               source_text=text)
+
+
+def load_recorded(path: str | Path) -> RecordedRun:
+    """The mission, clock, inputs and commands of a gateway log; LogError (one line) if the file is
+    missing, truncated, not MCAP, not ours, or lacks the topics replay needs."""
+    path = check_complete(path)
+    metadata = read_metadata(path)
+    mission = recorded_mission(path, metadata)
+    try:
+        epoch_ns = int(metadata.get("run", {})["epoch_ns"])
+    except (KeyError, ValueError):
+        raise LogError(f"{path}: no run clock (metadata run.epoch_ns); log too old to replay") from None
+    rows = list(iter_log(path, INPUT_TOPICS))
+    rows.sort(key=lambda row: (row[1], row[2]))
+    controls = [row for row in rows if row[0] == "/control"]
+    if not controls:
+        raise LogError(f"{path}: no /control messages; nothing to replay")
+    if not any(row[0].endswith("/nmea") for row in rows):
+        raise LogError(f"{path}: no /dgps/nmea or /gyro/nmea sentences; nothing to replay")
+    return RecordedRun(path=path, mission=mission, epoch_ns=epoch_ns,
+                       tick_ns=[row[1] for row in controls],
+                       recorded_commands=[(row[3]["rudder_cmd_deg"], row[3]["propeller_cmd"])
+                                          for row in controls],
+                       inputs=[(t, seq, topic, msg) for topic, t, seq, msg in rows
+                               if topic != "/control"])
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    log_path: Path
+    ticks: int
+    identical: bool
+    max_rudder_difference_deg: float
+    max_propeller_difference: float
+    wall_seconds: float
+    replayed_commands: list[tuple[float, float]]
+
+
+def replay_gateway(recorded: RecordedRun, out_path: str | Path, mission: Mission | None = None,
+                   progress: Callable[[int, int], None] | None = None) -> ReplayResult:
+    """Feed the recorded inputs through a fresh gateway (the recorded mission unless given)."""
+    mission = mission or recorded.mission
+    gateway, intake = Gateway(mission), Intake()
+    epoch_ns = recorded.epoch_ns
+    wall_start = time.perf_counter()
+    replayed: list[tuple[float, float]] = []
+    inputs, n_inputs, next_input = recorded.inputs, len(recorded.inputs), 0
+    with LogProcess(out_path, run_metadata(mission, "replay-gateway", epoch_ns),
+                    epoch_ns=epoch_ns) as log:
+        for k, tick_ns in enumerate(recorded.tick_ns):
+            samples = []
+            while next_input < n_inputs and inputs[next_input][0] <= tick_ns:
+                log_time_ns, _, topic, message = inputs[next_input]
+                next_input += 1
+                t_s = (log_time_ns - epoch_ns) / 1e9
+                if topic == "/actuators/state":
+                    samples.append(ActuatorState(t_s, message["rudder_deg"], message["propeller"]))
+                    continue
+                sample, records = intake.receive(topic.split("/")[1], t_s,
+                                                 message["sentence"].encode("ascii", "replace"))
+                log.write_records(records)
+                if sample is not None:
+                    samples.append(sample)
+            result = gateway.step((tick_ns - epoch_ns) / 1e9, samples)
+            log.write_records(result.records)
+            replayed.append((result.command.rudder_cmd_deg, result.command.propeller_cmd))
+            if progress is not None and k % 1000 == 0:
+                progress(k, len(recorded.tick_ns))
+        log.write_record(Record("/replay/source", 0.0, {"log": str(recorded.path)}))
+    pairs = list(zip(recorded.recorded_commands, replayed))
+    return ReplayResult(
+        log_path=Path(out_path), ticks=len(replayed),
+        identical=len(replayed) == len(recorded.recorded_commands)
+        and all(a == b for a, b in pairs),
+        max_rudder_difference_deg=max((abs(a[0] - b[0]) for a, b in pairs), default=0.0),
+        max_propeller_difference=max((abs(a[1] - b[1]) for a, b in pairs), default=0.0),
+        wall_seconds=time.perf_counter() - wall_start, replayed_commands=replayed)

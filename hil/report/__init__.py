@@ -1,0 +1,1 @@
+"""What a run or trial shows afterwards: quality indices, trial reports, plots."""

@@ -1,0 +1,164 @@
+"""The fixed-rate real-time loop and the off-thread log writer.
+
+Loop: absolute deadlines t_k = t_0 + k / rate on the monotonic clock. Each tick sleeps to its deadline,
+runs the tick function, and records its lateness (start − deadline) and execution time. A tick that
+ends after the next deadline is an overrun: the missed deadlines are skipped and counted, never run
+as a burst of catch-up ticks. Garbage collection: after start-up everything alive is frozen
+(gc.freeze) and automatic collection is disabled; a young-generation collection runs only in a
+tick's slack when more than half the period remains, so a collection never delays a deadline.
+SCHED_FIFO is requested when permitted (root or CAP_SYS_NICE) and reported either way.
+
+Log writer: the loop hands records to a bounded queue; a writer thread drains it to the MCAP file.
+A slow disk never stalls control: when the queue is full the record is dropped and counted.
+"""
+from __future__ import annotations
+
+import gc
+import os
+import queue
+import threading
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+from hil.log.mcaplog import McapLog
+from hil.core.records import Record
+
+# Sleep to this long before a deadline, then spin: time.sleep overshoots by ~50–100 µs on Linux.
+SPIN_MARGIN_S = 0.0002
+GC_SLACK_FRACTION = 0.5
+
+
+@dataclass
+class LoopStats:
+    ticks: int = 0
+    overruns: int = 0
+    skipped_deadlines: int = 0
+    max_latency_s: float = 0.0
+    max_exec_s: float = 0.0
+
+
+def request_realtime_priority(priority: int = 10) -> str:
+    """Ask for SCHED_FIFO; return what was obtained, as text for the events log."""
+    if not hasattr(os, "sched_setscheduler"):
+        return "SCHED_FIFO not available on this system"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        return f"SCHED_FIFO priority {priority}"
+    except (PermissionError, OSError) as exc:
+        return f"SCHED_FIFO not permitted ({exc.strerror or exc}); running SCHED_OTHER"
+
+
+class RealtimeLoop:
+    """Calls tick(k, deadline_s) at a fixed rate until stop() or the duration has elapsed.
+
+    tick returns nothing; the loop logs per tick (tick, latency_s, exec_s, overrun) to on_tick_stats.
+    """
+
+    def __init__(self, rate_hz: float, tick: Callable[[int, float], None],
+                 on_tick_stats: Callable[[int, float, float, float, bool], None] | None = None,
+                 clock: Callable[[], float] = time.monotonic, manage_gc: bool = True) -> None:
+        if not 0 < rate_hz <= 1000:
+            raise ValueError(f"loop rate must be in (0, 1000] Hz, got {rate_hz}")
+        self.period_s = 1.0 / rate_hz
+        self._tick = tick
+        self._on_tick_stats = on_tick_stats
+        self._clock = clock
+        self._manage_gc = manage_gc
+        self._stop = threading.Event()
+        self.stats = LoopStats()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def _sleep_until(self, deadline_s: float) -> None:
+        while True:
+            remaining = deadline_s - self._clock()
+            if remaining <= 0:
+                return
+            if remaining > 0.05:  # long waits wake early on stop()
+                if self._stop.wait(remaining - SPIN_MARGIN_S):
+                    return
+            elif remaining > SPIN_MARGIN_S:
+                time.sleep(remaining - SPIN_MARGIN_S)
+
+    def run(self, duration_s: float | None = None) -> LoopStats:
+        if self._manage_gc:
+            gc.collect()
+            gc.freeze()
+            gc.disable()
+        try:
+            start_s = self._clock() + self.period_s
+            end_s = None if duration_s is None else start_s + duration_s
+            k = 0
+            while not self._stop.is_set():
+                deadline_s = start_s + k * self.period_s
+                if end_s is not None and deadline_s >= end_s + 1e-9:
+                    break
+                self._sleep_until(deadline_s)
+                if self._stop.is_set():
+                    break
+                began_s = self._clock()
+                self._tick(k, deadline_s)
+                ended_s = self._clock()
+                latency_s, exec_s = began_s - deadline_s, ended_s - began_s
+                next_k = k + 1
+                overrun = ended_s > start_s + next_k * self.period_s
+                if overrun:
+                    # skip every deadline already passed: resume at the first one in the future
+                    missed = int((ended_s - start_s) / self.period_s) + 1 - next_k
+                    self.stats.overruns += 1
+                    self.stats.skipped_deadlines += missed
+                    next_k += missed
+                self.stats.ticks += 1
+                self.stats.max_latency_s = max(self.stats.max_latency_s, latency_s)
+                self.stats.max_exec_s = max(self.stats.max_exec_s, exec_s)
+                if self._on_tick_stats is not None:
+                    self._on_tick_stats(k, deadline_s, latency_s, exec_s, overrun)
+                if self._manage_gc and (start_s + next_k * self.period_s - self._clock()
+                                        > GC_SLACK_FRACTION * self.period_s):
+                    gc.collect(0)
+                k = next_k
+        finally:
+            if self._manage_gc:
+                gc.enable()
+                gc.unfreeze()
+        return self.stats
+
+
+class AsyncLogWriter:
+    """Records in through a bounded queue, written to an McapLog by a thread of its own."""
+
+    def __init__(self, log: McapLog, max_records: int = 100_000) -> None:
+        self.log = log
+        self.dropped = 0
+        self._queue: queue.Queue[Record | None] = queue.Queue(maxsize=max_records)
+        self._thread = threading.Thread(target=self._drain, name="mcap-writer", daemon=True)
+        self._thread.start()
+        self.error: BaseException | None = None
+
+    def put(self, record: Record) -> None:
+        try:
+            self._queue.put_nowait(record)
+        except queue.Full:
+            self.dropped += 1
+
+    def put_all(self, records: Iterable[Record]) -> None:
+        for record in records:
+            self.put(record)
+
+    def _drain(self) -> None:
+        while True:
+            record = self._queue.get()
+            if record is None:
+                return
+            try:
+                self.log.write_record(record)
+            except BaseException as exc:  # a failing disk must not kill the loop; reported at close
+                self.error = exc
+
+    def close(self) -> None:
+        """Write everything queued, then close the log properly."""
+        self._queue.put(None)
+        self._thread.join()
+        self.log.close()

@@ -1,0 +1,1 @@
+"""Protocol-speaking stand-ins for the boat's devices that need nothing of the gateway: the MAVLink vehicle."""
