@@ -118,3 +118,37 @@ def test_same_seed_same_log_different_seed_different_noise(tmp_path):
     other = dataclasses.replace(mission, sim=dataclasses.replace(mission.sim, seed=2))
     c = run_lockstep(other, tmp_path / "c.mcap", duration_s=30.0)
     assert sentences(c.log_path) != sentences(a.log_path)
+
+
+def test_sentence_filter_drops_delays_and_moves_sentences_between_ports(tmp_path):
+    """The wire between sensors and gateway (SentenceFilter): gyro THS dropped, DGPS GGA delayed by
+    0.5 s, and each RMC also sent on the gyro port; the log shows each as it reached the gateway."""
+    def wire(sentence):
+        t_s, source, line = sentence
+        if source == "gyro" and b"THS" in line[:7]:
+            return []
+        if source == "dgps" and b"GGA" in line[:7]:
+            return [(t_s + 0.5, source, line)]
+        if source == "dgps" and b"RMC" in line[:7]:
+            return [sentence, (t_s, "gyro", line)]
+        return [sentence]
+
+    plain = run_lockstep(load_mission(), tmp_path / "plain.mcap", duration_s=10.0)
+    wired = run_lockstep(load_mission(), tmp_path / "wired.mcap", duration_s=10.0, sentence_filter=wire)
+
+    def sentences(path):
+        found = []
+        with open(path, "rb") as stream:
+            for _schema, channel, message in make_reader(stream).iter_messages(
+                    topics=["/dgps/nmea", "/gyro/nmea"]):
+                found.append((channel.topic, message.log_time, json.loads(message.data)["sentence"][3:6]))
+        return found
+
+    before, after = sentences(plain.log_path), sentences(wired.log_path)
+    assert any(kind == "THS" for topic, _, kind in before if topic == "/gyro/nmea")
+    assert not any(kind == "THS" for topic, _, kind in after)
+    gga_before = [t for topic, t, kind in before if kind == "GGA"]
+    gga_after = [t for topic, t, kind in after if kind == "GGA"]
+    assert gga_after == [t + 500_000_000 for t in gga_before if t + 500_000_000 <= max(gga_before)]
+    rmc_on_gyro = [t for topic, t, kind in after if topic == "/gyro/nmea" and kind == "RMC"]
+    assert rmc_on_gyro == [t for topic, t, kind in before if kind == "RMC"]

@@ -50,10 +50,24 @@ def truth_record(truth: Truth) -> Record:
         "u_m_s": truth.u_m_s, "v_m_s": truth.v_m_s, "r_deg_s": truth.r_deg_s})
 
 
-def poll_sensors(sensors, truth: Truth) -> list[tuple[float, str, bytes]]:
-    """Sentences the sensors emit up to truth.t_s: (emission time on the run clock, source, bytes)."""
-    return [(quantize_s(t_s), source, line) for source, sensor in sensors
-            for t_s, line in sensor.poll(truth)]
+Sentence = tuple[float, str, bytes]
+"""A sentence on its way to the gateway: (arrival time on the run clock, s; source port; bytes)."""
+
+SentenceFilter = Callable[[Sentence], list[Sentence]]
+"""What the wire does to one emitted sentence before the gateway hears it: [] drops it, one item
+passes it (possibly altered, delayed or on another port), several inject more. Fault injection and
+the tests of hostile input use it; times must not be earlier than the emission."""
+
+
+def poll_sensors(sensors, truth: Truth, sentence_filter: SentenceFilter | None = None) -> list[Sentence]:
+    """Sentences the sensors emit up to truth.t_s: (emission time on the run clock, source, bytes),
+    passed through sentence_filter when one is given."""
+    emitted = [(quantize_s(t_s), source, line) for source, sensor in sensors
+               for t_s, line in sensor.poll(truth)]
+    if sentence_filter is None:
+        return emitted
+    return [(quantize_s(t_s), source, line) for sentence in emitted
+            for t_s, source, line in sentence_filter(sentence)]
 
 
 def build_plant(mission: Mission) -> BlueLadyPlant:
@@ -68,9 +82,11 @@ def build_plant(mission: Mission) -> BlueLadyPlant:
 
 
 def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | None = None,
-                 progress: Callable[[float], None] | None = None) -> LockstepResult:
+                 progress: Callable[[float], None] | None = None, *,
+                 sentence_filter: SentenceFilter | None = None) -> LockstepResult:
     """Sail the mission in simulated time until it finishes or duration_s (default: the mission's
-    max_duration_s) has passed; every signal goes to the MCAP log at log_path."""
+    max_duration_s) has passed; every signal goes to the MCAP log at log_path. sentence_filter, if
+    given, stands between the sensors and the gateway (see SentenceFilter)."""
     duration_s = mission.max_duration_s if duration_s is None else duration_s
     # the run allocates many short-lived objects and no cycles worth collecting during it: freeze
     # what start-up made and collect rarely (as the real-time loop does, hil/run/realtime.py)
@@ -79,14 +95,15 @@ def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | Non
     gc.freeze()
     gc.set_threshold(50_000, 50, 50)
     try:
-        return _sail(mission, log_path, duration_s, progress)
+        return _sail(mission, log_path, duration_s, progress, sentence_filter)
     finally:
         gc.set_threshold(*thresholds)
         gc.unfreeze()
 
 
 def _sail(mission: Mission, log_path: str | Path, duration_s: float,
-          progress: Callable[[float], None] | None) -> LockstepResult:
+          progress: Callable[[float], None] | None,
+          sentence_filter: SentenceFilter | None) -> LockstepResult:
     seed = mission.sim.seed
     plant = build_plant(mission)
     sensors = (("dgps", DgpsSim(mission.sim.dgps, mission.frame, np.random.default_rng([seed, 1]),
@@ -97,22 +114,24 @@ def _sail(mission: Mission, log_path: str | Path, duration_s: float,
     intake = Intake()
     dt_s = 1.0 / mission.rate_hz
     epoch_ns = round(mission.sim.start_utc.timestamp() * 1e9)
-    in_flight: list[tuple[float, str, bytes]] = []
+    in_flight: list[Sentence] = []
     wall_start = time.perf_counter()
     tick = 0
     finished = False
     with LogProcess(log_path, run_metadata(mission, "sim", epoch_ns), epoch_ns=epoch_ns) as log:
         truth = plant.truth()
-        in_flight.extend(poll_sensors(sensors, truth))
+        in_flight.extend(poll_sensors(sensors, truth, sentence_filter))
         while True:
             t_tick = quantize_s(tick * dt_s)
             samples = []
-            for t_emit, source, line in in_flight:
+            # a sentence delayed past this tick (by the filter) waits for the tick it arrives in
+            due = [s for s in in_flight if s[0] <= t_tick + 1e-9]
+            in_flight[:] = [s for s in in_flight if s[0] > t_tick + 1e-9]
+            for t_emit, source, line in sorted(due, key=lambda s: s[0]) if sentence_filter else due:
                 sample, records = intake.receive(source, t_emit, line)
                 log.write_records(records)
                 if sample is not None:
                     samples.append(sample)
-            in_flight.clear()
             samples.append(ActuatorState(t_tick, truth.rudder_deg, truth.propeller))
             exec_start = time.perf_counter()
             result = gateway.step(t_tick, samples)
@@ -132,7 +151,7 @@ def _sail(mission: Mission, log_path: str | Path, duration_s: float,
             while plant.t_s < t_next - 1e-9:
                 plant.advance(min(mission.sim.plant_step_s, t_next - plant.t_s))
                 truth = plant.truth()
-                in_flight.extend(poll_sensors(sensors, truth))
+                in_flight.extend(poll_sensors(sensors, truth, sentence_filter))
     return LockstepResult(log_path=Path(log_path), sim_seconds=tick * dt_s,
                           wall_seconds=time.perf_counter() - wall_start, ticks=tick + 1,
                           finished=finished, legs_completed=gateway.legs_completed,
