@@ -107,6 +107,12 @@ def load_mission(path: str | Path | None = None) -> Mission:
     """Read and validate a mission file (the bundled default when path is None)."""
     path = Path(path) if path is not None else bundled_mission_path()
     data, text = load_toml(path)
+    return mission_from_toml(data, text, path)
+
+
+def mission_from_toml(data: dict, text: str, path: str | Path) -> Mission:
+    """A mission from its parsed TOML table and source text, read as strictly as from a file
+    (path names it in errors). A batch (hil.batch) builds each case's mission this way."""
     root = Table(data, path, "")
     mission = parse_mission(root, path)
     root.refuse_unknown()

@@ -16,6 +16,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -81,12 +82,22 @@ def build_plant(mission: Mission) -> BlueLadyPlant:
                                             propeller=steady_state_propeller(initial.u_m_s)))
 
 
+LogWriter = Callable[[Path, dict[str, dict[str, str]], int], Any]
+"""Opens the run's log: (path, metadata, epoch_ns) -> a context manager with write_record and
+write_records. LogProcess (the default: the writer on the other core) or McapLog (in this process,
+for a batch whose workers already fill every core); both write the same file byte for byte."""
+
+
 def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | None = None,
                  progress: Callable[[float], None] | None = None, *,
-                 sentence_filter: SentenceFilter | None = None) -> LockstepResult:
+                 sentence_filter: SentenceFilter | None = None,
+                 metadata: dict[str, dict[str, str]] | None = None,
+                 log_writer: LogWriter = LogProcess) -> LockstepResult:
     """Sail the mission in simulated time until it finishes or duration_s (default: the mission's
     max_duration_s) has passed; every signal goes to the MCAP log at log_path. sentence_filter, if
-    given, stands between the sensors and the gateway (see SentenceFilter)."""
+    given, stands between the sensors and the gateway (see SentenceFilter). metadata: more MCAP
+    metadata records beside hil.log.runmeta's (a batch case's "batch" record); the run's seed is
+    always written (run.seed)."""
     duration_s = mission.max_duration_s if duration_s is None else duration_s
     # the run allocates many short-lived objects and no cycles worth collecting during it: freeze
     # what start-up made and collect rarely (as the real-time loop does, hil/run/realtime.py)
@@ -95,7 +106,7 @@ def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | Non
     gc.freeze()
     gc.set_threshold(50_000, 50, 50)
     try:
-        return _sail(mission, log_path, duration_s, progress, sentence_filter)
+        return _sail(mission, log_path, duration_s, progress, sentence_filter, metadata, log_writer)
     finally:
         gc.set_threshold(*thresholds)
         gc.unfreeze()
@@ -103,7 +114,8 @@ def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | Non
 
 def _sail(mission: Mission, log_path: str | Path, duration_s: float,
           progress: Callable[[float], None] | None,
-          sentence_filter: SentenceFilter | None) -> LockstepResult:
+          sentence_filter: SentenceFilter | None, metadata: dict[str, dict[str, str]] | None,
+          log_writer: LogWriter) -> LockstepResult:
     seed = mission.sim.seed
     plant = build_plant(mission)
     sensors = (("dgps", DgpsSim(mission.sim.dgps, mission.frame, np.random.default_rng([seed, 1]),
@@ -118,7 +130,9 @@ def _sail(mission: Mission, log_path: str | Path, duration_s: float,
     wall_start = time.perf_counter()
     tick = 0
     finished = False
-    with LogProcess(log_path, run_metadata(mission, "sim", epoch_ns), epoch_ns=epoch_ns) as log:
+    meta = run_metadata(mission, "sim", epoch_ns, metadata)
+    meta["run"]["seed"] = str(seed)
+    with log_writer(Path(log_path), meta, epoch_ns) as log:
         truth = plant.truth()
         in_flight.extend(poll_sensors(sensors, truth, sentence_filter))
         while True:

@@ -1,0 +1,212 @@
+"""What a batch shows: each case's summary, the table of cases, the grouped summary, box plots.
+
+A case's summary is `hil sim --json`'s (hil.report.run_report.summarize: Table 7 indices from the
+/estimate topic, and from /sim/truth beside them, legs, time) with two more figures:
+
+- alarms: the /events at level warning or above (foxglove.Log level >= 3: the failsafes' alarms)
+- rudder_travel_deg_min, among the indices when the report does not give it already:
+  Σ|δ(t_i) − δ(t_{i−1})| / (t_N − t_0) × 60 over the /actuators/state samples while the route is
+  sailed (from the first /guidance record to the last), δ the rudder angle the servo reached (deg).
+
+Grouped summary: the cases are grouped by the values of the sweep's group_by axes (default: every
+axis but the seed); per group and index, the median and the 5th and 95th percentiles (linear
+interpolation, numpy.percentile) over the cases that did not fail.
+"""
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hil.log.mcaplog import read_messages
+from hil.report.run_report import RunData, summarize
+
+ALARM_LEVEL = 3  # foxglove.Log WARNING
+RUDDER_TRAVEL = "rudder_travel_deg_min"
+INDEX_UNITS = {"v_E": "m/s", "r_E": "deg/s", "psi_E": "deg", "e_yE": "m", "delta_E": "deg",
+               RUDDER_TRAVEL: "deg/min"}
+PLOTTED = ("e_yE", "psi_E", "delta_E", "r_E", "v_E", RUDDER_TRAVEL)
+
+
+def rudder_travel_deg_min(run: RunData) -> float:
+    """Rudder travel per minute while the route is sailed (deg/min; see the module docstring)."""
+    guidance_t = run.topic("/guidance")["t_s"]
+    state = run.topic("/actuators/state")
+    inside = (state["t_s"] >= guidance_t[0] - 1e-6) & (state["t_s"] <= guidance_t[-1] + 1e-6)
+    t, rudder = state["t_s"][inside], state["rudder_deg"][inside]
+    if t.size < 2 or t[-1] <= t[0]:
+        return 0.0
+    return float(np.sum(np.abs(np.diff(rudder))) / (t[-1] - t[0]) * 60.0)
+
+
+def alarms_raised(run: RunData) -> int:
+    """How many /events of the run are alarms (level warning or above)."""
+    return sum(1 for _, _, message in read_messages(run.path, ("/events",))
+               if message.get("level", 0) >= ALARM_LEVEL)
+
+
+def case_summary(run: RunData) -> dict[str, Any]:
+    """summarize(run) with the alarms and, when absent, the rudder travel per minute."""
+    summary = summarize(run)
+    summary["alarms"] = alarms_raised(run)
+    if RUDDER_TRAVEL not in summary["indices"]:
+        summary["indices"][RUDDER_TRAVEL] = rudder_travel_deg_min(run)
+    return summary
+
+
+# -- the table --------------------------------------------------------------------------------
+def _cell(value: Any) -> Any:
+    """A table cell: lists and tables as JSON text, the rest as they are."""
+    return json.dumps(value) if isinstance(value, (list, dict)) else value
+
+
+def index_names(cases: Sequence[dict[str, Any]]) -> list[str]:
+    names: dict[str, None] = {}
+    for case in cases:
+        names.update(dict.fromkeys(case["indices"]))
+    return list(names)
+
+
+def table_rows(cases: Sequence[dict[str, Any]], axis_names: Sequence[str]) -> list[dict[str, Any]]:
+    """One row per case: its number, its axes (a column each), its seed, its figures, its error."""
+    names = index_names(cases)
+    truth = list(dict.fromkeys(n for c in cases for n in c.get("indices_truth", {})))
+    rows = []
+    for case in cases:
+        row: dict[str, Any] = {"case": case["case"]}
+        row.update({axis: _cell(case["axes"].get(axis)) for axis in axis_names})
+        row.update(seed=case["seed"], error=case["error"], legs_completed=case["legs_completed"],
+                   legs_total=case["legs_total"], finished=case["finished"], alarms=case["alarms"],
+                   sim_seconds=case["sim_seconds"], wall_seconds=case["wall_seconds"])
+        row.update({name: case["indices"].get(name) for name in names})
+        row.update({f"truth_{name}": case["indices_truth"].get(name) for name in truth})
+        row["log"] = case["log"]
+        rows.append(row)
+    return rows
+
+
+def write_csv(rows: Sequence[dict[str, Any]], path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="", encoding="utf-8") as stream:
+        writer = csv.DictWriter(stream, fieldnames=list(rows[0]) if rows else ["case"])
+        writer.writeheader()
+        for row in rows:
+            # repr keeps every bit of a float (the table is checked against single runs)
+            writer.writerow({k: repr(v) if isinstance(v, float) else v for k, v in row.items()})
+    return path
+
+
+def parquet_available() -> bool:
+    return importlib.util.find_spec("pyarrow") is not None
+
+
+def write_parquet(rows: Sequence[dict[str, Any]], path: Path) -> Path | None:
+    """The table as Parquet when pyarrow is installed (else None). Axis columns holding values of
+    several types are written as text."""
+    if not parquet_available() or not rows:
+        return None
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    columns = {}
+    for name in rows[0]:
+        values = [row[name] for row in rows]
+        kinds = {type(v) for v in values if v is not None}
+        if len(kinds) > 1 and not kinds <= {int, float}:
+            values = [None if v is None else str(v) for v in values]
+        columns[name] = values
+    pq.write_table(pa.table(columns), path)
+    return path
+
+
+# -- the grouped summary ----------------------------------------------------------------------
+def group_key(case: dict[str, Any], group_by: Sequence[str]) -> tuple:
+    return tuple(json.dumps(case["axes"].get(axis)) for axis in group_by)
+
+
+def group_label(axes: dict[str, Any]) -> str:
+    return ", ".join(f"{k}={v}" for k, v in axes.items()) or "all cases"
+
+
+def grouped_summary(cases: Sequence[dict[str, Any]], group_by: Sequence[str]) -> dict[str, Any]:
+    """{"group_by": [...], "groups": [{"axes", "cases", "failed", "indices": {name: {"median",
+    "p5", "p95"}}}]}, the groups in the order of their first case."""
+    names = index_names(cases)
+    groups: dict[tuple, list[dict[str, Any]]] = {}
+    for case in cases:
+        groups.setdefault(group_key(case, group_by), []).append(case)
+    out = []
+    for members in groups.values():
+        good = [c for c in members if c["error"] is None]
+        indices = {}
+        for name in names:
+            values = np.array([c["indices"][name] for c in good if name in c["indices"]], dtype=float)
+            values = values[np.isfinite(values)]
+            indices[name] = ({"median": float(np.median(values)),
+                              "p5": float(np.percentile(values, 5)),
+                              "p95": float(np.percentile(values, 95))} if values.size else
+                             {"median": None, "p5": None, "p95": None})
+        out.append({"axes": {axis: members[0]["axes"].get(axis) for axis in group_by},
+                    "cases": len(members), "failed": len(members) - len(good), "indices": indices})
+    return {"group_by": list(group_by), "groups": out}
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """The grouped summary as text: per group, each index's median and 5th/95th percentiles."""
+    def number(value: float | None) -> str:
+        return f"{value:10.4f}" if value is not None and math.isfinite(value) else f"{'-':>10}"
+
+    lines = []
+    for group in summary["groups"]:
+        lines.append(f"{group_label(group['axes'])} ({group['cases']} cases, "
+                     f"{group['failed']} failed)")
+        lines.append(f"  {'index':28}{'median':>10}{'p5':>10}{'p95':>10}")
+        for name, stats in group["indices"].items():
+            label = f"{name} {INDEX_UNITS.get(name, '')}".strip()
+            lines.append(f"  {label:28}{number(stats['median'])}{number(stats['p5'])}"
+                         f"{number(stats['p95'])}")
+    return "\n".join(lines)
+
+
+def write_box_plots(cases: Sequence[dict[str, Any]], group_by: Sequence[str], path: Path,
+                    title: str = "") -> Path | None:
+    """One PNG: a panel per index, a box per group (whiskers at the 5th and 95th percentiles)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    good = [c for c in cases if c["error"] is None]
+    names = [n for n in PLOTTED if any(n in c["indices"] for c in good)]
+    if not names:
+        return None
+    groups: dict[tuple, list[dict[str, Any]]] = {}
+    for case in good:
+        groups.setdefault(group_key(case, group_by), []).append(case)
+    labels = [group_label({a: members[0]["axes"].get(a) for a in group_by}).replace(", ", "\n")
+              for members in groups.values()]
+    columns = 3 if len(names) > 2 else len(names)
+    rows = math.ceil(len(names) / columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(3.4 * columns, 2.9 * rows), squeeze=False)
+    for ax, name in zip(axes.flat, names):
+        data = [[c["indices"][name] for c in members if name in c["indices"]]
+                for members in groups.values()]
+        ax.boxplot(data, whis=(5, 95), showfliers=True)
+        ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=7)
+        ax.set_title(f"{name} ({INDEX_UNITS.get(name, '')})", fontsize=9)
+        ax.tick_params(axis="y", labelsize=7)
+        ax.grid(axis="y", alpha=0.3)
+    for ax in list(axes.flat)[len(names):]:
+        ax.set_visible(False)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path

@@ -1,0 +1,76 @@
+"""`hil batch`: a sweep of missions on Dask (hil.batch).
+
+    hil batch SWEEP.toml [--scheduler tcp://HOST:8786 | --workers N] [--logs-dir DIR | --no-logs]
+                         [--out DIR] [--json]
+
+Without --scheduler the cases run on a LocalCluster of N worker processes (default: one per core).
+The grouped summary is printed; with --json the whole result follows as one JSON object on the
+last line. A bad sweep file or scheduler address is one line on stderr and exit status 2; a case
+that fails is a row with its error and the batch goes on (exit status 0, "failed" counts them).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from datetime import datetime, timezone
+from pathlib import Path
+
+
+def positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return value
+
+
+def cmd_batch(args: argparse.Namespace) -> int:
+    from hil.batch.engine import EngineError, check_scheduler_address, dask_client
+    from hil.batch.sweep import load_sweep
+    from hil.batch.sweep_run import format_result, run_sweep
+    from hil.log.loginfo import ProgressBar
+
+    try:
+        if args.scheduler is not None:
+            check_scheduler_address(args.scheduler)
+    except EngineError as exc:
+        args.command_parser.error(str(exc))
+    sweep = load_sweep(args.sweep)  # ConfigError: one line, exit 2 (hil.cli.main)
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    out_dir = Path(args.out) if args.out else Path("logs") / f"{sweep.path.stem}-{stamp}"
+    logs_dir = None if args.no_logs else Path(args.logs_dir) if args.logs_dir else out_dir
+    try:
+        with dask_client(args.scheduler, args.workers) as client, \
+                ProgressBar(f"{len(sweep.cases)} cases", force=args.progress) as bar:
+            result = run_sweep(sweep, client, out_dir, logs_dir, progress=bar)
+    except EngineError as exc:
+        args.command_parser.error(str(exc))
+    print(format_result(result))
+    if args.json:
+        print(json.dumps(result))
+    return 0
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    """Add ``batch`` to the `hil` command's subparsers."""
+    batch = commands.add_parser("batch", help="a sweep of missions (Monte Carlo) on Dask")
+    batch.add_argument("sweep", help="sweep TOML: a base mission and the axes to vary (docs/batch.md)")
+    where = batch.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="a running Dask scheduler, e.g. tcp://127.0.0.1:8786 "
+                            "(default: a LocalCluster on this machine)")
+    where.add_argument("--workers", type=positive_int, metavar="N",
+                       help="LocalCluster worker processes (default: one per core)")
+    logs = batch.add_mutually_exclusive_group()
+    logs.add_argument("--logs-dir", metavar="DIR",
+                      help="where each case's log and mission go (default: the output directory)")
+    logs.add_argument("--no-logs", action="store_true", help="keep no logs (summaries only)")
+    batch.add_argument("--out", metavar="DIR",
+                       help="results directory (default: logs/<sweep>-<UTC time>)")
+    batch.add_argument("--json", action="store_true",
+                       help="print the whole result as one JSON object (the last line)")
+    batch.add_argument("--progress", action="store_true",
+                       help="draw the progress bar even when stderr is not a terminal")
+    batch.set_defaults(func=cmd_batch, command_parser=batch)
