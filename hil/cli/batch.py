@@ -15,6 +15,10 @@ import json
 from datetime import datetime, timezone
 from pathlib import Path
 
+from hil.cli.common import positive_seconds
+
+SCHEDULER_TIMEOUT_S = 10.0  # as hil.batch.engine's; not imported here so `hil --help` stays light
+
 
 def positive_int(text: str) -> int:
     try:
@@ -42,7 +46,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     out_dir = Path(args.out) if args.out else Path("logs") / f"{sweep.path.stem}-{stamp}"
     logs_dir = None if args.no_logs else Path(args.logs_dir) if args.logs_dir else out_dir
     try:
-        with dask_client(args.scheduler, args.workers) as client, \
+        with dask_client(args.scheduler, args.workers, args.connect_timeout) as client, \
                 ProgressBar(f"{len(sweep.cases)} cases", force=args.progress) as bar:
             result = run_sweep(sweep, client, out_dir, logs_dir, progress=bar)
     except EngineError as exc:
@@ -69,6 +73,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     logs.add_argument("--no-logs", action="store_true", help="keep no logs (summaries only)")
     batch.add_argument("--out", metavar="DIR",
                        help="results directory (default: logs/<sweep>-<UTC time>)")
+    batch.add_argument("--connect-timeout", type=positive_seconds, default=SCHEDULER_TIMEOUT_S,
+                       metavar="S", help=f"give up on --scheduler after S s (default {SCHEDULER_TIMEOUT_S:g})")
     batch.add_argument("--json", action="store_true",
                        help="print the whole result as one JSON object (the last line)")
     batch.add_argument("--progress", action="store_true",
