@@ -24,6 +24,7 @@ import math
 import sys
 from pathlib import Path
 
+from hil.cli.batch import positive_int
 from hil.cli.common import default_log_path
 
 DEFAULT_TRIAL_MISSION = "silm-trial"
@@ -103,6 +104,11 @@ def identify_source(args: argparse.Namespace):
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
+    if args.batch:
+        return cmd_identify_batch(args)
+    if len(args.source) > 1:
+        _fail(args, InputError(f"{len(args.source)} sources: identify several with --batch"))
+    args.source = args.source[0]
     try:
         _, segments, result = identify_source(args)
     except ValueError as exc:  # IdentificationError, SourceError, InputError: the input's fault
@@ -113,6 +119,40 @@ def cmd_identify(args: argparse.Namespace) -> int:
             f"{Path(args.source).stem}-{result.model}-{result.output}.png")
         out["plot"] = str(write_response_plot(result, segments, path))
     print(json.dumps(out) if args.json else format_identification(out, result))
+    return 0
+
+
+def cmd_identify_batch(args: argparse.Namespace) -> int:
+    """--batch: every source (and auto window) as a Dask task, a row each, and the pooled estimate
+    (hil.batch.ident)."""
+    import glob
+
+    from hil.batch.engine import EngineError, dask_client
+    from hil.batch.ident import IdentOptions, format_batch, identify_batch, table_rows
+    from hil.batch.results import write_csv
+
+    if args.plot is not None:
+        _fail(args, InputError("--plot is for one source; not with --batch"))
+    sources = [match for source in args.source
+               for match in (sorted(glob.glob(source)) if glob.has_magic(source) else [source])]
+    if not sources:
+        _fail(args, InputError(f"no source matches {' '.join(args.source)}"))
+    try:
+        windows = parse_windows(args.window)
+    except InputError as exc:
+        _fail(args, exc)
+    options = IdentOptions(order=args.order, output=args.output, heading=args.heading,
+                           bias=args.bias, functions=tuple(args.functions) if args.functions else None,
+                           family=args.family, allow_gaps=args.allow_gaps,
+                           windows=tuple(windows) if isinstance(windows, list) else windows)
+    try:
+        with dask_client(args.scheduler, args.workers) as client:
+            out = identify_batch(client, sources, options)
+    except EngineError as exc:
+        _fail(args, exc)
+    if args.csv:
+        out["table"] = str(write_csv(table_rows(out), Path(args.csv)))
+    print(json.dumps(out) if args.json else format_batch(out))
     return 0
 
 
@@ -315,7 +355,9 @@ def _tune(args: argparse.Namespace) -> dict:
 def register(commands) -> None:
     """Add identify, trial and tune to hil's subcommands (hil.cli.main.build_parser)."""
     ident = commands.add_parser("identify", help="identify a Nomoto steering model from a log or CSV")
-    ident.add_argument("source", help="a gateway MCAP log or a CSV (t, delta_deg, r_deg_s/psi_deg)")
+    ident.add_argument("source", nargs="+",
+                       help="a gateway MCAP log or a CSV (t, delta_deg, r_deg_s/psi_deg); "
+                            "several (or a glob) with --batch")
     ident.add_argument("--order", type=int, choices=(1, 2), default=1, help="Nomoto order (default 1)")
     ident.add_argument("--output", choices=("r", "psi"), default="psi",
                        help="identify from the heading psi (default) or the yaw rate r")
@@ -332,6 +374,14 @@ def register(commands) -> None:
     ident.add_argument("--json", action="store_true", help="print one JSON object")
     ident.add_argument("--plot", nargs="?", const="", default=None, metavar="PNG",
                        help="write measured vs model response (default: beside SOURCE)")
+    ident.add_argument("--batch", action="store_true",
+                       help="each source (and auto window) as a Dask task, a row each, and the "
+                            "pooled estimate over all")
+    ident.add_argument("--scheduler", metavar="ADDRESS",
+                       help="--batch: a running Dask scheduler (default: a LocalCluster)")
+    ident.add_argument("--workers", type=positive_int, metavar="N",
+                       help="--batch: LocalCluster worker processes (default: one per core)")
+    ident.add_argument("--csv", metavar="FILE", help="--batch: write the table as CSV")
     ident.set_defaults(func=cmd_identify, command_parser=ident)
 
     trial = commands.add_parser("trial", help="sail a standard manoeuvre in the simulator and report it")
