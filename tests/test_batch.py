@@ -169,6 +169,16 @@ def test_failed_case_is_an_error_row(local_batch):
     assert all(row["error"] == "" for row in rows[:5])
 
 
+def test_parquet_table_is_the_csv_table(local_batch):
+    parquet = pytest.importorskip("pyarrow.parquet")
+    rows = parquet.read_table(local_batch["parquet"]).to_pylist()
+    cases = local_batch["cases"]
+    assert [r["e_yE"] for r in rows] == [c["indices"].get("e_yE") for c in cases]
+    assert [r["seed"] for r in rows] == [c["seed"] for c in cases]
+    assert [r["controller"] for r in rows] == [c["axes"]["controller"] for c in cases]
+    assert rows[5]["error"] == cases[5]["error"] and rows[5]["sim.dgps.outages"] == "[[0.0, 1000.0]]"
+
+
 def test_summary_groups_and_plot(local_batch):
     summary = local_batch["summary"]
     groups = {json.dumps(g["axes"]): g for g in summary["groups"]}

@@ -82,3 +82,5 @@ def test_batch_text_and_one_source_rules(sources, capsys):
     assert main(["identify", str(paths[0]), str(paths[1])]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "2 sources: identify several with --batch" in err
+    assert main(["identify", str(paths[0]), "--workers", "2"]) == 2
+    assert "--workers is for --batch" in capsys.readouterr().err

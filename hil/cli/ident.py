@@ -108,6 +108,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
         return cmd_identify_batch(args)
     if len(args.source) > 1:
         _fail(args, InputError(f"{len(args.source)} sources: identify several with --batch"))
+    for option in ("scheduler", "workers", "csv"):
+        if getattr(args, option) is not None:
+            _fail(args, InputError(f"--{option} is for --batch"))
     args.source = args.source[0]
     try:
         _, segments, result = identify_source(args)
