@@ -77,6 +77,7 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2  # noqa: E402
 
 from drivers.calibration import ActuatorCalibration  # noqa: E402
+from drivers.mavlink_gcs import GroundStationOutbox  # noqa: E402
 from hil.base.samples import ActuatorState  # noqa: E402
 
 DIALECT = "ardupilotmega"
@@ -305,6 +306,7 @@ class MavlinkActuatorLink:
         self._next_heartbeat_s = 0.0          # both reset each time a connection opens
         self._last_command_out_s = -math.inf
         self._last_bad_event_s = -math.inf
+        self.ground_station = GroundStationOutbox()  # texts and values for the GCS (mavlink_gcs.py)
 
     # --- the loop's side: cheap, non-blocking -----------------------------------------------------
 
@@ -336,6 +338,18 @@ class MavlinkActuatorLink:
         """The last feedback (rudder deg, propeller units, arrival t_s), None before any."""
         with self._lock:
             return self._state
+
+    def send_statustext(self, level: str, text: str) -> None:
+        """Queue a text for the ground station: STATUSTEXT, severity from the event level, chunked
+        when longer than 50 bytes (drivers/mavlink_gcs.py). Never blocks or raises."""
+        self.ground_station.put_text(level, text)
+        self._wake()
+
+    def send_named_values(self, values: dict[str, float]) -> None:
+        """Queue values for the ground station: one NAMED_VALUE_FLOAT each (names of 1-10 ASCII
+        characters, else ValueError), stamped with the link's milliseconds since start."""
+        self.ground_station.put_values(values)
+        self._wake()
 
     @property
     def link_up(self) -> bool:
@@ -420,6 +434,7 @@ class MavlinkActuatorLink:
             self._command_new = False
         if command is not None and (new or now - self._last_command_out_s >= RESEND_PERIOD_S):
             self._send_command(conn, command, now)
+        self._send(conn, self.ground_station.messages(conn.mav, int((now - self._started_s) * 1e3)), now)
         self._check_link(now)
 
     def _send_command(self, conn: mavutil.mavfile, command: tuple[float, float], now: float) -> None:

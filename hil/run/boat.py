@@ -20,6 +20,10 @@ race of microseconds between a reader thread and the loop) is re-stamped 1 ns af
 counted (``restamped``), so the rule holds without exception. The step's command goes to
 ``MavlinkActuatorLink.send_command`` (which only stores it: no I/O on the loop's thread).
 
+Ground station (hil.run.groundstation): every alarm raise and clear on /events also goes out on the
+actuator link as STATUSTEXT, and the track state (cross-track, distance to waypoint, leg, failsafe
+mode) as NAMED_VALUE_FLOAT at 1 Hz, for a ground station connected to the autopilot.
+
 Logged: the step's records, ``/loop`` per tick (``latency_s`` = start − deadline, ``exec_s``,
 ``overrun``), ``/mavlink/in`` and ``/mavlink/out`` (every message, pymavlink's to_dict), and on
 ``/events`` the drivers' events (``dgps.lost``, ``dgps.reopened``, ``mavlink.link_lost`` ...), the
@@ -60,6 +64,7 @@ from typing import Any, TextIO
 from drivers.mavlink_link import MavlinkActuatorLink
 from drivers.transport import LineReader
 from hil.config.devices import Devices
+from hil.run.groundstation import GroundStationFeed
 from hil.run.intake import Intake
 from hil.log.mcaplog import McapLog
 from hil.config.mission import Mission
@@ -206,6 +211,7 @@ class BoatRun:
         self._alarm_lock = threading.Lock()
         self._status = Status(legs_total=mission.route.legs_total)
         self._writer: AsyncLogWriter | None = None
+        self._ground: GroundStationFeed | None = None  # alarms and track state to the GCS, once linked
         self.restamped = 0
         self.finished = False
 
@@ -216,7 +222,10 @@ class BoatRun:
 
     def _log_event(self, level: str, name: str, message: str) -> None:
         if self._writer is not None:
-            self._writer.put(event(quantize_s(self.run_clock()), level, name, message))
+            record = event(quantize_s(self.run_clock()), level, name, message)
+            self._writer.put(record)
+            if self._ground is not None:
+                self._ground.events((record,))
 
     def _on_driver_event(self, level: str, name: str, message: str) -> None:
         self._log_event(level, name, message)
@@ -315,7 +324,9 @@ class BoatRun:
         self._link.send_command(result.command.rudder_cmd_deg, result.command.propeller_cmd)
         self._writer.put_all(result.records)
         self._last_tick_s = self._tick_s = t_tick
-        self._status = self._status_of(t_tick, result)
+        self._status = status = self._status_of(t_tick, result)
+        self._ground.events(result.records)
+        self._ground.track(t_tick, status.leg, status.cross_track_m, status.distance_to_go_m, status.mode)
         if result.finished and not self.finished:
             self.finished = True
             self.stop("finished")
@@ -369,6 +380,7 @@ class BoatRun:
                                          self._on_driver_event, clock=self.run_clock,
                                          link_timeout_s=actuators.link_timeout_s,
                                          target_system=actuators.target_system)
+        self._ground = GroundStationFeed(self._link)
         status_line = (StatusLine(self._status_stream, self.status)
                        if self._status_stream is not None else None)
         stats = None
