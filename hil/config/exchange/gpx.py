@@ -47,7 +47,8 @@ def read(path: str | Path, text: str, defaults: ImportDefaults = ImportDefaults(
     except ET.ParseError as exc:
         raise error("", f"not well-formed XML ({exc})") from None
     except DefusedXmlException as exc:
-        raise error("", f"refused: {type(exc).__name__} (entities and external references are not read)") from None
+        raise error("", f"refused: {type(exc).__name__} "
+                        "(entities and external references are not read)") from None
     ns = root.tag[1:].split("}")[0] if root.tag.startswith("{") else ""
     if ns not in (GPX_11, GPX_10) or root.tag != f"{{{ns}}}gpx":
         raise error("gpx", f"root element must be <gpx> in the namespace {GPX_11}, got {root.tag}")
@@ -97,7 +98,7 @@ def _point(element: ET.Element, where: str, q, error, unused: list[str]) -> Poin
     except ValueError:
         raise error(where, f"lat/lon must be numbers, got {element.attrib.get('lat')!r}, "
                            f"{element.attrib.get('lon')!r}") from None
-    if not (math.isfinite(lat) and -90.0 <= lat <= 90.0) or not (math.isfinite(lon) and -180.0 <= lon <= 180.0):
+    if not (math.isfinite(lat) and -90.0 <= lat <= 90.0 and math.isfinite(lon) and -180.0 <= lon <= 180.0):
         raise error(where, f"lat {lat} must be in [-90, 90] and lon {lon} in [-180, 180]")
     radius = speed = None
     extensions = element.find(q("extensions"))

@@ -124,6 +124,7 @@ def items_of_route(route: GeoRoute) -> list[tuple[int, int, list[float]]]:
             if k == 0 or speed != previous:
                 value = speed if speed is not None else SPEED_DEFAULT
                 items.append((DO_CHANGE_SPEED, COMMAND_FRAME,
-                              [float(mav.SPEED_TYPE_GROUNDSPEED), value, SPEED_NO_CHANGE, 0.0, 0.0, 0.0, 0.0]))
+                              [float(mav.SPEED_TYPE_GROUNDSPEED), value, SPEED_NO_CHANGE,
+                               0.0, 0.0, 0.0, 0.0]))
             previous = speed
     return items
