@@ -86,6 +86,17 @@ def test_the_same_route_in_each_format_imports_alike(tmp_path):
     assert gpx_route.unused == ("wpt: 1 waypoints outside a route",)
 
 
+def test_a_file_written_the_way_ardupilot_writes_its_missions(tmp_path):
+    route = read_route(DATA / "ardupilot-style.waypoints")
+    assert route.unused == ("line 6 item 4 DO_SET_SERVO (183)", "line 8 item 6 NAV_LOITER_TURNS (18)")
+    assert route.notes == ("line 2: item 0 is the home position, not a waypoint of the route",
+                           "waypoint 2 (WP2) repeats the position of the one before: merged")
+    mission = imported(DATA / "ardupilot-style.waypoints", tmp_path)
+    # six decimals: 1e-6 deg is 0.11 m of latitude
+    np.testing.assert_allclose(mission.route.waypoints_m, ROUTE_LOCAL_M[:4], rtol=0, atol=0.11)
+    assert mission.route.leg_speeds_m_s == (1.2, 1.2, 1.2)   # speed type 0 (airspeed) on a boat
+
+
 def test_every_item_without_meaning_for_track_keeping_is_named(tmp_path):
     route = read_route(DATA / "every-kind-of-item.plan")
     assert route.unused == (
@@ -283,8 +294,9 @@ BAD_FILES = [
      "mission.items[2]: waypoint position (95.0"),
     ("a.plan", _plan_with(lambda d: d["mission"]["items"][2]["params"].__setitem__(1, "wide")),
      "mission.items[2].params[1]: must be a number or null"),
-    ("a.plan", _plan_with(lambda d: d["mission"]["items"][2].update(params=[0, 0, 0, None, 53.596, 19.563, 2])),
-     "the route cannot be sailed: route.waypoint: leg 0 has zero length"),
+    ("a.plan", _plan_with(lambda d: [i["params"].__setitem__(slice(4, 6), [53.596, 19.563])
+                                     for i in d["mission"]["items"] if i["command"] == 16]),
+     "a route needs at least 2 waypoints, found 1"),      # all at one place: merged into one
     ("a.plan", _plan_with(lambda d: d["mission"].update(items=d["mission"]["items"][:2])),
      "a route needs at least 2 waypoints, found 1"),
     ("a.plan", _plan_with(lambda d: d["mission"]["items"][0]["params"].__setitem__(1, -3)),

@@ -4,7 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from hil.config.exchange import gpx, plan, waypoints
-from hil.config.exchange.georoute import GeoRoute, ImportDefaults
+from hil.config.exchange.georoute import GeoRoute, ImportDefaults, merge_repeats
 from hil.config.strict_toml import ConfigError
 
 FORMATS = {"plan": plan, "waypoints": waypoints, "gpx": gpx}
@@ -42,6 +42,7 @@ def read_text(path: str | Path) -> str:
 
 
 def read_route(path: str | Path, defaults: ImportDefaults = ImportDefaults()) -> GeoRoute:
-    """The route of a planning file of any of the three formats (ConfigError for a bad file)."""
+    """The route of a planning file of any of the three formats, repeated waypoints merged
+    (ConfigError for a bad file)."""
     text = read_text(path)
-    return FORMATS[format_of(path, text)].read(path, text, defaults)
+    return merge_repeats(FORMATS[format_of(path, text)].read(path, text, defaults))

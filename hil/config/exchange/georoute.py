@@ -29,6 +29,9 @@ DEFAULT_TRACK_TOLERANCE_M = 5.0
 """How far (m) a recorded GPX track may be from the legs it is simplified to."""
 LOCAL_DECIMALS = 6
 """Local coordinates are written to the micrometre: far below any position fix, and readable."""
+REPEAT_M = 0.01
+"""A waypoint within this distance (m) of the one before repeats it (planners repeat a waypoint to
+run a command there): merged, as a leg of no length has no course."""
 DURATION_MARGIN = 1.5
 """max_duration_s of an imported mission: this many times the route's sailing time, plus 300 s."""
 
@@ -76,6 +79,24 @@ def route_of_mission(mission: Mission) -> GeoRoute:
                                acceptance_radius_m=r, name=f"WP{i}")
                    for i, ((n, e), r) in enumerate(zip(route.waypoints_m, route.acceptance_radii_m)))
     return GeoRoute(points, tuple(route.leg_speeds_m_s), name=mission.name)
+
+
+def merge_repeats(route: GeoRoute) -> GeoRoute:
+    """The route with every waypoint that repeats the one before (within REPEAT_M) merged into it,
+    keeping the first one's radius and name, dropping the leg of no length between them (noted)."""
+    if not route.waypoints:
+        return route
+    frame = LocalFrame(route.waypoints[0].lat_deg, route.waypoints[0].lon_deg)
+    kept, speeds, notes = [route.waypoints[0]], [], list(route.notes)
+    for k, (point, speed) in enumerate(zip(route.waypoints[1:], route.leg_speeds_m_s), start=1):
+        n0, e0 = frame.to_local(kept[-1].lat_deg, kept[-1].lon_deg)
+        n1, e1 = frame.to_local(point.lat_deg, point.lon_deg)
+        if math.hypot(n1 - n0, e1 - e0) < REPEAT_M:
+            notes.append(f"waypoint {k} ({point.name}) repeats the position of the one before: merged")
+            continue
+        kept.append(point)
+        speeds.append(speed)
+    return GeoRoute(tuple(kept), tuple(speeds), route.unused, tuple(notes), route.name)
 
 
 def warnings_of(route: GeoRoute) -> list[str]:
