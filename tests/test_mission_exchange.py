@@ -70,6 +70,7 @@ def test_the_same_route_in_each_format_imports_alike(tmp_path):
     from_plan = imported(DATA / "silm-route.plan", tmp_path)
     from_wpl = imported(DATA / "silm-route.waypoints", tmp_path)
     assert_same_route(from_plan, from_wpl, tol_m=1e-9)
+    assert_same_route(from_plan, imported(DATA / "silm-route-coordinate-layout.plan", tmp_path), tol_m=1e-9)
     assert (from_wpl.origin_lat_deg, from_wpl.origin_lon_deg) == (53.596, 19.563)  # item 0 is home
     wpl_route = read_route(DATA / "silm-route.waypoints")
     assert wpl_route.unused == ("line 10 item 8 NAV_RETURN_TO_LAUNCH (20)",)

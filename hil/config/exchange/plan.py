@@ -10,7 +10,9 @@ Layout read and written::
      "geoFence": {...}, "rallyPoints": {...}}
 
 SimpleItems are MAVLink mission items, read by :mod:`hil.config.exchange.mission_items` (a ``null``
-param is NaN, as QGroundControl writes an unset yaw). ComplexItems (survey, corridor and structure
+param is NaN, as QGroundControl writes an unset yaw). Older files that QGroundControl still reads
+are read too: 4 ``params`` and a ``coordinate`` [lat, lon, alt] for params 5-7, or ``param1`` ...
+``param4`` keys and a ``coordinate``. ComplexItems (survey, corridor and structure
 scans), geofences and rally points have no meaning for track-keeping: listed as unused. The planned
 home position is the launch point, not part of the route: not read (the origin is the first waypoint).
 Written: firmwareType 3 (MAV_AUTOPILOT_ARDUPILOTMEGA: the boat's board runs ArduPilot Rover),
@@ -84,6 +86,16 @@ def _simple_item(raw: dict[str, Any], where: str, error) -> MissionItem:
         if isinstance(value, bool) or not isinstance(value, int):
             raise error(f"{where}.{key}", f"must be an integer, got {value!r}")
     params = raw.get("params")
+    if params is None and all(f"param{i}" in raw for i in range(1, 5)):
+        params = [raw[f"param{i}"] for i in range(1, 5)]          # oldest layout: param1..param4
+    if "coordinate" in raw:                                       # older layout: params 5-7 apart
+        coordinate = raw["coordinate"]
+        if not isinstance(coordinate, list) or len(coordinate) != 3:
+            raise error(f"{where}.coordinate", f"must be [lat, lon, alt], got {coordinate!r}")
+        if not isinstance(params, list) or len(params) != 4:
+            raise error(f"{where}.params", f"must be a list of 4 numbers or nulls beside a coordinate, "
+                                           f"got {params!r}")
+        params = params + coordinate
     if not isinstance(params, list) or len(params) != 7:
         raise error(f"{where}.params", f"must be a list of 7 numbers or nulls, got {params!r}")
     values = []
