@@ -91,7 +91,7 @@ def test_a_file_written_the_way_ardupilot_writes_its_missions(tmp_path):
     route = read_route(DATA / "ardupilot-style.waypoints")
     assert route.unused == ("line 6 item 4 DO_SET_SERVO (183)", "line 8 item 6 NAV_LOITER_TURNS (18)")
     assert route.notes == ("line 2: item 0 is the home position, not a waypoint of the route",
-                           "waypoint 2 (WP2) repeats the position of the one before: merged")
+                           "waypoint 2 ('WP2') repeats the position of the one before: merged")
     mission = imported(DATA / "ardupilot-style.waypoints", tmp_path)
     # six decimals: 1e-6 deg is 0.11 m of latitude
     np.testing.assert_allclose(mission.route.waypoints_m, ROUTE_LOCAL_M[:4], rtol=0, atol=0.11)
@@ -154,6 +154,18 @@ def test_a_recorded_gpx_track_is_simplified_to_its_corners(tmp_path):
     np.testing.assert_allclose(mission.route.waypoints_m, ROUTE_LOCAL_M, rtol=0, atol=2.0 + 0.5 * math.sqrt(2))
     # a tighter tolerance than the noise keeps more points
     assert len(read_route(path, ImportDefaults(track_tolerance_m=0.2)).waypoints) > 5
+
+
+def test_names_from_a_file_cannot_break_out_of_the_mission_file(tmp_path):
+    """A GPX point name with a newline and TOML in it stays inside a comment."""
+    text = GOOD_GPX.replace("<name>Buoy 1</name>", "<name>Buoy 1\nmax_duration_s = 1.0\n[x]</name>")
+    text = text.replace('lat="53.6006722" lon="19.5663228"><name>Buoy 2</name>',
+                        'lat="53.5986955" lon="19.5637552"><name>again\n[y]</name>')   # a repeat
+    path = tmp_path / "odd.gpx"
+    path.write_text(text)
+    mission = imported(path, tmp_path)
+    assert mission.max_duration_s > 1000 and len(mission.route.waypoints_m) == 4
+    assert "\n[x]" not in mission.source_text and "[y]" in mission.source_text   # in a comment
 
 
 # --- export, to the formats' documentation, and round trips -------------------------------------

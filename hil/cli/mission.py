@@ -31,7 +31,7 @@ def cmd_import(args: argparse.Namespace) -> int:
     name = args.name or _slug(route.name) or _slug(Path(args.file).stem) or "imported"
     text = mission_toml(route, name, args.file, defaults)
     for line in warnings_of(route):
-        print(f"hil: warning: {args.file}: {line}", file=sys.stderr)
+        print(f"hil: warning: {args.file}: {' '.join(line.split())}", file=sys.stderr)
     _write(args.output, text)
     if args.output:
         print(f"{args.output}: {len(route.waypoints)} waypoints, {len(route.waypoints) - 1} legs "

@@ -92,7 +92,7 @@ def merge_repeats(route: GeoRoute) -> GeoRoute:
         n0, e0 = frame.to_local(kept[-1].lat_deg, kept[-1].lon_deg)
         n1, e1 = frame.to_local(point.lat_deg, point.lon_deg)
         if math.hypot(n1 - n0, e1 - e0) < REPEAT_M:
-            notes.append(f"waypoint {k} ({point.name}) repeats the position of the one before: merged")
+            notes.append(f"waypoint {k} ({point.name!r}) repeats the position of the one before: merged")
             continue
         kept.append(point)
         speeds.append(speed)
@@ -123,12 +123,12 @@ def mission_toml(route: GeoRoute, name: str, source: str | Path,
     lengths = [math.hypot(n1 - n0, e1 - e0) for (n0, e0), (n1, e1) in zip(local, local[1:])]
     sailing_s = sum(length / u for length, u in zip(lengths, speeds) if u > 0)
     course = math.degrees(math.atan2(local[1][1] - local[0][1], local[1][0] - local[0][0]))
-    lines = [f"# Imported by `hil mission import` from {Path(source).name}"
+    lines = [f"# Imported by `hil mission import` from {_comment(Path(source).name)}"
              + (f" (route {route.name!r})" if route.name and route.name != Path(source).stem else "") + ".",
              "# Origin of the local frame: the first waypoint. Radii given by the file are kept; "
              f"others are {defaults.acceptance_radius_m:g} m.",
              f"# Legs without a speed item sail at {defaults.speed_m_s:g} m/s."]
-    lines += [f"# warning: {line}" for line in warnings_of(route)]
+    lines += [f"# warning: {_comment(line, None)}" for line in warnings_of(route)]
     lines += ["", "[mission]", f"name = {_string(name)}", f"origin_lat_deg = {first.lat_deg!r}",
               f"origin_lon_deg = {first.lon_deg!r}",
               f"max_duration_s = {math.ceil(DURATION_MARGIN * sailing_s + 300.0):.1f}",
@@ -153,5 +153,7 @@ def _string(text: str) -> str:
     return '"' + "".join(c if c.isprintable() else f"\\u{ord(c):04x}" for c in escaped) + '"'
 
 
-def _comment(text: str) -> str:
-    return " ".join(text.split())[:80]
+def _comment(text: str, limit: int | None = 80) -> str:
+    """Text fit for a TOML comment: one line (a newline would end the comment), at most limit chars."""
+    line = "".join(c if c.isprintable() else " " for c in " ".join(text.split()))
+    return line[:limit] if limit is not None else line
