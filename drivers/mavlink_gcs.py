@@ -67,9 +67,9 @@ def text_chunks(text: str) -> list[bytes]:
     the field, as a shorter one (null-padded) tells the receiver the text ended: so a character of
     several bytes may be split across two chunks, and the receiver joins bytes before decoding.
     """
-    encoded = text.encode("utf-8")
+    encoded = text.encode("utf-8", errors="replace")  # a lone surrogate becomes "?"
     if len(encoded) >= MAX_CHUNKS * TEXT_BYTES:
-        encoded = _cut(text).encode("utf-8")
+        encoded = _cut(text).encode("utf-8", errors="replace")
     if len(encoded) <= TEXT_BYTES:
         return [encoded]
     return [encoded[i:i + TEXT_BYTES] for i in range(0, len(encoded) + 1, TEXT_BYTES)]
@@ -80,7 +80,7 @@ def _cut(text: str) -> str:
     budget = MAX_CHUNKS * TEXT_BYTES - 1
     out = ""
     for character in text:
-        if len((out + character + ELLIPSIS).encode("utf-8")) > budget:
+        if len((out + character + ELLIPSIS).encode("utf-8", errors="replace")) > budget:
             break
         out += character
     return out + ELLIPSIS

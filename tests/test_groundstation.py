@@ -111,6 +111,12 @@ def test_a_text_too_long_for_eight_chunks_is_cut_and_says_so():
     assert shown.endswith("...") and text.startswith(shown[:-3]) and len(shown) == MAX_CHUNKS * TEXT_BYTES - 1
 
 
+def test_a_text_that_is_not_valid_unicode_still_goes_out():
+    """A lone surrogate (what surrogateescape makes of a bad byte) must not stop the link's thread."""
+    (chunk,) = text_chunks("dgps: bad byte \udcff")
+    assert chunk == b"dgps: bad byte ?"
+
+
 def test_severity_follows_the_event_level():
     assert {level: mavlink2.enums["MAV_SEVERITY"][severity_of_level(level)].name
             for level in ("debug", "info", "warning", "error", "fatal")} == {
