@@ -5,43 +5,52 @@ without CR LF) and returns a :class:`Decoded`: the raw text for the log, the sen
 and either a :mod:`hil.base.samples` sample or the reason it was rejected. It never raises, whatever
 the bytes; every outcome is counted in ``decoder.counts``.
 
-Sentences and what they become (NMEA 0183 v4.11 field layouts, as in pynmeagps):
+Decoding is by meaning, not by shape: pynmeagps parses the payload (it knows every NMEA 0183
+2.x-4.x layout and tolerates missing trailing fields and extra ones), and this module asks only
+what the sample needs. Real receivers send GGA with 13, 14 or 15 fields (Saab R4, NMEA 4.x,
+BeiDou), RMC with 11 to 14 (NMEA 2.0 to 4.11, a mode letter in place of the magnetic E/W), empty
+satellites/HDOP/altitude/SOG/COG/magnetic variation; all are accepted.
 
-=====  ==================================================  ==================================
-GGA    time, lat, N/S, lon, E/W, quality, sats, HDOP, ...  PositionFix (quality 0 → "no fix")
-RMC    time, status, lat, N/S, lon, E/W, SOG kn, COG, ...  CourseSpeed (status V → "no fix")
-GST    time, rms, major, minor, orient, σlat, σlon, σalt   PositionSigma (σ in metres)
-HDT    heading, T                                          Heading (mode "": HDT has none)
-THS    heading, mode                                       Heading (mode V → "invalid")
-ROT    rate deg/min (+ starboard), status                  RateOfTurn deg/s (V → "invalid")
-=====  ==================================================  ==================================
+=====  ===========================================  ==============================================
+GGA    time, lat, N/S, lon, E/W, quality (6 needed)  PositionFix (quality 0 → "no fix"; 1-8 carried
+                                                     as ``quality``, the step grades it)
+RMC    time, status, lat, N/S, lon, E/W, SOG, COG    CourseSpeed (status V or mode N → "no fix";
+                                                     empty SOG/COG → None)
+GST    time, rms, major, minor, orient, σlat, σlon   PositionSigma (σ in metres)
+HDT    heading, T                                    Heading (mode "": HDT has none)
+THS    heading, mode                                 Heading (mode V → "invalid"; A, E, M, S
+                                                     carried as ``mode``, the step grades it)
+ROT    rate deg/min (+ starboard), status            RateOfTurn deg/s (V → "invalid")
+=====  ===========================================  ==============================================
 
 A gyro that sends HDT and THS for one measurement (as :class:`sim.sensors.GyroSim` does) gives
 two Heading samples with the same angle; a consumer wanting one per measurement can keep those
 with a mode (THS) when the source sends THS.
 
-Any talker is accepted (GP, GN, HE, HC, IN, ...); proprietary ``$P...`` and encapsulated ``!...``
-sentences are "unsupported".
+Any talker is accepted (GP, GN, GB, BD, HE, HC, IN, ...); proprietary ``$P...`` and encapsulated
+``!...`` sentences, and every other type, are "unsupported" (valid NMEA the gateway does not use).
 
 Checks, in order, each with its rejection reason (the keys of ``counts`` besides "accepted"):
 
 1. framing: "not bytes", "empty", "too long" (over :data:`drivers.lines.MAX_SENTENCE_BYTES`),
    "no start" (first byte neither ``$`` nor ``!``), "bad characters" (not printable ASCII);
-2. checksum, required: "no checksum" (no ``*``), "bad checksum" (not ``*`` + two upper-case hex
-   digits at the end, or an XOR that does not match). Upper case only, as the standard writes it:
-   accepting ``*4b`` for ``*4B`` would let a single flipped bit (0x20) through;
-3. "bad header", "unsupported", "field count" (RMC may have 11, 12 or 13 fields: NMEA 2.0, 2.3,
-   4.10; the others exactly their count);
-4. "bad field": a field that is not the strict NMEA syntax for its type (an optional minus,
-   digits, one point; ``ddmm.mm`` and ``dddmm.mm`` positions; ``hhmmss.ss``; ``ddmmyy``), or a flag
-   letter that is not one the sentence defines. Python's float() would accept "nan", "inf",
-   "1e3", " 5" and "1_0"; the syntax check keeps those out, so every number is finite;
-5. "parse error": pynmeagps (NMEAReader.parse with checksum validation) refused it;
+2. checksum, required: "no checksum" (no ``*``), "bad checksum" (not ``*`` + two hex digits at the
+   end, or an XOR that does not match). Hex digits of either case are accepted (Magellan writes
+   lower case): the XOR is what protects the sentence, and it is checked whatever the case;
+3. "bad header" (not five letters/digits), "unsupported", "field count" (fewer fields than the
+   sentence's meaning needs: GGA 6, RMC 6, GST 7, HDT 1, THS 2, ROT 2; more are ignored);
+4. "bad field": pynmeagps could not read a field as its type, or a flag that is not one the
+   sentence defines (N/S, E/W, HDT's T, a THS mode);
+5. "parse error": pynmeagps refused the sentence for another reason;
 6. validity, honoured before anything else in the payload is required: "no fix", "invalid";
-7. "missing field" (a field the sample needs is empty), "out of range" (latitude beyond ±90°,
-   longitude beyond ±180°, minutes ≥ 60, heading or course beyond [0, 360], quality beyond 0–8,
-   a negative speed, σ, HDOP or satellite count, |ROT| above :data:`MAX_RATE_OF_TURN_DEG_MIN`, a
-   date that is not on the calendar).
+7. "missing field" (a field the sample needs is empty), "out of range" (a number that is not
+   finite -- pynmeagps reads "nan" and "inf" as floats --, latitude beyond ±90°, longitude beyond
+   ±180°, minutes ≥ 60, a negative lat/lon magnitude, heading or course beyond [0, 360], quality
+   beyond 0–8, a negative speed, σ, HDOP or satellite count, |ROT| above
+   :data:`MAX_RATE_OF_TURN_DEG_MIN`, a date that is not on the calendar).
+
+Optional fields (satellites, HDOP, SOG, COG, the UTC time) that are empty become None in the
+sample; when present they are range-checked like the rest, so no non-finite number leaves here.
 
 Angles in the samples follow :mod:`hil.base.frames`: heading and course over ground are wrapped to
 (-180, 180] (NMEA sends [0, 360)). Speed over ground is converted from knots to m/s with the exact
@@ -61,7 +70,7 @@ from functools import reduce
 from operator import xor
 from typing import Any, Callable
 
-from pynmeagps import NMEAMessage, NMEAReader
+from pynmeagps import NMEAMessage, NMEAParseError, NMEAReader, NMEATypeError
 from pynmeagps.nmeatypes_core import GET
 
 from drivers.lines import MAX_SENTENCE_BYTES
@@ -78,39 +87,25 @@ MAX_RAW_CHARS = 2 * MAX_SENTENCE_BYTES
 
 NO_FIX = "no fix"
 INVALID = "invalid"
-REASONS = ("not bytes", "empty", "too long", "no start", "bad characters", "no checksum",
-           "bad checksum", "bad header", "unsupported", "field count", "bad field", "parse error",
-           NO_FIX, INVALID, "missing field", "out of range")
+FRAME_REASONS = ("not bytes", "empty", "too long", "no start", "bad characters")
+"""Rejections of lines that are not NMEA sentences at all (no start, binary, overlong)."""
+CHECKSUM_REASONS = ("no checksum", "bad checksum")
+REASONS = (*FRAME_REASONS, *CHECKSUM_REASONS, "bad header", "unsupported", "field count",
+           "bad field", "parse error", NO_FIX, INVALID, "missing field", "out of range")
 """Every rejection reason the decoder can give."""
 
-_TIME = r"\d{6}(?:\.\d{1,6})?"
-_DATE = r"\d{6}"
-_LAT = r"\d{4}\.\d+"
-_LON = r"\d{5}\.\d+"
-_DECIMAL = r"-?(?:\d+(?:\.\d*)?|\.\d+)"  # signed, so a negative speed is "out of range"
-_INT = r"-?\d+"
+SENTENCE_TYPES = ("GGA", "RMC", "GST", "HDT", "THS", "ROT")
+"""The sentence types the gateway decodes into samples (the header without its talker)."""
 
+MIN_FIELDS = {"GGA": 6, "RMC": 6, "GST": 7, "HDT": 1, "THS": 2, "ROT": 2}
+"""Fields each type needs to mean something: GGA/RMC up to quality/E-W, GST up to σlon, THS and
+ROT their validity flag; HDT only its heading (the "T" says what HDT already means)."""
 
-def _syntax(*patterns: str) -> re.Pattern[str]:
-    """One regex for a whole payload: each field matches its pattern or is empty."""
-    return re.compile(",".join(f"(?:{pattern})?" for pattern in patterns))
+THS_MODES = "AEMSV"
+"""THS mode indicator: Autonomous, Estimated (dead reckoning), Manual input, Simulator, V invalid."""
 
-
-_RMC_FIELDS = (_TIME, "[AV]", _LAT, "[NS]", _LON, "[EW]", _DECIMAL, _DECIMAL, _DATE,
-               _DECIMAL, "[EW]", "[A-Z]", "[A-Z]")
-_PAYLOAD_SYNTAX: dict[str, dict[int, re.Pattern[str]]] = {
-    "GGA": {14: _syntax(_TIME, _LAT, "[NS]", _LON, "[EW]", _INT, _INT, _DECIMAL, _DECIMAL, "M",
-                        _DECIMAL, "M", _DECIMAL, _INT)},
-    "RMC": {n: _syntax(*_RMC_FIELDS[:n]) for n in (11, 12, 13)},
-    "GST": {8: _syntax(_TIME, *[_DECIMAL] * 7)},
-    "HDT": {2: _syntax(_DECIMAL, "T")},
-    "THS": {2: _syntax(_DECIMAL, "[AEMSV]")},
-    "ROT": {2: _syntax(_DECIMAL, "[AV]")},
-}
-"""Per supported sentence: accepted field counts, each with the strict syntax of its payload."""
-
-_HEADER = re.compile(r"[A-Z]{5}")
-_CHECKSUM = re.compile(r"[0-9A-F]{2}")
+_HEADER = re.compile(r"[A-Z0-9]{5}")
+_CHECKSUM = re.compile(r"[0-9A-Fa-f]{2}")
 
 
 class _Rejected(Exception):
@@ -129,6 +124,11 @@ class Decoded:
     talker_sentence: str
     sample: Sample | None
     error: str | None
+
+    @property
+    def sentence_type(self) -> str:
+        """The type without its talker ("GGA" of "GPGGA"); "" when the header was not read."""
+        return self.talker_sentence[2:]
 
 
 class NmeaDecoder:
@@ -198,28 +198,30 @@ def _checked_frame(data: bytes) -> tuple[str, str]:
 
 
 def _to_sample(data: bytes, header: str, payload: str, t_s: float) -> Sample:
-    """Header and payload syntax checks, pynmeagps, then the sentence's own rules."""
+    """Header and field-count checks, pynmeagps, then the sentence's own rules."""
     if data[0] == 0x21 or header.startswith("P"):  # '!' encapsulated (AIS), proprietary
         raise _Rejected("unsupported")
     if not _HEADER.fullmatch(header):
         raise _Rejected("bad header")
-    syntax_by_count = _PAYLOAD_SYNTAX.get(header[2:])
-    if syntax_by_count is None:
+    kind = header[2:]
+    if kind not in MIN_FIELDS:
         raise _Rejected("unsupported")
-    syntax = syntax_by_count.get(payload.count(",") + 1)
-    if syntax is None:
+    fields = payload.split(",")
+    if len(fields) < MIN_FIELDS[kind]:
         raise _Rejected("field count")
-    if not syntax.fullmatch(payload):
-        raise _Rejected("bad field")
-    # the checksum was verified above (and required, which pynmeagps does not insist on)
-    message = NMEAReader.parse(data, msgmode=GET, validate=0)
+    # the checksum was verified above (and required, which pynmeagps does not insist on); the
+    # upper-cased copy keeps pynmeagps from judging the checksum's case, which is not its business
+    try:
+        message = NMEAReader.parse(data[:-2] + data[-2:].upper(), msgmode=GET, validate=0)
+    except (NMEATypeError, NMEAParseError):
+        raise _Rejected("bad field") from None
     if message is None:
         raise _Rejected("parse error")
-    return _TO_SAMPLE[header[2:]](message, t_s)
+    return _TO_SAMPLE[kind](message, fields, t_s)
 
 
 def _present(value: Any) -> bool:
-    """pynmeagps leaves an empty field as ""."""
+    """pynmeagps leaves an empty field as "" (and an attribute it never reached absent)."""
     return not (isinstance(value, str) and value == "")
 
 
@@ -233,80 +235,126 @@ def _number(value: Any, low: float = -math.inf, high: float = math.inf) -> float
     return number
 
 
+def _optional(value: Any, low: float = -math.inf, high: float = math.inf) -> float | None:
+    """An optional numeric field: None when empty or absent, else checked as _number."""
+    return _number(value, low, high) if _present(value) else None
+
+
+def _field(fields: list[str], index: int) -> str:
+    return fields[index] if index < len(fields) else ""
+
+
 def _frames_deg(nmea_deg: float) -> float:
     """An NMEA angle in [0, 360] as hil.base.frames wants it, (-180, 180] (exact, unlike fmod)."""
     return nmea_deg - 360.0 if nmea_deg > 180.0 else nmea_deg
 
 
-def _utc_s(message: NMEAMessage) -> float:
-    """Seconds since midnight UTC from the sentence's hhmmss.ss time field."""
-    time = message.time
+def _utc_s(message: NMEAMessage, fields: list[str]) -> float | None:
+    """Seconds since midnight UTC from the sentence's hhmmss.ss time field (None when empty)."""
+    time = getattr(message, "time", "")
     if not _present(time):  # pynmeagps gives "" for an empty field and for e.g. 246060
-        raise _Rejected("out of range" if message.payload[0] else "missing field")
+        if fields[0]:
+            raise _Rejected("bad field")
+        return None
     return time.hour * 3600.0 + time.minute * 60.0 + time.second + time.microsecond * 1e-6
 
 
-def _position_deg(message: NMEAMessage, lat_index: int) -> tuple[float, float]:
-    """Latitude and longitude (deg, signed by N/S, E/W), with the minutes checked below 60."""
-    lat_field, ns, lon_field, ew = message.payload[lat_index:lat_index + 4]
+def _dmm_magnitude(field: str) -> None:
+    """A (d)ddmm.mm field carries a magnitude (the sign is N/S, E/W) with minutes below 60."""
+    value = float(field)
+    if not math.isfinite(value) or value < 0.0 or value % 100.0 >= 60.0:
+        raise _Rejected("out of range")
+
+
+def _position_deg(message: NMEAMessage, fields: list[str], lat_index: int) -> tuple[float, float]:
+    """Latitude and longitude (deg, signed by N/S, E/W), each checked for its meaning."""
+    lat_field, ns, lon_field, ew = fields[lat_index:lat_index + 4]
     if not (lat_field and ns and lon_field and ew):
         raise _Rejected("missing field")
-    if float(lat_field[2:]) >= 60.0 or float(lon_field[3:]) >= 60.0:
-        raise _Rejected("out of range")
+    if ns not in ("N", "S") or ew not in ("E", "W"):
+        raise _Rejected("bad field")
+    if not (_present(message.lat) and _present(message.lon)):
+        raise _Rejected("bad field")  # pynmeagps could not read the (d)ddmm.mm form
+    _dmm_magnitude(lat_field)
+    _dmm_magnitude(lon_field)
     return _number(message.lat, -90.0, 90.0), _number(message.lon, -180.0, 180.0)
 
 
-def _gga(message: NMEAMessage, t_s: float) -> PositionFix:
+def _gga(message: NMEAMessage, fields: list[str], t_s: float) -> PositionFix:
     quality = int(_number(message.quality, 0.0, 8.0))
     if quality == 0:
         raise _Rejected(NO_FIX)
-    lat_deg, lon_deg = _position_deg(message, 1)
+    lat_deg, lon_deg = _position_deg(message, fields, 1)
+    satellites = _optional(getattr(message, "numSV", ""), 0.0)
     return PositionFix(t_s=t_s, lat_deg=lat_deg, lon_deg=lon_deg, quality=quality,
-                       num_satellites=int(_number(message.numSV, 0.0)),
-                       hdop=_number(message.HDOP, 0.0), utc_s=_utc_s(message))
+                       num_satellites=None if satellites is None else int(satellites),
+                       hdop=_optional(getattr(message, "HDOP", ""), 0.0),
+                       utc_s=_utc_s(message, fields))
 
 
-def _rmc(message: NMEAMessage, t_s: float) -> CourseSpeed:
-    if message.status == "V" or getattr(message, "posMode", "") == "N":
+RMC_MODES = "ADEFMNPRSV"
+"""RMC mode indicator (NMEA 2.3+): Autonomous, Differential, Estimated, Float/Fixed RTK, Manual,
+N no fix, Precise, Simulator, V invalid."""
+
+
+def _rmc_mode(message: NMEAMessage, fields: list[str]) -> str:
+    """The mode letter: field 12 (NMEA 2.3+), or field 11 when a receiver puts it in place of the
+    magnetic variation's E/W with the variation empty (Saab R4, Motorola: 11 fields)."""
+    mode = getattr(message, "posMode", "")
+    if _present(mode):
+        return mode
+    if len(fields) == 11 and not fields[9] and fields[10] in RMC_MODES:
+        return fields[10]
+    return ""
+
+
+def _rmc(message: NMEAMessage, fields: list[str], t_s: float) -> CourseSpeed:
+    if message.status == "V" or _rmc_mode(message, fields) in ("N", "V"):
         raise _Rejected(NO_FIX)
     if message.status != "A":
-        raise _Rejected("missing field")
-    if len(message.payload) > 8 and message.payload[8] and not _present(message.date):
+        raise _Rejected("missing field" if not message.status else "bad field")
+    if len(fields) > 8 and fields[8] and not _present(message.date):
         raise _Rejected("out of range")  # ddmmyy digits that are not a calendar date
-    lat_deg, lon_deg = _position_deg(message, 2)
+    lat_deg, lon_deg = _position_deg(message, fields, 2)
+    speed_kn = _optional(message.spd, 0.0)
+    course = _optional(message.cog, 0.0, 360.0)
     return CourseSpeed(t_s=t_s, valid=True, lat_deg=lat_deg, lon_deg=lon_deg,
-                       speed_over_ground_m_s=_number(message.spd, 0.0) * KNOT_M_S,
-                       course_over_ground_deg=_frames_deg(_number(message.cog, 0.0, 360.0)),
-                       utc_s=_utc_s(message))
+                       speed_over_ground_m_s=None if speed_kn is None else speed_kn * KNOT_M_S,
+                       course_over_ground_deg=None if course is None else _frames_deg(course),
+                       utc_s=_utc_s(message, fields))
 
 
-def _gst(message: NMEAMessage, t_s: float) -> PositionSigma:
+def _gst(message: NMEAMessage, fields: list[str], t_s: float) -> PositionSigma:
     return PositionSigma(t_s=t_s, sigma_lat_m=_number(message.stdLat, 0.0),
-                         sigma_lon_m=_number(message.stdLong, 0.0), utc_s=_utc_s(message))
+                         sigma_lon_m=_number(message.stdLong, 0.0),
+                         utc_s=_utc_s(message, fields))
 
 
-def _hdt(message: NMEAMessage, t_s: float) -> Heading:
-    if message.headingTu != "T":
-        raise _Rejected("missing field")
+def _hdt(message: NMEAMessage, fields: list[str], t_s: float) -> Heading:
+    if _field(fields, 1) not in ("T", ""):
+        raise _Rejected("bad field")  # "M" would be a magnetic heading in a true-heading sentence
     return Heading(t_s=t_s, heading_deg=_frames_deg(_number(message.headingT, 0.0, 360.0)), mode="")
 
 
-def _ths(message: NMEAMessage, t_s: float) -> Heading:
-    if message.mi == "V":
+def _ths(message: NMEAMessage, fields: list[str], t_s: float) -> Heading:
+    mode = fields[1]
+    if mode == "V":
         raise _Rejected(INVALID)
-    if message.mi == "":
+    if mode == "":
         raise _Rejected("missing field")
-    return Heading(t_s=t_s, heading_deg=_frames_deg(_number(message.headt, 0.0, 360.0)),
-                   mode=message.mi)
+    if len(mode) != 1 or mode not in THS_MODES:
+        raise _Rejected("bad field")
+    return Heading(t_s=t_s, heading_deg=_frames_deg(_number(message.headt, 0.0, 360.0)), mode=mode)
 
 
-def _rot(message: NMEAMessage, t_s: float) -> RateOfTurn:
-    if message.valid != "A":
-        raise _Rejected(INVALID if message.valid == "V" else "missing field")
+def _rot(message: NMEAMessage, fields: list[str], t_s: float) -> RateOfTurn:
+    status = fields[1]
+    if status != "A":
+        raise _Rejected(INVALID if status == "V" else "missing field" if not status else "bad field")
     rate_deg_min = _number(message.rot, -MAX_RATE_OF_TURN_DEG_MIN, MAX_RATE_OF_TURN_DEG_MIN)
     return RateOfTurn(t_s=t_s, rate_of_turn_deg_s=rate_deg_min / 60.0)
 
 
-_TO_SAMPLE: dict[str, Callable[[NMEAMessage, float], Sample]] = {
+_TO_SAMPLE: dict[str, Callable[[NMEAMessage, list[str], float], Sample]] = {
     "GGA": _gga, "RMC": _rmc, "GST": _gst, "HDT": _hdt, "THS": _ths, "ROT": _rot,
 }

@@ -11,14 +11,16 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True, slots=True)
 class PositionFix:
-    """A position fix (GGA). quality: 0 invalid, 1 GPS, 2 DGPS, 4 RTK fixed, 5 RTK float, 6 DR."""
+    """A position fix (GGA). quality (GGA's fix quality, carried so the step can grade the fix):
+    1 GPS, 2 DGPS, 3 PPS, 4 RTK fixed, 5 RTK float, 6 dead reckoning, 7 manual, 8 simulator.
+    num_satellites, hdop and utc_s are None when the receiver left them empty."""
     t_s: float
     lat_deg: float
     lon_deg: float
     quality: int
-    num_satellites: int
-    hdop: float
-    utc_s: float  # seconds since midnight UTC, as in the sentence
+    num_satellites: int | None
+    hdop: float | None
+    utc_s: float | None  # seconds since midnight UTC, as in the sentence
 
 
 @dataclass(frozen=True, slots=True)
@@ -27,24 +29,26 @@ class PositionSigma:
     t_s: float
     sigma_lat_m: float
     sigma_lon_m: float
-    utc_s: float
+    utc_s: float | None
 
 
 @dataclass(frozen=True, slots=True)
 class CourseSpeed:
-    """Recommended minimum data (RMC): validity, speed and course over ground."""
+    """Recommended minimum data (RMC): validity, speed and course over ground (None when the
+    receiver left them empty, as u-blox, Telit and PolaRx receivers do when slow or stationary)."""
     t_s: float
     valid: bool
     lat_deg: float
     lon_deg: float
-    speed_over_ground_m_s: float
-    course_over_ground_deg: float
-    utc_s: float
+    speed_over_ground_m_s: float | None
+    course_over_ground_deg: float | None
+    utc_s: float | None
 
 
 @dataclass(frozen=True, slots=True)
 class Heading:
-    """True heading (HDT, THS) in degrees clockwise from north; mode 'A' autonomous … 'V' invalid."""
+    """True heading (HDT, THS) in degrees clockwise from north; mode is THS's mode indicator
+    ('A' autonomous, 'E' estimated, 'M' manual, 'S' simulator; "" for HDT, which has none)."""
     t_s: float
     heading_deg: float
     mode: str
