@@ -16,6 +16,7 @@ from hil.config.strict_toml import ConfigError, Table, dataclass_from_table, loa
 from hil.core.controllers import LqgGains, PdpiGains, SpeedGains
 from hil.base.frames import LocalFrame
 from hil.core.guidance import Route
+from hil.core.plausibility import PlausibilitySettings
 from hil.core.trials import TRIAL_KINDS, TrialSettings
 from sim.actuators import ActuatorConfig
 from sim.environment import Environment
@@ -83,6 +84,7 @@ class Mission:
     speed: SpeedGains = SpeedGains()
     rudder_limit_deg: float = 35.0
     failsafe: FailsafeSettings = FailsafeSettings()
+    plausibility: PlausibilitySettings = PlausibilitySettings()
     trial: TrialSettings | None = None
     sim: SimSettings = SimSettings()
     source_path: str = ""
@@ -135,6 +137,7 @@ def parse_mission(root: Table, path: str | Path) -> Mission:
         pdpi=dataclass_from_table(PdpiGains, root.table("pdpi")),
         speed=dataclass_from_table(SpeedGains, root.table("speed")),
         failsafe=dataclass_from_table(FailsafeSettings, root.table("failsafe")),
+        plausibility=_parse_plausibility(root.table("plausibility")),
         trial=_parse_trial(root) if root.has("trial") else None,
         sim=_parse_sim(root.table("sim")),
     )
@@ -164,6 +167,15 @@ def _parse_route(table: Table, frame: LocalFrame) -> Route:
                      leg_speeds_m_s=tuple(speeds))
     except ValueError as exc:
         raise table.error("waypoint", str(exc)) from None
+
+
+def _parse_plausibility(table: Table) -> PlausibilitySettings:
+    settings = dataclass_from_table(PlausibilitySettings, table)
+    problems = settings.problems()
+    if problems:
+        name, reason = problems[0].split(": ", 1)
+        raise table.error(name, reason)
+    return settings
 
 
 def _parse_trial(root: Table) -> TrialSettings:

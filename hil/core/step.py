@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 from hil.core.controllers import LqgTrackController, PdpiTrackController, SpeedController
 from hil.core.estimator import FilterpyKalman, PaperKalman
 from hil.core.guidance import GuidanceOutput, WaypointGuidance
+from hil.core.plausibility import REFUSE, REINITIALISE, Plausibility
 from hil.core.records import Record, event
 from hil.base.samples import (ActuatorCommand, ActuatorState, CourseSpeed, Heading, PositionFix,
                          PositionSigma, RateOfTurn, Sample)
@@ -79,6 +80,7 @@ class Gateway:
         self.track = make_track_controller(mission)
         self.speed = SpeedController(mission.speed)
         self.manoeuvre = make_manoeuvre(mission.trial) if mission.trial is not None else None
+        self.plausibility = Plausibility(mission.plausibility, self.frame, mission.route.waypoints_m)
         self.tick = 0
         self.finished = False
         self.legs_completed = 0
@@ -93,7 +95,38 @@ class Gateway:
         self._waiting_reported = False
 
     # -- samples -------------------------------------------------------------------------------
+    def _plausible(self, sample: Sample, records: list[Record]) -> bool:
+        """hil.core.plausibility's verdict on a sensor sample (a refused one never reaches the
+        filter); on REINITIALISE the filter restarts, keeping the other sensor's estimate."""
+        if not isinstance(sample, (PositionFix, Heading, RateOfTurn, PositionSigma)):
+            return True
+        if isinstance(sample, PositionFix):  # the gate compares it with the prediction
+            self.estimator.predict(sample.t_s)
+        estimate = self.estimator.estimate()
+        predicted = None if estimate is None else (estimate.north_m, estimate.east_m)
+        verdict = self.plausibility.check(sample, predicted, records)
+        if verdict == REINITIALISE and estimate is not None:
+            self.estimator.reset()
+            if isinstance(sample, PositionFix):
+                self.estimator.update_heading(sample.t_s, estimate.psi_deg)
+            else:
+                self.estimator.update_position(sample.t_s, estimate.north_m, estimate.east_m)
+        return verdict != REFUSE
+
+    def _same_gyro_sample(self, sample: Heading) -> bool:
+        if sample.t_s == self._last_heading_s:
+            return True  # HDT and THS of one gyro sample, stamped by the same read
+        if sample.mode:
+            self._last_ths_s = sample.t_s
+        elif self._last_ths_s is not None and sample.t_s - self._last_ths_s <= THS_PREFERRED_S:
+            return True  # the same gyro sample already came as THS, which carries its validity
+        return False
+
     def _take(self, sample: Sample, records: list[Record]) -> None:
+        if isinstance(sample, Heading) and self._same_gyro_sample(sample):
+            return
+        if not self._plausible(sample, records):
+            return
         if isinstance(sample, PositionFix):
             north, east = self.frame.to_local(sample.lat_deg, sample.lon_deg)
             sigma = self._sigma if (self._sigma is not None
@@ -105,12 +138,6 @@ class Gateway:
             self._last_fix_s = sample.t_s
             records.append(Record("/dgps/fix", sample.t_s, _location_fix(sample, sigma)))
         elif isinstance(sample, Heading):
-            if sample.t_s == self._last_heading_s:
-                return  # HDT and THS of one gyro sample, stamped by the same read
-            if sample.mode:
-                self._last_ths_s = sample.t_s
-            elif self._last_ths_s is not None and sample.t_s - self._last_ths_s <= THS_PREFERRED_S:
-                return  # the same gyro sample already came as THS, which carries its validity
             self.estimator.predict(sample.t_s)
             self.estimator.update_heading(sample.t_s, sample.heading_deg)
             self._last_heading_s = sample.t_s

@@ -1,0 +1,357 @@
+"""Plausibility before the filter: which samples may reach the estimator. No I/O, no clocks.
+
+A decoded sample is a well-formed sentence, not yet a true one. Before the step feeds it to the
+Kalman filter, :class:`Plausibility` judges it by what it says about itself and by what a 1:24 model
+on Lake Silm can do, and returns one of three verdicts: ``USE``, ``REFUSE`` or ``REINITIALISE``
+(use it, after the step has reset the filter onto it). Every refusal is counted per reason and
+logged as an event named ``<sensor>.refused.<reason>``; the first of each name is logged at once,
+later ones at most every :data:`EVENT_INTERVAL_S` per name, with the count since the last.
+
+DGPS fix (GGA), in order:
+
+- ``value``: a coordinate that is not finite, or a local position that is not (error);
+- ``quality``: GGA quality not a position measurement. 1 GPS, 2 DGPS, 4 RTK fixed, 5 RTK float are;
+  3 (PPS, a precise-code fix) is taken as one too (our choice: it is a satellite measurement, not a
+  model); 6 dead reckoning, 7 manual input, 8 simulator are not. The first fix of each refused
+  quality gives its own message ("DGPS reports simulator mode (GGA quality 8)"), as an error;
+- ``area``: outside the operating area, the route's bounding box grown by
+  ``operating_margin_m`` (default 2 km) on every side (error). Refused however many arrive: no
+  boat on the lake is there, so the run never starts steering on such a fix;
+- ``jump``: the innovation gate (warning). With ν = z − ẑ the fix minus the filter's predicted
+  position at the fix's time, the gate is the chi-square test d² = νᵀ S⁻¹ ν ≤ ``position_gate_chi2``
+  (2 degrees of freedom; default 18.42, p = 10⁻⁴) on S = s² I with
+  s² = σ_fix² + σ_pred² + (½ a_max Δt²)². This is the documented equivalent for the paper's fixed
+  gain, which has no covariance of its own: σ_fix is the GST σ (the larger axis) or
+  ``position_sigma_m``, σ_pred = ``prediction_sigma_m`` the filter's own steady-state error, and
+  the last term the prediction error an unmodelled acceleration a_max = ``max_acceleration_m_s2``
+  builds up over Δt, the time since the last fix used. Defaults give a gate of 9.6 m at 2 Hz,
+  about 190 m after 30 s of dead reckoning. The estimate meanwhile keeps dead-reckoning (a refused
+  fix does not count as a fix for the failsafes).
+
+  After ``reinit_after`` consecutive jump refusals the gate asks whether the refused fixes are
+  self-consistent: every step between successive ones no longer than ``max_speed_m_s`` · Δt +
+  ``consistency_m``. If so, the receiver has moved on (a datum change, a bad first fix) and the
+  verdict is ``REINITIALISE`` with a ``dgps.reinitialised`` warning; if not, refusals go on.
+
+Heading (HDT, THS): ``value`` (not finite, error), ``mode`` (THS mode M manual or S simulator;
+A autonomous and HDT are headings; E estimated, the gyro's own dead reckoning, is taken as one: our
+choice, since a heading sensor coasting on its rate gyro drifts by tenths of a degree per minute,
+unlike a position), ``jump``: a change from the last heading used larger than the boat can turn,
+|wrap(ψ − ψ_last)| > ``heading_noise_deg`` + ``max_yaw_rate_deg_s`` · Δt (warning), with the same
+re-initialisation after ``reinit_after`` consecutive self-consistent refusals (successive refused
+headings within that same bound of each other).
+
+Rate of turn (ROT): ``value`` (not finite), ``rate`` (|r| > ``max_yaw_rate_deg_s``).
+Position sigma (GST): ``value`` (not finite or negative).
+
+State for other consumers (an alarm matrix, diagnostics): ``gate.dgps`` and ``gate.gyro`` are
+:class:`GateState` objects with ``used``, ``refused`` (a Counter by reason), ``consecutive`` (refusals
+since the last sample used) and ``refusing`` (the last sample judged was refused); ``counts()`` is
+all of it as plain dicts.
+"""
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+
+from hil.base.frames import LocalFrame, wrap_deg
+from hil.base.samples import Heading, PositionFix, PositionSigma, RateOfTurn, Sample
+from hil.core.records import Record, event
+
+USE, REFUSE, REINITIALISE = "use", "refuse", "reinitialise"
+
+EVENT_INTERVAL_S = 10.0
+"""After the first event of a name, at most one per this many seconds (of sample time) per name."""
+
+POSITION_QUALITIES = (1, 2, 3, 4, 5)
+"""GGA qualities that are position measurements (3, PPS, is our documented choice)."""
+QUALITY_NAMES = {0: "no fix", 1: "GPS", 2: "DGPS", 3: "PPS", 4: "RTK fixed", 5: "RTK float",
+                 6: "dead reckoning", 7: "manual input", 8: "simulator"}
+HEADING_MODES = ("", "A", "E")
+"""THS modes that are headings ("" is HDT, which has none; E is our documented choice)."""
+MODE_NAMES = {"A": "autonomous", "E": "estimated", "M": "manual input", "S": "simulator",
+              "V": "invalid"}
+
+
+@dataclass(frozen=True)
+class PlausibilitySettings:
+    """The gates' settings (mission table ``[plausibility]``; see the module docstring)."""
+    operating_margin_m: float = 2000.0
+    position_gate_chi2: float = 18.42
+    position_sigma_m: float = 1.0
+    prediction_sigma_m: float = 2.0
+    max_acceleration_m_s2: float = 0.1
+    max_speed_m_s: float = 3.0
+    consistency_m: float = 6.0
+    reinit_after: int = 10
+    heading_noise_deg: float = 3.0
+    max_yaw_rate_deg_s: float = 10.0
+
+    def problems(self) -> list[str]:
+        """"field: reason" for every setting out of its range (empty when all are good)."""
+        found = [f"{name}: must be > 0, got {getattr(self, name)}"
+                 for name in ("operating_margin_m", "position_gate_chi2", "position_sigma_m",
+                              "prediction_sigma_m", "max_acceleration_m_s2", "max_speed_m_s",
+                              "consistency_m", "heading_noise_deg", "max_yaw_rate_deg_s")
+                 if not (getattr(self, name) > 0.0 and math.isfinite(getattr(self, name)))]
+        if self.reinit_after < 2:
+            found.append(f"reinit_after: must be >= 2 (fixes that agree with each other), "
+                         f"got {self.reinit_after}")
+        return found
+
+
+@dataclass
+class GateState:
+    """One sensor's gate: samples used, refusals by reason, the current run of refusals."""
+    used: int = 0
+    refused: Counter = field(default_factory=Counter)
+    consecutive: int = 0
+    reinitialised: int = 0
+
+    @property
+    def refusing(self) -> bool:
+        """True while the last sample judged was refused."""
+        return self.consecutive > 0
+
+    def as_dict(self) -> dict:
+        return {"used": self.used, "refused": dict(self.refused), "consecutive": self.consecutive,
+                "refusing": self.refusing, "reinitialised": self.reinitialised}
+
+
+@dataclass(frozen=True)
+class OperatingArea:
+    """A box in local metres (north, east) around the route."""
+    north_min_m: float
+    north_max_m: float
+    east_min_m: float
+    east_max_m: float
+
+    @classmethod
+    def around(cls, waypoints_m: tuple[tuple[float, float], ...], margin_m: float) -> "OperatingArea":
+        norths = [n for n, _ in waypoints_m]
+        easts = [e for _, e in waypoints_m]
+        return cls(min(norths) - margin_m, max(norths) + margin_m,
+                   min(easts) - margin_m, max(easts) + margin_m)
+
+    def contains(self, north_m: float, east_m: float) -> bool:
+        return (self.north_min_m <= north_m <= self.north_max_m
+                and self.east_min_m <= east_m <= self.east_max_m)
+
+
+class _Limiter:
+    """First event of a name at once, then at most one per EVENT_INTERVAL_S, counting the rest."""
+
+    def __init__(self) -> None:
+        self._last_s: dict[str, float] = {}
+        self._held: Counter[str] = Counter()
+
+    def event(self, t_s: float, level: str, name: str, text: str,
+              force: bool = False) -> Record | None:
+        """The event, or None while its name is held back; force: emit now whatever the limit."""
+        last = self._last_s.get(name)
+        if not force and last is not None and t_s - last < EVENT_INTERVAL_S:
+            self._held[name] += 1
+            return None
+        held = self._held.pop(name, 0)
+        self._last_s[name] = t_s
+        return event(t_s, level, name, text + (f" ({held} more since the last such event)"
+                                               if held else ""))
+
+
+class Plausibility:
+    """The gates between the decoded samples and the estimator (see the module docstring)."""
+
+    def __init__(self, settings: PlausibilitySettings, frame: LocalFrame,
+                 waypoints_m: tuple[tuple[float, float], ...]) -> None:
+        self.settings = settings
+        self.frame = frame
+        self.area = OperatingArea.around(waypoints_m, settings.operating_margin_m)
+        self.dgps = GateState()
+        self.gyro = GateState()
+        self._limiter = _Limiter()
+        self._last_fix: tuple[float, float, float] | None = None    # t_s, north, east used
+        self._refused_fixes: list[tuple[float, float, float]] = []  # consecutive jump refusals
+        self._last_heading: tuple[float, float] | None = None       # t_s, heading used
+        self._refused_headings: list[tuple[float, float]] = []
+        self._sigma_m: float | None = None
+        self._qualities_seen: set[int] = set()
+        self._modes_seen: set[str] = set()
+
+    def counts(self) -> dict:
+        """Both sensors' gate state as plain dicts (for /diagnostics and the run summary)."""
+        return {"dgps": self.dgps.as_dict(), "gyro": self.gyro.as_dict()}
+
+    # -- the verdicts ----------------------------------------------------------------------------
+    def check(self, sample: Sample, predicted_north_east: tuple[float, float] | None,
+              records: list[Record]) -> str:
+        """USE, REFUSE or REINITIALISE for one sample; events appended to records.
+
+        predicted_north_east: the filter's position predicted to the sample's time (m), or None
+        while the filter has none.
+        """
+        if isinstance(sample, PositionFix):
+            return self._fix(sample, predicted_north_east, records)
+        if isinstance(sample, Heading):
+            return self._heading(sample, records)
+        if isinstance(sample, RateOfTurn):
+            rate = sample.rate_of_turn_deg_s
+            if not math.isfinite(rate):
+                return self._refuse(self.gyro, "gyro", "value", sample.t_s, "error",
+                                    f"rate of turn not finite ({rate})", records)
+            if abs(rate) > self.settings.max_yaw_rate_deg_s:
+                return self._refuse(self.gyro, "gyro", "rate", sample.t_s, "warning",
+                                    f"rate of turn {rate:.2f} deg/s beyond the boat's "
+                                    f"{self.settings.max_yaw_rate_deg_s:g} deg/s", records)
+            return USE  # the rate is logged beside the heading; it is not a filter input
+        if isinstance(sample, PositionSigma):
+            sigmas = (sample.sigma_lat_m, sample.sigma_lon_m)
+            if not all(math.isfinite(s) and s >= 0.0 for s in sigmas):
+                return self._refuse(self.dgps, "dgps", "value", sample.t_s, "error",
+                                    f"position sigma not a finite non-negative number {sigmas}",
+                                    records)
+            self._sigma_m = max(sigmas)
+            return USE
+        return USE
+
+    def _fix(self, fix: PositionFix, predicted: tuple[float, float] | None,
+             records: list[Record]) -> str:
+        settings, t_s = self.settings, fix.t_s
+        if not (math.isfinite(fix.lat_deg) and math.isfinite(fix.lon_deg)):
+            return self._refuse(self.dgps, "dgps", "value", t_s, "error",
+                                f"fix not finite ({fix.lat_deg}, {fix.lon_deg})", records)
+        if fix.quality not in POSITION_QUALITIES:
+            name = QUALITY_NAMES.get(fix.quality, "unknown")
+            if fix.quality not in self._qualities_seen:  # its own message the first time
+                self._qualities_seen.add(fix.quality)
+                return self._refuse(self.dgps, "dgps", "quality", t_s, "error",
+                                    f"DGPS reports {name} mode (GGA quality {fix.quality}): its "
+                                    "fixes are not position measurements", records, force=True)
+            return self._refuse(self.dgps, "dgps", "quality", t_s, "warning",
+                                f"GGA quality {fix.quality} ({name}) is not a position "
+                                "measurement", records)
+        north_m, east_m = self.frame.to_local(fix.lat_deg, fix.lon_deg)
+        if not (math.isfinite(north_m) and math.isfinite(east_m)):
+            return self._refuse(self.dgps, "dgps", "value", t_s, "error",
+                                f"fix ({fix.lat_deg}, {fix.lon_deg}) has no local position",
+                                records)
+        if not self.area.contains(north_m, east_m):
+            self._refused_fixes.clear()
+            distance_km = math.hypot(north_m, east_m) / 1000.0
+            return self._refuse(self.dgps, "dgps", "area", t_s, "error",
+                                f"fix ({fix.lat_deg:.6f}, {fix.lon_deg:.6f}) is {distance_km:.1f} km "
+                                f"from the origin, outside the operating area (route + "
+                                f"{settings.operating_margin_m:g} m)", records)
+        if predicted is not None and self._last_fix is not None:
+            d2, gate_m, distance_m = self._innovation(t_s, north_m, east_m, predicted)
+            if d2 > settings.position_gate_chi2:
+                self._refused_fixes.append((t_s, north_m, east_m))
+                if self._consistent_fixes():
+                    return self._reinitialise(self.dgps, "dgps", t_s, (north_m, east_m),
+                                              f"{settings.reinit_after} consecutive fixes agree "
+                                              f"with each other {distance_m:.1f} m from the "
+                                              "estimate", records)
+                return self._refuse(self.dgps, "dgps", "jump", t_s, "warning",
+                                    f"fix {distance_m:.1f} m from the predicted position, beyond "
+                                    f"the gate of {gate_m:.1f} m", records)
+        self._refused_fixes.clear()
+        self._last_fix = (t_s, north_m, east_m)
+        return self._use(self.dgps)
+
+    def _innovation(self, t_s: float, north_m: float, east_m: float,
+                    predicted: tuple[float, float]) -> tuple[float, float, float]:
+        """(d², gate radius m, |ν| m) of a fix against the prediction (chi-square, 2 dof)."""
+        settings = self.settings
+        dt_s = max(0.0, t_s - self._last_fix[0])
+        sigma_fix = self._sigma_m if self._sigma_m is not None else settings.position_sigma_m
+        drift_m = 0.5 * settings.max_acceleration_m_s2 * dt_s ** 2
+        variance = sigma_fix ** 2 + settings.prediction_sigma_m ** 2 + drift_m ** 2
+        nu_north, nu_east = north_m - predicted[0], east_m - predicted[1]
+        distance_sq = nu_north ** 2 + nu_east ** 2
+        return (distance_sq / variance, math.sqrt(settings.position_gate_chi2 * variance),
+                math.sqrt(distance_sq))
+
+    def _consistent_fixes(self) -> bool:
+        fixes = self._refused_fixes
+        if len(fixes) < self.settings.reinit_after:
+            return False
+        recent = fixes[-self.settings.reinit_after:]
+        return all(math.hypot(b[1] - a[1], b[2] - a[2])
+                   <= self.settings.max_speed_m_s * (b[0] - a[0]) + self.settings.consistency_m
+                   for a, b in zip(recent, recent[1:]))
+
+    def _heading(self, heading: Heading, records: list[Record]) -> str:
+        settings, t_s, psi = self.settings, heading.t_s, heading.heading_deg
+        if not math.isfinite(psi):
+            return self._refuse(self.gyro, "gyro", "value", t_s, "error",
+                                f"heading not finite ({psi})", records)
+        if heading.mode not in HEADING_MODES:
+            name = MODE_NAMES.get(heading.mode, "unknown")
+            if heading.mode not in self._modes_seen:  # its own message the first time
+                self._modes_seen.add(heading.mode)
+                return self._refuse(self.gyro, "gyro", "mode", t_s, "error",
+                                    f"gyro reports {name} mode (THS mode {heading.mode}): its "
+                                    "headings are not measurements", records, force=True)
+            return self._refuse(self.gyro, "gyro", "mode", t_s, "warning",
+                                f"THS mode {heading.mode} ({name}) is not a heading", records)
+        if self._last_heading is not None:
+            allowed_deg = self._turn_allowed_deg(t_s - self._last_heading[0])
+            change_deg = wrap_deg(psi - self._last_heading[1])
+            if abs(change_deg) > allowed_deg:
+                self._refused_headings.append((t_s, psi))
+                if self._consistent_headings():
+                    self._refused_headings.clear()
+                    self._last_heading = (t_s, psi)
+                    return self._reinitialise(self.gyro, "gyro", t_s, psi,
+                                              f"{settings.reinit_after} consecutive headings "
+                                              f"agree with each other {change_deg:+.1f} deg from "
+                                              "the last one used", records)
+                return self._refuse(self.gyro, "gyro", "jump", t_s, "warning",
+                                    f"heading {psi:.1f} deg is {change_deg:+.1f} deg from the last "
+                                    f"one used, more than the boat can turn ({allowed_deg:.1f} deg)",
+                                    records)
+        self._refused_headings.clear()
+        self._last_heading = (t_s, psi)
+        return self._use(self.gyro)
+
+    def _turn_allowed_deg(self, dt_s: float) -> float:
+        return self.settings.heading_noise_deg + self.settings.max_yaw_rate_deg_s * max(0.0, dt_s)
+
+    def _consistent_headings(self) -> bool:
+        headings = self._refused_headings
+        if len(headings) < self.settings.reinit_after:
+            return False
+        recent = headings[-self.settings.reinit_after:]
+        return all(abs(wrap_deg(b[1] - a[1])) <= self._turn_allowed_deg(b[0] - a[0])
+                   for a, b in zip(recent, recent[1:]))
+
+    # -- bookkeeping -----------------------------------------------------------------------------
+    def _use(self, state: GateState) -> str:
+        state.used += 1
+        state.consecutive = 0
+        return USE
+
+    def _count_refusal(self, state: GateState, reason: str) -> None:
+        state.refused[reason] += 1
+        state.consecutive += 1
+
+    def _refuse(self, state: GateState, sensor: str, reason: str, t_s: float, level: str,
+                text: str, records: list[Record], force: bool = False) -> str:
+        self._count_refusal(state, reason)
+        record = self._limiter.event(t_s, level, f"{sensor}.refused.{reason}",
+                                     f"{sensor} refused ({reason}): {text}; "
+                                     f"{state.refused[reason]} so far", force)
+        if record is not None:
+            records.append(record)
+        return REFUSE
+
+    def _reinitialise(self, state: GateState, sensor: str, t_s: float, value: object, text: str,
+                      records: list[Record]) -> str:
+        state.reinitialised += 1
+        if sensor == "dgps":
+            self._refused_fixes.clear()
+            self._last_fix = (t_s, *value)
+        records.append(event(t_s, "warning", f"{sensor}.reinitialised",
+                             f"{sensor}: estimate re-initialised on the new measurements ({text})"))
+        self._use(state)
+        return REINITIALISE
