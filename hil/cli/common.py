@@ -9,6 +9,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 EXIT_USAGE = 2
+EXIT_NO_FIX = 3
+"""A run (or the log of one) in which the DGPS never gave a usable fix: nothing was sailed."""
 
 
 class UsageError(Exception):

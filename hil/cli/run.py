@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from hil.cli.common import EXIT_NO_FIX
 from hil.config.devices import DEVICE_NAMES
 
 STANDIN_READY_TIMEOUT_S = 30.0
@@ -127,7 +128,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         print(format_run(summary))
     signum = getattr(signal, result.stopped_by, None)
-    return EXIT_SIGNAL_BASE + int(signum) if isinstance(signum, signal.Signals) else 0
+    if isinstance(signum, signal.Signals):
+        return EXIT_SIGNAL_BASE + int(signum)
+    return EXIT_NO_FIX if result.no_fix_reason else 0
 
 
 def run_summary(result: Any, truth_log: Path | None, no_plots: bool) -> dict[str, Any]:
@@ -147,6 +150,9 @@ def run_summary(result: Any, truth_log: Path | None, no_plots: bool) -> dict[str
     summary["plots"] = [] if no_plots or summary.get("indices") is None else [
         str(p) for p in write_plots(run)]
     summary["rejected_sentences"] = result.rejected
+    summary["sentences"] = result.sentences
+    summary["plausibility"] = result.plausibility
+    summary["no_usable_fix"] = result.no_fix_reason
     summary["stopped_by"] = result.stopped_by
     summary["truth_log"] = str(truth_log) if truth_log is not None else None
     summary["loop"] = {"ticks": result.ticks, "overruns": result.overruns,
@@ -180,11 +186,12 @@ def format_run(summary: dict[str, Any]) -> str:
 
     loop = summary["loop"]
     head = (format_report(summary) if summary.get("indices") is not None
-            else f"log: {summary['log']}\n{summary.get('error', '')}")
+            else f"log: {summary['log']}\n{summary.get('error') or summary.get('missing', '')}")
     return (f"{head}\n\nstopped by {summary['stopped_by']}; {loop['ticks']} ticks, "
             f"{loop['overruns']} overruns, max lateness {loop['max_latency_s'] * 1e3:.2f} ms, "
             f"max execution {loop['max_exec_s'] * 1e3:.2f} ms, {loop['dropped_records']} log "
-            f"records dropped; {loop['scheduling']}")
+            f"records dropped; {loop['scheduling']}"
+            + (f"\n{summary['no_usable_fix']}" if summary.get("no_usable_fix") else ""))
 
 
 class StandinProcess:

@@ -7,7 +7,7 @@ import json
 import time
 from pathlib import Path
 
-from hil.cli.common import default_log_path, positive_seconds
+from hil.cli.common import EXIT_NO_FIX, default_log_path, positive_seconds
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
@@ -26,14 +26,20 @@ def cmd_sim(args: argparse.Namespace) -> int:
     summary["wall_seconds"] = result.wall_seconds
     summary["speedup"] = result.sim_seconds / result.wall_seconds if result.wall_seconds else None
     summary["rejected_sentences"] = result.rejected
-    summary["plots"] = [str(p) for p in write_plots(run)] if not args.no_plots else []
+    summary["sentences"] = result.sentences
+    summary["plausibility"] = result.plausibility
+    summary["no_usable_fix"] = result.no_fix_reason
+    summary["plots"] = ([str(p) for p in write_plots(run)]
+                        if not args.no_plots and summary["indices"] is not None else [])
     if args.json:
         print(json.dumps(summary))
     else:
         print(format_report(summary))
         print(f"\nsimulated {result.sim_seconds:.0f} s in {result.wall_seconds:.1f} s wall "
               f"({summary['speedup']:.0f}x real time); plots: {', '.join(summary['plots']) or 'none'}")
-    return 0
+        if result.no_fix_reason:
+            print(result.no_fix_reason)
+    return EXIT_NO_FIX if result.no_fix_reason else 0
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -43,10 +49,11 @@ def cmd_report(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     run = load_run(args.log)
     summary = summarize(run)
-    summary["plots"] = [str(p) for p in write_plots(run)] if not args.no_plots else []
+    summary["plots"] = ([str(p) for p in write_plots(run)]
+                        if not args.no_plots and summary["indices"] is not None else [])
     summary["wall_seconds"] = time.perf_counter() - start
     print(json.dumps(summary) if args.json else format_report(summary))
-    return 0
+    return EXIT_NO_FIX if summary.get("missing") else 0
 
 
 def register(commands: argparse._SubParsersAction) -> None:

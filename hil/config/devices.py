@@ -7,6 +7,7 @@ is a commented example.
     [dgps]                                   # NMEA 0183: GGA, RMC, GST
     endpoint = "/dev/ttyUSB0?baud=38400"     # drivers.endpoint forms: device path, socket://, udp://
     protocol = "nmea0183"
+    sentences = ["GGA", "RMC", "GST"]        # the port's roles (this is the default)
 
     [gyro]                                   # NMEA 0183: HDT, THS, ROT
     endpoint = "udp://:10111"
@@ -36,10 +37,16 @@ from pathlib import Path
 from drivers.calibration import METHODS, ActuatorCalibration, PwmChannel
 from drivers.endpoint import Endpoint, parse_endpoint
 from drivers.mavlink_link import parse_url
+from drivers.nmea import SENTENCE_TYPES
 from hil.config.strict_toml import ConfigError, Table, dataclass_from_table, load_toml
 
 NMEA_SOURCES = ("dgps", "gyro")
 """The NMEA devices, named as hil.run.intake's sources."""
+DEFAULT_ROLES = {"dgps": ("GGA", "RMC", "GST"), "gyro": ("HDT", "THS", "ROT")}
+"""Sentence types each port provides unless its devices table lists ``sentences``: a type arriving
+on a port not configured for it is counted and logged raw, never used (hil.run.intake). A GNSS
+compass that sends position and heading on one port lists both roles there (and the other port
+then lists the types it still sends, so no type has two ports)."""
 NMEA_PROTOCOLS = ("nmea0183",)
 ACTUATOR_PROTOCOLS = ("mavlink2",)
 DEVICE_NAMES = (*NMEA_SOURCES, "actuators")
@@ -51,6 +58,7 @@ class NmeaDevice:
     name: str
     endpoint: Endpoint
     protocol: str = "nmea0183"
+    sentences: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -88,6 +96,11 @@ class Devices:
     def nmea(self) -> tuple[NmeaDevice, NmeaDevice]:
         return self.dgps, self.gyro
 
+    @property
+    def roles(self) -> dict[str, tuple[str, ...]]:
+        """Sentence types used from each NMEA port, by source name (hil.run.intake.Intake)."""
+        return {device.name: device.sentences for device in self.nmea}
+
 
 def load_devices(path: str | Path) -> Devices:
     """Read and validate a devices file; ConfigError naming file, field and reason if it is bad."""
@@ -100,6 +113,10 @@ def parse_devices(root: Table) -> Devices:
     """Devices from a parsed TOML root table (unknown keys anywhere refused)."""
     dgps = _nmea_device(root, "dgps")
     gyro = _nmea_device(root, "gyro")
+    shared = sorted(set(dgps.sentences) & set(gyro.sentences))
+    if shared:
+        raise root.table("gyro").error("sentences", f"{shared[0]} is also a dgps sentence; each "
+                                                    "type comes from one port")
     actuators = _actuator_device(root.table("actuators"))
     loop = _loop_settings(root.table("loop"))
     root.refuse_unknown()
@@ -117,8 +134,26 @@ def _nmea_device(root: Table, name: str) -> NmeaDevice:
         raise table.error("endpoint", f"{text!r} sends; the gateway listens for a sensor "
                                       "(udp://HOST:PORT)")
     protocol = table.string("protocol", "nmea0183", choices=NMEA_PROTOCOLS)
+    sentences = _sentence_types(table, name)
     table.refuse_unknown()
-    return NmeaDevice(name=name, endpoint=endpoint, protocol=protocol)
+    return NmeaDevice(name=name, endpoint=endpoint, protocol=protocol, sentences=sentences)
+
+
+def _sentence_types(table: Table, name: str) -> tuple[str, ...]:
+    """The port's roles: NMEA sentence types without talker, from SENTENCE_TYPES, no repeats."""
+    if not table.has("sentences"):
+        return DEFAULT_ROLES[name]
+    value = table.raw("sentences")
+    if not isinstance(value, list) or not all(isinstance(item, str) for item in value):
+        raise table.error("sentences", f"must be an array of sentence types such as \"GGA\", "
+                                       f"got {value!r}")
+    for item in value:
+        if item not in SENTENCE_TYPES:
+            raise table.error("sentences", f"{item!r} is not a sentence type the gateway uses "
+                                           f"({', '.join(SENTENCE_TYPES)}; no talker ID)")
+    if len(set(value)) != len(value):
+        raise table.error("sentences", f"lists a type twice: {value!r}")
+    return tuple(value)
 
 
 def _actuator_device(table: Table) -> ActuatorDevice:

@@ -103,9 +103,11 @@ class PlausibilitySettings:
 
 @dataclass
 class GateState:
-    """One sensor's gate: samples used, refusals by reason, the current run of refusals."""
+    """One sensor's gate: samples used, refusals by reason (``detail``: quality and mode
+    refusals by value, e.g. "quality 8 (simulator)"), the current run of refusals."""
     used: int = 0
     refused: Counter = field(default_factory=Counter)
+    detail: Counter = field(default_factory=Counter)
     consecutive: int = 0
     reinitialised: int = 0
 
@@ -115,7 +117,8 @@ class GateState:
         return self.consecutive > 0
 
     def as_dict(self) -> dict:
-        return {"used": self.used, "refused": dict(self.refused), "consecutive": self.consecutive,
+        return {"used": self.used, "refused": dict(self.refused), "detail": dict(self.detail),
+                "consecutive": self.consecutive,
                 "refusing": self.refusing, "reinitialised": self.reinitialised}
 
 
@@ -139,22 +142,25 @@ class OperatingArea:
                 and self.east_min_m <= east_m <= self.east_max_m)
 
 
-class _Limiter:
-    """First event of a name at once, then at most one per EVENT_INTERVAL_S, counting the rest."""
+class EventLimiter:
+    """First event of a kind at once, then at most one per EVENT_INTERVAL_S (of the times given),
+    the next one saying how many were held back. The kind is the event's name unless a key is
+    given (hil.run.intake limits per name and sentence type)."""
 
     def __init__(self) -> None:
         self._last_s: dict[str, float] = {}
         self._held: Counter[str] = Counter()
 
-    def event(self, t_s: float, level: str, name: str, text: str,
-              force: bool = False) -> Record | None:
-        """The event, or None while its name is held back; force: emit now whatever the limit."""
-        last = self._last_s.get(name)
+    def event(self, t_s: float, level: str, name: str, text: str, force: bool = False,
+              key: str | None = None) -> Record | None:
+        """The event, or None while its kind is held back; force: emit now whatever the limit."""
+        kind = name if key is None else key
+        last = self._last_s.get(kind)
         if not force and last is not None and t_s - last < EVENT_INTERVAL_S:
-            self._held[name] += 1
+            self._held[kind] += 1
             return None
-        held = self._held.pop(name, 0)
-        self._last_s[name] = t_s
+        held = self._held.pop(kind, 0)
+        self._last_s[kind] = t_s
         return event(t_s, level, name, text + (f" ({held} more since the last such event)"
                                                if held else ""))
 
@@ -169,7 +175,7 @@ class Plausibility:
         self.area = OperatingArea.around(waypoints_m, settings.operating_margin_m)
         self.dgps = GateState()
         self.gyro = GateState()
-        self._limiter = _Limiter()
+        self._limiter = EventLimiter()
         self._last_fix: tuple[float, float, float] | None = None    # t_s, north, east used
         self._refused_fixes: list[tuple[float, float, float]] = []  # consecutive jump refusals
         self._last_heading: tuple[float, float] | None = None       # t_s, heading used
@@ -222,6 +228,7 @@ class Plausibility:
                                 f"fix not finite ({fix.lat_deg}, {fix.lon_deg})", records)
         if fix.quality not in POSITION_QUALITIES:
             name = QUALITY_NAMES.get(fix.quality, "unknown")
+            self.dgps.detail[f"quality {fix.quality} ({name})"] += 1
             if fix.quality not in self._qualities_seen:  # its own message the first time
                 self._qualities_seen.add(fix.quality)
                 return self._refuse(self.dgps, "dgps", "quality", t_s, "error",
@@ -287,6 +294,7 @@ class Plausibility:
                                 f"heading not finite ({psi})", records)
         if heading.mode not in HEADING_MODES:
             name = MODE_NAMES.get(heading.mode, "unknown")
+            self.gyro.detail[f"mode {heading.mode} ({name})"] += 1
             if heading.mode not in self._modes_seen:  # its own message the first time
                 self._modes_seen.add(heading.mode)
                 return self._refuse(self.gyro, "gyro", "mode", t_s, "error",

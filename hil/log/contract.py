@@ -72,6 +72,9 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     "/sim/truth": _object("hil.Truth", **_STATE),
     "/loop": _object("hil.LoopTick", tick=INTEGER, latency_s=NUMBER, exec_s=NUMBER, overrun=BOOLEAN),
     "/events": LOG,
+    # counts, not floods (hil.run.intake): per source and category, and the step's plausibility
+    "/diagnostics": _object("hil.Diagnostics", sentences={"type": "object"},
+                            plausibility={"type": "object"}),
     # every MAVLink message of the actuator link, as pymavlink's to_dict() (fields vary by type;
     # "mavpackettype" names it): an open object schema
     "/mavlink/in": {"title": "hil.MavlinkMessage", "type": "object"},

@@ -82,10 +82,28 @@ def quality_indices(run: RunData, state_topic: str = "/estimate") -> dict[str, f
     }
 
 
+def missing(run: RunData) -> str | None:
+    """What a log lacks for a report of the route sailed, in words (None: nothing is missing).
+
+    A gateway run that never had a usable DGPS fix never sailed: its ``gateway.no_fix`` event
+    (hil.run.intake) says why, e.g. "no usable DGPS fix in 60 s: 112 GGA refused by plausibility:
+    112 quality 8 (simulator)".
+    """
+    if "/guidance" in run.signals:
+        return None
+    reasons = [text for _, name, text in run.events if name == "gateway.no_fix"]
+    if reasons:
+        return reasons[-1]
+    return ("the route was never sailed: no /guidance records (the gateway never had both a "
+            "position fix and a heading)")
+
+
 def summarize(run: RunData) -> dict:
-    """The summary object of `hil sim --json` / `hil report --json` (without wall_seconds)."""
+    """The summary object of `hil sim --json` / `hil report --json` (without wall_seconds).
+    A run that never sailed has ``indices`` None and ``missing`` saying why."""
     mission = run.metadata.get("mission", {})
     control = run.topic("/control")
+    lacking = missing(run)
     summary = {
         "log": str(run.path),
         "mission": mission.get("name", ""),
@@ -93,10 +111,13 @@ def summarize(run: RunData) -> dict:
         "legs_completed": sum(1 for _, name, _ in run.events if name == "guidance.leg"),
         "legs_total": int(mission.get("legs_total", "0")),
         "finished": any(name == "mission.finished" for _, name, _ in run.events),
-        "indices": quality_indices(run),
+        "indices": quality_indices(run) if lacking is None else None,
         "sim_seconds": float(control["t_s"][-1]),
         "software_version": run.metadata.get("software", {}).get("version", ""),
     }
+    if lacking is not None:
+        summary["missing"] = lacking
+        return summary
     if "/sim/truth" in run.signals:
         summary["indices_truth"] = quality_indices(run, "/sim/truth")
     return summary
@@ -110,8 +131,10 @@ def format_report(summary: dict) -> str:
              f"{summary['sim_seconds']:.1f} s" + ("" if summary["finished"] else " (not finished)"),
              "", f"{'':10}{'v_E m/s':>10}{'r_E deg/s':>11}{'psi_E deg':>11}{'e_yE m':>9}"
              f"{'delta_E deg':>13}"]
+    if summary.get("missing"):
+        lines[-1] = f"no quality indices: {summary['missing']}"
     for label, key in (("estimate", "indices"), ("truth", "indices_truth")):
-        if key in summary:
+        if summary.get(key) is not None:
             i = summary[key]
             lines.append(f"{label:10}{i['v_E']:10.4f}{i['r_E']:11.4f}{i['psi_E']:11.4f}"
                          f"{i['e_yE']:9.4f}{i['delta_E']:13.4f}")

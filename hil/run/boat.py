@@ -45,6 +45,7 @@ by up to the switch interval. Both are undone for the loop thread when the run e
 """
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import sys
@@ -105,6 +106,9 @@ class BoatRunResult:
     restamped: int
     rejected: dict[str, int]
     scheduling: str
+    sentences: dict = field(default_factory=dict)      # hil.run.intake.Intake.summary()
+    plausibility: dict = field(default_factory=dict)   # hil.core.plausibility.Plausibility.counts()
+    no_fix_reason: str | None = None                   # set when the DGPS never gave a usable fix
 
 
 @dataclass
@@ -194,7 +198,8 @@ class BoatRun:
         self._clock = clock
         self._t0 = clock()
         self._gateway = Gateway(mission)
-        self._intake = Intake()
+        self._intake = Intake(devices.roles)
+        self._readers: list[LineReader] = []
         self._inbox: deque[tuple[str, float, bytes]] = deque()
         self._pending: list[tuple[str, float, bytes]] = []
         self._last_tick_s = -1.0
@@ -208,6 +213,8 @@ class BoatRun:
         self._writer: AsyncLogWriter | None = None
         self.restamped = 0
         self.finished = False
+        self._sentences: dict = {}
+        self._no_fix_reason: str | None = None
 
     # -- clock, events, alarms (any thread) ----------------------------------------------------
     def run_clock(self) -> float:
@@ -314,11 +321,17 @@ class BoatRun:
         result = self._gateway.step(t_tick, samples)
         self._link.send_command(result.command.rudder_cmd_deg, result.command.propeller_cmd)
         self._writer.put_all(result.records)
+        self._writer.put_all(self._intake.after_tick(t_tick, self._gateway.plausibility,
+                                                     self._framing))
         self._last_tick_s = self._tick_s = t_tick
         self._status = self._status_of(t_tick, result)
         if result.finished and not self.finished:
             self.finished = True
             self.stop("finished")
+
+    def _framing(self) -> dict[str, dict[str, int]]:
+        """The line readers' dropped-byte counts, by source (for /diagnostics)."""
+        return {reader.name: dataclasses.asdict(reader.stats) for reader in self._readers}
 
     def _status_of(self, t_tick: float, result: StepResult) -> Status:
         guidance = result.guidance
@@ -361,9 +374,10 @@ class BoatRun:
                         f"mission {self.mission.name} at {self.mission.rate_hz:g} Hz, {self.mode}: "
                         f"dgps {self.devices.dgps.endpoint}, gyro {self.devices.gyro.endpoint}, "
                         f"actuators {self.devices.actuators.endpoint}")
-        readers = [LineReader(device.endpoint, device.name, self._line_sink(device.name),
-                              self._on_driver_event, clock=self.run_clock)
-                   for device in self.devices.nmea]
+        readers = self._readers = [
+            LineReader(device.endpoint, device.name, self._line_sink(device.name),
+                       self._on_driver_event, clock=self.run_clock)
+            for device in self.devices.nmea]
         actuators = self.devices.actuators
         self._link = MavlinkActuatorLink(actuators.endpoint, actuators.calibration, self._on_mavlink,
                                          self._on_driver_event, clock=self.run_clock,
@@ -397,7 +411,9 @@ class BoatRun:
             max_exec_s=stats.max_exec_s if stats else 0.0, finished=self.finished,
             legs_completed=self._gateway.legs_completed, legs_total=self.mission.route.legs_total,
             stopped_by=self._stop_reason or "duration", dropped_records=self._writer.dropped,
-            restamped=self.restamped, rejected=dict(self._intake.rejected), scheduling=scheduling)
+            restamped=self.restamped, rejected=dict(self._intake.rejected), scheduling=scheduling,
+            sentences=self._sentences, plausibility=self._gateway.plausibility.counts(),
+            no_fix_reason=self._no_fix_reason)
 
     def _ask_scheduling(self) -> str:
         priority = self.devices.loop.realtime_priority
@@ -418,6 +434,11 @@ class BoatRun:
         self._link.stop()          # sends midships/stop once more, then closes
         for reader in readers:
             reader.stop()
+        records, self._no_fix_reason = self._intake.finish(quantize_s(self._tick_s),
+                                                           self._gateway.plausibility,
+                                                           self._framing())
+        self._writer.put_all(records)
+        self._sentences = self._intake.summary(self._framing())
         if status_line is not None:
             status_line.stop()
         self._writer.close()

@@ -14,7 +14,7 @@ from __future__ import annotations
 import gc
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +42,9 @@ class LockstepResult:
     legs_completed: int
     legs_total: int
     rejected: dict[str, int]
+    sentences: dict = field(default_factory=dict)      # hil.run.intake.Intake.summary()
+    plausibility: dict = field(default_factory=dict)   # hil.core.plausibility.Plausibility.counts()
+    no_fix_reason: str | None = None                   # set when the DGPS never gave a usable fix
 
 
 def truth_record(truth: Truth) -> Record:
@@ -138,6 +141,7 @@ def _sail(mission: Mission, log_path: str | Path, duration_s: float,
             exec_s = time.perf_counter() - exec_start
             plant.set_command(result.command.rudder_cmd_deg, result.command.propeller_cmd)
             log.write_records(result.records)
+            log.write_records(intake.after_tick(t_tick, gateway.plausibility))
             log.write_record(truth_record(truth))
             log.write_record(Record("/loop", t_tick, {"tick": tick, "latency_s": 0.0,
                                                       "exec_s": exec_s, "overrun": False}))
@@ -152,7 +156,11 @@ def _sail(mission: Mission, log_path: str | Path, duration_s: float,
                 plant.advance(min(mission.sim.plant_step_s, t_next - plant.t_s))
                 truth = plant.truth()
                 in_flight.extend(poll_sensors(sensors, truth, sentence_filter))
+        final_records, no_fix_reason = intake.finish(t_tick, gateway.plausibility)
+        log.write_records(final_records)
     return LockstepResult(log_path=Path(log_path), sim_seconds=tick * dt_s,
                           wall_seconds=time.perf_counter() - wall_start, ticks=tick + 1,
                           finished=finished, legs_completed=gateway.legs_completed,
-                          legs_total=mission.route.legs_total, rejected=dict(intake.rejected))
+                          legs_total=mission.route.legs_total, rejected=dict(intake.rejected),
+                          sentences=intake.summary(), plausibility=gateway.plausibility.counts(),
+                          no_fix_reason=no_fix_reason)
