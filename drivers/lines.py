@@ -7,7 +7,8 @@ downstream.
 
 Framing rules (NMEA 0183: sentences of printable ASCII, ``$`` or ``!`` first, CR LF last):
 
-- Split on LF and strip a trailing CR, so a bare-LF sender also works. Blank lines are dropped.
+- Split on LF and strip a trailing CR, so a bare-LF sender also works. A CR followed by a start
+  character also ends a line, so a bare-CR sender works too. Blank lines are dropped.
 - ``$`` and ``!`` are reserved characters that cannot occur inside a sentence, so a start character
   always begins a new sentence, wherever it arrives: bytes held before it (noise, a sentence
   truncated by a lost LF or a receiver restart) are dropped and counted as garbage, and so is a
@@ -73,6 +74,8 @@ class LineSplitter:
             if chunk[match.start()] == 0x0A:
                 self._end_of_line(lines)
             else:
+                if self._state is _State.SENTENCE and self._buffer.endswith(b"\r"):
+                    self._end_of_line(lines)  # a bare-CR line end
                 self._start_of_sentence(chunk[match.start():match.end()])
             position = match.end()
         if position < len(chunk):

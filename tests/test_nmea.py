@@ -392,3 +392,10 @@ def test_splitter_bounded_on_endless_noise():
 def test_splitter_rejects_a_cap_below_the_nmea_length():
     with pytest.raises(ValueError):
         LineSplitter(max_line_bytes=40)
+
+
+def test_splitter_takes_bare_cr_line_ends():
+    stream = GGA_LAKE.replace(b"\r\n", b"\r") + RMC_LAKE.replace(b"\r\n", b"\r") + HDT_LAKE
+    lines, splitter = split_all([stream])
+    assert lines == [s.rstrip(b"\r\n") for s in (GGA_LAKE, RMC_LAKE, HDT_LAKE)]
+    assert splitter.counts["garbage"] == 0

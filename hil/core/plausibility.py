@@ -74,6 +74,17 @@ MODE_NAMES = {"A": "autonomous", "E": "estimated", "M": "manual input", "S": "si
               "V": "invalid"}
 
 
+def not_a_measurement(sample: Sample) -> str | None:
+    """Why a sample is, by its own quality or mode, not a measurement ("quality 8 (simulator)",
+    "mode S (simulator)"), or None. The grading of the first gates, without route or history:
+    what ``hil nmea check`` applies to a capture."""
+    if isinstance(sample, PositionFix) and sample.quality not in POSITION_QUALITIES:
+        return f"quality {sample.quality} ({QUALITY_NAMES.get(sample.quality, 'unknown')})"
+    if isinstance(sample, Heading) and sample.mode not in HEADING_MODES:
+        return f"mode {sample.mode} ({MODE_NAMES.get(sample.mode, 'unknown')})"
+    return None
+
+
 @dataclass(frozen=True)
 class PlausibilitySettings:
     """The gates' settings (mission table ``[plausibility]``; see the module docstring)."""
@@ -228,7 +239,7 @@ class Plausibility:
                                 f"fix not finite ({fix.lat_deg}, {fix.lon_deg})", records)
         if fix.quality not in POSITION_QUALITIES:
             name = QUALITY_NAMES.get(fix.quality, "unknown")
-            self.dgps.detail[f"quality {fix.quality} ({name})"] += 1
+            self.dgps.detail[not_a_measurement(fix)] += 1
             if fix.quality not in self._qualities_seen:  # its own message the first time
                 self._qualities_seen.add(fix.quality)
                 return self._refuse(self.dgps, "dgps", "quality", t_s, "error",
@@ -294,7 +305,7 @@ class Plausibility:
                                 f"heading not finite ({psi})", records)
         if heading.mode not in HEADING_MODES:
             name = MODE_NAMES.get(heading.mode, "unknown")
-            self.gyro.detail[f"mode {heading.mode} ({name})"] += 1
+            self.gyro.detail[not_a_measurement(heading)] += 1
             if heading.mode not in self._modes_seen:  # its own message the first time
                 self._modes_seen.add(heading.mode)
                 return self._refuse(self.gyro, "gyro", "mode", t_s, "error",
