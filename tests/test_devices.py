@@ -258,3 +258,38 @@ def test_measured_budget_matches_what_the_stand_ins_write(tmp_path):
         stream = summary["streams"][name]
         assert stream["written_bytes"] + stream["dropped_bytes"] == pytest.approx(
             standins.budgets[name].bytes_per_s * summary["plant_seconds"], rel=0.2)
+
+
+def test_port_roles_default_and_configured(tmp_path):
+    """Issue 9: which sentence types each NMEA port provides (devices file 'sentences')."""
+    path = tmp_path / "d.toml"
+    path.write_text(GOOD)
+    assert load_devices(path).roles == {"dgps": ("GGA", "RMC", "GST"), "gyro": ("HDT", "THS", "ROT")}
+    compass = GOOD.replace('[gyro]\nendpoint = "udp://:10110"',
+                           '[gyro]\nendpoint = "udp://:10110"\nsentences = ["GGA", "THS"]').replace(
+        '[dgps]\nendpoint = "/dev/ttyUSB0?baud=38400"',
+        '[dgps]\nendpoint = "/dev/ttyUSB0?baud=38400"\nsentences = ["GST"]')
+    path.write_text(compass)
+    assert load_devices(path).roles == {"dgps": ("GST",), "gyro": ("GGA", "THS")}
+    assert load_devices(EXAMPLE).roles == {"dgps": ("GGA", "RMC", "GST"),
+                                           "gyro": ("HDT", "THS", "ROT")}
+
+
+@pytest.mark.parametrize("dgps, gyro, fragment", [
+    ('["GGA", "VTG"]', None, "dgps.sentences: 'VTG' is not a sentence type the gateway uses"),
+    ('["GPGGA"]', None, "no talker ID"),
+    ('"GGA"', None, "must be an array"),
+    ('["GGA", "GGA"]', None, "lists a type twice"),
+    (None, '["HDT", "GGA"]', "gyro.sentences: GGA is also a dgps sentence"),
+])
+def test_bad_port_roles_named(tmp_path, dgps, gyro, fragment):
+    text = GOOD
+    if dgps:
+        text = text.replace('endpoint = "/dev/ttyUSB0?baud=38400"',
+                            f'endpoint = "/dev/ttyUSB0?baud=38400"\nsentences = {dgps}')
+    if gyro:
+        text = text.replace('endpoint = "udp://:10110"', f'endpoint = "udp://:10110"\nsentences = {gyro}')
+    path = tmp_path / "d.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=fragment.replace(".", r"\.").replace("(", r"\(")):
+        load_devices(path)
