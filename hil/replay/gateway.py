@@ -16,6 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from hil.config.devices import parse_devices
 from hil.config.strict_toml import ConfigError, Table
 from hil.run.intake import Intake
 from hil.log.loginfo import check_complete
@@ -40,6 +41,8 @@ class RecordedRun:
     recorded_commands: list[tuple[float, float]]
     # (log_time_ns, sequence, topic, message) for every sentence and actuator state, in order
     inputs: list[tuple[int, int, str, dict]]
+    # the ports' sentence roles of the recorded devices file (None: a simulated run, the defaults)
+    roles: dict[str, tuple[str, ...]] | None = None
 
 
 def recorded_mission(path: Path, metadata: dict[str, dict[str, str]]) -> Mission:
@@ -54,6 +57,17 @@ def recorded_mission(path: Path, metadata: dict[str, dict[str, str]]) -> Mission
         raise LogError(f"{path}: recorded mission unreadable ({exc})") from None
     return dataclasses.replace(mission, source_path=metadata["mission"].get("source_path", ""),
                                source_text=text)
+
+
+def recorded_roles(path: Path, metadata: dict[str, dict[str, str]]) -> dict[str, tuple[str, ...]] | None:
+    """The port roles of the devices file a boat run was recorded with (None without one)."""
+    text = metadata.get("devices", {}).get("toml")
+    if not text:
+        return None
+    try:
+        return parse_devices(Table(tomllib.loads(text), f"{path} (recorded devices)", "")).roles
+    except (tomllib.TOMLDecodeError, ConfigError) as exc:
+        raise LogError(f"{path}: recorded devices file unreadable ({exc})") from None
 
 
 def load_recorded(path: str | Path) -> RecordedRun:
@@ -78,7 +92,8 @@ def load_recorded(path: str | Path) -> RecordedRun:
                        recorded_commands=[(row[3]["rudder_cmd_deg"], row[3]["propeller_cmd"])
                                           for row in controls],
                        inputs=[(t, seq, topic, msg) for topic, t, seq, msg in rows
-                               if topic != "/control"])
+                               if topic != "/control"],
+                       roles=recorded_roles(path, metadata))
 
 
 @dataclass(frozen=True)
@@ -96,7 +111,7 @@ def replay_gateway(recorded: RecordedRun, out_path: str | Path, mission: Mission
                    progress: Callable[[int, int], None] | None = None) -> ReplayResult:
     """Feed the recorded inputs through a fresh gateway (the recorded mission unless given)."""
     mission = mission or recorded.mission
-    gateway, intake = Gateway(mission), Intake()
+    gateway, intake = Gateway(mission), Intake(recorded.roles)
     epoch_ns = recorded.epoch_ns
     wall_start = time.perf_counter()
     replayed: list[tuple[float, float]] = []
