@@ -238,6 +238,14 @@ def cmd_log_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_log_recover(args: argparse.Namespace) -> int:
+    from hil.log.recover import format_recovery, recover_log
+
+    recovery = recover_log(args.log, args.output)
+    print(json.dumps(recovery.to_json_dict()) if args.json else format_recovery(recovery))
+    return 0
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add `replay` and `log` to the `hil` command line."""
     replay = subparsers.add_parser("replay", help="replay a recorded log: through the gateway, "
@@ -292,3 +300,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     info.add_argument("--json", action="store_true", help="print one JSON object")
     info.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     info.set_defaults(func=cmd_log_info)
+    recover = log_commands.add_parser("recover", help="rebuild a readable, indexed MCAP log from "
+                                                      "one cut short (a killed run): every "
+                                                      "complete record kept")
+    recover.add_argument("log", help="the damaged MCAP log (never written to)")
+    recover.add_argument("--output", help="the recovered log (default: <LOG>-recovered.mcap)")
+    recover.add_argument("--json", action="store_true", help="print one JSON object")
+    recover.set_defaults(func=cmd_log_recover)

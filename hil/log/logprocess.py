@@ -32,6 +32,9 @@ from hil.log.mcaplog import LogError, McapLog
 from hil.core.records import Record
 
 BATCH_RECORDS = 2000   # about 0.1 MB pickled: few writes, and the child starts early
+BATCH_SPAN_S = 0.25
+"""Longest log-time span of a batch (s): a killed caller loses at most this much besides what its
+child holds (McapLog's reorder window and open chunk), so the log's 1 s bound holds here too."""
 _PACKAGE_ROOT = str(Path(__file__).resolve().parents[2])
 
 
@@ -78,12 +81,15 @@ class LogProcess:
 
     def write_record(self, record: Record) -> None:
         self._batch.append(tuple(record))
-        if len(self._batch) >= BATCH_RECORDS:
-            self._send_batch()
+        self._send_when_due()
 
     def write_records(self, records: Iterable[Record]) -> None:
         self._batch.extend(tuple(record) for record in records)
-        if len(self._batch) >= BATCH_RECORDS:
+        self._send_when_due()
+
+    def _send_when_due(self) -> None:
+        batch = self._batch
+        if batch and (len(batch) >= BATCH_RECORDS or batch[-1][1] - batch[0][1] >= BATCH_SPAN_S):
             self._send_batch()
 
     def _send_batch(self) -> None:

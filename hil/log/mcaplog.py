@@ -1,12 +1,31 @@
 """Writing and reading the gateway's MCAP logs (see hil/log/contract.py for the topics).
 
 Writer: one channel per topic, registered on first use with the contract's schema; messages are JSON.
+Durability (a log that survives kill -9, docs/log-contract.md): messages reach the file in
+non-decreasing log time, and at most about one second of them is only in memory at any moment:
+
+- a message is held in a sort buffer until a message ``reorder_window_s`` newer in log time has
+  arrived, then written in log-time order (ties in arrival order), so records stamped a little in
+  the past (a step's records at their sample times, after the interval's raw sentences) still land
+  in order. One arriving later than the window allows is written at the last written log time
+  with its own time kept as ``publish_time``, and counted (``late_messages``);
+- a chunk is closed (compressed, written with its message index, the file flushed to the OS) as
+  soon as it spans ``chunk_s`` of log time, so a killed writer leaves every chunk but the open one;
+- the file is fsync'ed after a chunk when ``fsync_period_s`` has passed on the monotonic clock
+  since the last fsync (0: after every chunk), against power loss rather than a killed process.
+
+In log time, at most ``reorder_window_s + chunk_s`` (defaults 0.3 + 0.5 s) of messages is unwritten;
+a writer that idles calls :meth:`McapLog.flush` (hil/run/realtime.py does after 0.25 s). ``hil log
+recover`` (hil/log/recover.py) rebuilds the index of a file cut short.
 Reader: an iterator of (topic, log_time_ns, message dict) for the topics asked, with a clear
 LogError for files that are not readable MCAP logs of ours.
 """
 from __future__ import annotations
 
+import heapq
 import json
+import os
+import time
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -22,6 +41,15 @@ _encode = json.JSONEncoder(separators=(",", ":"), check_circular=False).encode
 # Topics whose schema carries its own foxglove timestamp, filled in from the log time.
 _STAMPED = {title for title in (LOCATION_FIX["title"], LOG["title"])}
 
+CHUNK_S = 0.5
+"""Longest log-time span of one MCAP chunk (s): what a killed writer can lose besides the buffer."""
+REORDER_WINDOW_S = 0.3
+"""How far back in log time a message may arrive and still be written in order (s): a tick's
+records lie within one control period (0.1 s at 10 Hz) of its raw sentences, with margin for a
+late tick."""
+FSYNC_PERIOD_S = 1.0
+"""Longest time between fsyncs of the file (s, monotonic clock; 0: after every chunk)."""
+
 
 class LogError(Exception):
     """A log that cannot be read as asked; the message names the file and what is wrong."""
@@ -31,20 +59,40 @@ class McapLog:
     """An MCAP log opened for writing; use as a context manager so the summary is always written."""
 
     def __init__(self, path: str | Path, metadata: dict[str, dict[str, str]] | None = None,
-                 epoch_ns: int = 0) -> None:
-        """epoch_ns: the epoch time of t_s = 0 on the run's clock, for write_record."""
+                 epoch_ns: int = 0, *, chunk_s: float = CHUNK_S,
+                 reorder_window_s: float = REORDER_WINDOW_S,
+                 fsync_period_s: float = FSYNC_PERIOD_S) -> None:
+        """epoch_ns: the epoch time of t_s = 0 on the run's clock, for write_record; chunk_s,
+        reorder_window_s, fsync_period_s: the durability bounds of the module docstring (s)."""
+        if not (chunk_s > 0 and reorder_window_s >= 0 and fsync_period_s >= 0):
+            raise ValueError(f"durability bounds must be chunk_s > 0, reorder_window_s >= 0, "
+                             f"fsync_period_s >= 0; got {chunk_s}, {reorder_window_s}, "
+                             f"{fsync_period_s}")
         self.path = Path(path)
         self.epoch_ns = epoch_ns
         self._stamped_topics: set[str] = set()
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._stream: BinaryIO = open(self.path, "wb")
-        self._writer = Writer(self._stream, compression=CompressionType.ZSTD)
+        # chunk_size far above what chunk_s of messages takes: chunks close by log time (below)
+        self._writer = Writer(self._stream, compression=CompressionType.ZSTD,
+                              chunk_size=64 * 1024 * 1024)
         self._writer.start(profile="", library="bluelady-hil")
         self._channels: dict[str, int] = {}
         self._sequence = 0
         self.messages_written = 0
+        self.late_messages = 0
+        self.chunks_written = 0
+        self._chunk_ns = round(chunk_s * 1e9)
+        self._window_ns = round(reorder_window_s * 1e9)
+        self._fsync_period_s = fsync_period_s
+        self._held: list[tuple[int, int, str, bytes]] = []   # heap of (log_time_ns, sequence, ...)
+        self._newest_ns: int | None = None
+        self._written_ns: int | None = None
+        self._chunk_start_ns: int | None = None
+        self._last_fsync_s = time.monotonic()
         for name, data in (metadata or {}).items():
             self._writer.add_metadata(name, data)
+        self._writer.flush()   # header and metadata on disk at once: the file is never empty
         self._closed = False
 
     def _channel(self, topic: str) -> int:
@@ -64,10 +112,46 @@ class McapLog:
     def write(self, topic: str, log_time_ns: int, message: dict[str, Any]) -> None:
         """Append one message; log_time_ns is when the value was produced (ns since the epoch)."""
         self._sequence += 1
-        self._writer.add_message(self._channel(topic), log_time=log_time_ns,
-                                 data=_encode(message).encode(),
-                                 publish_time=log_time_ns, sequence=self._sequence)
-        self.messages_written += 1
+        self._channel(topic)
+        heapq.heappush(self._held, (log_time_ns, self._sequence, topic, _encode(message).encode()))
+        if self._newest_ns is None or log_time_ns > self._newest_ns:
+            self._newest_ns = log_time_ns
+        self._release(self._newest_ns - self._window_ns)
+
+    def _release(self, up_to_ns: int | None) -> None:
+        """Write the held messages up to up_to_ns (all when None) in log-time order."""
+        held = self._held
+        while held and (up_to_ns is None or held[0][0] <= up_to_ns):
+            log_time_ns, sequence, topic, data = heapq.heappop(held)
+            publish_ns = log_time_ns
+            if self._written_ns is not None and log_time_ns < self._written_ns:
+                log_time_ns = self._written_ns      # later than the window allows: keep the order
+                self.late_messages += 1
+            if self._chunk_start_ns is None:
+                self._chunk_start_ns = log_time_ns
+            elif log_time_ns - self._chunk_start_ns >= self._chunk_ns:
+                self._end_chunk()
+                self._chunk_start_ns = log_time_ns
+            self._writer.add_message(self._channels[topic], log_time=log_time_ns, data=data,
+                                     publish_time=publish_ns, sequence=sequence)
+            self._written_ns = log_time_ns
+            self.messages_written += 1
+
+    def _end_chunk(self) -> None:
+        """Close the open chunk onto the file, flush it to the OS, fsync when the period is up."""
+        self._writer.flush()
+        self.chunks_written += 1
+        self._chunk_start_ns = None
+        now_s = time.monotonic()
+        if now_s - self._last_fsync_s >= self._fsync_period_s:
+            os.fsync(self._stream.fileno())
+            self._last_fsync_s = now_s
+
+    def flush(self) -> None:
+        """Write every held message and close the open chunk (a writer with nothing more to do)."""
+        self._release(None)
+        if self._chunk_start_ns is not None:
+            self._end_chunk()
 
     def write_record(self, record: Record) -> None:
         """Append a gateway record, mapping its run-clock time to epoch nanoseconds."""
@@ -88,7 +172,10 @@ class McapLog:
             return
         self._closed = True
         try:
+            self._release(None)
             self._writer.finish()
+            self._stream.flush()
+            os.fsync(self._stream.fileno())
         finally:
             self._stream.close()
 

@@ -103,6 +103,8 @@ def replay_gateway(recorded: RecordedRun, out_path: str | Path, mission: Mission
     inputs, n_inputs, next_input = recorded.inputs, len(recorded.inputs), 0
     with LogProcess(out_path, run_metadata(mission, "replay-gateway", epoch_ns),
                     epoch_ns=epoch_ns) as log:
+        # first: the log is written in log-time order (hil/log/mcaplog.py), and this is at t = 0
+        log.write_record(Record("/replay/source", 0.0, {"log": str(recorded.path)}))
         for k, tick_ns in enumerate(recorded.tick_ns):
             samples = []
             while next_input < n_inputs and inputs[next_input][0] <= tick_ns:
@@ -122,7 +124,6 @@ def replay_gateway(recorded: RecordedRun, out_path: str | Path, mission: Mission
             replayed.append((result.command.rudder_cmd_deg, result.command.propeller_cmd))
             if progress is not None and k % 1000 == 0:
                 progress(k, len(recorded.tick_ns))
-        log.write_record(Record("/replay/source", 0.0, {"log": str(recorded.path)}))
     pairs = list(zip(recorded.recorded_commands, replayed))
     return ReplayResult(
         log_path=Path(out_path), ticks=len(replayed),

@@ -343,6 +343,8 @@ def _open_loop(signals: RecordedSignals, plant, t0_s: float, out_path: Path, mis
     truths = [plant.truth()]
     with McapLog(out_path, run_metadata(mission, "replay-sim-open", signals.epoch_ns),
                  epoch_ns=signals.epoch_ns) as log:
+        # first: the log is written in log-time order (hil/log/mcaplog.py), and this is at t = 0
+        log.write_record(Record("/replay/source", 0.0, {"log": str(signals.path)}))
         for k in range(ticks.size):
             rudder, propeller = signals.rudder_cmd_deg[first + k], signals.propeller_cmd[first + k]
             log.write_record(Record("/control", t0_s + ticks[k], {
@@ -357,7 +359,6 @@ def _open_loop(signals: RecordedSignals, plant, t0_s: float, out_path: Path, mis
             truths.append(plant.truth())
             if progress is not None and k % 1000 == 0:
                 progress(k, ticks.size)
-        log.write_record(Record("/replay/source", 0.0, {"log": str(signals.path)}))
     return _states_from_truths(truths, t0_s)
 
 

@@ -44,8 +44,11 @@ class LockstepResult:
     rejected: dict[str, int]
 
 
-def truth_record(truth: Truth) -> Record:
-    return Record("/sim/truth", truth.t_s, {
+def truth_record(truth: Truth, t_s: float | None = None) -> Record:
+    """/sim/truth at t_s, the quantized tick the truth belongs to (default: the plant's own time,
+    quantized). Lockstep passes its tick: the plant's clock is a sum of float steps and can lie a
+    nanosecond before the tick after rounding."""
+    return Record("/sim/truth", quantize_s(truth.t_s if t_s is None else t_s), {
         "x_m": truth.north_m, "y_m": truth.east_m, "psi_deg": truth.psi_deg,
         "u_m_s": truth.u_m_s, "v_m_s": truth.v_m_s, "r_deg_s": truth.r_deg_s})
 
@@ -138,7 +141,7 @@ def _sail(mission: Mission, log_path: str | Path, duration_s: float,
             exec_s = time.perf_counter() - exec_start
             plant.set_command(result.command.rudder_cmd_deg, result.command.propeller_cmd)
             log.write_records(result.records)
-            log.write_record(truth_record(truth))
+            log.write_record(truth_record(truth, t_tick))
             log.write_record(Record("/loop", t_tick, {"tick": tick, "latency_s": 0.0,
                                                       "exec_s": exec_s, "overrun": False}))
             if progress is not None:

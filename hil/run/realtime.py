@@ -9,7 +9,9 @@ tick's slack when more than half the period remains, so a collection never delay
 SCHED_FIFO is requested when permitted (root or CAP_SYS_NICE) and reported either way.
 
 Log writer: the loop hands records to a bounded queue; a writer thread drains it to the MCAP file.
-A slow disk never stalls control: when the queue is full the record is dropped and counted.
+A slow disk never stalls control: when the queue is full the record is dropped and counted. When
+no record has come for IDLE_FLUSH_S the writer flushes the log (McapLog.flush: every held message
+and the open chunk onto the file), so a quiet log is never more than that behind on disk.
 """
 from __future__ import annotations
 
@@ -27,6 +29,8 @@ from hil.core.records import Record
 # Sleep to this long before a deadline, then spin: time.sleep overshoots by ~50–100 µs on Linux.
 SPIN_MARGIN_S = 0.0002
 GC_SLACK_FRACTION = 0.5
+IDLE_FLUSH_S = 0.25
+"""A log writer with nothing queued for this long (s) flushes what it holds to the file."""
 
 
 @dataclass
@@ -149,13 +153,20 @@ class AsyncLogWriter:
 
     def _drain(self) -> None:
         while True:
-            record = self._queue.get()
+            try:
+                record = self._queue.get(timeout=IDLE_FLUSH_S)
+            except queue.Empty:
+                self._guarded(self.log.flush)
+                continue
             if record is None:
                 return
-            try:
-                self.log.write_record(record)
-            except BaseException as exc:  # a failing disk must not kill the loop; reported at close
-                self.error = exc
+            self._guarded(self.log.write_record, record)
+
+    def _guarded(self, action: Callable[..., None], *args: object) -> None:
+        try:
+            action(*args)
+        except BaseException as exc:  # a failing disk must not kill the loop; reported at close
+            self.error = exc
 
     def close(self) -> None:
         """Write everything queued, then close the log properly."""

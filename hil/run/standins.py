@@ -379,7 +379,7 @@ class StandinDevices:
                 stream.sentences += 1
         if self._log is not None:
             self._log.put(truth_record(truth))
-            self._log.put(Record("/actuators/state", truth.t_s,
+            self._log.put(Record("/actuators/state", quantize_s(truth.t_s),
                                  {"rudder_deg": truth.rudder_deg, "propeller": truth.propeller}))
 
     # -- unplugging (tests, demonstrations) -------------------------------------------------------
