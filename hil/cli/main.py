@@ -4,7 +4,10 @@ traceback. The commands themselves live one group per module beside this one."""
 from __future__ import annotations
 
 import importlib
+import os
+import signal
 import sys
+import warnings
 
 from hil.cli.common import EXIT_USAGE, Parser, UsageError
 from hil.config.strict_toml import ConfigError
@@ -22,7 +25,21 @@ def build_parser() -> Parser:
     return parser
 
 
+EXIT_BROKEN_PIPE = 128 + signal.SIGPIPE
+"""What a shell reports for a command whose reader went away (`hil log info LOG | head`)."""
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A library's warning as one line on stderr, without the source line Python adds."""
+    text = " ".join(str(message).split())
+    try:
+        print(f"hil: warning: {text} ({category.__name__})", file=sys.stderr if file is None else file)
+    except (OSError, ValueError):
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
+    warnings.showwarning = _one_line_warning
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -33,6 +50,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("hil: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader of our output is gone: nothing more to say to it, and nothing to say about
+        # it either; stdout goes to /dev/null so the interpreter's final flush cannot fail again
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
 
 
 if __name__ == "__main__":

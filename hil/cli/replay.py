@@ -25,6 +25,8 @@ from hil.config.strict_toml import ConfigError
 from hil.log.mcaplog import LogError
 
 MODES = ("gateway", "sim", "wire")
+LINEARIZED = "linearized"
+"""--nomoto's name for the simulator's own linearized Nomoto model (hil.replay.sim.linearized_nomoto)."""
 
 
 def _positive(text: str) -> float:
@@ -162,10 +164,15 @@ def cmd_replay_sim(args: argparse.Namespace) -> dict:
     mission = _mission(args, signals.mission)
     if args.nomoto and args.plant != "nomoto":
         raise ConfigError("--nomoto", "", "needs --plant nomoto")
-    nomoto = nomoto_from_json(args.nomoto) if args.nomoto else None
-    if nomoto is None and args.plant == "nomoto":
+    if args.plant == "nomoto" and not args.nomoto and args.loop == "open":
+        raise ConfigError("--plant nomoto", "", "needs --nomoto ID.json (as printed by `hil "
+                          "identify --json`) or --nomoto linearized (the simulator's model)")
+    nomoto = None
+    if args.nomoto == LINEARIZED:
         from hil.replay.sim import linearized_nomoto
         nomoto = linearized_nomoto(signals.mission, args.order)
+    elif args.nomoto:
+        nomoto = nomoto_from_json(args.nomoto)
     bar = _progress(args, "re-simulate")
     try:
         result = replay_sim(signals, _output_path(args, "sim"), loop=args.loop, plant=args.plant,
@@ -269,10 +276,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sim.add_argument("--plant", choices=("blue-lady", "nomoto"), default="blue-lady",
                      help="the simulator's model (default) or a Nomoto yaw model with the "
                           "recorded surge")
-    sim.add_argument("--nomoto", help="Nomoto parameters: JSON as printed by `hil identify --json` "
-                                      "(default: the simulator's linearization)")
+    sim.add_argument("--nomoto", help="Nomoto parameters for --plant nomoto (required with it): "
+                                      "JSON as printed by `hil identify --json`, or 'linearized' "
+                                      "for the simulator's linearization")
     sim.add_argument("--order", type=int, choices=(1, 2), default=1,
-                     help="order of the linearized Nomoto model when no --nomoto file (default 1)")
+                     help="order of the model of --nomoto linearized (default 1)")
     sim.add_argument("--no-plots", action="store_true", help="skip the PNG plot")
     wire = replay.add_argument_group("--mode wire")
     wire.add_argument("--dgps", default="pty", help="where the DGPS sentences go: pty, pty:LINK, a "

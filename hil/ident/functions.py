@@ -142,7 +142,8 @@ class Shape:
         """Eq. (2) at s = 0 and s = 1 for i < degree, and g⁽ᵈᵉᵍʳᵉᵉ⁾ not identically zero."""
         probe = np.linspace(0.0, 1.0, 2001)
         for order in range(degree + 1):
-            values = self.derivative(order)(probe)
+            with np.errstate(all="ignore"):  # an overflow is refused just below, in one line
+                values = self.derivative(order)(probe)
             if not np.all(np.isfinite(values)):
                 raise ModulatingFunctionError(
                     f"modulating function {self.label!r}: derivative {order} is not finite on the window")
