@@ -43,7 +43,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Annotated, Any
+
+from hil.base.ranges import Range
 
 METHODS = ("rc_override", "actuator_target", "do_set_actuator")
 """RC_CHANNELS_OVERRIDE, SET_ACTUATOR_CONTROL_TARGET, COMMAND_LONG MAV_CMD_DO_SET_ACTUATOR."""
@@ -67,9 +69,9 @@ def _finite(value: float, name: str) -> float:
 class PwmChannel:
     """One output channel: 1-based channel number, PWM end points and trim (µs), reversal."""
     channel: int
-    min_us: int = 1100
-    trim_us: int = 1500
-    max_us: int = 1900
+    min_us: Annotated[int, Range(500, 2500, "servo pulses lie within 500-2500 us")] = 1100
+    trim_us: Annotated[int, Range(500, 2500, "servo pulses lie within 500-2500 us")] = 1500
+    max_us: Annotated[int, Range(500, 2500, "servo pulses lie within 500-2500 us")] = 1900
     reversed: bool = False
 
     def __post_init__(self) -> None:

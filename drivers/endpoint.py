@@ -28,6 +28,11 @@ from dataclasses import dataclass
 from urllib.parse import parse_qsl, urlsplit
 
 NMEA_DEFAULT_BAUD = 4800
+STANDARD_BAUD_RATES = (110, 300, 600, 1200, 2400, 4800, 9600, 14400, 19200, 38400, 57600, 115200,
+                       230400, 460800, 500000, 576000, 921600, 1000000, 1500000, 2000000, 3000000,
+                       4000000)
+"""The rates a serial port is set to (termios' standard set up to 4 Mbit/s; NMEA 0183 is 4800,
+NMEA 0183-HS 38400, a MAVLink telemetry radio 57600, a USB autopilot 115200)."""
 """Baud rate when none is given: NMEA 0183 / IEC 61162-1 standard rate."""
 
 SERIAL_KINDS = ("serial", "socket", "rfc2217", "loop")
@@ -143,4 +148,13 @@ def _baud_option(text: str, query: str) -> int:
     if not value.isdigit() or int(value) <= 0:
         raise ValueError(f"bad endpoint {text!r}: baud must be a positive whole number, "
                          f"not {value!r}")
-    return int(value)
+    return standard_baud(text, int(value))
+
+
+def standard_baud(text: str, baud: int) -> int:
+    """baud if it is one of :data:`STANDARD_BAUD_RATES`, else ValueError naming the endpoint."""
+    if baud not in STANDARD_BAUD_RATES:
+        shown = str(baud) if len(str(baud)) <= 12 else f"{str(baud)[:12]}..."
+        raise ValueError(f"bad endpoint {text[:80]!r}: baud {shown} is not a standard rate "
+                         f"({', '.join(map(str, STANDARD_BAUD_RATES))})")
+    return baud

@@ -76,6 +76,7 @@ os.environ["MAVLINK20"] = "1"  # before mavutil: pymavlink reads it at import an
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2  # noqa: E402
 
+from drivers.endpoint import standard_baud
 from drivers.calibration import ActuatorCalibration  # noqa: E402
 from hil.base.samples import ActuatorState  # noqa: E402
 
@@ -171,7 +172,7 @@ def parse_url(url: str) -> tuple[str, int | None]:
         device, _, baud = url.rpartition(",")
     if not baud.isdigit():
         raise ValueError(f"{url!r}: baud {baud!r} is not a number")
-    return device, int(baud)
+    return device, standard_baud(url, int(baud))
 
 
 def open_mavlink(url: str, system_id: int, component_id: int) -> mavutil.mavfile:

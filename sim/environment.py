@@ -34,7 +34,10 @@ is 0.2 N at 0.5 m/s against 48.5 N of surge damping (< 0.5 %).
 from __future__ import annotations
 
 import math
+from typing import Annotated
 from dataclasses import dataclass
+
+from hil.base.ranges import Range
 
 AIR_DENSITY_KG_M3 = 1.225  # ISA sea level, 15 °C
 
@@ -45,17 +48,17 @@ class Environment:
 
     frontal_area_m2 A_F, lateral_area_m2 A_L, windage_length_m L (m), wind coefficients c_x, c_y, c_n.
     """
-    wind_speed_m_s: float = 0.0
-    wind_from_deg: float = 0.0
-    current_speed_m_s: float = 0.0
-    current_to_deg: float = 0.0
-    frontal_area_m2: float = 2.0
-    lateral_area_m2: float = 5.5
-    windage_length_m: float = 13.78
-    c_x: float = 0.6
-    c_y: float = 0.8
-    c_n: float = 0.1
-    air_density_kg_m3: float = AIR_DENSITY_KG_M3
+    wind_speed_m_s: Annotated[float, Range(0.0, 30.0, "storm force; the model is not sailed in more")] = 0.0
+    wind_from_deg: Annotated[float, Range(-360.0, 360.0, "a direction")] = 0.0
+    current_speed_m_s: Annotated[float, Range(0.0, 2.0, "above the model's own top speed it cannot make way")] = 0.0
+    current_to_deg: Annotated[float, Range(-360.0, 360.0, "a direction")] = 0.0
+    frontal_area_m2: Annotated[float, Range(0.0, 50.0, "the model's 2 m² frontal windage, within 25 times")] = 2.0
+    lateral_area_m2: Annotated[float, Range(0.0, 100.0, "the model's 5.5 m² lateral windage, within 20 times")] = 5.5
+    windage_length_m: Annotated[float, Range(0.0, 50.0, "the model is 13.78 m long", exclusive_minimum=True)] = 13.78
+    c_x: Annotated[float, Range(-5.0, 5.0, "wind force coefficients are of order 1")] = 0.6
+    c_y: Annotated[float, Range(-5.0, 5.0, "wind force coefficients are of order 1")] = 0.8
+    c_n: Annotated[float, Range(-5.0, 5.0, "wind moment coefficients are of order 0.1")] = 0.1
+    air_density_kg_m3: Annotated[float, Range(0.5, 2.0, "air from hot summer to cold winter", exclusive_minimum=False)] = AIR_DENSITY_KG_M3
 
     def current_ned_m_s(self) -> tuple[float, float]:
         """Current velocity (north m/s, east m/s)."""

@@ -32,6 +32,7 @@ status V and no HDT (HDT has no validity field, so gyros stop sending it).
 from __future__ import annotations
 
 import math
+from typing import Annotated
 from dataclasses import dataclass
 from datetime import datetime, timedelta, timezone
 
@@ -39,6 +40,7 @@ import numpy as np
 from pynmeagps import NMEAMessage
 from pynmeagps.nmeatypes_core import GET
 
+from hil.base.ranges import Range
 from hil.base.frames import LocalFrame
 from sim.truth import Truth
 
@@ -73,21 +75,21 @@ class DgpsConfig:
     WGS-84 ellipsoid (about 29 m in northern Poland). diff_age_s and diff_station_id fill the GGA
     differential fields. range_rms_m is GST's RMS of the pseudorange residuals.
     """
-    rate_hz: float = 2.0
-    sigma_m: float = 0.5
-    latency_s: float = 0.1
-    quality: int = 2
-    num_satellites: int = 9
-    hdop: float = 0.9
+    rate_hz: Annotated[float, Range(0.0, 20.0, "GNSS receivers give 1 to 20 fixes/s", exclusive_minimum=True)] = 2.0
+    sigma_m: Annotated[float, Range(0.0, 50.0, "DGPS noise: none to a poor GPS")] = 0.5
+    latency_s: Annotated[float, Range(0.0, 5.0, "a fix older than 5 s is lost, not late")] = 0.1
+    quality: Annotated[int, Range(0, 8, "GGA fix quality indicator 0..8")] = 2
+    num_satellites: Annotated[int, Range(0, 99, "GGA has two digits of satellites")] = 9
+    hdop: Annotated[float, Range(0.0, 99.9, "GGA HDOP field")] = 0.9
     talker: str = "GP"
-    outages: tuple[tuple[float, float], ...] = ()
-    sigma_velocity_m_s: float = 0.05
-    sigma_altitude_m: float = 1.0
-    altitude_m: float = 100.0
-    geoid_separation_m: float = 29.0
-    diff_age_s: float = 1.0
-    diff_station_id: int = 0
-    range_rms_m: float = 1.0
+    outages: Annotated[tuple[tuple[float, float], ...], Range(0.0, 86400.0, "outage start and end times in s within a day")] = ()
+    sigma_velocity_m_s: Annotated[float, Range(0.0, 5.0, "velocity noise of a model boat's receiver")] = 0.05
+    sigma_altitude_m: Annotated[float, Range(0.0, 100.0, "altitude noise")] = 1.0
+    altitude_m: Annotated[float, Range(-500.0, 9000.0, "a lake between the Dead Sea and Everest")] = 100.0
+    geoid_separation_m: Annotated[float, Range(-120.0, 120.0, "the Earth's geoid lies within 110 m of WGS84")] = 29.0
+    diff_age_s: Annotated[float, Range(0.0, 999.0, "GGA age of differential corrections")] = 1.0
+    diff_station_id: Annotated[int, Range(0, 1023, "GGA differential station ID 0000-1023")] = 0
+    range_rms_m: Annotated[float, Range(0.0, 100.0, "GST RMS of the pseudorange residuals")] = 1.0
 
     def __post_init__(self) -> None:
         if self.rate_hz <= 0.0 or self.latency_s < 0.0:
@@ -107,14 +109,14 @@ class GyroConfig:
     gyrocompass set up for a THS-aware gateway and an older chart plotter on one line would send);
     rate of turn (ROT) at rot_rate_hz with 1-σ rot_sigma_deg_s (sent in °/min, + to starboard).
     hdt_every = 1 sends HDT with every sample, 0 never."""
-    rate_hz: float = 10.0
-    hdt_every: int = 10
-    sigma_deg: float = 0.1
+    rate_hz: Annotated[float, Range(0.0, 100.0, "gyrocompasses send HDT/THS at 1 to 100 Hz", exclusive_minimum=True)] = 10.0
+    hdt_every: Annotated[int, Range(0, 1000, "one HDT per this many THS (0: none)")] = 10
+    sigma_deg: Annotated[float, Range(0.0, 10.0, "heading noise of a gyrocompass")] = 0.1
     talker: str = "HE"
-    rot_rate_hz: float = 5.0
-    rot_sigma_deg_s: float = 0.02
-    latency_s: float = 0.02
-    outages: tuple[tuple[float, float], ...] = ()
+    rot_rate_hz: Annotated[float, Range(0.0, 100.0, "ROT sentences per second (0: none)")] = 5.0
+    rot_sigma_deg_s: Annotated[float, Range(0.0, 10.0, "rate-of-turn noise")] = 0.02
+    latency_s: Annotated[float, Range(0.0, 5.0, "a heading older than 5 s is lost, not late")] = 0.02
+    outages: Annotated[tuple[tuple[float, float], ...], Range(0.0, 86400.0, "outage start and end times in s within a day")] = ()
 
     def __post_init__(self) -> None:
         if self.rate_hz <= 0.0 or self.rot_rate_hz <= 0.0 or self.latency_s < 0.0:

@@ -148,9 +148,10 @@ def _calibration(table: Table) -> ActuatorCalibration:
     rudder_limit_deg = table.number("rudder_limit_deg", defaults.rudder_limit_deg,
                                     minimum=0.0, exclusive_minimum=True, maximum=90.0)
     propeller_max = table.number("propeller_max", defaults.propeller_max, minimum=0.0,
-                                 exclusive_minimum=True)
-    propeller_min = table.number("propeller_min", defaults.propeller_min, maximum=0.0)
-    control_group = table.integer("control_group", defaults.control_group, minimum=0)
+                                 exclusive_minimum=True, maximum=2000.0)
+    propeller_min = table.number("propeller_min", defaults.propeller_min, minimum=-2000.0,
+                                 maximum=0.0)
+    control_group = table.integer("control_group", defaults.control_group, minimum=0, maximum=255)
     table.refuse_unknown()
     try:
         return ActuatorCalibration(method=method, rudder=rudder, throttle=throttle,
@@ -172,7 +173,7 @@ def _loop_settings(table: Table) -> LoopSettings:
         realtime_priority=table.integer("realtime_priority", LoopSettings.realtime_priority,
                                         minimum=0),
         log_queue_records=table.integer("log_queue_records", LoopSettings.log_queue_records,
-                                        minimum=100))
+                                        minimum=100, maximum=10_000_000))
     if settings.realtime_priority > 99:
         raise table.error("realtime_priority", "must be a SCHED_FIFO priority 1..99 (0: do not "
                                                f"ask), got {settings.realtime_priority}")

@@ -8,11 +8,14 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.resources
+from typing import Annotated
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
-from hil.config.strict_toml import ConfigError, Table, dataclass_from_table, load_toml
+from hil.base.ranges import Range
+from hil.config.strict_toml import (ConfigError, Table, dataclass_from_table, field_range,
+                                    load_toml)
 from hil.core.controllers import LqgGains, PdpiGains, SpeedGains
 from hil.base.frames import LocalFrame
 from hil.core.guidance import Route
@@ -29,17 +32,17 @@ DEFAULT_MISSION = "silm-3leg"
 @dataclass(frozen=True)
 class InitialState:
     """Where the simulated boat starts: local metres, heading deg, surge speed m/s."""
-    north_m: float = 0.0
-    east_m: float = 0.0
-    psi_deg: float = 0.0
-    u_m_s: float = 0.0
+    north_m: Annotated[float, Range(-50_000.0, 50_000.0, "a lake: within 50 km of the origin")] = 0.0
+    east_m: Annotated[float, Range(-50_000.0, 50_000.0, "a lake: within 50 km of the origin")] = 0.0
+    psi_deg: Annotated[float, Range(-360.0, 360.0, "a heading")] = 0.0
+    u_m_s: Annotated[float, Range(0.0, 2.0, "the model sails at most about 1.2 m/s")] = 0.0
 
 
 @dataclass(frozen=True)
 class EstimatorSettings:
     """The sensors' nominal update intervals (s): a stationary filter is designed for a rate."""
-    position_interval_s: float = 0.5
-    heading_interval_s: float = 0.1
+    position_interval_s: Annotated[float, Range(0.01, 10.0, "DGPS fixes come at 0.1 to 100 Hz")] = 0.5
+    heading_interval_s: Annotated[float, Range(0.01, 10.0, "headings come at 0.1 to 100 Hz")] = 0.1
 
 
 @dataclass(frozen=True)
@@ -146,15 +149,23 @@ def _parse_route(table: Table, frame: LocalFrame) -> Route:
         if point.has("lat_deg") or point.has("lon_deg"):
             if point.has("north_m") or point.has("east_m"):
                 raise point.error("lat_deg", "give either north_m/east_m or lat_deg/lon_deg, not both")
-            waypoints.append(frame.to_local(point.number("lat_deg", minimum=-90, maximum=90),
-                                            point.number("lon_deg", minimum=-180, maximum=180)))
+            north_m, east_m = frame.to_local(point.number("lat_deg", minimum=-90, maximum=90),
+                                             point.number("lon_deg", minimum=-180, maximum=180))
+            for name, value in (("north_m", north_m), ("east_m", east_m)):
+                problem = field_range(InitialState, name).problem(value)
+                if problem:
+                    raise point.error("lat_deg", f"lies {value:.0f} m {name[:-2]} of the origin: "
+                                                 f"{name} {problem}")
+            waypoints.append((north_m, east_m))
         else:
-            waypoints.append((point.number("north_m"), point.number("east_m")))
-        radii.append(point.number("acceptance_radius_m", minimum=0.0, exclusive_minimum=True))
+            waypoints.append((point.number("north_m", within=field_range(InitialState, "north_m")),
+                              point.number("east_m", within=field_range(InitialState, "east_m"))))
+        radii.append(point.number("acceptance_radius_m", minimum=0.0, exclusive_minimum=True,
+                                  maximum=1000.0))
         point.refuse_unknown()
     if len(waypoints) < 2:
         raise table.error("waypoint", f"a route needs at least 2 waypoints, got {len(waypoints)}")
-    speeds = table.numbers("leg_speeds_m_s", minimum=0.0)
+    speeds = table.numbers("leg_speeds_m_s", minimum=0.0, maximum=2.0)  # the model tops 1.2 m/s
     if len(speeds) != len(waypoints) - 1:
         raise table.error("leg_speeds_m_s", f"needs one speed per leg ({len(waypoints) - 1}), "
                                             f"got {len(speeds)}")

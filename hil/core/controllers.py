@@ -29,10 +29,12 @@ same anti-windup against the propeller limits.
 from __future__ import annotations
 
 import math
+from typing import Annotated
 from dataclasses import dataclass
 
 import numpy as np
 
+from hil.base.ranges import Range
 from hil.core.estimator import Estimate
 from hil.base.frames import wrap_deg
 from hil.core.guidance import GuidanceOutput
@@ -49,11 +51,11 @@ f(1.6 m/s) = 552 (1.6 m/s ≈ 15 kn at full scale by Froude scaling, 1:24), roun
 @dataclass(frozen=True)
 class LqgGains:
     """Table 4: k1 deg/(m/s), k2 deg/(deg/s), k3 deg/deg, k4 deg/m, k5 deg/(m·s)."""
-    k1: float = 10.67
-    k2: float = 19.92
-    k3: float = 1.60
-    k4: float = 2.1215
-    k5: float = 0.01
+    k1: Annotated[float, Range(-1000.0, 1000.0, "Table 4 gains are 0.01 to 20: three decades either way")] = 10.67
+    k2: Annotated[float, Range(-1000.0, 1000.0, "Table 4 gains are 0.01 to 20: three decades either way")] = 19.92
+    k3: Annotated[float, Range(-1000.0, 1000.0, "Table 4 gains are 0.01 to 20: three decades either way")] = 1.60
+    k4: Annotated[float, Range(-1000.0, 1000.0, "Table 4 gains are 0.01 to 20: three decades either way")] = 2.1215
+    k5: Annotated[float, Range(-1000.0, 1000.0, "Table 4 gains are 0.01 to 20: three decades either way")] = 0.01
 
     def feedback_vector(self) -> np.ndarray:
         """K over STATE_NAMES (δ_deg = K · x)."""
@@ -63,10 +65,10 @@ class LqgGains:
 @dataclass(frozen=True)
 class PdpiGains:
     """Table 5: kp deg/deg, kd deg/(deg/s), k4 deg/m, k5 deg/(m·s)."""
-    kp: float = 1.95
-    kd: float = 92.5
-    k4: float = 2.1215
-    k5: float = 0.01
+    kp: Annotated[float, Range(-1000.0, 1000.0, "Table 4: kp 1.95; three decades either way")] = 1.95
+    kd: Annotated[float, Range(-10000.0, 10000.0, "Table 4: kd 92.5; two decades either way")] = 92.5
+    k4: Annotated[float, Range(-1000.0, 1000.0, "Table 4: k4 2.12; three decades either way")] = 2.1215
+    k5: Annotated[float, Range(-1000.0, 1000.0, "Table 4: k5 0.01; three decades either way")] = 0.01
 
     def feedback_vector(self) -> np.ndarray:
         """K over STATE_NAMES (δ_deg = K · x); no sway feedback."""
@@ -76,8 +78,8 @@ class PdpiGains:
 @dataclass(frozen=True)
 class SpeedGains:
     """Table 6: kp (propeller units)/(m/s), ki (propeller units)/m."""
-    kp: float = 500.0
-    ki: float = 0.01
+    kp: Annotated[float, Range(0.0, 100000.0, "propeller units per m/s of speed error (default 500)")] = 500.0
+    ki: Annotated[float, Range(0.0, 1000.0, "propeller units per m of integrated speed error")] = 0.01
 
 
 def pd_gains_from_nomoto(K: float, T: float, bandwidth_rad_s: float = 0.0247, damping: float = 0.83,
