@@ -160,13 +160,13 @@ def format_sim_report(report: dict) -> str:
 def cmd_replay_sim(args: argparse.Namespace) -> dict:
     from hil.replay.sim import load_signals, nomoto_from_json, replay_sim
 
-    signals = load_signals(args.log)
-    mission = _mission(args, signals.mission)
     if args.nomoto and args.plant != "nomoto":
         raise ConfigError("--nomoto", "", "needs --plant nomoto")
     if args.plant == "nomoto" and not args.nomoto and args.loop == "open":
         raise ConfigError("--plant nomoto", "", "needs --nomoto ID.json (as printed by `hil "
                           "identify --json`) or --nomoto linearized (the simulator's model)")
+    signals = load_signals(args.log)
+    mission = _mission(args, signals.mission)
     nomoto = None
     if args.nomoto == LINEARIZED:
         from hil.replay.sim import linearized_nomoto

@@ -34,7 +34,7 @@ class Recovery:
     output: Path
     file_bytes: int
     kept_bytes: int = 0
-    complete: bool = False
+    complete: bool = False   # the data section was read to its end (the DataEnd record)
     stopped_because: str = ""
     chunks: int = 0
     messages: int = 0
@@ -159,8 +159,7 @@ def _copy_whole_records(stream, out, recovery: Recovery) -> None:
         raise LogError(f"{recovery.source}: not an MCAP log (no header: "
                        f"{recovery.stopped_because or 'empty file'})")
     if recovery.complete:
-        recovery.kept_bytes = recovery.file_bytes
-        recovery.stopped_because = "the log was complete"
+        recovery.stopped_because = "the data section was whole (only the summary was rebuilt)"
     writer.finish()
     recovery.topics = dict(sorted(topics.items()))
 
@@ -177,6 +176,6 @@ def format_recovery(recovery: Recovery) -> str:
     head = (f"recovered {recovery.messages} messages on {len(recovery.topics)} topics in "
             f"{recovery.chunks} chunks, {recovery.span_s:.1f} s of log time, {recovery.metadata} "
             f"metadata records, from {recovery.kept_bytes} of {recovery.file_bytes} bytes")
-    tail = ("; the log was complete" if recovery.complete else
+    tail = (f"; every message kept, {dropped} bytes of summary rebuilt" if recovery.complete else
             f"; dropped the last {dropped} bytes: {recovery.stopped_because}")
     return f"{head}{tail}\nwrote {recovery.output}"
