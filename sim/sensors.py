@@ -78,7 +78,7 @@ class DgpsConfig:
     rate_hz: Annotated[float, Range(0.0, 20.0, "GNSS receivers give 1 to 20 fixes/s", exclusive_minimum=True)] = 2.0
     sigma_m: Annotated[float, Range(0.0, 50.0, "DGPS noise: none to a poor GPS")] = 0.5
     latency_s: Annotated[float, Range(0.0, 5.0, "a fix older than 5 s is lost, not late")] = 0.1
-    quality: Annotated[int, Range(0, 8, "GGA fix quality indicator 0..8")] = 2
+    quality: Annotated[int, Range(1, 8, "GGA fix quality of a fix 1..8; outages give 0")] = 2
     num_satellites: Annotated[int, Range(0, 99, "GGA has two digits of satellites")] = 9
     hdop: Annotated[float, Range(0.0, 99.9, "GGA HDOP field")] = 0.9
     talker: str = "GP"
@@ -113,7 +113,7 @@ class GyroConfig:
     hdt_every: Annotated[int, Range(0, 1000, "one HDT per this many THS (0: none)")] = 10
     sigma_deg: Annotated[float, Range(0.0, 10.0, "heading noise of a gyrocompass")] = 0.1
     talker: str = "HE"
-    rot_rate_hz: Annotated[float, Range(0.0, 100.0, "ROT sentences per second (0: none)")] = 5.0
+    rot_rate_hz: Annotated[float, Range(0.0, 100.0, "ROT sentences per second", exclusive_minimum=True)] = 5.0
     rot_sigma_deg_s: Annotated[float, Range(0.0, 10.0, "rate-of-turn noise")] = 0.02
     latency_s: Annotated[float, Range(0.0, 5.0, "a heading older than 5 s is lost, not late")] = 0.02
     outages: Annotated[tuple[tuple[float, float], ...], Range(0.0, 86400.0, "outage start and end times in s within a day")] = ()

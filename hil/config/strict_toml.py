@@ -216,7 +216,10 @@ def dataclass_from_table(cls: type[T], table: Table, base: T | None = None) -> T
         else:
             raise table.error(field.name, f"cannot be set from a mission file ({hint})")
     table.refuse_unknown()
-    return dataclasses.replace(base, **changes)
+    try:
+        return dataclasses.replace(base, **changes)
+    except ValueError as exc:  # the class's own cross-field checks (__post_init__)
+        raise ConfigError(table.path, table.where, str(exc)) from None
 
 
 def _pairs(table: Table, key: str, value: Any, within: Range) -> tuple[tuple[float, float], ...]:

@@ -16,6 +16,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -86,10 +87,12 @@ def build_plant(mission: Mission) -> BlueLadyPlant:
 
 def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | None = None,
                  progress: Callable[[float], None] | None = None, *,
-                 sentence_filter: SentenceFilter | None = None) -> LockstepResult:
+                 sentence_filter: SentenceFilter | None = None,
+                 log_writer: Callable[..., Any] = LogProcess) -> LockstepResult:
     """Sail the mission in simulated time until it finishes or duration_s (default: the mission's
     max_duration_s) has passed; every signal goes to the MCAP log at log_path. sentence_filter, if
-    given, stands between the sensors and the gateway (see SentenceFilter)."""
+    given, stands between the sensors and the gateway (see SentenceFilter). log_writer: the log's
+    class (LogProcess, a child process; McapLog writes in this process, for many short runs)."""
     duration_s = mission.max_duration_s if duration_s is None else duration_s
     # the run allocates many short-lived objects and no cycles worth collecting during it: freeze
     # what start-up made and collect rarely (as the real-time loop does, hil/run/realtime.py)
@@ -98,7 +101,7 @@ def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | Non
     gc.freeze()
     gc.set_threshold(50_000, 50, 50)
     try:
-        return _sail(mission, log_path, duration_s, progress, sentence_filter)
+        return _sail(mission, log_path, duration_s, progress, sentence_filter, log_writer)
     finally:
         gc.set_threshold(*thresholds)
         gc.unfreeze()
@@ -106,7 +109,7 @@ def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | Non
 
 def _sail(mission: Mission, log_path: str | Path, duration_s: float,
           progress: Callable[[float], None] | None,
-          sentence_filter: SentenceFilter | None) -> LockstepResult:
+          sentence_filter: SentenceFilter | None, log_writer: Callable[..., Any]) -> LockstepResult:
     seed = mission.sim.seed
     plant = build_plant(mission)
     sensors = (("dgps", DgpsSim(mission.sim.dgps, mission.frame, np.random.default_rng([seed, 1]),
@@ -121,7 +124,7 @@ def _sail(mission: Mission, log_path: str | Path, duration_s: float,
     wall_start = time.perf_counter()
     tick = 0
     finished = False
-    with LogProcess(log_path, run_metadata(mission, "sim", epoch_ns), epoch_ns=epoch_ns) as log:
+    with log_writer(log_path, run_metadata(mission, "sim", epoch_ns), epoch_ns=epoch_ns) as log:
         truth = plant.truth()
         in_flight.extend(poll_sensors(sensors, truth, sentence_filter))
         while True:
