@@ -1,4 +1,5 @@
-"""First failsafes, in lockstep with the receivers' own outage reports (quality-0 GGA, THS mode V)."""
+"""Failsafes in lockstep with the receivers' own outage reports (quality-0 GGA, THS mode V): the
+alarm matrix (hil/core/alarms.py) hears them at once; see tests/test_fault_matrix.py for the faults."""
 from __future__ import annotations
 
 import dataclasses
@@ -25,11 +26,12 @@ def test_dgps_outage_dead_reckons_then_holds_heading_then_recovers(tmp_path):
     mission = load_mission()
     run, mission = sail_with(tmp_path, dgps=dataclasses.replace(mission.sim.dgps, outages=((40.0, 110.0),)))
     settings = mission.failsafe
-    lost, = event_times(run, "failsafe.dgps_lost")
+    raised, = event_times(run, "alarm.position.no_fix")
+    lost, = event_times(run, "failsafe.dead_reckoning")
     hold, = event_times(run, "failsafe.hold_heading")
-    cleared, = event_times(run, "failsafe.cleared")
-    # the last good fix is the one sampled just before 40 s (2 Hz, 0.1 s latency)
-    assert lost == pytest.approx(40.0 + settings.dgps_timeout_s, abs=0.7)
+    cleared, = event_times(run, "failsafe.normal")
+    # the receiver's first quality-0 GGA (sampled at 40 s, 0.1 s latency) raises the alarm at once
+    assert raised == lost == pytest.approx(40.1, abs=0.05)
     assert hold - lost == pytest.approx(settings.dead_reckoning_max_s, abs=0.2)
     assert cleared == pytest.approx(110.0, abs=0.8)
     assert any("no fix" in text for _, name, text in run.events if name == "dgps.rejected")
@@ -47,14 +49,21 @@ def test_dgps_outage_dead_reckons_then_holds_heading_then_recovers(tmp_path):
 def test_heading_loss_puts_rudder_midships_and_propeller_slow(tmp_path):
     mission = load_mission()
     run, mission = sail_with(tmp_path, gyro=dataclasses.replace(mission.sim.gyro, outages=((50.0, 80.0),)))
-    lost, = event_times(run, "failsafe.heading_lost")
-    assert lost == pytest.approx(50.0 + mission.failsafe.heading_timeout_s, abs=0.3)
-    cleared, = event_times(run, "failsafe.cleared")
+    invalid, = event_times(run, "alarm.heading.invalid")
+    lost, = event_times(run, "failsafe.midships")
+    # the gyro's first THS with mode V (sampled at 50 s, 0.02 s latency) raises the alarm at once
+    assert invalid == pytest.approx(50.02, abs=1e-6) and lost == pytest.approx(50.1, abs=1e-6)
+    cleared, = event_times(run, "failsafe.normal")
     assert cleared == pytest.approx(80.0, abs=0.3)
     control = run.topic("/control")
     during = (control["t_s"] > lost + 0.05) & (control["t_s"] < cleared - 0.05)
     assert during.sum() > 200
-    assert np.all(control["rudder_cmd_deg"][during] == 0.0)
+    # from the alarm's tick the rudder command goes to midships at the steering gear's rate
+    rate = mission.failsafe.steering_rate_deg_s
+    before = control["rudder_cmd_deg"][control["t_s"] < lost][-1]
+    at_zero = lost + abs(before) / rate + 0.1
+    assert np.all(control["rudder_cmd_deg"][during & (control["t_s"] >= at_zero)] == 0.0)
+    assert np.all(np.abs(np.diff(control["rudder_cmd_deg"][during])) <= rate * 0.1 + 1e-9)
     slow = 292.0 * mission.failsafe.slow_speed_m_s + 84.8  # f(u) of eq. 47
     assert np.allclose(control["propeller_cmd"][during], slow)
     assert np.any(control["rudder_cmd_deg"][control["t_s"] > cleared + 1] != 0.0)

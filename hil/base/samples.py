@@ -66,10 +66,20 @@ class ActuatorState:
 
 
 @dataclass(frozen=True, slots=True)
+class SensorInvalid:
+    """A sensor's own report that it has no valid value: reason "no fix" (GGA quality 0, RMC status
+    V) or "invalid" (THS mode V, ROT status V); sentence names it ("GGA", "THS" ...)."""
+    t_s: float
+    source: str
+    sentence: str
+    reason: str
+
+
+@dataclass(frozen=True, slots=True)
 class ActuatorCommand:
     """What the gateway asks of the actuators each tick."""
     rudder_cmd_deg: float
     propeller_cmd: float
 
 
-Sample = PositionFix | PositionSigma | CourseSpeed | Heading | RateOfTurn | ActuatorState
+Sample = PositionFix | PositionSigma | CourseSpeed | Heading | RateOfTurn | ActuatorState | SensorInvalid

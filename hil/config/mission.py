@@ -13,6 +13,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from hil.config.strict_toml import ConfigError, Table, dataclass_from_table, load_toml
+from hil.core.alarms import FailsafeSettings  # the alarm limits live with the alarms; [failsafe]
 from hil.core.controllers import LqgGains, PdpiGains, SpeedGains
 from hil.base.frames import LocalFrame
 from hil.core.guidance import Route
@@ -40,17 +41,6 @@ class EstimatorSettings:
     """The sensors' nominal update intervals (s): a stationary filter is designed for a rate."""
     position_interval_s: float = 0.5
     heading_interval_s: float = 0.1
-
-
-@dataclass(frozen=True)
-class FailsafeSettings:
-    """First failsafes (s, m/s). No valid fix for dgps_timeout_s: alarm, dead reckoning on the
-    filter's prediction; dead_reckoning_max_s later: hold the heading the boat had. No heading for
-    heading_timeout_s: alarm, rudder midships, propeller at the feed-forward of slow_speed_m_s."""
-    dgps_timeout_s: float = 3.0
-    dead_reckoning_max_s: float = 30.0
-    heading_timeout_s: float = 2.0
-    slow_speed_m_s: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -134,7 +124,7 @@ def parse_mission(root: Table, path: str | Path) -> Mission:
         lqg=dataclass_from_table(LqgGains, root.table("lqg")),
         pdpi=dataclass_from_table(PdpiGains, root.table("pdpi")),
         speed=dataclass_from_table(SpeedGains, root.table("speed")),
-        failsafe=dataclass_from_table(FailsafeSettings, root.table("failsafe")),
+        failsafe=_parse_failsafe(root.table("failsafe")),
         trial=_parse_trial(root) if root.has("trial") else None,
         sim=_parse_sim(root.table("sim")),
     )
@@ -164,6 +154,15 @@ def _parse_route(table: Table, frame: LocalFrame) -> Route:
                      leg_speeds_m_s=tuple(speeds))
     except ValueError as exc:
         raise table.error("waypoint", str(exc)) from None
+
+
+def _parse_failsafe(table: Table) -> FailsafeSettings:
+    settings = dataclass_from_table(FailsafeSettings, table)
+    problems = settings.problems()
+    if problems:
+        name, reason = problems[0].split(": ", 1)
+        raise table.error(name, reason)
+    return settings
 
 
 def _parse_trial(root: Table) -> TrialSettings:

@@ -12,12 +12,14 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from hil.core.alarms import (DEAD_RECKONING, HOLD_HEADING, MIDSHIPS, NORMAL, STOP, AlarmMatrix,
+                             bounded_rudder, wrap_deg)
 from hil.core.controllers import LqgTrackController, PdpiTrackController, SpeedController
 from hil.core.estimator import FilterpyKalman, PaperKalman
 from hil.core.guidance import GuidanceOutput, WaypointGuidance
 from hil.core.records import Record, event
 from hil.base.samples import (ActuatorCommand, ActuatorState, CourseSpeed, Heading, PositionFix,
-                         PositionSigma, RateOfTurn, Sample)
+                         PositionSigma, RateOfTurn, Sample, SensorInvalid)
 from hil.core.trials import make_manoeuvre
 
 if TYPE_CHECKING:  # the mission is built above the core (hil.config); the step only reads it
@@ -42,14 +44,9 @@ class StepResult:
     mode: str
 
 
-# Failsafe modes, in the order they take over (see hil.config.mission.FailsafeSettings).
-NORMAL, DEAD_RECKONING, HOLD_HEADING, NO_HEADING = "normal", "dead_reckoning", "hold_heading", "no_heading"
-_MODE_EVENTS = {
-    DEAD_RECKONING: ("warning", "failsafe.dgps_lost", "no valid DGPS fix: dead reckoning"),
-    HOLD_HEADING: ("error", "failsafe.hold_heading", "no valid DGPS fix: holding heading"),
-    NO_HEADING: ("error", "failsafe.heading_lost", "no heading: rudder midships, propeller slow"),
-    NORMAL: ("info", "failsafe.cleared", "position and heading valid again: back on the route"),
-}
+# The actions of the alarm matrix (hil.core.alarms), least to most conservative; NO_HEADING is the
+# former name of midships.
+NO_HEADING = MIDSHIPS
 
 
 def make_estimator(mission: Mission) -> PaperKalman | FilterpyKalman:
@@ -87,7 +84,10 @@ class Gateway:
         self._last_ths_s: float | None = None
         self._last_fix_s = -math.inf
         self._last_heading_s = -math.inf
+        self.alarms = AlarmMatrix(mission.failsafe)
         self.mode = NORMAL
+        self._last_rudder_cmd_deg = 0.0
+        self._slewing = True  # the first controlled command, too, leaves midships at a bounded rate
         self._hold_heading_deg = 0.0
         self._last_guidance: GuidanceOutput | None = None
         self._waiting_reported = False
@@ -98,12 +98,15 @@ class Gateway:
             north, east = self.frame.to_local(sample.lat_deg, sample.lon_deg)
             sigma = self._sigma if (self._sigma is not None
                                     and sample.t_s - self._sigma.t_s <= SIGMA_MAX_AGE_S) else None
+            records.append(Record("/dgps/fix", sample.t_s, _location_fix(sample, sigma)))
+            if not self.alarms.fix(sample.t_s, sample.quality):
+                return  # degraded or refused: the filter dead-reckons without it
             self.estimator.predict(sample.t_s)
             self.estimator.update_position(sample.t_s, north, east,
                                            sigma.sigma_lat_m if sigma else None,
                                            sigma.sigma_lon_m if sigma else None)
             self._last_fix_s = sample.t_s
-            records.append(Record("/dgps/fix", sample.t_s, _location_fix(sample, sigma)))
+            self.alarms.fix_used(sample.t_s)
         elif isinstance(sample, Heading):
             if sample.t_s == self._last_heading_s:
                 return  # HDT and THS of one gyro sample, stamped by the same read
@@ -111,19 +114,31 @@ class Gateway:
                 self._last_ths_s = sample.t_s
             elif self._last_ths_s is not None and sample.t_s - self._last_ths_s <= THS_PREFERRED_S:
                 return  # the same gyro sample already came as THS, which carries its validity
-            self.estimator.predict(sample.t_s)
-            self.estimator.update_heading(sample.t_s, sample.heading_deg)
-            self._last_heading_s = sample.t_s
             records.append(Record("/gyro/heading", sample.t_s,
                                   {"heading_deg": sample.heading_deg,
                                    "rate_of_turn_deg_s": self._rate_of_turn_deg_s}))
+            if not self.alarms.heading(sample.t_s, sample.heading_deg, sample.mode):
+                return  # frozen or of a mode not accepted: not a measurement of the heading
+            self.estimator.predict(sample.t_s)
+            self.estimator.update_heading(sample.t_s, sample.heading_deg)
+            self._last_heading_s = sample.t_s
         elif isinstance(sample, RateOfTurn):
             self._rate_of_turn_deg_s = sample.rate_of_turn_deg_s
+            self.alarms.rate_of_turn(sample.rate_of_turn_deg_s)
+        elif isinstance(sample, SensorInvalid):
+            if sample.source == "dgps" and sample.sentence == "GGA":
+                self.alarms.no_fix_reported(sample.t_s)
+            elif sample.source == "gyro" and sample.sentence == "THS":
+                self.alarms.heading_invalid(sample.t_s, "THS mode V: the gyro reports its heading invalid")
+            elif sample.source == "gyro" and sample.sentence == "ROT":
+                self._rate_of_turn_deg_s = None
+                self.alarms.rate_of_turn(None)
         elif isinstance(sample, PositionSigma):
             self._sigma = sample
         elif isinstance(sample, ActuatorState):
             records.append(Record("/actuators/state", sample.t_s,
                                   {"rudder_deg": sample.rudder_deg, "propeller": sample.propeller}))
+            self.alarms.actuator_feedback(sample.t_s, sample.rudder_deg)
         elif isinstance(sample, CourseSpeed):
             pass  # validity already judged by the decoder; SOG/COG are logged raw on /dgps/nmea
 
@@ -147,13 +162,13 @@ class Gateway:
 
         self.estimator.predict(t_s)
         estimate = self.estimator.estimate()
-        mode = self._failsafe_mode(t_s)
+        mode, alarm_records = self.alarms.update(t_s)
+        records += alarm_records
         if mode != self.mode:
             if mode == HOLD_HEADING:
                 self._hold_heading_deg = estimate.psi_deg
-            level, name, text = _MODE_EVENTS[mode]
-            records.append(event(t_s, level, name, text))
             self.mode = mode
+            self._slewing = True
         if mode == HOLD_HEADING and self._last_guidance is not None:
             # the position is no longer trusted: steer the held heading, no cross-track feedback
             guidance = dataclasses.replace(self._last_guidance, psi_k_deg=self._hold_heading_deg,
@@ -173,16 +188,25 @@ class Gateway:
             self.finished = True
             records.append(event(t_s, "info", "mission.finished", "last waypoint reached"))
             command = SAFE_COMMAND
-        elif self.manoeuvre is not None and mode != NO_HEADING:
-            command = self._manoeuvre_command(t_s, estimate, records)
-        elif mode == NO_HEADING:
+        elif mode == STOP:
+            command = ActuatorCommand(rudder_cmd_deg=0.0, propeller_cmd=PROPELLER_STOP)
+        elif mode == MIDSHIPS:
             command = ActuatorCommand(
                 rudder_cmd_deg=0.0,
                 propeller_cmd=self.speed.feed_forward(self.mission.failsafe.slow_speed_m_s))
+        elif self.manoeuvre is not None:
+            command = self._manoeuvre_command(t_s, estimate, records)
         else:
             command = ActuatorCommand(
                 rudder_cmd_deg=self.track.update(self.dt_s, estimate, guidance),
                 propeller_cmd=self.speed.update(self.dt_s, estimate.u_m_s, guidance.speed_set_m_s))
+        if not self.finished:
+            command = self._bounded(command)
+            if mode in (NORMAL, DEAD_RECKONING):
+                self.alarms.track(t_s, guidance.cross_track_m,
+                                  wrap_deg(guidance.psi_k_deg - estimate.psi_deg))
+                records += self.alarms.take_events()
+        self.alarms.command(command.rudder_cmd_deg)
         records.append(Record("/estimate", t_s, {
             "x_m": estimate.north_m, "y_m": estimate.east_m, "psi_deg": estimate.psi_deg,
             "u_m_s": estimate.u_m_s, "v_m_s": estimate.v_m_s, "r_deg_s": estimate.r_deg_s}))
@@ -207,16 +231,26 @@ class Gateway:
         return ActuatorCommand(rudder_cmd_deg=output.rudder_cmd_deg,
                                propeller_cmd=self.speed.feed_forward(self.mission.trial.approach_speed_m_s))
 
-    def _failsafe_mode(self, t_s: float) -> str:
-        settings = self.mission.failsafe
-        if t_s - self._last_heading_s > settings.heading_timeout_s:
-            return NO_HEADING
-        fix_age_s = t_s - self._last_fix_s
-        if fix_age_s > settings.dgps_timeout_s + settings.dead_reckoning_max_s:
-            return HOLD_HEADING
-        if fix_age_s > settings.dgps_timeout_s:
-            return DEAD_RECKONING
-        return NORMAL
+    def _bounded(self, command: ActuatorCommand) -> ActuatorCommand:
+        """After a change of action the rudder command moves at the steering gear's rate, never in
+        a step; once it has reached what the action asks, it is free again."""
+        if self._slewing:
+            rudder_deg = bounded_rudder(self._last_rudder_cmd_deg, command.rudder_cmd_deg,
+                                        self.mission.failsafe.steering_rate_deg_s, self.dt_s)
+            self._slewing = abs(rudder_deg - command.rudder_cmd_deg) > 1e-9
+            command = ActuatorCommand(rudder_deg, command.propeller_cmd)
+        self._last_rudder_cmd_deg = command.rudder_cmd_deg
+        return command
+
+    # -- inputs from outside the tick ----------------------------------------------------------
+    def observe(self, name: str, cause: str | None) -> None:
+        """A condition seen outside the core (loop overruns, log writer, disk, actuator link): its
+        cause while it holds, None when it has gone (hil.core.alarms.AlarmMatrix.observe)."""
+        self.alarms.observe(name, cause)
+
+    def acknowledge(self, t_s: float, who: str = "operator") -> None:
+        """The operator acknowledges the alarms (the event goes out with the next tick's records)."""
+        self.alarms.acknowledge(t_s, who)
 
     def _control_records(self, t_s: float, command: ActuatorCommand) -> list[Record]:
         return [Record("/control", t_s, {"controller": self.mission.controller,

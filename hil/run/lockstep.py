@@ -16,6 +16,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -24,7 +25,7 @@ from hil.log.logprocess import LogProcess
 from hil.config.mission import Mission
 from hil.core.records import Record, quantize_s
 from hil.log.runmeta import run_metadata
-from hil.base.samples import ActuatorState
+from hil.base.samples import ActuatorCommand, ActuatorState
 from hil.core.step import Gateway
 from sim.actuators import steady_state_propeller
 from sim.plant import BlueLadyPlant, PlantState
@@ -59,6 +60,16 @@ passes it (possibly altered, delayed or on another port), several inject more. F
 the tests of hostile input use it; times must not be earlier than the emission."""
 
 
+class ActuatorWire(Protocol):
+    """What the actuator link does between the gateway and the plant (fault injection,
+    hil/run/faults.py): feedback None does not reach the gateway; command None does not reach the
+    plant (it keeps the last one)."""
+
+    def feedback(self, state: ActuatorState) -> ActuatorState | None: ...
+
+    def command(self, t_s: float, command: ActuatorCommand) -> ActuatorCommand | None: ...
+
+
 def poll_sensors(sensors, truth: Truth, sentence_filter: SentenceFilter | None = None) -> list[Sentence]:
     """Sentences the sensors emit up to truth.t_s: (emission time on the run clock, source, bytes),
     passed through sentence_filter when one is given."""
@@ -83,10 +94,12 @@ def build_plant(mission: Mission) -> BlueLadyPlant:
 
 def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | None = None,
                  progress: Callable[[float], None] | None = None, *,
-                 sentence_filter: SentenceFilter | None = None) -> LockstepResult:
+                 sentence_filter: SentenceFilter | None = None,
+                 actuator_wire: ActuatorWire | None = None) -> LockstepResult:
     """Sail the mission in simulated time until it finishes or duration_s (default: the mission's
     max_duration_s) has passed; every signal goes to the MCAP log at log_path. sentence_filter, if
-    given, stands between the sensors and the gateway (see SentenceFilter)."""
+    given, stands between the sensors and the gateway (see SentenceFilter); actuator_wire between
+    the gateway and the actuators (see ActuatorWire)."""
     duration_s = mission.max_duration_s if duration_s is None else duration_s
     # the run allocates many short-lived objects and no cycles worth collecting during it: freeze
     # what start-up made and collect rarely (as the real-time loop does, hil/run/realtime.py)
@@ -95,7 +108,7 @@ def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | Non
     gc.freeze()
     gc.set_threshold(50_000, 50, 50)
     try:
-        return _sail(mission, log_path, duration_s, progress, sentence_filter)
+        return _sail(mission, log_path, duration_s, progress, sentence_filter, actuator_wire)
     finally:
         gc.set_threshold(*thresholds)
         gc.unfreeze()
@@ -103,7 +116,8 @@ def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | Non
 
 def _sail(mission: Mission, log_path: str | Path, duration_s: float,
           progress: Callable[[float], None] | None,
-          sentence_filter: SentenceFilter | None) -> LockstepResult:
+          sentence_filter: SentenceFilter | None,
+          actuator_wire: ActuatorWire | None = None) -> LockstepResult:
     seed = mission.sim.seed
     plant = build_plant(mission)
     sensors = (("dgps", DgpsSim(mission.sim.dgps, mission.frame, np.random.default_rng([seed, 1]),
@@ -132,11 +146,18 @@ def _sail(mission: Mission, log_path: str | Path, duration_s: float,
                 log.write_records(records)
                 if sample is not None:
                     samples.append(sample)
-            samples.append(ActuatorState(t_tick, truth.rudder_deg, truth.propeller))
+            state = ActuatorState(t_tick, truth.rudder_deg, truth.propeller)
+            if actuator_wire is not None:
+                state = actuator_wire.feedback(state)
+            if state is not None:
+                samples.append(state)
             exec_start = time.perf_counter()
             result = gateway.step(t_tick, samples)
             exec_s = time.perf_counter() - exec_start
-            plant.set_command(result.command.rudder_cmd_deg, result.command.propeller_cmd)
+            command = (result.command if actuator_wire is None
+                       else actuator_wire.command(t_tick, result.command))
+            if command is not None:
+                plant.set_command(command.rudder_cmd_deg, command.propeller_cmd)
             log.write_records(result.records)
             log.write_record(truth_record(truth))
             log.write_record(Record("/loop", t_tick, {"tick": tick, "latency_s": 0.0,

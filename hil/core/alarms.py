@@ -1,0 +1,492 @@
+"""The alarm matrix: every fault its own alarm, several at once, and the one action they call for.
+
+Each alarm is raised and cleared by its own condition, independently of the others, and each raise
+and clear is an ``/events`` record with its cause. The action is the most conservative one any
+active alarm calls for, in this order (each includes what the ones before it do)::
+
+    normal  <  dead_reckoning  <  hold_heading  <  midships  <  stop
+
+- ``dead_reckoning``: fixes are not trusted (missing, degraded, refused): the filter predicts
+  without them and track control steers on the prediction;
+- ``hold_heading``: dead reckoning has lasted ``dead_reckoning_max_s``: steer the heading the boat
+  had, no cross-track feedback;
+- ``midships``: no trustworthy heading: rudder midships, propeller at f(``slow_speed_m_s``);
+- ``stop``: the actuators are lost or do not follow: rudder midships, propeller stop.
+
+Alarm-only alarms (cross-track, course difference, loop overruns, log writer, disk) change no action:
+the operator is told, the boat keeps going. Back to ``normal`` only when every alarm with an action
+has cleared and, when ``acknowledge`` is set, the operator has acknowledged since the last raise
+(:meth:`AlarmMatrix.acknowledge`: a key on the status line, SIGUSR1 or ``hil ack`` on a headless run).
+Until then the action reached is held.
+
+Every limit is a field of :class:`FailsafeSettings` (the mission's ``[failsafe]``); each default's
+reason is in its docstring. Reference: IMO MSC.74(69) Annex 2 and IEC 62065 (track control
+systems) for which alarms exist; their times are for full-size ships, so those about the ship's
+dynamics are divided by √24 ≈ 4.90 (Froude scaling of the 1:24 model), lengths by 24, and those
+about sensor rates are kept.
+
+No I/O and no clock: every input carries its time on the run's clock, so lockstep, the real-time
+loop and replay raise the same alarms at the same ticks. Conditions observed outside the core (loop
+overruns, the log writer, the disk) come in through :meth:`AlarmMatrix.observe`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from hil.core.records import Record, event
+
+NORMAL, DEAD_RECKONING, HOLD_HEADING, MIDSHIPS, STOP = (
+    "normal", "dead_reckoning", "hold_heading", "midships", "stop")
+ACTIONS = (NORMAL, DEAD_RECKONING, HOLD_HEADING, MIDSHIPS, STOP)
+"""The actions, least to most conservative."""
+
+ACTION_TEXT = {
+    NORMAL: "track control",
+    DEAD_RECKONING: "dead reckoning (fixes not used)",
+    HOLD_HEADING: "holding heading",
+    MIDSHIPS: "rudder midships, propeller slow",
+    STOP: "rudder midships, propeller stop",
+}
+
+
+@dataclass(frozen=True)
+class AlarmKind:
+    """An alarm's identity: its action (None: alarm only) and its /events level when raised."""
+    name: str
+    action: str | None
+    level: str
+    text: str
+
+
+ALARMS = {kind.name: kind for kind in (
+    AlarmKind("position.no_fix", DEAD_RECKONING, "warning", "no position fix"),
+    AlarmKind("position.degraded", DEAD_RECKONING, "warning", "fix quality below DGPS"),
+    AlarmKind("position.refused", DEAD_RECKONING, "warning", "fixes refused"),
+    AlarmKind("heading.missing", MIDSHIPS, "error", "no heading"),
+    AlarmKind("heading.frozen", MIDSHIPS, "error", "heading frozen while turning"),
+    AlarmKind("heading.invalid", MIDSHIPS, "error", "heading reported invalid"),
+    AlarmKind("actuator.link_lost", STOP, "error", "actuator link lost"),
+    AlarmKind("actuator.not_following", STOP, "error", "rudder not following its command"),
+    AlarmKind("track.cross_track", None, "warning", "cross-track limit exceeded"),
+    AlarmKind("track.course_difference", None, "warning", "course difference limit exceeded"),
+    AlarmKind("loop.overrun_streak", None, "warning", "control loop overrunning"),
+    AlarmKind("log.writer", None, "warning", "log writer stalled or dropping"),
+    AlarmKind("disk.nearly_full", None, "warning", "disk nearly full"),
+)}
+"""Every alarm the gateway raises, by name."""
+
+POSITION_ALARMS = ("position.no_fix", "position.degraded", "position.refused")
+EXTERNAL_ALARMS = ("loop.overrun_streak", "log.writer", "disk.nearly_full", "actuator.link_lost")
+"""Alarms whose condition is observed outside the core (hil/run) and fed by observe()."""
+
+GGA_QUALITY_TEXT = {0: "invalid", 1: "GPS", 2: "DGPS", 3: "PPS", 4: "RTK fixed", 5: "RTK float",
+                    6: "dead reckoning", 7: "manual input", 8: "simulation"}
+DEGRADED_QUALITIES = (1, 6)
+"""GGA qualities that are measurements, but worse than differential: GPS alone, the receiver's DR."""
+
+
+@dataclass(frozen=True)
+class FailsafeSettings:
+    """Every alarm limit (the mission's ``[failsafe]``; s, m, deg, m/s). Defaults and why:
+
+    - ``dgps_timeout_s`` 1.5: no fix at all for three intervals of the 2 Hz DGPS (sensor rate, not
+      scaled): one or two late fixes are normal, three are an outage.
+    - ``fix_qualities`` "245": GGA qualities used (DGPS, RTK fixed, RTK float); 1 (GPS) and 6 (DR)
+      raise ``position.degraded``, others (3 PPS, 7 manual, 8 simulation) ``position.refused``.
+    - ``fix_clear_count`` 2: consecutive good fixes that clear a position alarm (1 s at 2 Hz): one
+      good fix between bad ones is not a recovery.
+    - ``refused_fixes_limit`` 2: consecutive refused fixes that raise ``position.refused`` (one
+      outlier refused is the gate doing its job, two in a row is a sensor problem).
+    - ``dead_reckoning_max_s`` 30: IEC 62065 lets track control go on dead reckoning for a limited
+      time; about 2.5 min full scale, ÷ √24 = 30 s (the filter's drift measured < 10 m in it).
+    - ``heading_timeout_s`` 0.3: three missed samples of the 10 Hz gyro (sensor rate); with the
+      0.1 s tick the alarm comes at most 0.4 s after the last heading (the issue's bound: 0.5 s).
+    - ``heading_modes`` "A": THS modes accepted (autonomous); E (estimated), M (manual), S
+      (simulator) and V (invalid) raise ``heading.invalid``. HDT carries no mode and is accepted.
+    - ``frozen_heading_s`` 1.0 and ``frozen_rate_deg_s`` 0.2: identical headings for 1 s (ten
+      samples) while the rate of turn says at least 0.2 °/s, i.e. 0.2° of expected change, twenty
+      steps of the 0.01° field (sensor resolution and rate: not scaled); the model's waypoint turns
+      run at 0.2-0.45 °/s, its full-rudder turn at about 0.6 °/s.
+    - ``actuator_timeout_s`` 0.5: no actuator feedback (10 Hz) for five intervals, the stand-in
+      vehicle's own watchdog time.
+    - ``rudder_tolerance_deg`` 5.0 and ``rudder_mismatch_s`` 1.0: the rudder further than 5° from
+      where a gear following the command at ``steering_rate_deg_s`` would be, for 1 s (full scale
+      about 5 s, ÷ √24); 5° covers feedback calibration and 0.4 s of link lag at full rate.
+    - ``steering_rate_deg_s`` 11.4: the rudder command's rate on every transition, the steering gear's
+      (SOLAS 2.32 °/s × √24), so the command never steps and never lags the gear.
+    - ``cross_track_limit_m`` 10 and ``cross_track_s`` 2.0: IEC 62065's off-track limit is the
+      operator's; 240 m (0.13 NM) full scale ÷ 24 (lengths scale with the model), above the 7.7 m
+      overshoot measured after the turns of silm-3leg; raised when the error has stayed above it for
+      2 s (10 s full scale ÷ √24) without closing at 0.05 m/s, so the 15-22 m at a leg switch (the
+      turn starts at the acceptance radius) that the controller is already closing raises nothing;
+      cleared below 80 % of the limit.
+    - ``course_difference_limit_deg`` 45 and ``course_difference_s`` 12: heading more than 45° off the
+      track course for 12 s (1 min full scale ÷ √24) without closing at 0.1 °/s; a waypoint turn
+      closes the difference and raises nothing; cleared below 80 % of the limit.
+    - ``overrun_streak`` 5: consecutive loop overruns (0.5 s of late ticks, sensor-rate scale).
+    - ``log_stall_s`` 2.0: the log writer has not written for 2 s while records wait, or dropped any.
+    - ``disk_min_free_mb`` 200: less free space than about 20 minutes of full logging (~8 MB per
+      30 min measured, with margin for the truth log and plots).
+    - ``slow_speed_m_s`` 0.3: propeller at f(0.3 m/s) in ``midships``: steerage way without a heading.
+    - ``acknowledge`` false: when true, back to track control only after the operator acknowledges.
+    """
+    dgps_timeout_s: float = 1.5
+    fix_qualities: str = "245"
+    fix_clear_count: int = 2
+    refused_fixes_limit: int = 2
+    dead_reckoning_max_s: float = 30.0
+    heading_timeout_s: float = 0.3
+    heading_modes: str = "A"
+    frozen_heading_s: float = 1.0
+    frozen_rate_deg_s: float = 0.2
+    actuator_timeout_s: float = 0.5
+    rudder_tolerance_deg: float = 5.0
+    rudder_mismatch_s: float = 1.0
+    steering_rate_deg_s: float = 11.4
+    cross_track_limit_m: float = 10.0
+    cross_track_s: float = 2.0
+    course_difference_limit_deg: float = 45.0
+    course_difference_s: float = 12.0
+    overrun_streak: int = 5
+    log_stall_s: float = 2.0
+    disk_min_free_mb: float = 200.0
+    slow_speed_m_s: float = 0.3
+    acknowledge: bool = False
+
+    def problems(self) -> list[str]:
+        """'field: reason' for each value out of range (empty when all are usable)."""
+        found = []
+        for name in ("dgps_timeout_s", "dead_reckoning_max_s", "heading_timeout_s", "frozen_heading_s",
+                     "actuator_timeout_s", "rudder_tolerance_deg", "rudder_mismatch_s",
+                     "steering_rate_deg_s", "cross_track_limit_m", "cross_track_s", "course_difference_limit_deg",
+                     "course_difference_s", "log_stall_s"):
+            if not getattr(self, name) > 0.0:
+                found.append(f"{name}: must be > 0, got {getattr(self, name)}")
+        for name in ("frozen_rate_deg_s", "disk_min_free_mb", "slow_speed_m_s"):
+            if not getattr(self, name) >= 0.0:
+                found.append(f"{name}: must be >= 0, got {getattr(self, name)}")
+        for name in ("fix_clear_count", "refused_fixes_limit", "overrun_streak"):
+            if getattr(self, name) < 1:
+                found.append(f"{name}: must be >= 1, got {getattr(self, name)}")
+        if not self.fix_qualities or any(c not in "12345678" for c in self.fix_qualities):
+            found.append(f"fix_qualities: must be GGA qualities 1-8 such as \"245\", "
+                         f"got {self.fix_qualities!r}")
+        if not self.heading_modes or any(c not in "AEMS" for c in self.heading_modes):
+            found.append(f"heading_modes: must be THS modes from A, E, M, S, got {self.heading_modes!r}")
+        return found
+
+
+CROSS_TRACK_CLOSING_M_S = 0.05
+"""A cross-track error shrinking at least this fast (m/s) is being corrected: no alarm (a leg switch
+at the 30 m acceptance radius starts the boat 15-22 m off the new leg, closing at about 0.4 m/s)."""
+COURSE_CLOSING_DEG_S = 0.1
+"""A course difference shrinking at least this fast (°/s) is a turn in progress: no alarm (the
+model's full-rudder turn is about 0.6 °/s at 0.8 m/s)."""
+
+
+class NotClosing:
+    """A magnitude above a limit that has not shrunk by closing_per_s for hold_s.
+
+    Judged over windows of hold_s from the first tick above the limit: at the end of a window the
+    magnitude must be at least closing_per_s · hold_s below where the window began, else the limit
+    is exceeded; a window that closed enough starts the next. Windows, not a derivative, so sensor
+    noise cannot reset the timer."""
+
+    def __init__(self, limit: float, hold_s: float, closing_per_s: float) -> None:
+        self.limit, self.hold_s, self.closing_per_s = limit, hold_s, closing_per_s
+        self._since: tuple[float, float] | None = None   # (window start s, magnitude then)
+
+    def exceeded(self, t_s: float, magnitude: float) -> bool:
+        if magnitude <= self.limit:
+            self._since = None
+            return False
+        if self._since is None:
+            self._since = (t_s, magnitude)
+        start_s, start_value = self._since
+        elapsed_s = t_s - start_s
+        if elapsed_s < self.hold_s - 1e-9:
+            return False
+        if magnitude <= start_value - self.closing_per_s * elapsed_s:
+            self._since = (t_s, magnitude)   # closing: judge the next window
+            return False
+        return True
+
+
+def wrap_deg(angle_deg: float) -> float:
+    """An angle in [-180, 180)."""
+    return (angle_deg + 180.0) % 360.0 - 180.0
+
+
+def bounded_rudder(previous_deg: float, target_deg: float, rate_deg_s: float, dt_s: float) -> float:
+    """The rudder command one tick on: towards target_deg by at most rate_deg_s · dt_s (no step)."""
+    step_deg = rate_deg_s * dt_s
+    return previous_deg + max(-step_deg, min(step_deg, target_deg - previous_deg))
+
+
+class AlarmMatrix:
+    """The alarms' conditions, fed sample by sample; :meth:`update` once per tick gives the events.
+
+    Inputs (all with their time on the run's clock, s): :meth:`fix` (a GGA's quality; returns whether
+    the fix may be used), :meth:`fix_refused` (a plausibility gate refused a fix),
+    :meth:`no_fix_reported`, :meth:`heading`, :meth:`heading_invalid`, :meth:`rate_of_turn`,
+    :meth:`actuator_feedback`, :meth:`command` (the rudder command sent), :meth:`track` (cross-track
+    and course difference), :meth:`observe` (conditions seen outside the core), :meth:`acknowledge`.
+    """
+
+    def __init__(self, settings: FailsafeSettings) -> None:
+        self.settings = settings
+        self.active: dict[str, tuple[float, str]] = {}   # name -> (raised at, cause)
+        self.action = NORMAL
+        self.awaiting_ack = False
+        self._pending: list[Record] = []
+        self._unacknowledged: set[str] = set()
+        self._accepted_qualities = {int(c) for c in settings.fix_qualities}
+        # position
+        self._last_fix_s = -math.inf            # last fix of any quality
+        self._fixes_in_row = 0                  # clear no_fix
+        self._good_quality_in_row = 0           # clear degraded
+        self._used_in_row = 0                   # clear refused
+        self._refused_in_row = 0
+        # heading
+        self._last_heading_rx_s = -math.inf     # last heading sentence of any kind
+        self._last_heading_value: float | None = None
+        self._frozen_since_s: float | None = None
+        self._rate_deg_s: float | None = None
+        # actuators
+        self._last_feedback_s = -math.inf
+        self._expected_rudder_deg: float | None = None
+        self._commanded_rudder_deg: float | None = None
+        self._mismatch_since_s: float | None = None
+        # track
+        self._cross_track = NotClosing(settings.cross_track_limit_m, settings.cross_track_s,
+                                       CROSS_TRACK_CLOSING_M_S)
+        self._course = NotClosing(settings.course_difference_limit_deg, settings.course_difference_s,
+                                  COURSE_CLOSING_DEG_S)
+        self._external: dict[str, str | None] = {}
+
+    # -- raising and clearing ------------------------------------------------------------------
+    def _set(self, t_s: float, name: str, active: bool, cause: str = "") -> None:
+        kind = ALARMS[name]
+        if active and name not in self.active:
+            self.active[name] = (t_s, cause)
+            if kind.action is not None:
+                self._unacknowledged.add(name)
+            self._pending.append(event(t_s, kind.level, f"alarm.{name}", f"{kind.text}: {cause}"))
+        elif not active and name in self.active:
+            raised_s, _ = self.active.pop(name)
+            self._pending.append(event(t_s, "info", f"alarm.{name}.cleared",
+                                       f"{kind.text} cleared after {t_s - raised_s:.2f} s"
+                                       + (f": {cause}" if cause else "")))
+
+    # -- position ------------------------------------------------------------------------------
+    def fix(self, t_s: float, quality: int) -> bool:
+        """A fix arrived with this GGA quality; True when the filter may use it (a plausibility
+        gate may still refuse it: then fix_refused, else fix_used)."""
+        n = self.settings.fix_clear_count
+        self._last_fix_s = t_s
+        self._fixes_in_row += 1
+        if self._fixes_in_row >= n:
+            self._set(t_s, "position.no_fix", False, f"{self._fixes_in_row} fixes in a row")
+        if quality in self._accepted_qualities:
+            self._good_quality_in_row += 1
+            if self._good_quality_in_row >= n:
+                self._set(t_s, "position.degraded", False,
+                          f"{self._good_quality_in_row} fixes of quality {self.settings.fix_qualities}")
+            return True
+        self._good_quality_in_row = 0
+        text = f"quality {quality} ({GGA_QUALITY_TEXT.get(quality, 'unknown')})"
+        if quality in DEGRADED_QUALITIES:
+            self._set(t_s, "position.degraded", True, f"{text}, fixes not used")
+        else:
+            self.fix_refused(t_s, f"{text} is not a measurement")
+        return False
+
+    def fix_refused(self, t_s: float, reason: str) -> None:
+        """A fix was refused (by a plausibility gate, or by quality): it is not used."""
+        self._used_in_row = 0
+        self._refused_in_row += 1
+        if self._refused_in_row >= self.settings.refused_fixes_limit:
+            self._set(t_s, "position.refused", True,
+                      f"{self._refused_in_row} fixes in a row refused, last: {reason}")
+
+    def fix_used(self, t_s: float) -> None:
+        """A fix went into the filter."""
+        self._refused_in_row = 0
+        self._used_in_row += 1
+        if self._used_in_row >= self.settings.fix_clear_count:
+            self._set(t_s, "position.refused", False, f"{self._used_in_row} fixes in a row used")
+
+    def no_fix_reported(self, t_s: float) -> None:
+        """The receiver itself says it has no fix (GGA quality 0, RMC status V)."""
+        self._fixes_in_row = 0
+        self._set(t_s, "position.no_fix", True, "the receiver reports no fix")
+
+    # -- heading -------------------------------------------------------------------------------
+    def heading(self, t_s: float, heading_deg: float, mode: str) -> bool:
+        """A heading arrived (mode "" for HDT); True when the filter may use it."""
+        previous_s, self._last_heading_rx_s = self._last_heading_rx_s, t_s
+        if mode and mode not in self.settings.heading_modes:
+            self.heading_invalid(t_s, f"THS mode {mode}")
+            return False
+        frozen = heading_deg == self._last_heading_value
+        turning = (self._rate_deg_s is not None
+                   and abs(self._rate_deg_s) >= self.settings.frozen_rate_deg_s)
+        if frozen and (turning or "heading.frozen" in self.active):
+            if self._frozen_since_s is None:
+                self._frozen_since_s = previous_s
+            if t_s - self._frozen_since_s >= self.settings.frozen_heading_s - 1e-9:
+                self._set(t_s, "heading.frozen", True,
+                          f"{heading_deg:.2f}° unchanged for {t_s - self._frozen_since_s:.1f} s "
+                          f"while turning at {self._rate_deg_s:+.2f} °/s")
+        else:
+            self._frozen_since_s = None
+            self._set(t_s, "heading.frozen", False, "the heading changes again")
+        self._last_heading_value = heading_deg
+        self._set(t_s, "heading.missing", False, "headings again")
+        if "heading.frozen" in self.active:
+            return False
+        self._set(t_s, "heading.invalid", False, "valid headings again")
+        return True
+
+    def heading_invalid(self, t_s: float, cause: str = "THS mode V") -> None:
+        """The gyro itself says its heading is not valid."""
+        self._last_heading_rx_s = t_s
+        self._set(t_s, "heading.invalid", True, cause)
+
+    def rate_of_turn(self, rate_deg_s: float | None) -> None:
+        """The gyro's rate of turn (°/s, + to starboard); None when it reports it invalid."""
+        self._rate_deg_s = rate_deg_s
+
+    # -- actuators -----------------------------------------------------------------------------
+    def actuator_feedback(self, t_s: float, rudder_deg: float) -> None:
+        """The actual rudder angle arrived: compared with a gear that follows the command."""
+        s = self.settings
+        if self._expected_rudder_deg is None or self._commanded_rudder_deg is None:
+            self._expected_rudder_deg = rudder_deg
+        else:
+            dt_s = max(0.0, t_s - self._last_feedback_s)
+            self._expected_rudder_deg = bounded_rudder(self._expected_rudder_deg,
+                                                       self._commanded_rudder_deg,
+                                                       s.steering_rate_deg_s, dt_s)
+        self._last_feedback_s = t_s
+        error_deg = rudder_deg - self._expected_rudder_deg
+        if abs(error_deg) > s.rudder_tolerance_deg:
+            if self._mismatch_since_s is None:
+                self._mismatch_since_s = t_s
+            if t_s - self._mismatch_since_s >= s.rudder_mismatch_s - 1e-9:
+                self._set(t_s, "actuator.not_following", True,
+                          f"rudder {rudder_deg:+.1f}° where {self._expected_rudder_deg:+.1f}° was "
+                          f"expected for {t_s - self._mismatch_since_s:.1f} s")
+        else:
+            self._mismatch_since_s = None
+            self._set(t_s, "actuator.not_following", False, "the rudder follows again")
+
+    def command(self, rudder_cmd_deg: float) -> None:
+        """The rudder command sent this tick (what the gear should now follow)."""
+        self._commanded_rudder_deg = rudder_cmd_deg
+
+    # -- track ---------------------------------------------------------------------------------
+    def track(self, t_s: float, cross_track_m: float, course_difference_deg: float) -> None:
+        """Cross-track error (m) and track course minus heading (deg), once per tick."""
+        s = self.settings
+        if self._cross_track.exceeded(t_s, abs(cross_track_m)):
+            self._set(t_s, "track.cross_track", True,
+                      f"{cross_track_m:+.1f} m off track (limit {s.cross_track_limit_m:g} m), "
+                      f"not closing for {s.cross_track_s:g} s")
+        elif abs(cross_track_m) < 0.8 * s.cross_track_limit_m:
+            self._set(t_s, "track.cross_track", False, f"{cross_track_m:+.1f} m off track")
+        if self._course.exceeded(t_s, abs(course_difference_deg)):
+            self._set(t_s, "track.course_difference", True,
+                      f"heading {course_difference_deg:+.1f}° off the track course (limit "
+                      f"{s.course_difference_limit_deg:g}°), not closing for {s.course_difference_s:g} s")
+        elif abs(course_difference_deg) < 0.8 * s.course_difference_limit_deg:
+            self._set(t_s, "track.course_difference", False,
+                      f"{course_difference_deg:+.1f}° off the track course")
+
+    # -- from outside the core -----------------------------------------------------------------
+    def observe(self, name: str, cause: str | None) -> None:
+        """A condition seen outside the core: cause text while it holds, None when it is gone.
+        Takes effect at the next update()."""
+        if name not in EXTERNAL_ALARMS:
+            raise ValueError(f"{name!r} is not an alarm observed outside the core")
+        self._external[name] = cause
+
+    def acknowledge(self, t_s: float, who: str = "operator") -> None:
+        """The operator has seen the alarms: allows the return to track control once all clear."""
+        names = sorted(self._unacknowledged | set(self.active))
+        self._unacknowledged.clear()
+        self._pending.append(event(t_s, "info", "failsafe.acknowledged",
+                                   f"{who} acknowledged: {', '.join(names) if names else 'no alarms'}"))
+
+    # -- the tick ------------------------------------------------------------------------------
+    def update(self, t_s: float) -> tuple[str, list[Record]]:
+        """Evaluate the timeouts at tick t_s; return the action and the events since the last tick."""
+        s = self.settings
+        if t_s - self._last_fix_s > s.dgps_timeout_s:
+            self._fixes_in_row = 0
+            self._set(t_s, "position.no_fix", True, f"no fix for {t_s - self._last_fix_s:.2f} s")
+        if t_s - self._last_heading_rx_s > s.heading_timeout_s:
+            self._set(t_s, "heading.missing", True,
+                      f"no heading for {t_s - self._last_heading_rx_s:.2f} s")
+        stale = (self._last_feedback_s > -math.inf
+                 and t_s - self._last_feedback_s > s.actuator_timeout_s)
+        link_cause = self._external.get("actuator.link_lost")
+        if stale or link_cause is not None:
+            self._set(t_s, "actuator.link_lost", True,
+                      link_cause if link_cause is not None else
+                      f"no actuator feedback for {t_s - self._last_feedback_s:.2f} s")
+        elif "actuator.link_lost" in self.active:
+            self._set(t_s, "actuator.link_lost", False, "feedback again")
+        for name in ("loop.overrun_streak", "log.writer", "disk.nearly_full"):
+            cause = self._external.get(name)
+            self._set(t_s, name, cause is not None, cause or "")
+        self._choose_action(t_s)
+        records, self._pending = self._pending, []
+        return self.action, records
+
+    def _called_for(self, t_s: float) -> tuple[str, str]:
+        """The most conservative action the active alarms call for, and the alarm that calls for it."""
+        wanted, because = NORMAL, ""
+        for name, (raised_s, cause) in self.active.items():
+            action = ALARMS[name].action
+            if action is None:
+                continue
+            if name in POSITION_ALARMS:
+                dr_since_s = min(self.active[n][0] for n in POSITION_ALARMS if n in self.active)
+                if t_s - dr_since_s > self.settings.dead_reckoning_max_s:
+                    action = HOLD_HEADING
+                    cause = f"dead reckoning for {t_s - dr_since_s:.1f} s"
+            if ACTIONS.index(action) > ACTIONS.index(wanted):
+                wanted, because = action, f"{name}: {cause}"
+        return wanted, because
+
+    def _choose_action(self, t_s: float) -> None:
+        wanted, because = self._called_for(t_s)
+        if (wanted == NORMAL and self.action != NORMAL and self.settings.acknowledge
+                and self._unacknowledged):
+            if not self.awaiting_ack:
+                self.awaiting_ack = True
+                self._pending.append(event(
+                    t_s, "warning", "failsafe.awaiting_ack",
+                    f"every cause cleared; {ACTION_TEXT[self.action]} until the operator acknowledges "
+                    f"({', '.join(sorted(self._unacknowledged))})"))
+            return
+        self.awaiting_ack = False
+        if wanted == self.action:
+            return
+        text = (f"{self.action} -> {wanted}: {ACTION_TEXT[wanted]}"
+                + (f" ({because})" if because else " (every cause cleared)"))
+        level = "info" if wanted == NORMAL else ("error" if ACTIONS.index(wanted) >= 3 else "warning")
+        self._pending.append(event(t_s, level, f"failsafe.{wanted}", text))
+        self.action = wanted
+
+    def take_events(self) -> list[Record]:
+        """The events raised since the last update() or take_events()."""
+        records, self._pending = self._pending, []
+        return records
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The active alarms' names, sorted."""
+        return tuple(sorted(self.active))
