@@ -20,9 +20,19 @@ def cmd_sim(args: argparse.Namespace) -> int:
     if args.controller:
         mission = mission.with_controller(args.controller)
     log_path = Path(args.log) if args.log else default_log_path(mission.name, Path(args.logs_dir))
-    result = run_lockstep(mission, log_path, duration_s=args.duration)
+    wires = {}
+    if args.faults:
+        from hil.config.faults import load_faults
+        from hil.run.faults import FaultInjector
+
+        injector = FaultInjector(load_faults(args.faults), mission.frame)
+        wires = {"sentence_filter": injector.sentence_filter, "actuator_wire": injector.wire()}
+    result = run_lockstep(mission, log_path, duration_s=args.duration, **wires)
     run = load_run(result.log_path)
     summary = summarize(run)
+    if args.faults:
+        summary["faults"] = [fault.describe() for fault in injector.plan.faults]
+    summary["alarms"] = alarm_events(run)
     summary["wall_seconds"] = result.wall_seconds
     summary["speedup"] = result.sim_seconds / result.wall_seconds if result.wall_seconds else None
     summary["rejected_sentences"] = result.rejected
@@ -31,9 +41,19 @@ def cmd_sim(args: argparse.Namespace) -> int:
         print(json.dumps(summary))
     else:
         print(format_report(summary))
+        if summary["alarms"]:
+            print("\nalarms and failsafe actions:")
+            for entry in summary["alarms"]:
+                print(f"  {entry['t_s']:9.2f} s  {entry['name']}: {entry['message']}")
         print(f"\nsimulated {result.sim_seconds:.0f} s in {result.wall_seconds:.1f} s wall "
               f"({summary['speedup']:.0f}x real time); plots: {', '.join(summary['plots']) or 'none'}")
     return 0
+
+
+def alarm_events(run) -> list[dict]:
+    """The run's alarm and failsafe events (raise, clear, change of action), in time order."""
+    return [{"t_s": round(t_s, 3), "name": name, "message": text} for t_s, name, text in run.events
+            if name.startswith(("alarm.", "failsafe."))]
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -59,6 +79,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     sim.add_argument("--log", help="log path (default: logs/<mission>-<UTC time>.mcap)")
     sim.add_argument("--logs-dir", default="logs", help="directory for logs (default: logs)")
     sim.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    sim.add_argument("--faults", metavar="FILE", help="inject the faults of this TOML file "
+                                                     "([[fault]] entries, docs/faults.md)")
     sim.set_defaults(func=cmd_sim)
 
     report = commands.add_parser("report", help="quality indices and plots of a recorded log")
