@@ -59,6 +59,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     run.add_argument("--logs-dir", default="logs", help="directory for logs (default: logs)")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     run.add_argument("--no-status", action="store_true", help="no live status line on stderr")
+    run.add_argument("--faults", metavar="FILE",
+                     help="with --sim: the stand-ins inject the faults of this TOML file")
     run.set_defaults(func=cmd_run, parser=run)
 
     devices = commands.add_parser("devices", help="the simulated boat's devices in real time")
@@ -69,6 +71,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     devices.add_argument("--truth-log", help="write the simulated truth to this MCAP file")
     devices.add_argument("--duration", type=positive_seconds, help="stop after S seconds")
     devices.add_argument("--json", action="store_true", help="print JSON lines (ready, summary)")
+    devices.add_argument("--faults", metavar="FILE", help="inject the faults of this TOML file")
     devices.add_argument("--until-stdin-closes", action="store_true",
                          help="also stop when standard input closes (a parent process ended)")
     devices.set_defaults(func=cmd_devices, parser=devices)
@@ -85,7 +88,7 @@ def _device_names(text: str) -> tuple[str, ...]:
 # --- hil run -----------------------------------------------------------------------------------
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from hil.run.boat import BoatRun, stop_on_signals
+    from hil.run.boat import BoatRun, acknowledge_on_signal, stop_on_signals
     from hil.cli.common import default_log_path
     from hil.config.devices import load_devices
     from hil.config.mission import load_mission
@@ -94,7 +97,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         args.parser.error("give --devices FILE (the boat) or --sim (the stand-in devices)")
     if args.devices and not args.mission:
         args.parser.error("MISSION is required with --devices")
+    if args.faults and not args.sim:
+        args.parser.error("--faults needs --sim (faults are injected by the stand-in devices)")
     mission = load_mission(args.mission)
+    if args.faults:
+        from hil.config.faults import load_faults
+        load_faults(args.faults)  # a bad file: one line and status 2 here, not in the stand-in
     devices = load_devices(args.devices) if args.devices else None
     log_path = Path(args.log) if args.log else default_log_path(mission.name, Path(args.logs_dir))
     status = sys.stderr if sys.stderr.isatty() and not args.no_status else None
@@ -105,16 +113,17 @@ def cmd_run(args: argparse.Namespace) -> int:
         if args.sim:
             truth_log = log_path.with_name(log_path.stem + "-truth.mcap")
             try:
-                standins = StandinProcess(mission, truth_log, args.duration)
+                standins = StandinProcess(mission, truth_log, args.duration, args.faults)
             except RuntimeError as exc:
                 print(f"hil: error: {exc}", file=sys.stderr)
                 return 1
             devices = load_devices(standins.devices_path)
             metadata["standins"] = {"truth_log": str(truth_log),
                                     "served": json.dumps(standins.served)}
+        keys = sys.stdin if status is not None and sys.stdin.isatty() else None
         boat = BoatRun(mission, devices, log_path, mode="hil-sim" if args.sim else "boat",
-                       status=status, metadata=metadata)
-        with stop_on_signals(boat.stop):
+                       status=status, metadata=metadata, keys=keys)
+        with stop_on_signals(boat.stop), acknowledge_on_signal(boat.acknowledge):
             result = boat.run(args.duration)
     finally:
         standin_summary = standins.close() if standins is not None else None
@@ -134,7 +143,7 @@ def run_summary(result: Any, truth_log: Path | None, no_plots: bool) -> dict[str
     """hil sim's summary object of the written log, plus the loop's statistics."""
     from hil.log.mcaplog import LogError
     from hil.report.plots import write_plots
-    from hil.report.run_report import load_run, summarize
+    from hil.report.run_report import alarm_events, load_run, summarize
 
     run = load_run(result.log_path)
     if truth_log is not None and truth_log.exists():
@@ -147,6 +156,7 @@ def run_summary(result: Any, truth_log: Path | None, no_plots: bool) -> dict[str
     summary["plots"] = [] if no_plots or summary.get("indices") is None else [
         str(p) for p in write_plots(run)]
     summary["rejected_sentences"] = result.rejected
+    summary["alarms"] = alarm_events(run)
     summary["stopped_by"] = result.stopped_by
     summary["truth_log"] = str(truth_log) if truth_log is not None else None
     summary["loop"] = {"ticks": result.ticks, "overruns": result.overruns,
@@ -196,7 +206,8 @@ class StandinProcess:
     when its standard input closes, so it never outlives a gateway that was killed.
     """
 
-    def __init__(self, mission: Any, truth_log: Path, duration_s: float | None) -> None:
+    def __init__(self, mission: Any, truth_log: Path, duration_s: float | None,
+                 faults: str | None = None) -> None:
         from hil.config.devices import devices_toml
 
         self.workdir = Path(tempfile.mkdtemp(prefix="hil-sim-"))
@@ -210,6 +221,8 @@ class StandinProcess:
         command = [sys.executable, "-m", "hil.cli", "devices", mission.source_path,
                    "--devices", str(self.devices_path), "--truth-log", str(truth_log), "--json",
                    "--until-stdin-closes"]
+        if faults is not None:
+            command += ["--faults", str(Path(faults).resolve())]
         if duration_s is not None:  # a safety net only: close() ends it first
             command += ["--duration", repr(duration_s + 60.0)]
         self._process = subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
@@ -273,7 +286,12 @@ def cmd_devices(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     plan = (plan_from_devices(load_devices(args.devices), args.only) if args.devices
             else default_plan(args.only))
-    standins = StandinDevices(mission, plan, truth_log=args.truth_log)
+    faults = None
+    if args.faults:
+        from hil.config.faults import load_faults
+        from hil.run.faults import FaultInjector
+        faults = FaultInjector(load_faults(args.faults), mission.frame)
+    standins = StandinDevices(mission, plan, truth_log=args.truth_log, faults=faults)
     try:
         served = standins.start()
         gateway_toml = None if args.devices else _gateway_devices_text(served)

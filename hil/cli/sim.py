@@ -14,7 +14,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     from hil.run.lockstep import run_lockstep
     from hil.config.mission import load_mission
     from hil.report.plots import write_plots
-    from hil.report.run_report import format_report, load_run, summarize
+    from hil.report.run_report import alarm_events, format_report, load_run, summarize
 
     mission = load_mission(args.mission)
     if args.controller:
@@ -48,12 +48,6 @@ def cmd_sim(args: argparse.Namespace) -> int:
         print(f"\nsimulated {result.sim_seconds:.0f} s in {result.wall_seconds:.1f} s wall "
               f"({summary['speedup']:.0f}x real time); plots: {', '.join(summary['plots']) or 'none'}")
     return 0
-
-
-def alarm_events(run) -> list[dict]:
-    """The run's alarm and failsafe events (raise, clear, change of action), in time order."""
-    return [{"t_s": round(t_s, 3), "name": name, "message": text} for t_s, name, text in run.events
-            if name.startswith(("alarm.", "failsafe."))]
 
 
 def cmd_report(args: argparse.Namespace) -> int:

@@ -177,6 +177,10 @@ class FailsafeSettings:
         return found
 
 
+_EPSILON_S = 1e-6
+"""Times on the run clock are whole nanoseconds in floats: a timeout of exactly 0.5 s is not passed
+at 0.5 s plus a rounding error."""
+
 CROSS_TRACK_CLOSING_M_S = 0.05
 """A cross-track error shrinking at least this fast (m/s) is being corrected: no alarm (a leg switch
 at the 30 m acceptance radius starts the boat 15-22 m off the new leg, closing at about 0.4 m/s)."""
@@ -423,14 +427,18 @@ class AlarmMatrix:
     def update(self, t_s: float) -> tuple[str, list[Record]]:
         """Evaluate the timeouts at tick t_s; return the action and the events since the last tick."""
         s = self.settings
-        if t_s - self._last_fix_s > s.dgps_timeout_s:
+        if self._last_fix_s == -math.inf:  # timeouts count from the first tick (the step waits
+            self._last_fix_s = t_s         # for a first fix and heading before it asks)
+        if self._last_heading_rx_s == -math.inf:
+            self._last_heading_rx_s = t_s
+        if t_s - self._last_fix_s > s.dgps_timeout_s + _EPSILON_S:
             self._fixes_in_row = 0
             self._set(t_s, "position.no_fix", True, f"no fix for {t_s - self._last_fix_s:.2f} s")
-        if t_s - self._last_heading_rx_s > s.heading_timeout_s:
+        if t_s - self._last_heading_rx_s > s.heading_timeout_s + _EPSILON_S:
             self._set(t_s, "heading.missing", True,
                       f"no heading for {t_s - self._last_heading_rx_s:.2f} s")
         stale = (self._last_feedback_s > -math.inf
-                 and t_s - self._last_feedback_s > s.actuator_timeout_s)
+                 and t_s - self._last_feedback_s > s.actuator_timeout_s + _EPSILON_S)
         link_cause = self._external.get("actuator.link_lost")
         if stale or link_cause is not None:
             self._set(t_s, "actuator.link_lost", True,

@@ -57,6 +57,12 @@ def load_run(path: str | Path) -> RunData:
     return run
 
 
+def alarm_events(run: RunData) -> list[dict]:
+    """The run's alarm and failsafe events (raise, clear, change of action), in time order."""
+    return [{"t_s": round(t_s, 3), "name": name, "message": text} for t_s, name, text in run.events
+            if name.startswith(("alarm.", "failsafe."))]
+
+
 def _wrap_deg(angle: np.ndarray) -> np.ndarray:
     return (angle + 180.0) % 360.0 - 180.0
 

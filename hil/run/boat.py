@@ -46,6 +46,7 @@ by up to the switch interval. Both are undone for the loop thread when the run e
 from __future__ import annotations
 
 import os
+import select
 import signal
 import sys
 import threading
@@ -63,6 +64,7 @@ from hil.config.devices import Devices
 from hil.run.intake import Intake
 from hil.log.mcaplog import McapLog
 from hil.config.mission import Mission
+from hil.run.health import OverrunStreak, RunHealth
 from hil.run.realtime import AsyncLogWriter, RealtimeLoop, request_realtime_priority
 from hil.core.records import Record, event, quantize_s
 from hil.log.runmeta import run_metadata
@@ -73,6 +75,8 @@ SWITCH_INTERVAL_S = 0.0005
 """GIL switch interval during a run (s): a waiting loop thread gets the GIL within this."""
 STATUS_PERIOD_S = 0.5
 """How often the live status line is redrawn (s)."""
+ACKNOWLEDGE_KEY = "a"
+"""The key on the status line's terminal that acknowledges the alarms (SIGUSR1 on a headless run)."""
 
 _ONE_NS = 1e-9
 
@@ -120,6 +124,8 @@ class Status:
     speed_m_s: float | None = None
     mode: str = NORMAL
     alarms: tuple[str, ...] = field(default_factory=tuple)
+    awaiting_ack: bool = False
+    last_transition: str = ""
 
 
 def format_status(status: Status) -> str:
@@ -130,30 +136,62 @@ def format_status(status: Status) -> str:
     leg = "--" if status.leg is None else f"{status.leg + 1}/{status.legs_total}"
     actual = "" if status.rudder_deg is None else f" (actual {status.rudder_deg:+.1f}°)"
     alarms = list(status.alarms) + ([status.mode] if status.mode != NORMAL else [])
-    return (f"t {status.t_s:7.1f} s  leg {leg}  to go {number(status.distance_to_go_m, '.1f', ' m')}"
+    line = (f"t {status.t_s:7.1f} s  leg {leg}  to go {number(status.distance_to_go_m, '.1f', ' m')}"
             f"  xte {number(status.cross_track_m, '+.2f', ' m')}"
             f"  rudder {status.rudder_cmd_deg:+.1f}°{actual}"
             f"  speed {number(status.speed_m_s, '.2f', ' m/s')}"
             f"  alarms: {', '.join(alarms) if alarms else 'none'}")
+    if status.last_transition:
+        line += f"  | {status.last_transition}"
+    if status.awaiting_ack:
+        line += f"  | press {ACKNOWLEDGE_KEY} to acknowledge"
+    return line
 
 
 class StatusLine:
     """Redraws :func:`format_status` on a terminal every STATUS_PERIOD_S, on a thread of its own
-    (terminal writes never happen on the loop's thread)."""
+    (terminal writes never happen on the loop's thread). With ``keys`` (a terminal's input) and
+    ``on_key``, each key pressed is handed to on_key (the terminal in cbreak mode meanwhile)."""
 
-    def __init__(self, stream: TextIO, snapshot: Callable[[], Status]) -> None:
+    def __init__(self, stream: TextIO, snapshot: Callable[[], Status], *,
+                 keys: TextIO | None = None, on_key: Callable[[str], None] | None = None) -> None:
         self._stream = stream
         self._snapshot = snapshot
+        self._keys = keys if on_key is not None else None
+        self._on_key = on_key
+        self._terminal_mode: list | None = None
         self._stopping = threading.Event()
         self._thread = threading.Thread(target=self._run, name="status-line", daemon=True)
 
     def start(self) -> "StatusLine":
+        if self._keys is not None:
+            self._terminal_mode = _cbreak(self._keys)
+            if self._terminal_mode is None:
+                self._keys = None
         self._thread.start()
         return self
 
     def _run(self) -> None:
-        while not self._stopping.wait(STATUS_PERIOD_S):
-            self._draw()
+        if self._keys is None:
+            while not self._stopping.wait(STATUS_PERIOD_S):
+                self._draw()
+            return
+        next_draw_s = time.monotonic() + STATUS_PERIOD_S
+        while not self._stopping.is_set():
+            try:
+                readable, _, _ = select.select([self._keys], [], [],
+                                               max(0.0, next_draw_s - time.monotonic()))
+                if readable:
+                    key = os.read(self._keys.fileno(), 1).decode("ascii", errors="replace")
+                    if key:
+                        self._on_key(key)
+            except (OSError, ValueError):  # the terminal went away: keep drawing, stop reading
+                self._keys = None
+                self._run()
+                return
+            if time.monotonic() >= next_draw_s:
+                self._draw()
+                next_draw_s = time.monotonic() + STATUS_PERIOD_S
 
     def _draw(self) -> None:
         try:
@@ -167,6 +205,9 @@ class StatusLine:
         if self._thread.is_alive():
             self._thread.join(1.0)
             self._draw()
+        if self._terminal_mode is not None:
+            _restore_terminal(self._terminal_mode)
+            self._terminal_mode = None
             try:
                 self._stream.write("\n")
                 self._stream.flush()
@@ -174,17 +215,43 @@ class StatusLine:
                 pass
 
 
+def _cbreak(keys: TextIO) -> list | None:
+    """Put a terminal in cbreak mode (keys arrive one by one, unechoed); return how to restore it,
+    or None when it is not a terminal."""
+    try:
+        import termios
+        import tty
+
+        if not keys.isatty():
+            return None
+        saved = termios.tcgetattr(keys.fileno())
+        tty.setcbreak(keys.fileno())
+        return [keys.fileno(), saved]
+    except (ImportError, OSError, ValueError):
+        return None
+
+
+def _restore_terminal(mode: list) -> None:
+    import termios
+
+    try:
+        termios.tcsetattr(mode[0], termios.TCSADRAIN, mode[1])
+    except (OSError, ValueError):
+        pass
+
+
 class BoatRun:
     """One mission sailed in real time with the devices of a devices file (see the module docstring).
 
     ``status``: a text stream to draw the live status line on (None: no status line).
     ``metadata``: extra MCAP metadata records merged into hil.log.runmeta's.
+    ``keys``: a terminal's input; with a status line, the key ACKNOWLEDGE_KEY acknowledges alarms.
     """
 
     def __init__(self, mission: Mission, devices: Devices, log_path: str | Path, *,
                  mode: str = "boat", status: TextIO | None = None,
                  metadata: dict[str, dict[str, str]] | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, keys: TextIO | None = None) -> None:
         self.mission = mission
         self.devices = devices
         self.log_path = Path(log_path)
@@ -206,6 +273,12 @@ class BoatRun:
         self._alarm_lock = threading.Lock()
         self._status = Status(legs_total=mission.route.legs_total)
         self._writer: AsyncLogWriter | None = None
+        self._health: RunHealth | None = None
+        self._overruns = OverrunStreak(mission.failsafe.overrun_streak)
+        self._overrun_cause: str | None = None
+        self._ack_request: str | None = None
+        self._last_transition = ""
+        self._keys = keys  # the terminal whose key ACKNOWLEDGE_KEY acknowledges (with a status line)
         self.restamped = 0
         self.finished = False
 
@@ -261,6 +334,30 @@ class BoatRun:
     def status(self) -> Status:
         return self._status
 
+    def acknowledge(self, who: str = "operator") -> None:
+        """The operator acknowledges the alarms (any thread or a signal handler): handed to the
+        step at the next tick."""
+        self._ack_request = who
+
+    def _on_key(self, key: str) -> None:
+        if key.lower() == ACKNOWLEDGE_KEY:
+            self.acknowledge(f"key {ACKNOWLEDGE_KEY!r} on the status line")
+
+    def _feed_alarms(self, t_tick: float) -> None:
+        """What the run observes outside the step, handed to its alarm matrix."""
+        gateway = self._gateway
+        if self._ack_request is not None:
+            who, self._ack_request = self._ack_request, None
+            gateway.acknowledge(t_tick, who)
+        gateway.observe("loop.overrun_streak", self._overrun_cause)
+        if self._health is not None:
+            for name, cause in self._health.causes.items():
+                gateway.observe(name, cause)
+        with self._alarm_lock:
+            link = self._alarms.get("actuators")
+        gateway.observe("actuator.link_lost",
+                        None if link is None else "no vehicle heartbeat (the MAVLink link is lost)")
+
     # -- driver callbacks (their threads: quick, thread-safe) ----------------------------------
     def _line_sink(self, source: str) -> Callable[[float, bytes], None]:
         inbox = self._inbox
@@ -311,6 +408,7 @@ class BoatRun:
         samples: list[Sample] = []
         self._take_lines(t_tick, samples)
         self._take_feedback(t_tick, samples)
+        self._feed_alarms(t_tick)
         result = self._gateway.step(t_tick, samples)
         self._link.send_command(result.command.rudder_cmd_deg, result.command.propeller_cmd)
         self._writer.put_all(result.records)
@@ -326,6 +424,8 @@ class BoatRun:
         for record in result.records:
             if record.topic == "/estimate":
                 speed = record.message["u_m_s"]
+            elif record.topic == "/events" and record.message["name"].startswith("failsafe."):
+                self._last_transition = f"{record.t_s:.1f} s {record.message['message']}"
         state = self._last_state
         return Status(t_s=t_tick, leg=None if guidance is None else guidance.leg,
                       legs_total=self.mission.route.legs_total,
@@ -333,10 +433,14 @@ class BoatRun:
                       cross_track_m=None if guidance is None else guidance.cross_track_m,
                       rudder_cmd_deg=result.command.rudder_cmd_deg,
                       rudder_deg=None if state is None else state.rudder_deg,
-                      speed_m_s=speed, mode=result.mode, alarms=self.alarms)
+                      speed_m_s=speed, mode=result.mode,
+                      alarms=self.alarms + self._gateway.alarms.names,
+                      awaiting_ack=self._gateway.alarms.awaiting_ack,
+                      last_transition=self._last_transition)
 
     def _on_tick_stats(self, k: int, _deadline_s: float, latency_s: float, exec_s: float,
                        overrun: bool) -> None:
+        self._overrun_cause = self._overruns.tick(overrun)
         self._writer.put(Record("/loop", self._tick_s, {"tick": k, "latency_s": latency_s,
                                                         "exec_s": exec_s, "overrun": overrun}))
 
@@ -369,14 +473,18 @@ class BoatRun:
                                          self._on_driver_event, clock=self.run_clock,
                                          link_timeout_s=actuators.link_timeout_s,
                                          target_system=actuators.target_system)
-        status_line = (StatusLine(self._status_stream, self.status)
+        status_line = (StatusLine(self._status_stream, self.status, keys=self._keys,
+                                  on_key=self._on_key)
                        if self._status_stream is not None else None)
+        self._health = RunHealth(self._writer, self.log_path, self.mission.failsafe,
+                                 clock=self.run_clock)
         stats = None
         previous_switch = sys.getswitchinterval()
         try:
             for reader in readers:
                 reader.start()
             self._link.start()
+            self._health.start()
             if status_line is not None:
                 status_line.start()
             self._loop = RealtimeLoop(self.mission.rate_hz, self._tick, self._on_tick_stats,
@@ -420,6 +528,8 @@ class BoatRun:
             reader.stop()
         if status_line is not None:
             status_line.stop()
+        if self._health is not None:
+            self._health.stop()
         self._writer.close()
         if self._writer.error is not None:
             raise OSError(f"{self.log_path}: writing the log failed: {self._writer.error}")
@@ -453,6 +563,17 @@ def _back_to_sched_other() -> None:
                 os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
         except OSError:
             pass
+
+
+@contextmanager
+def acknowledge_on_signal(acknowledge: Callable[[str], None],
+                          signum: int = signal.SIGUSR1) -> Iterator[None]:
+    """While inside, SIGUSR1 acknowledges the alarms (a headless run: ``kill -USR1 PID``)."""
+    previous = signal.signal(signum, lambda number, _frame: acknowledge(signal.Signals(number).name))
+    try:
+        yield
+    finally:
+        signal.signal(signum, previous)
 
 
 @contextmanager

@@ -132,6 +132,7 @@ class AsyncLogWriter:
     def __init__(self, log: McapLog, max_records: int = 100_000) -> None:
         self.log = log
         self.dropped = 0
+        self.written = 0  # records written so far (read by hil.run.health to see a stall)
         self._queue: queue.Queue[Record | None] = queue.Queue(maxsize=max_records)
         self._thread = threading.Thread(target=self._drain, name="mcap-writer", daemon=True)
         self._thread.start()
@@ -142,6 +143,11 @@ class AsyncLogWriter:
             self._queue.put_nowait(record)
         except queue.Full:
             self.dropped += 1
+
+    @property
+    def backlog(self) -> int:
+        """Records queued and not yet written."""
+        return self._queue.qsize()
 
     def put_all(self, records: Iterable[Record]) -> None:
         for record in records:
@@ -154,6 +160,7 @@ class AsyncLogWriter:
                 return
             try:
                 self.log.write_record(record)
+                self.written += 1
             except BaseException as exc:  # a failing disk must not kill the loop; reported at close
                 self.error = exc
 

@@ -39,6 +39,10 @@ symlink: a real device is never shadowed); ``udp://H:P`` becomes ``udpout://H:P`
 127.0.0.1); the MAVLink URL is turned around (udpout ↔ udpin, tcp ↔ tcpin). ``only`` serves a
 subset, so real devices can replace stand-ins one by one.
 
+Faults (optional, hil/run/faults.py): the sentences pass the injector's sentence filter before their
+writer (a delayed one leaves at the first tick at or after its new time); ``actuator_link_down``
+cuts the vehicle's cable (StandinVehicle.silent) and ``rudder_stuck`` replaces the rudder command.
+
 Truth log (optional MCAP): ``/sim/truth`` and the actual ``/actuators/state`` at every tick (50 Hz), ``/standin/command`` for each command
 the vehicle took, ``/events``; its clock is the stand-in's monotonic run clock mapped to epoch time
 like the gateway's (hil.run.boat.epoch_ns_at), so the two logs share one time axis on the same machine.
@@ -61,6 +65,7 @@ from drivers.mavlink_link import parse_url
 from drivers.transport import LineWriter
 from hil.config.strict_toml import ConfigError
 from hil.config.devices import DEVICE_NAMES, NMEA_SOURCES, Devices
+from hil.run.faults import FaultInjector
 from hil.run.lockstep import build_plant, truth_record
 from hil.log.mcaplog import McapLog
 from hil.config.mission import Mission
@@ -256,7 +261,8 @@ class StandinDevices:
 
     def __init__(self, mission: Mission, plan: StandinPlan, *, truth_log: str | Path | None = None,
                  clock: Callable[[], float] = time.monotonic,
-                 on_event: Callable[[str, str, str], None] | None = None) -> None:
+                 on_event: Callable[[str, str, str], None] | None = None,
+                 faults: FaultInjector | None = None) -> None:
         from hil.run.boat import epoch_ns_at  # the one mapping of the run clock to epoch time
 
         self.mission = mission
@@ -282,6 +288,8 @@ class StandinDevices:
         self.truth_log = None if truth_log is None else Path(truth_log)
         self.commands = 0
         self.last_command: tuple[float, float] = (0.0, self._plant.state.propeller)
+        self.faults = faults
+        self._delayed: list[tuple[float, str, bytes]] = []  # sentences a fault holds back
         self.loop_stats = None
 
     # -- clock and events ----------------------------------------------------------------------
@@ -336,6 +344,10 @@ class StandinDevices:
 
     # -- the vehicle's side (its thread) --------------------------------------------------------
     def _on_command(self, rudder_cmd_deg: float, propeller_cmd: float) -> None:
+        if self.faults is not None:
+            stuck_deg = self.faults.stuck_rudder_deg(self.run_clock())
+            if stuck_deg is not None:
+                rudder_cmd_deg = stuck_deg
         with self._lock:
             self._plant.set_command(rudder_cmd_deg, propeller_cmd)
             self.commands += 1
@@ -369,18 +381,32 @@ class StandinDevices:
                 self._plant.advance(t_target_s - self._plant.t_s)
             truth = self._plant.truth()
         self._feedback_values = (truth.rudder_deg, truth.propeller)
+        if self.faults is not None and self._vehicle is not None:
+            self._vehicle.silent = self.faults.link_down(truth.t_s)
         for name, sensor in self._sensors.items():
             sentences = sensor.poll(truth)
-            stream = self._streams.get(name)
-            if stream is None or stream.writer is None:
-                continue
-            for _t_emit_s, line in sentences:
-                stream.writer.write(line)
-                stream.sentences += 1
+            if self.faults is not None:
+                self._delayed += [item for t_emit_s, line in sentences
+                                  for item in self.faults.sentence_filter((t_emit_s, name, line))]
+                sentences = []
+            self._write(name, sentences)
+        if self._delayed:
+            due = [item for item in self._delayed if item[0] <= truth.t_s + 1e-9]
+            self._delayed = [item for item in self._delayed if item[0] > truth.t_s + 1e-9]
+            for t_s, name, line in sorted(due, key=lambda item: item[0]):
+                self._write(name, [(t_s, line)])
         if self._log is not None:
             self._log.put(truth_record(truth))
             self._log.put(Record("/actuators/state", truth.t_s,
                                  {"rudder_deg": truth.rudder_deg, "propeller": truth.propeller}))
+
+    def _write(self, name: str, sentences: list[tuple[float, bytes]]) -> None:
+        stream = self._streams.get(name)
+        if stream is None or stream.writer is None:
+            return
+        for _t_emit_s, line in sentences:
+            stream.writer.write(line)
+            stream.sentences += 1
 
     # -- unplugging (tests, demonstrations) -------------------------------------------------------
     def unplug(self, name: str) -> None:

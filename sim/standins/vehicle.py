@@ -30,6 +30,9 @@ Feedback: ``feedback()`` → (rudder_deg, propeller), the actual values, is publ
 unused) or ACTUATOR_OUTPUT_STATUS (actuator[channel-1] in PWM µs), converted by the same calibration,
 so the output channel numbers are the command channels'.
 
+Cut cable: while ``silent`` is set (fault injection, hil/run/faults.py) the vehicle reads and drops
+whatever arrives and sends nothing (no heartbeat, no feedback); its watchdog then fires as usual.
+
 Watchdog: once commanded, no command for ``watchdog_s`` (default 0.5 s, five ticks of the 10 Hz loop)
 sets rudder midships and propeller stop (``on_command(0.0, 0.0)``), sends a STATUSTEXT (WARNING) and
 emits the event ``standin.watchdog``; the next command emits ``standin.command_resumed``.
@@ -88,6 +91,7 @@ class StandinVehicle:
         self.feedback_period_s = 1.0 / feedback_rate_hz
         self.feedback_message = feedback_message
         self.counts: Counter[str] = Counter()
+        self.silent = False  # a cut cable (see the module docstring)
         self.last_command: tuple[float, float] = (0.0, 0.0)
         self._on_command = on_command
         self._feedback = feedback
@@ -151,16 +155,22 @@ class StandinVehicle:
                 msg = conn.recv_msg()
                 if msg is None:
                     break
+                if self.silent:
+                    self.counts["cut"] += 1
+                    continue
                 self._handle(conn, msg, self._clock())
         now = self._clock()
-        if now >= self._next_heartbeat_s:
+        if self.silent:
+            self._next_heartbeat_s = max(self._next_heartbeat_s, now)
+            self._next_feedback_s = max(self._next_feedback_s, now)
+        elif now >= self._next_heartbeat_s:
             conn.mav.heartbeat_send(mavlink2.MAV_TYPE_SURFACE_BOAT,
                                     mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA,
                                     mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0,
                                     mavlink2.MAV_STATE_ACTIVE)
             self.counts["heartbeats_out"] += 1
             self._next_heartbeat_s = max(self._next_heartbeat_s + HEARTBEAT_PERIOD_S, now)
-        if now >= self._next_feedback_s:
+        if now >= self._next_feedback_s and not self.silent:
             self._send_feedback(conn, now)
             self._next_feedback_s = max(self._next_feedback_s + self.feedback_period_s, now)
         if now >= self._watchdog_deadline_s():

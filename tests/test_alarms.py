@@ -1,0 +1,220 @@
+"""The alarm matrix alone (hil/core/alarms.py): fed samples by hand, each alarm raised and cleared by
+its own condition, several at once, the most conservative action, acknowledgement, the inputs from
+outside the core, and the [failsafe] settings' checks."""
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from hil.config.mission import load_mission
+from hil.config.strict_toml import ConfigError
+from hil.core.alarms import (ALARMS, DEAD_RECKONING, HOLD_HEADING, MIDSHIPS, NORMAL, STOP,
+                             AlarmMatrix, FailsafeSettings, NotClosing, bounded_rudder)
+
+DT = 0.1
+
+
+class Feed:
+    """Healthy sensors at their rates (DGPS 2 Hz, gyro 10 Hz, feedback every tick) unless told not to."""
+
+    def __init__(self, settings: FailsafeSettings = FailsafeSettings()) -> None:
+        self.matrix = AlarmMatrix(settings)
+        self.t = 0.0
+        self.k = 0
+        self.events: list[tuple[float, str]] = []
+        self.fix_quality: int | None = 2
+        self.heading: float | None = 10.0
+        self.rudder: float | None = 0.0
+        self.heading_step = 0.05
+
+    def tick(self, n: int = 1) -> str:
+        for _ in range(n):
+            self.k += 1
+            self.t = round(self.k * DT, 9)
+            if self.fix_quality is not None and self.k % 5 == 0:
+                if self.matrix.fix(self.t, self.fix_quality):
+                    self.matrix.fix_used(self.t)
+            if self.heading is not None:
+                self.heading += self.heading_step
+                self.matrix.heading(self.t, round(self.heading, 2), "A")
+            if self.rudder is not None:
+                self.matrix.actuator_feedback(self.t, self.rudder)
+            self.matrix.command(0.0)
+            action, records = self.matrix.update(self.t)
+            self.events += [(r.t_s, r.message["name"]) for r in records]
+        return action
+
+    def names(self) -> list[str]:
+        return [name for _, name in self.events]
+
+
+def test_healthy_sensors_raise_nothing():
+    feed = Feed()
+    assert feed.tick(300) == NORMAL
+    assert feed.events == []
+
+
+def test_each_alarm_has_an_action_or_is_an_alarm_only():
+    assert {kind.action for kind in ALARMS.values()} == {None, DEAD_RECKONING, MIDSHIPS, STOP}
+    assert len(ALARMS) == 13
+
+
+def test_heading_loss_within_the_timeout_and_position_loss_at_once_both_raised_worse_wins():
+    feed = Feed()
+    feed.tick(20)
+    feed.heading = None
+    feed.fix_quality = None
+    last_heading = feed.t
+    assert feed.tick(4) == MIDSHIPS
+    raised = dict((name, t) for t, name in feed.events)
+    assert raised["alarm.heading.missing"] - last_heading <= 0.4 + 1e-9
+    feed.tick(20)
+    assert "alarm.position.no_fix" in raised or "alarm.position.no_fix" in feed.names()
+    assert feed.matrix.names == ("heading.missing", "position.no_fix")
+    feed.heading = 10.0
+    assert feed.tick(1) == DEAD_RECKONING  # heading back, position still lost
+    feed.fix_quality = 2
+    assert feed.tick(10) == NORMAL
+    assert feed.names()[-1] == "failsafe.normal"
+
+
+def test_dead_reckoning_turns_into_heading_hold_after_its_limit():
+    settings = FailsafeSettings(dead_reckoning_max_s=5.0)
+    feed = Feed(settings)
+    feed.tick(10)
+    feed.fix_quality = None
+    actions = [feed.tick() for _ in range(80)]
+    first_dr = actions.index(DEAD_RECKONING)
+    first_hold = actions.index(HOLD_HEADING)
+    assert (first_hold - first_dr) * DT == pytest.approx(5.0 + DT, abs=1e-6)
+
+
+def test_frozen_heading_only_while_the_rate_says_turning():
+    feed = Feed()
+    feed.matrix.rate_of_turn(0.0)
+    feed.tick(10)
+    feed.heading_step = 0.0  # identical values
+    feed.tick(30)
+    assert "alarm.heading.frozen" not in feed.names()  # going straight: a steady gyro is no fault
+    feed.matrix.rate_of_turn(0.5)
+    feed.tick(9)
+    assert "alarm.heading.frozen" not in feed.names()
+    assert feed.tick(2) == MIDSHIPS
+    assert "alarm.heading.frozen" in feed.names()
+    feed.heading_step = 0.05
+    feed.tick(2)
+    assert "alarm.heading.frozen.cleared" in feed.names()
+
+
+def test_invalid_mode_and_degraded_and_refused_fixes():
+    feed = Feed()
+    feed.tick(10)
+    feed.matrix.heading(feed.t, 11.0, "E")
+    assert feed.tick() == MIDSHIPS or "alarm.heading.invalid" in feed.names()
+    feed.tick(3)
+    assert "alarm.heading.invalid.cleared" in feed.names()
+    feed.fix_quality = 1
+    feed.tick(5)
+    assert "alarm.position.degraded" in feed.names() and feed.matrix.action == DEAD_RECKONING
+    feed.fix_quality = 2
+    feed.tick(10)
+    assert feed.matrix.action == NORMAL
+    # the plausibility gates' input: two refusals in a row raise, two used fixes clear
+    feed.matrix.fix_refused(feed.t, "jump of 40 m in 0.5 s")
+    feed.matrix.fix_refused(feed.t + 0.5, "jump of 40 m in 0.5 s")
+    feed.tick()
+    assert "alarm.position.refused" in feed.names() and feed.matrix.action == DEAD_RECKONING
+    feed.tick(10)
+    assert "alarm.position.refused.cleared" in feed.names()
+
+
+def test_rudder_not_following_and_actuator_feedback_lost_stop():
+    feed = Feed()
+    feed.tick(5)
+    feed.rudder = 12.0  # the command is 0: a gear at 11.4 deg/s would be at 0
+    assert feed.tick(9) == NORMAL
+    assert feed.tick(2) == STOP
+    feed.rudder = 0.0
+    feed.tick(1)
+    assert "alarm.actuator.not_following.cleared" in feed.names()
+    feed.rudder = None
+    assert feed.tick(5) == NORMAL
+    assert feed.tick(1) == STOP and "alarm.actuator.link_lost" in feed.names()
+
+
+def test_outside_observations_raise_alarm_only_alarms():
+    feed = Feed()
+    feed.tick(5)
+    for name in ("loop.overrun_streak", "log.writer", "disk.nearly_full"):
+        feed.matrix.observe(name, f"{name} test cause")
+    assert feed.tick() == NORMAL
+    assert {"alarm.loop.overrun_streak", "alarm.log.writer", "alarm.disk.nearly_full"} <= set(feed.names())
+    feed.matrix.observe("log.writer", None)
+    feed.tick()
+    assert "alarm.log.writer.cleared" in feed.names()
+    feed.matrix.observe("actuator.link_lost", "no vehicle heartbeat")
+    assert feed.tick() == STOP
+    with pytest.raises(ValueError):
+        feed.matrix.observe("heading.missing", "not observed outside")
+
+
+def test_acknowledgement_before_track_control_when_the_mission_asks():
+    feed = Feed(FailsafeSettings(acknowledge=True))
+    feed.tick(10)
+    feed.heading = None
+    assert feed.tick(5) == MIDSHIPS
+    feed.heading = 10.0
+    assert feed.tick(20) == MIDSHIPS  # cause cleared, nobody acknowledged
+    assert feed.matrix.awaiting_ack and "failsafe.awaiting_ack" in feed.names()
+    feed.matrix.acknowledge(feed.t, "test")
+    assert feed.tick() == NORMAL
+    assert feed.names()[-2:] == ["failsafe.acknowledged", "failsafe.normal"]
+
+
+def test_acknowledging_while_the_cause_is_active_does_not_resume_early():
+    feed = Feed(FailsafeSettings(acknowledge=True))
+    feed.tick(10)
+    feed.heading = None
+    feed.tick(5)
+    feed.matrix.acknowledge(feed.t)
+    assert feed.tick(5) == MIDSHIPS
+    feed.heading = 10.0
+    assert feed.tick() == NORMAL  # acknowledged already: back once the cause has cleared
+
+
+def test_not_closing_judges_windows_not_noise():
+    judge = NotClosing(limit=10.0, hold_s=2.0, closing_per_s=0.05)
+    # 15 m off and closing at 0.4 m/s (a leg switch): never exceeded
+    assert not any(judge.exceeded(k * DT, 15.0 - 0.4 * k * DT) for k in range(100))
+    judge = NotClosing(limit=10.0, hold_s=2.0, closing_per_s=0.05)
+    results = [judge.exceeded(k * DT, 15.0 + (0.3 if k % 2 else -0.3)) for k in range(30)]
+    assert results.index(True) == 20  # held (noise around 15 m) for 2 s
+
+
+def test_bounded_rudder_never_steps():
+    assert bounded_rudder(20.0, 0.0, 11.4, 0.1) == pytest.approx(18.86)
+    assert bounded_rudder(0.5, 0.0, 11.4, 0.1) == 0.0
+
+
+@pytest.mark.parametrize("text, field", [
+    ("heading_timeout_s = 0", "failsafe.heading_timeout_s"),
+    ('fix_qualities = "29"', "failsafe.fix_qualities"),
+    ('heading_modes = "V"', "failsafe.heading_modes"),
+    ("overrun_streak = 0", "failsafe.overrun_streak"),
+    ("acknowledge = 1", "failsafe.acknowledge"),
+])
+def test_bad_failsafe_values_are_refused_with_their_field(tmp_path, text, field):
+    source = load_mission().source_text + f"\n[failsafe]\n{text}\n"
+    path = tmp_path / "m.toml"
+    path.write_text(source)
+    with pytest.raises(ConfigError) as error:
+        load_mission(path)
+    assert error.value.field == field
+
+
+def test_failsafe_settings_load_from_the_mission(tmp_path):
+    path = tmp_path / "m.toml"
+    path.write_text(load_mission().source_text + "\n[failsafe]\nheading_timeout_s = 0.2\nacknowledge = true\n")
+    settings = load_mission(path).failsafe
+    assert settings == dataclasses.replace(FailsafeSettings(), heading_timeout_s=0.2, acknowledge=True)
