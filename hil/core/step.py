@@ -202,7 +202,7 @@ class Gateway:
                 propeller_cmd=self.speed.update(self.dt_s, estimate.u_m_s, guidance.speed_set_m_s))
         if not self.finished:
             command = self._bounded(command)
-            if mode in (NORMAL, DEAD_RECKONING):
+            if mode in (NORMAL, DEAD_RECKONING) and self.manoeuvre is None:  # a trial leaves the route
                 self.alarms.track(t_s, guidance.cross_track_m,
                                   wrap_deg(guidance.psi_k_deg - estimate.psi_deg))
                 records += self.alarms.take_events()
