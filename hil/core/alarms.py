@@ -16,7 +16,8 @@ active alarm calls for, in this order (each includes what the ones before it do)
 Alarm-only alarms (cross-track, course difference, loop overruns, log writer, disk) change no action:
 the operator is told, the boat keeps going. Back to ``normal`` only when every alarm with an action
 has cleared and, when ``acknowledge`` is set, the operator has acknowledged since the last raise
-(:meth:`AlarmMatrix.acknowledge`: a key on the status line, SIGUSR1 or ``hil ack`` on a headless run).
+(:meth:`AlarmMatrix.acknowledge`: the key `a` on the status line of `hil run`, or SIGUSR1 on a headless
+run, both in hil/run/boat.py).
 Until then the action reached is held.
 
 Every limit is a field of :class:`FailsafeSettings` (the mission's ``[failsafe]``); each default's
