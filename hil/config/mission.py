@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.resources
-from typing import Annotated
+from typing import Annotated, TypeVar
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -16,6 +16,7 @@ from pathlib import Path
 from hil.base.ranges import Range
 from hil.config.strict_toml import (ConfigError, Table, dataclass_from_table, field_range,
                                     load_toml)
+from hil.core.alarms import FailsafeSettings  # the alarm limits live with the alarms; [failsafe]
 from hil.core.controllers import LqgGains, PdpiGains, SpeedGains
 from hil.base.frames import LocalFrame
 from hil.core.guidance import Route
@@ -24,6 +25,8 @@ from hil.core.trials import TRIAL_KINDS, TrialSettings
 from sim.actuators import ActuatorConfig
 from sim.environment import Environment
 from sim.sensors import DgpsConfig, GyroConfig
+
+T = TypeVar("T")
 
 CONTROLLERS = ("lqg", "pdpi")
 ESTIMATORS = ("paper", "filterpy")
@@ -44,17 +47,6 @@ class EstimatorSettings:
     """The sensors' nominal update intervals (s): a stationary filter is designed for a rate."""
     position_interval_s: Annotated[float, Range(0.01, 10.0, "DGPS fixes come at 0.1 to 100 Hz")] = 0.5
     heading_interval_s: Annotated[float, Range(0.01, 10.0, "headings come at 0.1 to 100 Hz")] = 0.1
-
-
-@dataclass(frozen=True)
-class FailsafeSettings:
-    """First failsafes (s, m/s). No valid fix for dgps_timeout_s: alarm, dead reckoning on the
-    filter's prediction; dead_reckoning_max_s later: hold the heading the boat had. No heading for
-    heading_timeout_s: alarm, rudder midships, propeller at the feed-forward of slow_speed_m_s."""
-    dgps_timeout_s: float = 3.0
-    dead_reckoning_max_s: float = 30.0
-    heading_timeout_s: float = 2.0
-    slow_speed_m_s: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -145,8 +137,8 @@ def parse_mission(root: Table, path: str | Path) -> Mission:
         lqg=dataclass_from_table(LqgGains, root.table("lqg")),
         pdpi=dataclass_from_table(PdpiGains, root.table("pdpi")),
         speed=dataclass_from_table(SpeedGains, root.table("speed")),
-        failsafe=dataclass_from_table(FailsafeSettings, root.table("failsafe")),
-        plausibility=_parse_plausibility(root.table("plausibility")),
+        failsafe=_parse_checked(FailsafeSettings, root.table("failsafe")),
+        plausibility=_parse_checked(PlausibilitySettings, root.table("plausibility")),
         trial=_parse_trial(root) if root.has("trial") else None,
         sim=_parse_sim(root.table("sim")),
     )
@@ -186,8 +178,9 @@ def _parse_route(table: Table, frame: LocalFrame) -> Route:
         raise table.error("waypoint", str(exc)) from None
 
 
-def _parse_plausibility(table: Table) -> PlausibilitySettings:
-    settings = dataclass_from_table(PlausibilitySettings, table)
+def _parse_checked(cls: type[T], table: Table) -> T:
+    """A settings table whose fields are checked together (the class's problems())."""
+    settings = dataclass_from_table(cls, table)
     problems = settings.problems()
     if problems:
         name, reason = problems[0].split(": ", 1)

@@ -121,6 +121,7 @@ class GateState:
     detail: Counter = field(default_factory=Counter)
     consecutive: int = 0
     reinitialised: int = 0
+    last_reason: str = ""  # of the last refusal ("area", "jump", "quality", "mode", ...)
 
     @property
     def refusing(self) -> bool:
@@ -353,6 +354,7 @@ class Plausibility:
     def _count_refusal(self, state: GateState, reason: str) -> None:
         state.refused[reason] += 1
         state.consecutive += 1
+        state.last_reason = reason
 
     def _refuse(self, state: GateState, sensor: str, reason: str, t_s: float, level: str,
                 text: str, records: list[Record], force: bool = False) -> str:

@@ -29,8 +29,8 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping
 
-from drivers.nmea import CHECKSUM_REASONS, FRAME_REASONS, NmeaDecoder
-from hil.base.samples import Sample
+from drivers.nmea import CHECKSUM_REASONS, FRAME_REASONS, INVALID, NO_FIX, NmeaDecoder
+from hil.base.samples import Sample, SensorInvalid
 from hil.config.devices import DEFAULT_ROLES, NMEA_SOURCES
 from hil.core.plausibility import EventLimiter, Plausibility
 from hil.core.records import Record, event
@@ -59,7 +59,9 @@ class Intake:
         self._no_fix_reported = False
 
     def receive(self, source: str, t_s: float, line: bytes) -> tuple[Sample | None, list[Record]]:
-        """Decode one sentence received at t_s; never raises for any bytes."""
+        """Decode one sentence received at t_s; never raises for any bytes. A sensor's own report
+        of no valid value (no fix, invalid) is logged as a rejection and handed on as a
+        SensorInvalid sample, so the alarms hear it at once."""
         decoded = self.decoders[source].decode(line, t_s)
         records = [Record(f"/{source}/nmea", t_s, {"sentence": decoded.raw})]
         sentence, error = decoded.talker_sentence, decoded.error
@@ -82,6 +84,8 @@ class Intake:
             kind = f"{sentence}: {error}" if sentence and error not in CHECKSUM_REASONS else error
             self._count(source, "rejected", kind, t_s, records,
                         f"rejected {source} sentence ({error}): {decoded.raw[:90]}")
+            if error in (NO_FIX, INVALID):  # the sensor's own report: the alarms hear it at once
+                return SensorInvalid(t_s, source, decoded.sentence_type, error), records
         return None, records
 
     def _count(self, source: str, category: str, kind: str, t_s: float, records: list[Record],

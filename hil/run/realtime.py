@@ -136,6 +136,7 @@ class AsyncLogWriter:
     def __init__(self, log: McapLog, max_records: int = 100_000) -> None:
         self.log = log
         self.dropped = 0
+        self.written = 0  # records written so far (read by hil.run.health to see a stall)
         self._queue: queue.Queue[Record | None] = queue.Queue(maxsize=max_records)
         self._thread = threading.Thread(target=self._drain, name="mcap-writer", daemon=True)
         self._thread.start()
@@ -146,6 +147,11 @@ class AsyncLogWriter:
             self._queue.put_nowait(record)
         except queue.Full:
             self.dropped += 1
+
+    @property
+    def backlog(self) -> int:
+        """Records queued and not yet written."""
+        return self._queue.qsize()
 
     def put_all(self, records: Iterable[Record]) -> None:
         for record in records:
@@ -160,13 +166,17 @@ class AsyncLogWriter:
                 continue
             if record is None:
                 return
-            self._guarded(self.log.write_record, record)
+            if self._guarded(self.log.write_record, record):
+                self.written += 1
 
-    def _guarded(self, action: Callable[..., None], *args: object) -> None:
+    def _guarded(self, action: Callable[..., None], *args: object) -> bool:
+        """True when the action succeeded; a failure is kept for close to report."""
         try:
             action(*args)
+            return True
         except BaseException as exc:  # a failing disk must not kill the loop; reported at close
             self.error = exc
+            return False
 
     def close(self) -> None:
         """Write everything queued, then close the log properly."""
