@@ -107,13 +107,21 @@ def test_gyro_frozen_raises_frozen_heading_while_turning(tmp_path):
     assert first(run, "alarm.heading.frozen.cleared") == pytest.approx(510.02, abs=0.05)
 
 
-def test_gyro_offset_raises_course_difference(tmp_path):
+def test_gyro_offset_is_refused_as_a_jump_then_taken_when_self_consistent(tmp_path):
+    """A heading that steps 50 deg cannot be the boat's (hil.core.plausibility): refused, so the
+    heading alarm comes as for a missing gyro; once the offset headings agree with each other for
+    the gate's count the filter re-initialises on them (a constant offset cannot be told from the
+    truth by the gyro alone) and track control resumes."""
     run, _, _ = sail(tmp_path, Fault("gyro_offset", 60.0, 60.0, deg=50.0))
-    alarm = first(run, "alarm.track.course_difference")
-    bound = SETTINGS.course_difference_s + 10.0
-    report("gyro_offset 50 deg", "track.course_difference", alarm - 60.0, "the fault", bound)
-    assert SETTINGS.course_difference_s <= alarm - 60.0 <= bound
-    assert "failsafe.midships" not in failsafe_names(run)  # an alarm, no action
+    refused = first(run, "gyro.refused.jump", 60.0)
+    assert refused - 60.0 <= 0.1 + 1e-9  # the first offset heading
+    alarm = first(run, "alarm.heading.missing", 60.0)
+    last = last_before(run, "/gyro/heading", 60.0)
+    bound = SETTINGS.heading_timeout_s + TICK_S
+    report("gyro_offset 50 deg", "heading.missing", alarm - last, "the last heading used", bound)
+    assert SETTINGS.heading_timeout_s < alarm - last <= bound + 1e-9
+    assert first(run, "gyro.reinitialised", 60.0) < 62.0
+    assert first(run, "alarm.heading.missing.cleared", 60.0) < 62.0
 
 
 def test_dgps_dropout_dead_reckons(tmp_path):
@@ -142,13 +150,27 @@ def test_dgps_quality_gps_raises_degraded_and_dead_reckons(tmp_path):
     assert first(run, "alarm.position.degraded.cleared") - 80.0 <= 1.5
 
 
-def test_dgps_jump_raises_cross_track(tmp_path):
+def test_dgps_jump_is_refused_then_taken_and_raises_cross_track(tmp_path):
+    """A 15 m step in the fixes (beyond the 2 Hz innovation gate, hil.core.plausibility): refused,
+    the position.refused alarm dead-reckons; once the shifted fixes agree with each other for the
+    gate's count the filter re-initialises on them, and the boat now off its track in the
+    estimate's eyes raises the cross-track alarm."""
     run, _, _ = sail(tmp_path, Fault("dgps_jump", 60.0, 30.0, east_m=15.0))
-    alarm = first(run, "alarm.track.cross_track")
-    bound = SETTINGS.cross_track_s + 2.0
-    report("dgps_jump 15 m east", "track.cross_track", alarm - 60.0, "the fault", bound)
-    assert SETTINGS.cross_track_s <= alarm - 60.0 <= bound
-    assert failsafe_names(run) == []  # an alarm only (the plausibility gates of issue 9 refuse jumps)
+    assert first(run, "dgps.refused.jump", 60.0) - 60.0 <= 0.6  # the first shifted fix
+    refused = first(run, "alarm.position.refused", 60.0)
+    report("dgps_jump 15 m east", "position.refused", refused - 60.0, "the fault", 1.2)
+    assert refused - 60.0 <= 1.2  # two fixes in a row refused (2 Hz)
+    assert first(run, "failsafe.dead_reckoning", 60.0) - refused <= TICK_S
+    reinitialised = first(run, "dgps.reinitialised", 60.0)
+    assert reinitialised - 60.0 <= 6.0  # ten self-consistent fixes at 2 Hz
+    alarm = first(run, "alarm.track.cross_track", reinitialised)
+    # the estimate jumped 15 m off the track: the limit is passed at once, and the error does not
+    # close until the boat has turned towards the track (about 4 s at 11.4 deg/s of rudder)
+    bound = SETTINGS.cross_track_s + 6.0
+    report("dgps_jump 15 m east", "track.cross_track", alarm - reinitialised,
+           "the re-initialisation", bound)
+    assert SETTINGS.cross_track_s <= alarm - reinitialised <= bound
+    assert "failsafe.midships" not in failsafe_names(run)
 
 
 def test_actuator_link_down_stops(tmp_path):
