@@ -70,12 +70,12 @@ def run_case(task: CaseTask) -> dict[str, Any]:
     """One case on this process: lockstep run, summary, timing. Never raises (see the module)."""
     start = time.perf_counter()
     try:
-        return _run_case(task, start)
+        return _run_case(task, start, time.process_time())
     except Exception as exc:  # the case fails, the batch goes on: its row carries the error
         return error_result(task, one_line(exc), time.perf_counter() - start)
 
 
-def _run_case(task: CaseTask, start: float) -> dict[str, Any]:
+def _run_case(task: CaseTask, start: float, cpu_start: float) -> dict[str, Any]:
     from hil.batch.results import case_summary
     from hil.config.mission import mission_from_toml
     from hil.log.logprocess import LogProcess
@@ -98,7 +98,8 @@ def _run_case(task: CaseTask, start: float) -> dict[str, Any]:
             "finished": summary["finished"], "alarms": summary["alarms"],
             "sim_seconds": summary["sim_seconds"], "wall_seconds": done - start,
             "timing": {"lockstep_s": result.wall_seconds, "summary_s": done - ran,
-                       "setup_s": ran - start - result.wall_seconds},
+                       "setup_s": ran - start - result.wall_seconds,
+                       "cpu_s": time.process_time() - cpu_start},  # this process's CPU only
             "log": task.log_path, "error": None}
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import cProfile
+import os
 import pstats
 import statistics
 import tempfile
@@ -76,7 +77,9 @@ def measure(workers: int, sweep_path: Path, directory: Path, log_writer: str) ->
             "case_s": statistics.mean(c["wall_seconds"] for c in cases),
             "lockstep_s": statistics.mean(c["timing"]["lockstep_s"] for c in cases),
             "summary_s": statistics.mean(c["timing"]["summary_s"] for c in cases),
-            "setup_s": statistics.mean(c["timing"]["setup_s"] for c in cases)}
+            "setup_s": statistics.mean(c["timing"]["setup_s"] for c in cases),
+            "cpu_s": statistics.mean(c["timing"]["cpu_s"] for c in cases),
+            "load": os.getloadavg()[0]}
 
 
 def profile_case(sweep_path: Path, directory: Path) -> tuple[float, list[tuple[str, float]]]:
@@ -122,13 +125,13 @@ def main() -> None:
         print(f"\n{args.cases} cases of silm-3leg (LQG, seeds 1..{args.cases}, at most "
               f"{args.duration:g} s simulated each), logs written\n")
         print("| workers | log writer | cluster start s | warm-up s | sweep wall s | cases/min | "
-              "x one worker | sim s / wall s |")
-        print("|---|---|---|---|---|---|---|---|")
+              "x one worker | sim s / wall s | worker CPU s per case | load average (1 min) after |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
         for r in rows:
             print(f"| {r['workers']} | {'in the worker' if r['writer'] == 'inline' else 'child process'} "
                   f"| {r['cluster_s']:.1f} | {r['warm_s']:.1f} | {r['wall_s']:.1f} | "
                   f"{r['cases_per_min']:.2f} | {r['cases_per_min'] / one:.2f} | "
-                  f"{r['sim_s'] / r['wall_s']:.0f} |")
+                  f"{r['sim_s'] / r['wall_s']:.0f} | {r['cpu_s']:.2f} | {r['load']:.1f} |")
         first = rows[0]
         dask_s = first["wall_s"] / args.cases - first["case_s"]
         print("\nOne case on 1 worker (mean over the sweep, s):\n")
