@@ -215,7 +215,7 @@ def loopback_scheduler():
         def listening() -> bool:
             with socket.socket() as probe:
                 return probe.connect_ex(("127.0.0.1", port)) == 0
-        wait_until(listening, "the dask scheduler to listen", timeout_s=60)
+        wait_until(listening, "the dask scheduler to listen", timeout_s=600)
         processes.append(subprocess.Popen(
             [str(dask), "worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard",
              "--host", "127.0.0.1"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
@@ -233,11 +233,12 @@ def loopback_scheduler():
 def test_scheduler_on_loopback_gives_the_same_table(local_batch, loopback_scheduler, tmp_path, capsys):
     from distributed import Client
 
-    with Client(loopback_scheduler, timeout=30) as client:
-        client.wait_for_workers(1, timeout=60)
+    with Client(loopback_scheduler, timeout=120) as client:
+        client.wait_for_workers(1, timeout=600)  # a bound for a loaded machine
     sweep = write(tmp_path / "sweep.toml", SWEEP)
     status, out, _ = run_cli(capsys, ["batch", str(sweep), "--scheduler", loopback_scheduler,
-                                      "--no-logs", "--out", str(tmp_path / "out"), "--json"])
+                                      "--connect-timeout", "120", "--no-logs",
+                                      "--out", str(tmp_path / "out"), "--json"])
     assert status == 0
     result = json.loads(out.strip().splitlines()[-1])
     assert result["workers"] == 1
