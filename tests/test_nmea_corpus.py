@@ -110,3 +110,14 @@ def test_roles_of_a_port_apply():
     assert as_gyro["samples"]["fix"] == as_gyro["samples"]["course"] == 0
     assert as_gyro["not_used"]["wrong port"] == 9 + 9  # its GGA and RMC
     assert as_gyro["samples"]["heading"] == 18
+
+
+def test_a_wrong_port_sentence_is_wrong_port_with_or_without_a_fix():
+    """BeiDou receiver as the gyro port: every valid GGA and RMC is 'wrong port', including those
+    without a fix (the port should not carry them at all)."""
+    capture = CORPUS / "beidou-gb.nmea"
+    by_type, _ = reference(capture.read_bytes())
+    positions = sum(n for header, n in by_type.items() if header[2:] in ("GGA", "RMC"))
+    report = check_capture(read_chunks(capture), ("HDT", "THS", "ROT"))
+    assert report["not_used"]["wrong port"] == positions == 10
+    assert "no fix" not in report["not_used"]

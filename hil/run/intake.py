@@ -9,7 +9,8 @@ categories (``counts``, the ``/diagnostics`` topic, the run summary):
 - ``unused``: valid NMEA of a type the gateway does not need (GSV, GSA, VTG, ZDA, AIS, ``$P...``),
   by sentence;
 - ``wrong_port``: a type the gateway uses, arriving on a port whose devices-file ``sentences`` do
-  not list it (a GNSS compass's GGA on the gyro port), by sentence: never used;
+  not list it (a GNSS compass's GGA on the gyro port), by sentence, whether or not it holds a fix
+  (only a checksum or header the decoder could not read goes to ``rejected`` instead): never used;
 - ``rejected``: the decoder's refusals ("GPGGA: no fix", "bad checksum", ...), by sentence and
   reason;
 - ``non_nmea``: lines that are not sentences ("no start", "bad characters", "too long") and, from
@@ -29,7 +30,7 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping
 
-from drivers.nmea import CHECKSUM_REASONS, FRAME_REASONS, NmeaDecoder
+from drivers.nmea import CHECKSUM_REASONS, FRAME_REASONS, SENTENCE_TYPES, NmeaDecoder
 from hil.base.samples import Sample
 from hil.config.devices import DEFAULT_ROLES, NMEA_SOURCES
 from hil.core.plausibility import EventLimiter, Plausibility
@@ -63,10 +64,13 @@ class Intake:
         decoded = self.decoders[source].decode(line, t_s)
         records = [Record(f"/{source}/nmea", t_s, {"sentence": decoded.raw})]
         sentence, error = decoded.talker_sentence, decoded.error
-        if error is None and decoded.sentence_type not in self.roles[source]:
+        sentence_type = decoded.sentence_type
+        if (sentence_type in SENTENCE_TYPES and sentence_type not in self.roles[source]
+                and error not in (*FRAME_REASONS, *CHECKSUM_REASONS, "bad header", "unsupported")):
+            # the port should not carry it at all, whether it holds a fix or not
             self._count(source, "wrong_port", sentence, t_s, records,
                         f"{sentence} on the {source} port, which is not configured for "
-                        f"{decoded.sentence_type} (devices file 'sentences'): not used")
+                        f"{sentence_type} (devices file 'sentences'): not used")
             return None, records
         if error is None:
             self.counts[source]["used"][sentence] += 1
