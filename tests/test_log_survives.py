@@ -182,3 +182,26 @@ def test_run_killed_with_sigkill_loses_at_most_a_second_and_never_an_earlier_log
             assert digest(path) == value, f"run {run} changed {path.name} (seed {seed})"
         for path in (log, truth, recovery.output):
             earlier[path] = digest(path)
+
+
+def test_the_durability_bounds_are_set_in_the_devices_file(tmp_path):
+    from hil.config.devices import load_devices
+    from hil.config.strict_toml import ConfigError
+    base = ('[dgps]\nendpoint = "udp://127.0.0.1:10110"\n[gyro]\nendpoint = "udp://127.0.0.1:10111"\n'
+            '[actuators]\nendpoint = "udpout:127.0.0.1:14550"\n')
+    path = tmp_path / "boat.toml"
+    path.write_text(base + "[log]\nchunk_s = 0.25\nreorder_window_s = 0.2\nfsync_period_s = 0\n")
+    log = load_devices(path).log
+    assert (log.chunk_s, log.reorder_window_s, log.fsync_period_s) == (0.25, 0.2, 0.0)
+    for text, field in (("chunk_s = 0.8\nreorder_window_s = 0.4", "log"),
+                        ("chunk_s = 5.0", "log.chunk_s"), ("fsync_period_s = -1", "log.fsync_period_s")):
+        path.write_text(base + "[log]\n" + text + "\n")
+        with pytest.raises(ConfigError) as info:
+            load_devices(path)
+        assert info.value.field == field, info.value
+    # fsync after every chunk: the same file, only slower
+    with McapLog(tmp_path / "f.mcap", epoch_ns=EPOCH_NS, chunk_s=0.25, fsync_period_s=0.0) as out:
+        for k in range(40):
+            out.write_record(Record("/loop", k * 0.1, {"tick": k}))
+        chunks = out.chunks_written
+    assert chunks >= 10 and message_order(tmp_path / "f.mcap").ok

@@ -24,6 +24,11 @@ is a commented example.
     realtime_priority = 10                   # SCHED_FIFO priority asked for; 0: do not ask
     log_queue_records = 100000               # bound of the log writer's queue
 
+    [log]                                    # what a kill or a power cut can lose
+    chunk_s = 0.5                            # MCAP chunk length in log time
+    reorder_window_s = 0.3                   # sort buffer (log-time order in the file)
+    fsync_period_s = 1.0                     # 0: fsync after every chunk
+
 Reading is strict, as for missions (hil.config.strict_toml): every value type- and range-checked, unknown keys
 refused, and a bad file raises ConfigError naming file, dotted field and reason (one line, exit 2).
 """
@@ -32,10 +37,12 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated
 
 from drivers.calibration import METHODS, ActuatorCalibration, PwmChannel
 from drivers.endpoint import Endpoint, parse_endpoint
 from drivers.mavlink_link import parse_url
+from hil.base.ranges import Range
 from hil.config.strict_toml import ConfigError, Table, dataclass_from_table, load_toml
 
 NMEA_SOURCES = ("dgps", "gyro")
@@ -75,12 +82,25 @@ class LoopSettings:
 
 
 @dataclass(frozen=True)
+class LogSettings:
+    """How much of the log may be in memory only (hil/log/mcaplog.py, docs/log-contract.md): a
+    chunk closes after chunk_s of log time, a message waits reorder_window_s for earlier ones to
+    be written in order, and the file is fsync'ed at most fsync_period_s apart (0: every chunk).
+    chunk_s + reorder_window_s is what a killed gateway can lose: 0.8 s by default, 1 s at most."""
+    chunk_s: Annotated[float, Range(0.05, 0.8, "a chunk closes often enough to lose < 1 s")] = 0.5
+    reorder_window_s: Annotated[float, Range(0.0, 0.5, "longer than a tick, within the 1 s bound")] = 0.3
+    fsync_period_s: Annotated[float, Range(0.0, 60.0, "0: after every chunk; a power cut loses "
+                                                      "at most this much")] = 1.0
+
+
+@dataclass(frozen=True)
 class Devices:
     """A whole devices file, validated. ``source_text`` is logged as MCAP metadata."""
     dgps: NmeaDevice
     gyro: NmeaDevice
     actuators: ActuatorDevice
     loop: LoopSettings = LoopSettings()
+    log: LogSettings = LogSettings()
     source_path: str = ""
     source_text: str = dataclasses.field(default="", repr=False)
 
@@ -102,8 +122,12 @@ def parse_devices(root: Table) -> Devices:
     gyro = _nmea_device(root, "gyro")
     actuators = _actuator_device(root.table("actuators"))
     loop = _loop_settings(root.table("loop"))
+    log = dataclass_from_table(LogSettings, root.table("log"))
+    if log.chunk_s + log.reorder_window_s > 1.0:
+        raise ConfigError(root.path, "log", f"chunk_s + reorder_window_s must be <= 1 s (what a "
+                                            f"kill can lose), got {log.chunk_s + log.reorder_window_s:g}")
     root.refuse_unknown()
-    return Devices(dgps=dgps, gyro=gyro, actuators=actuators, loop=loop)
+    return Devices(dgps=dgps, gyro=gyro, actuators=actuators, loop=loop, log=log)
 
 
 def _nmea_device(root: Table, name: str) -> NmeaDevice:

@@ -355,7 +355,11 @@ class BoatRun:
         metadata["devices"] = {"source_path": self.devices.source_path,
                                "toml": self.devices.source_text}
         metadata.update(self._extra_metadata)
-        self._writer = AsyncLogWriter(McapLog(self.log_path, metadata, epoch_ns=epoch_ns),
+        durability = self.devices.log
+        self._writer = AsyncLogWriter(McapLog(self.log_path, metadata, epoch_ns=epoch_ns,
+                                              chunk_s=durability.chunk_s,
+                                              reorder_window_s=durability.reorder_window_s,
+                                              fsync_period_s=durability.fsync_period_s),
                                       max_records=self.devices.loop.log_queue_records)
         self._log_event("info", "gateway.start",
                         f"mission {self.mission.name} at {self.mission.rate_hz:g} Hz, {self.mode}: "

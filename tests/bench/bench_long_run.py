@@ -38,7 +38,6 @@ from hil.cli.run import StandinProcess
 from hil.config.devices import load_devices
 from hil.config.mission import load_mission
 from hil.log.mcaplog import read_messages
-from hil.log.order import message_order
 from hil.run.boat import BoatRun, stop_on_signals
 
 WARM_UP_S = 60.0
@@ -132,6 +131,8 @@ def top_growth(warm, end, limit: int = 12) -> list[dict]:
 
 def loop_figures(log_path: Path) -> dict:
     """Ticks, overruns and streaks from /loop; order and completeness of the whole log."""
+    from hil.log.order import message_order   # here: bench_memory_lockstep imports this module
+                                              # into older trees too
     ticks, overrun = [], []
     for _topic, _t, message in read_messages(log_path, ["/loop"]):
         ticks.append(message["tick"])

@@ -33,7 +33,7 @@ from bench_long_run import long_mission, top_growth  # noqa: E402
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=3600.0, help="simulated seconds")
-    parser.add_argument("--every", type=float, default=60.0, help="snapshot period (sim s)")
+    parser.add_argument("--every", type=float, default=300.0, help="snapshot period (sim s)")
     args = parser.parse_args()
     workdir = Path(tempfile.mkdtemp(prefix="bench-mem-"))
     mission = load_mission(long_mission(args.duration, workdir))
@@ -41,10 +41,10 @@ def main() -> int:
     samples, snapshots = [], {}
 
     def progress(t_s: float) -> None:
-        if t_s >= len(samples) * args.every:
+        if t_s >= (len(samples) - 1) * args.every + (60.0 if samples else 0.0):
             samples.append((t_s, tracemalloc.get_traced_memory()[0] / 2**20))
-            if len(samples) == 2:
-                snapshots["first"] = tracemalloc.take_snapshot()
+            if len(samples) >= 2:   # the first after a minute, and the newest: still running
+                snapshots["first" if len(samples) == 2 else "last"] = tracemalloc.take_snapshot()
 
     if "log_writer" in inspect.signature(lockstep.run_lockstep).parameters:
         result = lockstep.run_lockstep(mission, workdir / "m.mcap", args.duration, progress,
@@ -52,7 +52,6 @@ def main() -> int:
     else:  # an older tree: the writer is chosen by name inside the module
         lockstep.LogProcess = McapLog
         result = lockstep.run_lockstep(mission, workdir / "m.mcap", args.duration, progress)
-    snapshots["last"] = tracemalloc.take_snapshot()
     t, mb = np.array([s for s in samples if s[0] >= 60.0]).T
     print(json.dumps({"tree": str(Path(lockstep.__file__).parents[2]), "sim_s": result.sim_seconds,
                       "traced_first_mb": samples[0][1], "traced_last_mb": samples[-1][1],
