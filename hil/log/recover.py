@@ -176,6 +176,10 @@ def format_recovery(recovery: Recovery) -> str:
     head = (f"recovered {recovery.messages} messages on {len(recovery.topics)} topics in "
             f"{recovery.chunks} chunks, {recovery.span_s:.1f} s of log time, {recovery.metadata} "
             f"metadata records, from {recovery.kept_bytes} of {recovery.file_bytes} bytes")
-    tail = (f"; every message kept, {dropped} bytes of summary rebuilt" if recovery.complete else
-            f"; dropped the last {dropped} bytes: {recovery.stopped_because}")
+    if recovery.complete:
+        tail = f"; every message kept, {dropped} bytes of summary rebuilt"
+    elif dropped == 0:
+        tail = "; nothing dropped: the file ends between two records (no summary, no footer)"
+    else:
+        tail = f"; dropped the last {dropped} bytes: {recovery.stopped_because}"
     return f"{head}{tail}\nwrote {recovery.output}"

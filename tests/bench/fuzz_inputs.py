@@ -334,7 +334,14 @@ def expected_feedback(datagram: bytes, calibration: ActuatorCalibration) -> tupl
         messages = []
     pad = 0
     while parser.buf_len() > 0 and pad < 600:
-        parser.parse_char(b"\x00")
+        # completing a bogus packet makes the parser rescan the bytes after its start, which can
+        # hold a whole packet (glued datagrams): the link takes that one too
+        try:
+            found = parser.parse_char(b"\x00")
+        except Exception:  # noqa: BLE001
+            found = None
+        if found is not None:
+            messages.append(found)
         pad += 1
     for msg in messages:
         if msg.get_type() != "SERVO_OUTPUT_RAW" or msg.get_srcSystem() != VEHICLE[0]:
