@@ -233,6 +233,11 @@ def _number(value: Any, low: float = -math.inf, high: float = math.inf) -> float
     return number
 
 
+def _optional_number(value: Any, low: float = -math.inf, high: float = math.inf) -> float | None:
+    """An optional numeric field: None when empty, else as _number (finite, within [low, high])."""
+    return _number(value, low, high) if _present(value) else None
+
+
 def _frames_deg(nmea_deg: float) -> float:
     """An NMEA angle in [0, 360] as hil.base.frames wants it, (-180, 180] (exact, unlike fmod)."""
     return nmea_deg - 360.0 if nmea_deg > 180.0 else nmea_deg
@@ -263,7 +268,9 @@ def _gga(message: NMEAMessage, t_s: float) -> PositionFix:
     lat_deg, lon_deg = _position_deg(message, 1)
     return PositionFix(t_s=t_s, lat_deg=lat_deg, lon_deg=lon_deg, quality=quality,
                        num_satellites=int(_number(message.numSV, 0.0)),
-                       hdop=_number(message.HDOP, 0.0), utc_s=_utc_s(message))
+                       hdop=_number(message.HDOP, 0.0), utc_s=_utc_s(message),
+                       altitude_msl_m=_optional_number(message.alt, -1e4, 1e5),
+                       geoid_separation_m=_optional_number(message.sep, -200.0, 200.0))
 
 
 def _rmc(message: NMEAMessage, t_s: float) -> CourseSpeed:
@@ -282,7 +289,8 @@ def _rmc(message: NMEAMessage, t_s: float) -> CourseSpeed:
 
 def _gst(message: NMEAMessage, t_s: float) -> PositionSigma:
     return PositionSigma(t_s=t_s, sigma_lat_m=_number(message.stdLat, 0.0),
-                         sigma_lon_m=_number(message.stdLong, 0.0), utc_s=_utc_s(message))
+                         sigma_lon_m=_number(message.stdLong, 0.0), utc_s=_utc_s(message),
+                         sigma_alt_m=_optional_number(message.stdAlt, 0.0))
 
 
 def _hdt(message: NMEAMessage, t_s: float) -> Heading:

@@ -59,7 +59,8 @@ def test_reference_gga_and_rmc():
     fix = decode(GGA_REFERENCE).sample
     assert fix == PositionFix(t_s=12.5, lat_deg=pytest.approx(48 + 7.038 / 60),
                               lon_deg=pytest.approx(11 + 31.0 / 60), quality=1, num_satellites=8,
-                              hdop=0.9, utc_s=12 * 3600 + 35 * 60 + 19.0)
+                              hdop=0.9, utc_s=12 * 3600 + 35 * 60 + 19.0,
+                              altitude_msl_m=545.4, geoid_separation_m=46.9)
     course = decode(RMC_REFERENCE).sample
     assert isinstance(course, CourseSpeed) and course.valid
     assert course.speed_over_ground_m_s == pytest.approx(22.4 * 1852 / 3600)
@@ -79,7 +80,7 @@ def test_west_longitude_is_negative_and_fraction_of_second_kept():
 def test_gst_heading_and_rate_of_turn():
     sigma = decode(GST_TRIMBLE).sample
     assert sigma == PositionSigma(t_s=12.5, sigma_lat_m=0.023, sigma_lon_m=0.020,
-                                  utc_s=17 * 3600 + 28 * 60 + 14.0)
+                                  utc_s=17 * 3600 + 28 * 60 + 14.0, sigma_alt_m=0.031)
     # 274.07° in NMEA's [0, 360) is -85.93° in hil.base.frames' (-180, 180]
     assert decode(HDT_LAKE).sample == Heading(t_s=12.5, heading_deg=pytest.approx(-85.93), mode="")
     assert decode(THS_LAKE).sample == Heading(t_s=12.5, heading_deg=pytest.approx(-85.93), mode="A")
@@ -97,6 +98,14 @@ def test_our_own_sentence_forms():
     assert course.speed_over_ground_m_s == pytest.approx(1.555 * KNOT_M_S)
     assert course.course_over_ground_deg == pytest.approx(-10.0)
     assert decode(GST_LAKE).sample.sigma_lon_m == 0.5
+    assert decode(GST_LAKE).sample.sigma_alt_m == 1.0
+    assert decode(GST_TRIMBLE).sample.sigma_alt_m == pytest.approx(0.031)
+
+
+def test_gga_without_altitude_leaves_it_unknown():
+    line = with_checksum("GPGGA,100000.00,5336.0000,N,01933.0000,E,2,09,0.8,,M,,M,1.0,0001")
+    fix = decode(line).sample
+    assert fix.altitude_msl_m is None and fix.geoid_separation_m is None
 
 
 def test_any_talker_and_line_endings():

@@ -90,3 +90,36 @@ class LocalFrame:
     def metres_per_degree(self) -> tuple[float, float]:
         """(north, east) metres per degree of latitude and longitude at the origin."""
         return self._m_per_rad_north * math.pi / 180.0, self._m_per_rad_east * math.pi / 180.0
+
+
+# -- the viewers' frame (ENU) ------------------------------------------------------------------
+# Foxglove, ROS (REP 103) and the published foxglove schemas use a local east-north-up frame `map`
+# and a body frame `base_link` with x forward, y to port, z up. Ours is x north, y east, ψ clockwise
+# and body y to starboard. The conversions between them are written here, once:
+#   map (x_e, y_n, z_u) = (y_east, x_north, 0);  yaw (counter-clockwise from east) = 90° − ψ.
+
+
+def enu_position(north_m: float, east_m: float) -> tuple[float, float, float]:
+    """A local point (x north, y east) as (x east, y north, z up) in the ENU `map` frame, m."""
+    return east_m, north_m, 0.0
+
+
+def enu_yaw_rad(psi_deg: float) -> float:
+    """Heading ψ (deg, clockwise from north) as the ENU yaw of base_link (rad, counter-clockwise
+    from east), wrapped to (-π, π]: yaw = π/2 − ψ."""
+    return wrap_rad(math.pi / 2.0 - math.radians(psi_deg))
+
+
+def enu_quaternion(psi_deg: float) -> tuple[float, float, float, float]:
+    """Orientation (x, y, z, w) of base_link in `map` for heading ψ (deg): a rotation about up by
+    the ENU yaw, q = (0, 0, sin(yaw/2), cos(yaw/2))."""
+    half = enu_yaw_rad(psi_deg) / 2.0
+    return 0.0, 0.0, math.sin(half), math.cos(half)
+
+
+def enu_covariance(sigma_north_m: float, sigma_east_m: float, sigma_up_m: float) -> list[float]:
+    """A diagonal position covariance (m²) as the 3×3 ENU row-major list foxglove.LocationFix wants:
+    east at index 0, north at 4, up at 8."""
+    return [sigma_east_m ** 2, 0.0, 0.0,
+            0.0, sigma_north_m ** 2, 0.0,
+            0.0, 0.0, sigma_up_m ** 2]

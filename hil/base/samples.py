@@ -19,15 +19,18 @@ class PositionFix:
     num_satellites: int
     hdop: float
     utc_s: float  # seconds since midnight UTC, as in the sentence
+    altitude_msl_m: float | None = None  # antenna above mean sea level (the geoid), m; None if empty
+    geoid_separation_m: float | None = None  # geoid above the WGS-84 ellipsoid, m; None if empty
 
 
 @dataclass(frozen=True, slots=True)
 class PositionSigma:
-    """Position error statistics (GST): 1-σ of latitude and longitude error, metres."""
+    """Position error statistics (GST): 1-σ of latitude, longitude (and altitude) error, metres."""
     t_s: float
     sigma_lat_m: float
     sigma_lon_m: float
     utc_s: float
+    sigma_alt_m: float | None = None  # 1-σ of altitude error, m; None when the field is empty
 
 
 @dataclass(frozen=True, slots=True)

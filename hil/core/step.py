@@ -15,7 +15,9 @@ from typing import TYPE_CHECKING
 from hil.core.controllers import LqgTrackController, PdpiTrackController, SpeedController
 from hil.core.estimator import FilterpyKalman, PaperKalman
 from hil.core.guidance import GuidanceOutput, WaypointGuidance
+from hil.core.map_messages import BODY_FRAME, ellipsoidal_altitude_m, estimate_fix, frame_transform, location_fix
 from hil.core.records import Record, event
+from hil.core.route_map import route_geojson
 from hil.base.samples import (ActuatorCommand, ActuatorState, CourseSpeed, Heading, PositionFix,
                          PositionSigma, RateOfTurn, Sample)
 from hil.core.trials import make_manoeuvre
@@ -91,6 +93,9 @@ class Gateway:
         self._hold_heading_deg = 0.0
         self._last_guidance: GuidanceOutput | None = None
         self._waiting_reported = False
+        self._route_written = False
+        self._route_leg: int | None = None  # the active leg /route last showed
+        self._altitude_m = 0.0  # of the last fix, for the estimate's LocationFix
 
     # -- samples -------------------------------------------------------------------------------
     def _take(self, sample: Sample, records: list[Record]) -> None:
@@ -103,7 +108,8 @@ class Gateway:
                                            sigma.sigma_lat_m if sigma else None,
                                            sigma.sigma_lon_m if sigma else None)
             self._last_fix_s = sample.t_s
-            records.append(Record("/dgps/fix", sample.t_s, _location_fix(sample, sigma)))
+            self._altitude_m = ellipsoidal_altitude_m(sample)
+            records.append(Record("/dgps/fix", sample.t_s, location_fix(sample, sigma)))
         elif isinstance(sample, Heading):
             if sample.t_s == self._last_heading_s:
                 return  # HDT and THS of one gyro sample, stamped by the same read
@@ -114,9 +120,10 @@ class Gateway:
             self.estimator.predict(sample.t_s)
             self.estimator.update_heading(sample.t_s, sample.heading_deg)
             self._last_heading_s = sample.t_s
-            records.append(Record("/gyro/heading", sample.t_s,
-                                  {"heading_deg": sample.heading_deg,
-                                   "rate_of_turn_deg_s": self._rate_of_turn_deg_s}))
+            heading = {"heading_deg": sample.heading_deg}
+            if self._rate_of_turn_deg_s is not None:  # omitted until a first ROT (no null in the log)
+                heading["rate_of_turn_deg_s"] = self._rate_of_turn_deg_s
+            records.append(Record("/gyro/heading", sample.t_s, heading))
         elif isinstance(sample, RateOfTurn):
             self._rate_of_turn_deg_s = sample.rate_of_turn_deg_s
         elif isinstance(sample, PositionSigma):
@@ -134,6 +141,9 @@ class Gateway:
         for sample in sorted(samples, key=lambda s: s.t_s):
             self._take(sample, records)
         self.tick += 1
+        if not self._route_written:
+            records.append(self._route_record(t_s, None))
+            self._route_written = True
         if self.finished:
             return StepResult(SAFE_COMMAND, records + self._control_records(t_s, SAFE_COMMAND),
                               None, True, self.mode)
@@ -161,6 +171,9 @@ class Gateway:
         else:
             guidance = self.guidance.update(estimate.north_m, estimate.east_m)
             self._last_guidance = guidance
+        active_leg = None if guidance.finished else guidance.leg
+        if active_leg != self._route_leg:  # the map shows which leg is being sailed
+            records.append(self._route_record(t_s, active_leg))
         if guidance.switched:
             self.legs_completed += 1
             records.append(event(t_s, "info", "guidance.leg",
@@ -186,6 +199,11 @@ class Gateway:
         records.append(Record("/estimate", t_s, {
             "x_m": estimate.north_m, "y_m": estimate.east_m, "psi_deg": estimate.psi_deg,
             "u_m_s": estimate.u_m_s, "v_m_s": estimate.v_m_s, "r_deg_s": estimate.r_deg_s}))
+        lat_deg, lon_deg = self.frame.to_geodetic(estimate.north_m, estimate.east_m)
+        records.append(Record("/estimate/fix", t_s,
+                              estimate_fix(lat_deg, lon_deg, self._altitude_m, estimate.psi_deg)))
+        records.append(Record("/estimate/pose", t_s, frame_transform(
+            BODY_FRAME, estimate.north_m, estimate.east_m, estimate.psi_deg)))
         records.append(Record("/guidance", t_s, {
             "leg": guidance.leg, "psi_k_deg": guidance.psi_k_deg,
             "cross_track_m": guidance.cross_track_m,
@@ -218,18 +236,13 @@ class Gateway:
             return DEAD_RECKONING
         return NORMAL
 
+    def _route_record(self, t_s: float, active_leg: int | None) -> Record:
+        """/route (foxglove.GeoJSON): at the first tick and whenever the active leg changes."""
+        self._route_leg = active_leg
+        return Record("/route", t_s, {"geojson": route_geojson(self.mission.route, self.frame, active_leg)})
+
     def _control_records(self, t_s: float, command: ActuatorCommand) -> list[Record]:
         return [Record("/control", t_s, {"controller": self.mission.controller,
                                          "rudder_cmd_deg": command.rudder_cmd_deg,
                                          "propeller_cmd": command.propeller_cmd})]
 
-
-def _location_fix(fix: PositionFix, sigma: PositionSigma | None) -> dict:
-    """foxglove.LocationFix body (the log adds the timestamp)."""
-    if sigma is not None:
-        covariance = [sigma.sigma_lat_m ** 2, 0.0, 0.0, 0.0, sigma.sigma_lon_m ** 2, 0.0, 0.0, 0.0, 0.0]
-        covariance_type = 2  # diagonal known
-    else:
-        covariance, covariance_type = [0.0] * 9, 0
-    return {"frame_id": "dgps", "latitude": fix.lat_deg, "longitude": fix.lon_deg, "altitude": 0.0,
-            "position_covariance": covariance, "position_covariance_type": covariance_type}

@@ -7,6 +7,8 @@ docs/log-contract.md is the human-readable copy of this table.
 """
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Any
 
 NUMBER = {"type": "number"}
@@ -14,45 +16,26 @@ INTEGER = {"type": "integer"}
 STRING = {"type": "string"}
 BOOLEAN = {"type": "boolean"}
 
-_TIME = {
-    "type": "object",
-    "title": "time",
-    "properties": {"sec": {"type": "integer", "minimum": 0},
-                   "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}},
-}
+_FOXGLOVE_DIR = Path(__file__).with_name("foxglove_schemas")
 
-# foxglove.LocationFix and foxglove.Log, as Foxglove publishes them in its jsonschema set.
-LOCATION_FIX = {
-    "title": "foxglove.LocationFix",
-    "description": "A navigation satellite fix for any Global Navigation Satellite System",
-    "type": "object",
-    "properties": {
-        "timestamp": _TIME,
-        "frame_id": STRING,
-        "latitude": NUMBER,
-        "longitude": NUMBER,
-        "altitude": NUMBER,
-        "position_covariance": {"type": "array", "items": NUMBER, "minItems": 9, "maxItems": 9},
-        "position_covariance_type": {"type": "integer", "enum": [0, 1, 2, 3]},
-    },
-}
 
-LOG = {
-    "title": "foxglove.Log",
-    "description": "A log message",
-    "type": "object",
-    "properties": {
-        "timestamp": _TIME,
-        "level": {"type": "integer", "enum": [0, 1, 2, 3, 4, 5]},
-        "message": STRING,
-        "name": STRING,
-        "file": STRING,
-        "line": {"type": "integer", "minimum": 0},
-    },
-}
+def _foxglove(name: str) -> dict[str, Any]:
+    """A published foxglove.* JSON schema, vendored unchanged (see foxglove_schemas/NOTICE.md)."""
+    return json.loads((_FOXGLOVE_DIR / f"{name}.json").read_text())
 
-def _object(title: str, **fields: dict[str, Any]) -> dict[str, Any]:
-    return {"title": title, "type": "object", "properties": fields, "required": sorted(fields)}
+
+LOCATION_FIX = _foxglove("LocationFix")
+LOG = _foxglove("Log")
+GEOJSON = _foxglove("GeoJSON")
+FRAME_TRANSFORM = _foxglove("FrameTransform")
+STAMPED_TITLES = frozenset(schema["title"] for schema in (LOCATION_FIX, LOG, FRAME_TRANSFORM))
+"""Schemas whose ``timestamp`` the log fills in from the log time (records carry no clock)."""
+
+def _object(title: str, optional: tuple[str, ...] = (), **fields: dict[str, Any]) -> dict[str, Any]:
+    """An object schema; every field is required except those named in optional (omitted when
+    they have no value: JSON has no NaN, and the viewers take one type per field, not a null)."""
+    return {"title": title, "type": "object", "properties": fields,
+            "required": sorted(set(fields) - set(optional))}
 
 
 _STATE = dict(x_m=NUMBER, y_m=NUMBER, psi_deg=NUMBER, u_m_s=NUMBER, v_m_s=NUMBER, r_deg_s=NUMBER)
@@ -61,8 +44,9 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     "/dgps/nmea": _object("hil.NmeaSentence", sentence=STRING),
     "/gyro/nmea": _object("hil.NmeaSentence", sentence=STRING),
     "/dgps/fix": LOCATION_FIX,
-    "/gyro/heading": _object("hil.Heading", heading_deg=NUMBER,
-                             rate_of_turn_deg_s={"type": ["number", "null"]}),
+    # rate_of_turn_deg_s: the last ROT, omitted until a first one has arrived
+    "/gyro/heading": _object("hil.Heading", optional=("rate_of_turn_deg_s",), heading_deg=NUMBER,
+                             rate_of_turn_deg_s=NUMBER),
     "/estimate": _object("hil.Estimate", **_STATE),
     "/guidance": _object("hil.Guidance", leg=INTEGER, psi_k_deg=NUMBER, cross_track_m=NUMBER,
                          cross_track_integral_m_s=NUMBER, speed_set_m_s=NUMBER,
@@ -72,11 +56,22 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     "/sim/truth": _object("hil.Truth", **_STATE),
     "/loop": _object("hil.LoopTick", tick=INTEGER, latency_s=NUMBER, exec_s=NUMBER, overrun=BOOLEAN),
     "/events": LOG,
+    "/estimate/fix": LOCATION_FIX,
+    "/estimate/pose": FRAME_TRANSFORM,
+    "/sim/truth/pose": FRAME_TRANSFORM,
+    "/route": GEOJSON,
     # every MAVLink message of the actuator link, as pymavlink's to_dict() (fields vary by type;
-    # "mavpackettype" names it): an open object schema
-    "/mavlink/in": {"title": "hil.MavlinkMessage", "type": "object"},
-    "/mavlink/out": {"title": "hil.MavlinkMessage", "type": "object"},
+    # "mavpackettype" names it): an open object schema. Kept for existing readers; the same messages
+    # are on /mavlink/in/<TYPE> and /mavlink/out/<TYPE>, with a schema per type (MAVLINK_PREFIXES)
+    "/mavlink/in": {"title": "hil.MavlinkMessage", "type": "object",
+                    "properties": {"mavpackettype": STRING}, "required": ["mavpackettype"]},
+    "/mavlink/out": {"title": "hil.MavlinkMessage", "type": "object",
+                     "properties": {"mavpackettype": STRING}, "required": ["mavpackettype"]},
 }
+
+MAVLINK_PREFIXES = ("/mavlink/in/", "/mavlink/out/")
+"""/mavlink/in/SERVO_OUTPUT_RAW …: one topic per message type and direction, its schema generated
+from the dialect's field definitions (drivers/mavlink_schema.py)."""
 
 
 def schema_for(topic: str) -> dict[str, Any]:
@@ -84,7 +79,16 @@ def schema_for(topic: str) -> dict[str, Any]:
     try:
         return SCHEMAS[topic]
     except KeyError:
-        return {"title": "hil" + topic.replace("/", "."), "type": "object"}
+        pass
+    if topic.startswith(MAVLINK_PREFIXES):
+        from drivers.mavlink_schema import message_schema  # pymavlink's dialect: loaded when used
+        return message_schema(topic.rsplit("/", 1)[1])
+    return {"title": "hil" + topic.replace("/", "."), "type": "object"}
+
+
+def stamped(schema: dict[str, Any]) -> bool:
+    """Whether messages of this schema get their foxglove ``timestamp`` from the log time."""
+    return schema.get("title") in STAMPED_TITLES
 
 
 def foxglove_time(t_ns: int) -> dict[str, int]:

@@ -14,13 +14,10 @@ from typing import Any, BinaryIO
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from hil.log.contract import LOCATION_FIX, LOG, foxglove_time, schema_for
+from hil.log.contract import foxglove_time, schema_for, stamped
 from hil.core.records import Record
 
 _encode = json.JSONEncoder(separators=(",", ":"), check_circular=False).encode
-
-# Topics whose schema carries its own foxglove timestamp, filled in from the log time.
-_STAMPED = {title for title in (LOCATION_FIX["title"], LOG["title"])}
 
 
 class LogError(Exception):
@@ -41,6 +38,7 @@ class McapLog:
         self._writer = Writer(self._stream, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="bluelady-hil")
         self._channels: dict[str, int] = {}
+        self._schemas: dict[bytes, int] = {}  # one schema record per schema, shared by its topics
         self._sequence = 0
         self.messages_written = 0
         for name, data in (metadata or {}).items():
@@ -51,13 +49,16 @@ class McapLog:
         channel = self._channels.get(topic)
         if channel is None:
             schema = schema_for(topic)
-            schema_id = self._writer.register_schema(
-                name=schema.get("title", topic), encoding="jsonschema",
-                data=json.dumps(schema).encode())
+            data = json.dumps(schema).encode()
+            schema_id = self._schemas.get(data)
+            if schema_id is None:
+                schema_id = self._writer.register_schema(
+                    name=schema.get("title", topic), encoding="jsonschema", data=data)
+                self._schemas[data] = schema_id
             channel = self._writer.register_channel(topic=topic, message_encoding="json",
                                                     schema_id=schema_id)
             self._channels[topic] = channel
-            if schema.get("title") in _STAMPED:
+            if stamped(schema):
                 self._stamped_topics.add(topic)
         return channel
 

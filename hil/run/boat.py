@@ -21,8 +21,8 @@ counted (``restamped``), so the rule holds without exception. The step's command
 ``MavlinkActuatorLink.send_command`` (which only stores it: no I/O on the loop's thread).
 
 Logged: the step's records, ``/loop`` per tick (``latency_s`` = start − deadline, ``exec_s``,
-``overrun``), ``/mavlink/in`` and ``/mavlink/out`` (every message, pymavlink's to_dict), and on
-``/events`` the drivers' events (``dgps.lost``, ``dgps.reopened``, ``mavlink.link_lost`` ...), the
+``overrun``), ``/mavlink/in`` and ``/mavlink/out`` (every message) and ``/mavlink/in/<TYPE>``,
+``/mavlink/out/<TYPE>`` (the same, per type: drivers/mavlink_schema.py), and on ``/events`` the drivers' events (``dgps.lost``, ``dgps.reopened``, ``mavlink.link_lost`` ...), the
 run's own (``gateway.start``, ``gateway.scheduling``, ``gateway.stop``) and the alarms of the first
 failsafes beyond the step's (which handles DGPS and heading loss from the sample times):
 
@@ -58,6 +58,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from drivers.mavlink_link import MavlinkActuatorLink
+from drivers.mavlink_schema import message_body
 from drivers.transport import LineReader
 from hil.config.devices import Devices
 from hil.run.intake import Intake
@@ -271,7 +272,10 @@ class BoatRun:
 
     def _on_mavlink(self, direction: str, t_s: float, fields: dict[str, Any]) -> None:
         if self._writer is not None:
-            self._writer.put(Record(f"/mavlink/{direction}", quantize_s(t_s), fields))
+            # the same body on the one topic of every type and on the type's own (its schema's form)
+            body, t_s = message_body(fields), quantize_s(t_s)
+            self._writer.put(Record(f"/mavlink/{direction}", t_s, body))
+            self._writer.put(Record(f"/mavlink/{direction}/{body['mavpackettype']}", t_s, body))
 
     # -- the tick (the loop's thread) ----------------------------------------------------------
     def _take_lines(self, t_tick: float, samples: list[Sample]) -> None:

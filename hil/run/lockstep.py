@@ -22,6 +22,7 @@ import numpy as np
 from hil.run.intake import Intake
 from hil.log.logprocess import LogProcess
 from hil.config.mission import Mission
+from hil.core.map_messages import TRUTH_BODY_FRAME, frame_transform
 from hil.core.records import Record, quantize_s
 from hil.log.runmeta import run_metadata
 from hil.base.samples import ActuatorState
@@ -48,6 +49,12 @@ def truth_record(truth: Truth) -> Record:
     return Record("/sim/truth", truth.t_s, {
         "x_m": truth.north_m, "y_m": truth.east_m, "psi_deg": truth.psi_deg,
         "u_m_s": truth.u_m_s, "v_m_s": truth.v_m_s, "r_deg_s": truth.r_deg_s})
+
+
+def truth_pose_record(truth: Truth) -> Record:
+    """/sim/truth/pose: the true pose as foxglove.FrameTransform map → truth/base_link."""
+    return Record("/sim/truth/pose", truth.t_s,
+                  frame_transform(TRUTH_BODY_FRAME, truth.north_m, truth.east_m, truth.psi_deg))
 
 
 Sentence = tuple[float, str, bytes]
@@ -139,6 +146,7 @@ def _sail(mission: Mission, log_path: str | Path, duration_s: float,
             plant.set_command(result.command.rudder_cmd_deg, result.command.propeller_cmd)
             log.write_records(result.records)
             log.write_record(truth_record(truth))
+            log.write_record(truth_pose_record(truth))
             log.write_record(Record("/loop", t_tick, {"tick": tick, "latency_s": 0.0,
                                                       "exec_s": exec_s, "overrun": False}))
             if progress is not None:

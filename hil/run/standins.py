@@ -61,7 +61,7 @@ from drivers.mavlink_link import parse_url
 from drivers.transport import LineWriter
 from hil.config.strict_toml import ConfigError
 from hil.config.devices import DEVICE_NAMES, NMEA_SOURCES, Devices
-from hil.run.lockstep import build_plant, truth_record
+from hil.run.lockstep import build_plant, truth_pose_record, truth_record
 from hil.log.mcaplog import McapLog
 from hil.config.mission import Mission
 from hil.run.realtime import AsyncLogWriter, RealtimeLoop
@@ -379,6 +379,7 @@ class StandinDevices:
                 stream.sentences += 1
         if self._log is not None:
             self._log.put(truth_record(truth))
+            self._log.put(truth_pose_record(truth))
             self._log.put(Record("/actuators/state", truth.t_s,
                                  {"rudder_deg": truth.rudder_deg, "propeller": truth.propeller}))
 
