@@ -30,6 +30,32 @@ def positive_seconds(text: str) -> float:
     return value
 
 
+LIVE_DEFAULT = "127.0.0.1:8765"
+"""--live without an address: loopback only (a host must be named to serve the network)."""
+
+
+def live_address(text: str) -> tuple[str, int]:
+    """--live [HOST:]PORT → (host, port); an empty host is 127.0.0.1."""
+    host, _, port_text = text.rpartition(":")
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected [HOST:]PORT, got {text!r}") from None
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"port must be in 0..65535, got {text!r}")
+    return host.strip("[]") or "127.0.0.1", port
+
+
+def positive_factor(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+    return value
+
+
 def default_log_path(mission_name: str, logs_dir: Path) -> Path:
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     path = logs_dir / f"{mission_name}-{stamp}.mcap"

@@ -45,7 +45,7 @@ EXIT_SIGNAL_BASE = 128
 
 def register(commands: argparse._SubParsersAction) -> None:
     """Add ``run`` and ``devices`` to the `hil` command's subparsers."""
-    from hil.cli.common import positive_seconds
+    from hil.cli.common import LIVE_DEFAULT, live_address, positive_seconds
 
     run = commands.add_parser("run", help="sail a mission in real time on devices or stand-ins")
     run.add_argument("mission", nargs="?", help="mission TOML (with --sim default: silm-3leg)")
@@ -59,6 +59,10 @@ def register(commands: argparse._SubParsersAction) -> None:
     run.add_argument("--logs-dir", default="logs", help="directory for logs (default: logs)")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     run.add_argument("--no-status", action="store_true", help="no live status line on stderr")
+    run.add_argument("--live", nargs="?", const=live_address(LIVE_DEFAULT), type=live_address,
+                     metavar="[HOST:]PORT",
+                     help="serve the log's channels live over the Foxglove WebSocket protocol "
+                          f"(default {LIVE_DEFAULT}: loopback unless a host is given)")
     run.set_defaults(func=cmd_run, parser=run)
 
     devices = commands.add_parser("devices", help="the simulated boat's devices in real time")
@@ -86,7 +90,8 @@ def _device_names(text: str) -> tuple[str, ...]:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from hil.run.boat import BoatRun, stop_on_signals
-    from hil.cli.common import default_log_path
+    from hil.cli.common import UsageError, default_log_path
+    from hil.log.live import LiveError
     from hil.config.devices import load_devices
     from hil.config.mission import load_mission
 
@@ -113,13 +118,18 @@ def cmd_run(args: argparse.Namespace) -> int:
             metadata["standins"] = {"truth_log": str(truth_log),
                                     "served": json.dumps(standins.served)}
         boat = BoatRun(mission, devices, log_path, mode="hil-sim" if args.sim else "boat",
-                       status=status, metadata=metadata)
+                       status=status, metadata=metadata, live=args.live)
         with stop_on_signals(boat.stop):
-            result = boat.run(args.duration)
+            try:
+                result = boat.run(args.duration)
+            except LiveError as exc:
+                raise UsageError(f"--live: {exc}") from None
     finally:
         standin_summary = standins.close() if standins is not None else None
     summary = run_summary(result, truth_log, args.no_plots)
     summary["wall_seconds"] = time.perf_counter() - wall_start
+    if args.live is not None:
+        summary["live"] = {"host": args.live[0], "port": boat.live_port}
     if standin_summary is not None:
         summary["standins"] = standin_summary
     if args.json:

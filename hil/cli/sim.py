@@ -7,10 +7,12 @@ import json
 import time
 from pathlib import Path
 
-from hil.cli.common import default_log_path, positive_seconds
+from hil.cli.common import (LIVE_DEFAULT, UsageError, default_log_path, live_address,
+                            positive_factor, positive_seconds)
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
+    from hil.log.live import LiveError
     from hil.run.lockstep import run_lockstep
     from hil.config.mission import load_mission
     from hil.report.plots import write_plots
@@ -20,7 +22,11 @@ def cmd_sim(args: argparse.Namespace) -> int:
     if args.controller:
         mission = mission.with_controller(args.controller)
     log_path = Path(args.log) if args.log else default_log_path(mission.name, Path(args.logs_dir))
-    result = run_lockstep(mission, log_path, duration_s=args.duration)
+    pace = args.pace if args.pace is not None else (1.0 if args.live is not None else None)
+    try:
+        result = run_lockstep(mission, log_path, duration_s=args.duration, live=args.live, pace=pace)
+    except LiveError as exc:
+        raise UsageError(f"--live: {exc}") from None
     run = load_run(result.log_path)
     summary = summarize(run)
     summary["wall_seconds"] = result.wall_seconds
@@ -59,6 +65,12 @@ def register(commands: argparse._SubParsersAction) -> None:
     sim.add_argument("--log", help="log path (default: logs/<mission>-<UTC time>.mcap)")
     sim.add_argument("--logs-dir", default="logs", help="directory for logs (default: logs)")
     sim.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    sim.add_argument("--live", nargs="?", const=live_address(LIVE_DEFAULT), type=live_address,
+                     metavar="[HOST:]PORT",
+                     help="serve the log's channels live over the Foxglove WebSocket protocol "
+                          f"(default {LIVE_DEFAULT}) and pace the run (--pace, default 1)")
+    sim.add_argument("--pace", type=positive_factor, metavar="F",
+                     help="run at F times real time (default: as fast as possible; 1 with --live)")
     sim.set_defaults(func=cmd_sim)
 
     report = commands.add_parser("report", help="quality indices and plots of a recorded log")

@@ -74,6 +74,14 @@ MAVLINK_PREFIXES = ("/mavlink/in/", "/mavlink/out/")
 from the dialect's field definitions (drivers/mavlink_schema.py)."""
 
 
+SIM_ONLY_TOPICS = frozenset({"/sim/truth", "/sim/truth/pose"})
+MAVLINK_TOPICS = frozenset({"/mavlink/in", "/mavlink/out"})
+LOCKSTEP_TOPICS = tuple(topic for topic in SCHEMAS if topic not in MAVLINK_TOPICS)
+"""What a lockstep run writes (no actuator link); a run on devices writes the others but the
+simulated truth, and the per-type MAVLink topics."""
+DEVICE_RUN_TOPICS = tuple(topic for topic in SCHEMAS if topic not in SIM_ONLY_TOPICS)
+
+
 def schema_for(topic: str) -> dict[str, Any]:
     """The schema of a topic; topics outside the table get an open object schema named after them."""
     try:

@@ -62,6 +62,8 @@ from drivers.mavlink_schema import message_body
 from drivers.transport import LineReader
 from hil.config.devices import Devices
 from hil.run.intake import Intake
+from hil.log.contract import DEVICE_RUN_TOPICS
+from hil.log.live import LiveError, LiveServer, Tee
 from hil.log.mcaplog import McapLog
 from hil.config.mission import Mission
 from hil.run.realtime import AsyncLogWriter, RealtimeLoop, request_realtime_priority
@@ -185,7 +187,11 @@ class BoatRun:
     def __init__(self, mission: Mission, devices: Devices, log_path: str | Path, *,
                  mode: str = "boat", status: TextIO | None = None,
                  metadata: dict[str, dict[str, str]] | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 live: tuple[str, int] | None = None) -> None:
+        """live: (host, port) to serve the log's channels on over the Foxglove WebSocket protocol."""
+        self.live = live
+        self.live_port: int | None = None
         self.mission = mission
         self.devices = devices
         self.log_path = Path(log_path)
@@ -359,12 +365,23 @@ class BoatRun:
         metadata["devices"] = {"source_path": self.devices.source_path,
                                "toml": self.devices.source_text}
         metadata.update(self._extra_metadata)
-        self._writer = AsyncLogWriter(McapLog(self.log_path, metadata, epoch_ns=epoch_ns),
-                                      max_records=self.devices.loop.log_queue_records)
+        log: McapLog | Tee = McapLog(self.log_path, metadata, epoch_ns=epoch_ns)
+        if self.live is not None:  # served by the writer thread, never the loop's (hil/log/live.py)
+            try:
+                server = LiveServer(*self.live, epoch_ns=epoch_ns, topics=DEVICE_RUN_TOPICS)
+            except LiveError:
+                log.close()
+                raise
+            self.live_port = server.port
+            log = Tee(log, server)
+        self._writer = AsyncLogWriter(log, max_records=self.devices.loop.log_queue_records)
         self._log_event("info", "gateway.start",
                         f"mission {self.mission.name} at {self.mission.rate_hz:g} Hz, {self.mode}: "
                         f"dgps {self.devices.dgps.endpoint}, gyro {self.devices.gyro.endpoint}, "
                         f"actuators {self.devices.actuators.endpoint}")
+        if self.live_port is not None:
+            self._log_event("info", "gateway.live", f"live view (Foxglove WebSocket) on "
+                                                    f"ws://{self.live[0]}:{self.live_port}")
         readers = [LineReader(device.endpoint, device.name, self._line_sink(device.name),
                               self._on_driver_event, clock=self.run_clock)
                    for device in self.devices.nmea]

@@ -8,18 +8,25 @@ emission time), the actuators' actual state is sampled, the gateway steps, and i
 until the next tick (zero computation delay).
 
 The log is written by a child process (hil/log/logprocess.py), so the run uses both cores.
+
+Watching it (``hil sim --live``): with ``live=(host, port)`` the same records are also served over
+the Foxglove WebSocket protocol (hil/log/live.py), and with ``pace=F`` each tick waits until
+F × real time has passed since the start (F = 1: real time), so a viewer can follow the mission.
 """
 from __future__ import annotations
 
 import gc
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from hil.run.intake import Intake
+from hil.log.contract import LOCKSTEP_TOPICS
+from hil.log.live import LiveServer, Tee
 from hil.log.logprocess import LogProcess
 from hil.config.mission import Mission
 from hil.core.map_messages import TRUTH_BODY_FRAME, frame_transform
@@ -31,6 +38,15 @@ from sim.actuators import steady_state_propeller
 from sim.plant import BlueLadyPlant, PlantState
 from sim.sensors import DgpsSim, GyroSim
 from sim.truth import Truth
+
+
+@contextmanager
+def _closing(server: LiveServer | None) -> Iterator[None]:
+    try:
+        yield
+    finally:
+        if server is not None:
+            server.close()
 
 
 @dataclass(frozen=True)
@@ -90,7 +106,8 @@ def build_plant(mission: Mission) -> BlueLadyPlant:
 
 def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | None = None,
                  progress: Callable[[float], None] | None = None, *,
-                 sentence_filter: SentenceFilter | None = None) -> LockstepResult:
+                 sentence_filter: SentenceFilter | None = None,
+                 live: tuple[str, int] | None = None, pace: float | None = None) -> LockstepResult:
     """Sail the mission in simulated time until it finishes or duration_s (default: the mission's
     max_duration_s) has passed; every signal goes to the MCAP log at log_path. sentence_filter, if
     given, stands between the sensors and the gateway (see SentenceFilter)."""
@@ -102,7 +119,7 @@ def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | Non
     gc.freeze()
     gc.set_threshold(50_000, 50, 50)
     try:
-        return _sail(mission, log_path, duration_s, progress, sentence_filter)
+        return _sail(mission, log_path, duration_s, progress, sentence_filter, live, pace)
     finally:
         gc.set_threshold(*thresholds)
         gc.unfreeze()
@@ -110,7 +127,8 @@ def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | Non
 
 def _sail(mission: Mission, log_path: str | Path, duration_s: float,
           progress: Callable[[float], None] | None,
-          sentence_filter: SentenceFilter | None) -> LockstepResult:
+          sentence_filter: SentenceFilter | None, live: tuple[str, int] | None = None,
+          pace: float | None = None) -> LockstepResult:
     seed = mission.sim.seed
     plant = build_plant(mission)
     sensors = (("dgps", DgpsSim(mission.sim.dgps, mission.frame, np.random.default_rng([seed, 1]),
@@ -125,7 +143,11 @@ def _sail(mission: Mission, log_path: str | Path, duration_s: float,
     wall_start = time.perf_counter()
     tick = 0
     finished = False
-    with LogProcess(log_path, run_metadata(mission, "sim", epoch_ns), epoch_ns=epoch_ns) as log:
+    server = (LiveServer(*live, epoch_ns=epoch_ns, topics=LOCKSTEP_TOPICS) if live is not None
+              else None)
+    with LogProcess(log_path, run_metadata(mission, "sim", epoch_ns), epoch_ns=epoch_ns) as file_log, \
+            _closing(server):
+        log = Tee(file_log, server) if server is not None else file_log
         truth = plant.truth()
         in_flight.extend(poll_sensors(sensors, truth, sentence_filter))
         while True:
@@ -151,6 +173,10 @@ def _sail(mission: Mission, log_path: str | Path, duration_s: float,
                                                       "exec_s": exec_s, "overrun": False}))
             if progress is not None:
                 progress(t_tick)
+            if pace is not None:  # watched live: hold each tick to pace × real time
+                wait_s = wall_start + t_tick / pace - time.perf_counter()
+                if wait_s > 0.0:
+                    time.sleep(wait_s)
             if result.finished or t_tick >= duration_s - 1e-9:
                 finished = result.finished
                 break
