@@ -7,7 +7,8 @@ the XML definition: ``uint16_t``, ``float``, ``char`` …), ``array_lengths`` (0
 readers require:
 
 - integer C types → ``integer`` (with the type's range); ``float``/``double`` → ``number``;
-- ``char[N]`` → ``string`` (pymavlink decodes it so); other arrays → ``array`` of those items.
+- ``char``, ``char[N]`` → ``string`` (pymavlink decodes them so); other arrays → ``array`` of
+  those items (non-finite floats in a float array become 0.0: an array keeps its positions).
 
 Float fields are optional: MAVLink uses NaN for "no value" (e.g. the unused params of COMMAND_LONG)
 and JSON has no NaN, so a non-finite float is left out of the body. Every other field is required.
@@ -62,8 +63,8 @@ def message_schema(name: str) -> dict[str, Any]:
     properties: dict[str, Any] = {"mavpackettype": {"type": "string", "const": name}}
     required = ["mavpackettype"]
     for field, c_type, length in zip(cls.fieldnames, cls.fieldtypes, cls.array_lengths):
-        if c_type == "char" and length:
-            schema: dict[str, Any] = {"type": "string", "maxLength": length}
+        if c_type == "char":  # pymavlink decodes char and char[N] as text
+            schema: dict[str, Any] = {"type": "string", "maxLength": length or 1}
         elif length:
             schema = {"type": "array", "items": _item_schema(c_type), "maxItems": length}
         else:

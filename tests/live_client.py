@@ -50,7 +50,7 @@ def open_connection(uri: str, timeout_s: float = 30.0) -> ClientConnection:
     deadline = time.monotonic() + timeout_s
     while True:
         try:
-            return connect(uri, subprotocols=list(SUBPROTOCOLS), open_timeout=5, max_size=None)
+            return connect(uri, subprotocols=list(SUBPROTOCOLS), open_timeout=5, max_size=None, legacy=True)
         except (OSError, TimeoutError):
             if time.monotonic() > deadline:
                 raise
@@ -61,10 +61,11 @@ class LiveClient:
     """Subscribes to every channel the server advertises, on a thread of its own, and keeps what
     arrives (``received``) until close() or the server goes away."""
 
-    def __init__(self, uri: str, stall_after_s: float | None = None) -> None:
+    def __init__(self, uri: str, stall_after_s: float | None = None,
+                 connect_timeout_s: float = 30.0) -> None:
         """stall_after_s: subscribe to what is advertised until then, then stop reading (a stalled
         viewer whose socket stays open)."""
-        self.connection = open_connection(uri)
+        self.connection = open_connection(uri, connect_timeout_s)
         assert self.connection.subprotocol in SUBPROTOCOLS, self.connection.subprotocol
         self.received = Received()
         self._stall_at = None if stall_after_s is None else time.monotonic() + stall_after_s

@@ -33,16 +33,19 @@ def strict_json(data: bytes) -> Any:
 
 
 def multi_typed_fields(schema: Any, path: str = "$") -> list[str]:
-    """Paths in a schema whose "type" is not one string."""
+    """Paths of the (sub)schemas whose "type" is not one string (a field may be named "type")."""
+    if not isinstance(schema, dict):
+        return []
     found = []
-    if isinstance(schema, dict):
-        if "type" in schema and not isinstance(schema["type"], str):
-            found.append(f"{path}: type {schema['type']!r}")
-        for key, value in schema.items():
-            found += multi_typed_fields(value, f"{path}.{key}")
-    elif isinstance(schema, list):
-        for i, value in enumerate(schema):
-            found += multi_typed_fields(value, f"{path}[{i}]")
+    if "type" in schema and not isinstance(schema["type"], str):
+        found.append(f"{path}: type {schema['type']!r}")
+    for name, sub in schema.get("properties", {}).items():
+        found += multi_typed_fields(sub, f"{path}.{name}")
+    if "items" in schema:
+        found += multi_typed_fields(schema["items"], f"{path}[]")
+    for key in ("oneOf", "anyOf", "allOf"):
+        for k, sub in enumerate(schema.get(key, [])):
+            found += multi_typed_fields(sub, f"{path}.{key}[{k}]")
     return found
 
 

@@ -1,0 +1,235 @@
+"""What a viewer gets: the logs of `hil sim`, `hil run --sim` and `hil trial` as the viewers' readers
+take them, and the live view of a `hil run --sim` over the Foxglove WebSocket protocol, watched by a
+real protocol client (tests/live_client.py) and by one that stalls.
+
+One `hil run --sim --live PORT --duration 25` subprocess sails a short leg; the clients connect
+while it runs. Rates are compared with the run's own log (what arrived live over the time a client
+was subscribed, against what the log holds for that time), loosely: no wall-clock assertion.
+"""
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import jsonschema
+import pytest
+from mcap.reader import make_reader
+from mcap.writer import Writer
+
+from hil.log.contract import LOCATION_FIX
+from live_client import LiveClient
+from log_conformance import log_problems
+from support import free_port
+
+SAIL_SECONDS = 25.0
+WAIT_S = 150.0
+MISSION = """
+[mission]
+name = "live-leg"
+origin_lat_deg = 53.5960
+origin_lon_deg = 19.5630
+rate_hz = 10.0
+max_duration_s = 120.0
+
+[route]
+leg_speeds_m_s = [0.8]
+
+[[route.waypoint]]
+north_m = 0.0
+east_m = 0.0
+acceptance_radius_m = 10.0
+
+[[route.waypoint]]
+north_m = 60.0
+east_m = 0.0
+acceptance_radius_m = 10.0
+
+[sim]
+seed = 7
+
+[sim.initial]
+north_m = 0.0
+east_m = 3.0
+psi_deg = 0.0
+u_m_s = 0.8
+"""
+
+
+def hil(*args: str, cwd: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "hil.cli", *args], cwd=cwd, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env=dict(os.environ, MPLBACKEND="Agg"))
+
+
+def wait_for_server(process: subprocess.Popen, port: int, timeout_s: float) -> None:
+    """Until the live port accepts a connection; fail with the run's stderr if it exits first."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        if process.poll() is not None:
+            raise AssertionError(f"the run exited ({process.returncode}) before serving: "
+                                 f"{process.stderr.read()}")
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=1.0).close()
+            return
+        except OSError:
+            if time.monotonic() > deadline:
+                raise AssertionError(f"nothing served on port {port} within {timeout_s} s") from None
+            time.sleep(0.2)
+
+
+@pytest.fixture(scope="module")
+def live_sail(tmp_path_factory):
+    """The run, its summary, and what a reading and a stalled client received."""
+    workdir = tmp_path_factory.mktemp("live")
+    mission = workdir / "leg.toml"
+    mission.write_text(MISSION)
+    log = workdir / "live.mcap"
+    port = free_port(socket.SOCK_STREAM)
+    process = hil("run", str(mission), "--sim", "--duration", str(SAIL_SECONDS), "--json",
+                  "--no-plots", "--log", str(log), "--live", f"127.0.0.1:{port}", cwd=workdir)
+    try:
+        # the server opens when the gateway starts, after the stand-in devices are up
+        wait_for_server(process, port, WAIT_S)
+        reader = LiveClient(f"ws://127.0.0.1:{port}")
+        # connected, subscribed, then never reads again: a viewer on a frozen laptop
+        stalled = LiveClient(f"ws://127.0.0.1:{port}", stall_after_s=3.0)
+        out, err = process.communicate(timeout=WAIT_S)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+    received = reader.close()
+    stalled.close()
+    assert process.returncode == 0, err
+    return {"log": log, "summary": json.loads(out), "received": received, "port": port}
+
+
+def log_messages(path: Path) -> dict[str, list[tuple[int, bytes]]]:
+    out: dict[str, list[tuple[int, bytes]]] = {}
+    with open(path, "rb") as stream:
+        for _schema, channel, message in make_reader(stream).iter_messages():
+            out.setdefault(channel.topic, []).append((message.log_time, message.data))
+    return out
+
+
+def test_live_client_sees_every_channel_of_the_log_at_its_rate(live_sail):
+    received, logged = live_sail["received"], log_messages(live_sail["log"])
+    advertised = {channel.topic: channel for channel in received.channels.values()}
+    assert set(logged) <= set(advertised), set(logged) - set(advertised)
+    assert {"/mavlink/in/SERVO_OUTPUT_RAW", "/mavlink/out/RC_CHANNELS_OVERRIDE",
+            "/estimate/pose", "/estimate/fix", "/route"} <= set(logged)
+    for topic, rows in logged.items():
+        channel = advertised[topic]
+        assert channel.encoding == "json" and channel.schema_encoding == "jsonschema"
+        validator = jsonschema.Draft202012Validator(channel.schema)
+        live = received.messages[topic]
+        for _t, _arrived, payload in live:
+            validator.validate(json.loads(payload))
+        # the live messages are the log's, byte for byte
+        assert {(t, p) for t, _a, p in live} <= set(rows), topic
+        if topic == "/route":
+            assert live, "the route is sent again to a viewer that subscribes after it was written"
+            continue
+        times = [t for t, _ in rows]
+        if len(times) < 20:
+            continue  # events: too few to speak of a rate
+        # over the time the client was subscribed, it got (nearly) all the log has
+        first, last = min(t for t, _a, _p in live), max(t for t, _a, _p in live)
+        in_window = sum(first <= t <= last for t in times)
+        span_s = (last - first) * 1e-9
+        assert span_s > SAIL_SECONDS / 2, (topic, span_s)
+        assert len(live) >= 0.95 * in_window, (topic, len(live), in_window)
+
+
+def test_a_stalled_viewer_never_delays_the_loop(live_sail):
+    loop = live_sail["summary"]["loop"]
+    assert live_sail["summary"]["live"]["port"] == live_sail["port"]
+    assert loop["dropped_records"] == 0  # the writer thread that serves the live view kept up
+    assert len(log_messages(live_sail["log"])["/loop"]) == loop["ticks"]
+    assert loop["ticks"] >= 0.95 * SAIL_SECONDS * 10
+
+
+def test_live_port_taken_is_one_line_and_status_2(tmp_path):
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        process = hil("sim", "--duration", "5", "--no-plots", "--log", str(tmp_path / "x.mcap"),
+                      "--live", f"127.0.0.1:{port}", cwd=tmp_path)
+        out, err = process.communicate(timeout=120)
+    assert process.returncode == 2
+    assert err.count("\n") == 1 and f"127.0.0.1:{port}" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("bad", ["host:", "host:port", "99999"])
+def test_bad_live_address_is_a_usage_error(tmp_path, bad):
+    process = hil("sim", "--live", bad, cwd=tmp_path)
+    _out, err = process.communicate(timeout=60)
+    assert process.returncode == 2 and err.count("\n") == 1 and "--live" in err
+
+
+# --- the logs, as the viewers' readers take them ---------------------------------------------
+
+def assert_viewer_readable(path: Path) -> Counter:
+    problems, counts = log_problems(path)
+    assert not problems, "\n".join(problems)
+    return counts
+
+
+def test_hil_run_sim_log_is_viewer_readable(live_sail):
+    counts = assert_viewer_readable(live_sail["log"])
+    assert counts["/mavlink/in/SERVO_OUTPUT_RAW"] > 0 and counts["/estimate/pose"] > 0
+    truth = Path(live_sail["summary"]["truth_log"])
+    assert assert_viewer_readable(truth)["/sim/truth/pose"] > 0
+
+
+def test_hil_sim_log_is_viewer_readable(tmp_path):
+    log = tmp_path / "sim.mcap"
+    process = hil("sim", "--duration", "150", "--no-plots", "--json", "--log", str(log), cwd=tmp_path)
+    _out, err = process.communicate(timeout=300)
+    assert process.returncode == 0, err
+    counts = assert_viewer_readable(log)
+    for topic in ("/dgps/fix", "/estimate/fix", "/estimate/pose", "/sim/truth/pose", "/route",
+                  "/gyro/heading", "/events"):
+        assert counts[topic] > 0, topic
+
+
+def test_hil_trial_log_is_viewer_readable(tmp_path):
+    log = tmp_path / "trial.mcap"
+    process = hil("trial", "zigzag", "--duration", "60", "--json", "--log", str(log), cwd=tmp_path)
+    _out, err = process.communicate(timeout=300)
+    assert process.returncode == 0, err
+    assert assert_viewer_readable(log)["/estimate/pose"] > 0
+
+
+def test_the_checks_find_what_viewers_refuse(tmp_path):
+    """A log with the faults the issue found: each is reported."""
+    path = tmp_path / "bad.mcap"
+    with open(path, "wb") as stream:
+        writer = Writer(stream)
+        writer.start()
+        heading = json.dumps({"title": "hil.Heading", "type": "object",
+                              "properties": {"rate_of_turn_deg_s": {"type": ["number", "null"]}}})
+        cut = dict(LOCATION_FIX, required=[])
+        ids = [writer.register_schema(name, "jsonschema", data.encode())
+               for name, data in (("hil.Heading", heading), ("hil.Heading", heading),
+                                  ("foxglove.LocationFix", json.dumps(cut)))]
+        channels = [writer.register_channel(topic, "json", schema_id)
+                    for topic, schema_id in (("/gyro/heading", ids[0]), ("/other", ids[1]),
+                                             ("/dgps/fix", ids[2]))]
+        writer.add_message(channels[0], 1, b'{"rate_of_turn_deg_s": NaN}', 1)
+        writer.add_message(channels[2], 2, b'{"latitude": "north"}', 2)
+        writer.finish()
+    problems, _ = log_problems(path)
+    text = "\n".join(problems)
+    assert "written twice" in text
+    assert "type ['number', 'null']" in text
+    assert "not the published foxglove schema" in text
+    assert "NaN is not JSON" in text
+    assert "/dgps/fix at 2" in text
