@@ -16,6 +16,11 @@ compiler those columns are left out.
 
     .venv/bin/python tests/bench/bench_loop.py                 # 10 minutes per case (the issue's)
     .venv/bin/python tests/bench/bench_loop.py --duration 60   # a quicker look
+    .venv/bin/python tests/bench/bench_loop.py --rates 50 --loads idle,viewer,stalled --duration 120
+
+Loads: ``idle``; ``hog`` (the CPU hog); ``viewer``: the run serves ``--live`` and a Foxglove
+WebSocket client (tests/live_client.py) subscribed to every channel reads all of it; ``stalled``: the
+same client subscribes to everything and then stops reading, its socket left open.
 
 Target at 50 Hz: p99 <= 1 ms, p99.9 <= 3 ms, no overrun.
 """
@@ -25,6 +30,7 @@ import argparse
 import json
 import os
 import re
+import socket
 import subprocess
 import sys
 import tempfile
@@ -34,9 +40,13 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/: the live client
+
 from hil.log.mcaplog import read_messages
 from hil.config.mission import bundled_mission_path
+from live_client import LiveClient  # noqa: E402
 from machine_probe import build_probe, probing
+from support import free_port  # noqa: E402
 
 PROBE_PRIORITY = 11     # above the gateway's SCHED_FIFO 10: the gateway's own work never delays it
 
@@ -69,17 +79,40 @@ def mission_at(rate_hz: float, directory: Path) -> Path:
     return path
 
 
-def run_case(rate_hz: float, hog: bool, duration_s: float, directory: Path,
+def run_gateway(command: list[str], viewer: str | None, timeout_s: float) -> tuple[dict, int]:
+    """Run `hil run ...`; with viewer "viewer" or "stalled", serve --live and connect a client.
+    Returns the run's summary and the messages the client received."""
+    client, received = None, 0
+    if viewer is not None:
+        port = free_port(socket.SOCK_STREAM)
+        command = command + ["--live", f"127.0.0.1:{port}"]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        if viewer is not None:
+            client = LiveClient(f"ws://127.0.0.1:{port}", connect_timeout_s=120.0,
+                                stall_after_s=5.0 if viewer == "stalled" else None)
+        out, err = process.communicate(timeout=timeout_s)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+        if client is not None:
+            received = sum(len(m) for m in client.close().messages.values())
+    if process.returncode != 0:
+        raise RuntimeError(f"hil run failed ({process.returncode}): {err.strip()[-500:]}")
+    return json.loads(out), received
+
+
+def run_case(rate_hz: float, load: str, duration_s: float, directory: Path,
              probe: Path | None, explain: bool = False) -> dict:
-    log = directory / f"loop-{rate_hz:g}hz-{'hog' if hog else 'idle'}.mcap"
-    with cpu_hog(hog), probing(probe, 1.0 / rate_hz, duration_s + 120.0, PROBE_PRIORITY) as bare:
-        done = subprocess.run([sys.executable, "-m", "hil.cli", "run", str(mission_at(rate_hz, directory)),
-                               "--sim", "--duration", repr(duration_s), "--json", "--no-plots",
-                               "--no-status", "--log", str(log)],
-                              capture_output=True, text=True, timeout=duration_s + 120.0)
-    if done.returncode != 0:
-        raise RuntimeError(f"hil run failed ({done.returncode}): {done.stderr.strip()[-500:]}")
-    summary = json.loads(done.stdout)
+    log = directory / f"loop-{rate_hz:g}hz-{load}.mcap"
+    viewer = load if load in ("viewer", "stalled") else None
+    with cpu_hog(load == "hog"), probing(probe, 1.0 / rate_hz, duration_s + 120.0,
+                                         PROBE_PRIORITY) as bare:
+        summary, received = run_gateway(
+            [sys.executable, "-m", "hil.cli", "run", str(mission_at(rate_hz, directory)),
+             "--sim", "--duration", repr(duration_s), "--json", "--no-plots", "--no-status",
+             "--log", str(log)], viewer, duration_s + 180.0)
     stamped = [(t, m) for _, t, m in read_messages(log, ["/loop"])]
     ticks = [m for _, m in stamped]
     lateness_ms = np.array([m["latency_s"] for m in ticks]) * 1e3
@@ -95,7 +128,10 @@ def run_case(rate_hz: float, hog: bool, duration_s: float, directory: Path,
                    "bare_cpus": len(bare.ticks)}
         if explain:
             print_overruns(stamped, bare)
-    return machine | {"rate_hz": rate_hz, "load": "CPU hog" if hog else "idle", "ticks": len(ticks),
+    load_name = {"hog": "CPU hog", "viewer": "live viewer subscribed to all",
+                 "stalled": "live viewer stalled"}.get(load, load)
+    return machine | {"rate_hz": rate_hz, "load": load_name, "ticks": len(ticks),
+            "live_messages_received": received,
             "p50_ms": float(np.percentile(lateness_ms, 50)),
             "p99_ms": float(np.percentile(lateness_ms, 99)),
             "p999_ms": float(np.percentile(lateness_ms, 99.9)),
@@ -120,8 +156,9 @@ def print_overruns(stamped: list[tuple[int, dict]], bare) -> None:
 
 def markdown(rows: list[dict], duration_s: float, load_before: tuple[float, ...]) -> str:
     probed = all("bare_overruns" in r for r in rows)
-    head = "| rate | load | ticks | lateness p50 | p99 | p99.9 | max | overruns | exec p99 |"
-    rule = "|---:|---|---:|---:|---:|---:|---:|---:|---:|"
+    head = ("| rate | load | ticks | lateness p50 | p99 | p99.9 | max | overruns | exec p99 | "
+            "log records dropped | live messages received |")
+    rule = "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     if probed:
         head += " overruns during a machine stall | bare C loop: overruns | max |"
         rule += "---:|---:|---:|"
@@ -129,7 +166,8 @@ def markdown(rows: list[dict], duration_s: float, load_before: tuple[float, ...]
     for r in rows:
         line = (f"| {r['rate_hz']:g} Hz | {r['load']} | {r['ticks']} | {r['p50_ms']:.3f} ms | "
                 f"{r['p99_ms']:.3f} ms | {r['p999_ms']:.3f} ms | {r['max_ms']:.3f} ms | "
-                f"{r['overruns']} | {r['exec_p99_ms']:.3f} ms |")
+                f"{r['overruns']} | {r['exec_p99_ms']:.3f} ms | {r['dropped_records']} | "
+                f"{r['live_messages_received']} |")
         if probed:
             line += (f" {r['machine_overruns']} of {r['overruns']} | {r['bare_overruns']} | "
                      f"{r['bare_max_ms']:.3f} ms |")
@@ -151,7 +189,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=600.0, help="seconds per case (600)")
     parser.add_argument("--rates", default="10,50,100", help="loop rates in Hz (10,50,100)")
-    parser.add_argument("--loads", default="idle,hog", help="idle, hog or both (idle,hog)")
+    parser.add_argument("--loads", default="idle,hog",
+                        help="comma-separated idle, hog, viewer, stalled (idle,hog)")
     parser.add_argument("--json", action="store_true", help="also print the rows as JSON")
     parser.add_argument("--explain", action="store_true",
                         help="list each overrun beside the bare loop's stalls (stderr)")
@@ -164,7 +203,7 @@ def main(argv: list[str] | None = None) -> int:
         for load in loads:
             for rate in rates:
                 started = time.perf_counter()
-                rows.append(run_case(rate, load == "hog", args.duration, Path(tmp), probe,
+                rows.append(run_case(rate, load, args.duration, Path(tmp), probe,
                                      args.explain))
                 print(f"{rate:g} Hz {load}: {time.perf_counter() - started:.0f} s", file=sys.stderr)
     print(markdown(rows, args.duration, load_before))
