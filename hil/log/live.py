@@ -8,10 +8,9 @@ log. Default address 127.0.0.1:8765: loopback, unless the operator names a host.
 
 Never delaying the loop: ``channel.log`` only serializes into the SDK's per-client queues (Rust);
 the SDK's own threads send from them, and when a client is slow its queue (message_backlog_size
-messages) drops its oldest messages instead of growing or blocking. The gateway never calls this on
-the loop's thread anyway: on the boat the log writer thread tees records here
-(hil/run/realtime.py AsyncLogWriter with ``Tee``); in paced lockstep the single thread calls it
-between ticks.
+messages) drops its oldest messages instead of growing or blocking. But the call holds the GIL, so
+the gateway runs this server in a process of its own (hil/log/liveprocess.py), fed by the log
+writer thread through a queue and a pipe; the loop's thread never touches it.
 """
 from __future__ import annotations
 
@@ -125,7 +124,7 @@ class Tee:
     """The log's writing interface over two writers: each record goes to both, close closes both.
     Used by the boat's log writer thread to serve the live view from the records it logs."""
 
-    def __init__(self, log: Any, live: LiveServer) -> None:
+    def __init__(self, log: Any, live: Any) -> None:
         self.log, self.live = log, live
 
     @property

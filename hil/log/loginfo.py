@@ -4,7 +4,7 @@ rates, duration, gaps, software version and mission. And the progress bar of lon
 Per topic: count, first and last log time, mean rate = (count − 1) / (last − first) (Hz), the median
 and largest interval between consecutive messages (s), and its gaps: intervals longer than
 ``GAP_FACTOR`` times the topic's median interval and at least ``MIN_GAP_S``. Event-driven topics
-(/events) have no regular rate and get no gaps. Times are log times (ns since the epoch), reported
+(/events, /route) have no regular rate and get no gaps. Times are log times (ns since the epoch), reported
 in seconds from the log's first message.
 
 A file that does not end with the MCAP magic was cut short (a crash, a full disk, a copy in
@@ -30,7 +30,7 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 GAP_FACTOR = 5.0
 MIN_GAP_S = 0.5
 MAX_GAPS_LISTED = 10
-EVENT_TOPICS = frozenset({"/events"})
+EVENT_TOPICS = frozenset({"/events", "/route"})  # /route: at the start and on a leg change
 
 Progress = Callable[[int, int], None]
 """progress(done, total): called now and then during a long scan or replay."""

@@ -63,7 +63,8 @@ from drivers.transport import LineReader
 from hil.config.devices import Devices
 from hil.run.intake import Intake
 from hil.log.contract import DEVICE_RUN_TOPICS
-from hil.log.live import LiveError, LiveServer, Tee
+from hil.log.live import LiveError, Tee
+from hil.log.liveprocess import LiveProcess
 from hil.log.mcaplog import McapLog
 from hil.config.mission import Mission
 from hil.run.realtime import AsyncLogWriter, RealtimeLoop, request_realtime_priority
@@ -368,7 +369,7 @@ class BoatRun:
         log: McapLog | Tee = McapLog(self.log_path, metadata, epoch_ns=epoch_ns)
         if self.live is not None:  # served by the writer thread, never the loop's (hil/log/live.py)
             try:
-                server = LiveServer(*self.live, epoch_ns=epoch_ns, topics=DEVICE_RUN_TOPICS)
+                server = LiveProcess(*self.live, epoch_ns=epoch_ns, topics=DEVICE_RUN_TOPICS)
             except LiveError:
                 log.close()
                 raise

@@ -26,7 +26,8 @@ import numpy as np
 
 from hil.run.intake import Intake
 from hil.log.contract import LOCKSTEP_TOPICS
-from hil.log.live import LiveServer, Tee
+from hil.log.live import Tee
+from hil.log.liveprocess import LiveProcess
 from hil.log.logprocess import LogProcess
 from hil.config.mission import Mission
 from hil.core.map_messages import TRUTH_BODY_FRAME, frame_transform
@@ -41,7 +42,7 @@ from sim.truth import Truth
 
 
 @contextmanager
-def _closing(server: LiveServer | None) -> Iterator[None]:
+def _closing(server: LiveProcess | None) -> Iterator[None]:
     try:
         yield
     finally:
@@ -143,7 +144,7 @@ def _sail(mission: Mission, log_path: str | Path, duration_s: float,
     wall_start = time.perf_counter()
     tick = 0
     finished = False
-    server = (LiveServer(*live, epoch_ns=epoch_ns, topics=LOCKSTEP_TOPICS) if live is not None
+    server = (LiveProcess(*live, epoch_ns=epoch_ns, topics=LOCKSTEP_TOPICS) if live is not None
               else None)
     with LogProcess(log_path, run_metadata(mission, "sim", epoch_ns), epoch_ns=epoch_ns) as file_log, \
             _closing(server):
