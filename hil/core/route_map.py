@@ -9,6 +9,8 @@ Features, in order:
   acceptance R_k (eq. 5), CIRCLE_VERTICES points on the local tangent plane, closed.
 
 Coordinates are [longitude, latitude] in degrees (RFC 7946 order), from the mission's LocalFrame.
+Legs and circles carry ``style`` (Leaflet path options, which the Foxglove/Lichtblick Map applies):
+thin lines, the active leg thicker, circles lightly filled, so the fixes on top stay visible.
 Plain code, no I/O: the step emits it on /route at its first tick and whenever the active leg changes.
 """
 from __future__ import annotations
@@ -44,7 +46,8 @@ def route_geojson(route: Route, frame: LocalFrame, active_leg: int | None = None
             "kind": "leg", "leg": leg, "from": waypoint_name(leg), "to": waypoint_name(leg + 1),
             "name": f"leg {leg}: {waypoint_name(leg)} to {waypoint_name(leg + 1)}",
             "speed_set_m_s": route.leg_speeds_m_s[leg], "course_deg": route.leg_course_deg(leg),
-            "length_m": route.leg_length_m(leg), "active": leg == active_leg},
+            "length_m": route.leg_length_m(leg), "active": leg == active_leg,
+            "style": {"weight": 4 if leg == active_leg else 2, "opacity": 0.7}},
             "geometry": {"type": "LineString",
                          "coordinates": [_lon_lat(frame, n0, e0), _lon_lat(frame, n1, e1)]}})
     for index, ((north, east), radius) in enumerate(zip(route.waypoints_m, route.acceptance_radii_m)):
@@ -60,6 +63,7 @@ def route_geojson(route: Route, frame: LocalFrame, active_leg: int | None = None
         # RFC 7946: exterior rings counter-clockwise; angle a runs clockwise from north, so reverse
         features.append({"type": "Feature",
                          "properties": {"kind": "acceptance", "name": f"{name} acceptance",
-                                        "acceptance_radius_m": radius},
+                                        "acceptance_radius_m": radius,
+                                        "style": {"weight": 1, "fillOpacity": 0.1}},
                          "geometry": {"type": "Polygon", "coordinates": [ring[::-1]]}})
     return json.dumps({"type": "FeatureCollection", "features": features}, separators=(",", ":"))

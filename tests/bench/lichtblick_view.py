@@ -64,6 +64,19 @@ def sail(log: Path, duration_s: float) -> None:
         raise RuntimeError(f"hil sim failed: {done.stderr.strip()[-400:]}")
 
 
+def seek_time(log: Path) -> str:
+    """RFC 3339 time one second before the log's end: the viewer opens there, so the Map shows
+    the whole track and the Log panel every event."""
+    from datetime import datetime, timezone
+
+    from mcap.reader import make_reader
+
+    with open(log, "rb") as stream:
+        end_ns = make_reader(stream).get_summary().statistics.message_end_time
+    when = datetime.fromtimestamp((end_ns - 1_000_000_000) / 1e9, tz=timezone.utc)
+    return when.isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
+
 def panel_titles(layout: dict) -> list[str]:
     return [config.get("lichtblickPanelTitle", panel_id)
             for panel_id, config in layout["configById"].items()]
@@ -98,8 +111,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--lichtblick", type=Path, default=ROOT.parent / "shared" / "lichtblick",
                         help="directory with lichtblick-web.tar.gz, serve.py, shot.js, package.json")
-    parser.add_argument("--duration", type=float, default=300.0, help="simulated seconds (300)")
-    parser.add_argument("--wait", type=float, default=60.0, help="seconds the viewer gets (60)")
+    parser.add_argument("--duration", type=float, default=600.0, help="simulated seconds (600)")
+    parser.add_argument("--wait", type=float, default=120.0, help="seconds the viewer gets (120)")
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "img" / "lichtblick.png")
     parser.add_argument("--width", type=int, default=1200, help="width of the written PNG (1200)")
     args = parser.parse_args(argv)
@@ -130,7 +143,8 @@ def main(argv: list[str] | None = None) -> int:
             wait_for_port(port)
             base = f"http://127.0.0.1:{port}"
             url = (f"{base}/?ds=remote-file&ds.url={quote(base + '/bluelady.mcap', safe='')}"
-                   f"&layoutUrl={quote(base + '/layout.json', safe='')}")
+                   f"&layoutUrl={quote(base + '/layout.json', safe='')}"
+                   f"&time={quote(seek_time(web / 'bluelady.mcap'), safe='')}")
             shot = tmp / "shot.png"
             subprocess.run(["node", "shot.js", url, str(shot), repr(args.wait), "console.log"],
                            cwd=driver, check=True, capture_output=True, timeout=args.wait + 180,
