@@ -22,9 +22,10 @@ counted (``restamped``), so the rule holds without exception. The step's command
 
 Logged: the step's records, ``/loop`` per tick (``latency_s`` = start − deadline, ``exec_s``,
 ``overrun``), ``/mavlink/in`` and ``/mavlink/out`` (every message) and ``/mavlink/in/<TYPE>``,
-``/mavlink/out/<TYPE>`` (the same, per type: drivers/mavlink_schema.py), and on ``/events`` the drivers' events (``dgps.lost``, ``dgps.reopened``, ``mavlink.link_lost`` ...), the
-run's own (``gateway.start``, ``gateway.scheduling``, ``gateway.stop``) and the alarms of the first
-failsafes beyond the step's (which handles DGPS and heading loss from the sample times):
+``/mavlink/out/<TYPE>`` (the same, per type: drivers/mavlink_schema.py), and on ``/events`` the
+drivers' events (``dgps.lost``, ``dgps.reopened``, ``mavlink.link_lost`` ...), the run's own
+(``gateway.start``, ``gateway.live``, ``gateway.scheduling``, ``gateway.stop``) and the alarms of
+the first failsafes beyond the step's (which handles DGPS and heading loss from the sample times):
 
 - ``failsafe.actuator_link_lost`` / ``failsafe.actuator_link_regained``: no vehicle heartbeat for the
   devices file's link_timeout_s; the link keeps sending and reopens its transport by itself;
@@ -34,6 +35,9 @@ failsafes beyond the step's (which handles DGPS and heading loss from the sample
 - stop (SIGINT, SIGTERM, the duration, the last waypoint): rudder midships and propeller stop are
   commanded, then the link, the readers and the log are closed in that order, so the log holds the
   stop commands as sent.
+
+Live view (``live=(host, port)``): the log writer thread also hands every record to the live view's
+process (hil/log/liveprocess.py), which serves it over the Foxglove WebSocket protocol.
 
 Timing policy: after start-up the loop thread asks for SCHED_FIFO (devices file
 ``loop.realtime_priority``) and, when granted, puts the run's helper threads (readers, link, log
