@@ -289,7 +289,9 @@ def _gga(message: NMEAMessage, fields: list[str], t_s: float) -> PositionFix:
     return PositionFix(t_s=t_s, lat_deg=lat_deg, lon_deg=lon_deg, quality=quality,
                        num_satellites=None if satellites is None else int(satellites),
                        hdop=_optional(getattr(message, "HDOP", ""), 0.0),
-                       utc_s=_utc_s(message, fields))
+                       utc_s=_utc_s(message, fields),
+                       altitude_msl_m=_optional(getattr(message, "alt", ""), -1e4, 1e5),
+                       geoid_separation_m=_optional(getattr(message, "sep", ""), -200.0, 200.0))
 
 
 RMC_MODES = "ADEFMNPRSV"
@@ -327,7 +329,8 @@ def _rmc(message: NMEAMessage, fields: list[str], t_s: float) -> CourseSpeed:
 def _gst(message: NMEAMessage, fields: list[str], t_s: float) -> PositionSigma:
     return PositionSigma(t_s=t_s, sigma_lat_m=_number(message.stdLat, 0.0),
                          sigma_lon_m=_number(message.stdLong, 0.0),
-                         utc_s=_utc_s(message, fields))
+                         utc_s=_utc_s(message, fields),
+                         sigma_alt_m=_optional(getattr(message, "stdAlt", ""), 0.0))
 
 
 def _hdt(message: NMEAMessage, fields: list[str], t_s: float) -> Heading:

@@ -25,10 +25,11 @@ actuator link as STATUSTEXT, and the track state (cross-track, distance to waypo
 mode) as NAMED_VALUE_FLOAT at 1 Hz, for a ground station connected to the autopilot.
 
 Logged: the step's records, ``/loop`` per tick (``latency_s`` = start − deadline, ``exec_s``,
-``overrun``), ``/mavlink/in`` and ``/mavlink/out`` (every message, pymavlink's to_dict), and on
-``/events`` the drivers' events (``dgps.lost``, ``dgps.reopened``, ``mavlink.link_lost`` ...), the
-run's own (``gateway.start``, ``gateway.scheduling``, ``gateway.stop``) and the alarms of the first
-failsafes beyond the step's (which handles DGPS and heading loss from the sample times):
+``overrun``), ``/mavlink/in`` and ``/mavlink/out`` (every message) and ``/mavlink/in/<TYPE>``,
+``/mavlink/out/<TYPE>`` (the same, per type: drivers/mavlink_schema.py), and on ``/events`` the
+drivers' events (``dgps.lost``, ``dgps.reopened``, ``mavlink.link_lost`` ...), the run's own
+(``gateway.start``, ``gateway.live``, ``gateway.scheduling``, ``gateway.stop``) and the alarms of
+the first failsafes beyond the step's (which handles DGPS and heading loss from the sample times):
 
 - ``failsafe.actuator_link_lost`` / ``failsafe.actuator_link_regained``: no vehicle heartbeat for the
   devices file's link_timeout_s; the link keeps sending and reopens its transport by itself;
@@ -38,6 +39,9 @@ failsafes beyond the step's (which handles DGPS and heading loss from the sample
 - stop (SIGINT, SIGTERM, the duration, the last waypoint): rudder midships and propeller stop are
   commanded, then the link, the readers and the log are closed in that order, so the log holds the
   stop commands as sent.
+
+Live view (``live=(host, port)``): the log writer thread also hands every record to the live view's
+process (hil/log/liveprocess.py), which serves it over the Foxglove WebSocket protocol.
 
 Timing policy: after start-up the loop thread asks for SCHED_FIFO (devices file
 ``loop.realtime_priority``) and, when granted, puts the run's helper threads (readers, link, log
@@ -64,10 +68,14 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from drivers.mavlink_link import MavlinkActuatorLink
+from drivers.mavlink_schema import message_body
 from drivers.transport import LineReader
 from hil.config.devices import Devices
 from hil.run.groundstation import GroundStationFeed
 from hil.run.intake import Intake
+from hil.log.contract import DEVICE_RUN_TOPICS
+from hil.log.live import LiveError, Tee
+from hil.log.liveprocess import LiveProcess
 from hil.log.mcaplog import McapLog
 from hil.config.mission import Mission
 from hil.run.health import OverrunStreak, RunHealth
@@ -260,7 +268,11 @@ class BoatRun:
     def __init__(self, mission: Mission, devices: Devices, log_path: str | Path, *,
                  mode: str = "boat", status: TextIO | None = None,
                  metadata: dict[str, dict[str, str]] | None = None,
-                 clock: Callable[[], float] = time.monotonic, keys: TextIO | None = None) -> None:
+                 clock: Callable[[], float] = time.monotonic, keys: TextIO | None = None,
+                 live: tuple[str, int] | None = None) -> None:
+        """live: (host, port) to serve the log's channels on over the Foxglove WebSocket protocol."""
+        self.live = live
+        self.live_port: int | None = None
         self.mission = mission
         self.devices = devices
         self.log_path = Path(log_path)
@@ -384,7 +396,10 @@ class BoatRun:
 
     def _on_mavlink(self, direction: str, t_s: float, fields: dict[str, Any]) -> None:
         if self._writer is not None:
-            self._writer.put(Record(f"/mavlink/{direction}", quantize_s(t_s), fields))
+            # the same body on the one topic of every type and on the type's own (its schema's form)
+            body, t_s = message_body(fields), quantize_s(t_s)
+            self._writer.put(Record(f"/mavlink/{direction}", t_s, body))
+            self._writer.put(Record(f"/mavlink/{direction}/{body['mavpackettype']}", t_s, body))
 
     # -- the tick (the loop's thread) ----------------------------------------------------------
     def _take_lines(self, t_tick: float, samples: list[Sample]) -> None:
@@ -484,15 +499,26 @@ class BoatRun:
                                "toml": self.devices.source_text}
         metadata.update(self._extra_metadata)
         durability = self.devices.log
-        self._writer = AsyncLogWriter(McapLog(self.log_path, metadata, epoch_ns=epoch_ns,
-                                              chunk_s=durability.chunk_s,
-                                              reorder_window_s=durability.reorder_window_s,
-                                              fsync_period_s=durability.fsync_period_s),
-                                      max_records=self.devices.loop.log_queue_records)
+        log: McapLog | Tee = McapLog(self.log_path, metadata, epoch_ns=epoch_ns,
+                                     chunk_s=durability.chunk_s,
+                                     reorder_window_s=durability.reorder_window_s,
+                                     fsync_period_s=durability.fsync_period_s)
+        if self.live is not None:  # served by the writer thread, never the loop's (hil/log/live.py)
+            try:
+                server = LiveProcess(*self.live, epoch_ns=epoch_ns, topics=DEVICE_RUN_TOPICS)
+            except LiveError:
+                log.close()
+                raise
+            self.live_port = server.port
+            log = Tee(log, server)
+        self._writer = AsyncLogWriter(log, max_records=self.devices.loop.log_queue_records)
         self._log_event("info", "gateway.start",
                         f"mission {self.mission.name} at {self.mission.rate_hz:g} Hz, {self.mode}: "
                         f"dgps {self.devices.dgps.endpoint}, gyro {self.devices.gyro.endpoint}, "
                         f"actuators {self.devices.actuators.endpoint}")
+        if self.live_port is not None:
+            self._log_event("info", "gateway.live", f"live view (Foxglove WebSocket) on "
+                                                    f"ws://{self.live[0]}:{self.live_port}")
         readers = self._readers = [
             LineReader(device.endpoint, device.name, self._line_sink(device.name),
                        self._on_driver_event, clock=self.run_clock)

@@ -8,12 +8,17 @@ emission time), the actuators' actual state is sampled, the gateway steps, and i
 until the next tick (zero computation delay).
 
 The log is written by a child process (hil/log/logprocess.py), so the run uses both cores.
+
+Watching it (``hil sim --live``): with ``live=(host, port)`` the same records are also served over
+the Foxglove WebSocket protocol (hil/log/live.py), and with ``pace=F`` each tick waits until
+F × real time has passed since the start (F = 1: real time), so a viewer can follow the mission.
 """
 from __future__ import annotations
 
 import gc
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -21,8 +26,12 @@ from typing import Any, Protocol
 import numpy as np
 
 from hil.run.intake import Intake
+from hil.log.contract import LOCKSTEP_TOPICS
+from hil.log.live import Tee
+from hil.log.liveprocess import LiveProcess
 from hil.log.logprocess import LogProcess
 from hil.config.mission import Mission
+from hil.core.map_messages import TRUTH_BODY_FRAME, frame_transform
 from hil.core.records import Record, quantize_s
 from hil.log.runmeta import run_metadata
 from hil.base.samples import ActuatorCommand, ActuatorState
@@ -31,6 +40,15 @@ from sim.actuators import steady_state_propeller
 from sim.plant import BlueLadyPlant, PlantState
 from sim.sensors import DgpsSim, GyroSim
 from sim.truth import Truth
+
+
+@contextmanager
+def _closing(server: LiveProcess | None) -> Iterator[None]:
+    try:
+        yield
+    finally:
+        if server is not None:
+            server.close()
 
 
 @dataclass(frozen=True)
@@ -55,6 +73,13 @@ def truth_record(truth: Truth, t_s: float | None = None) -> Record:
     return Record("/sim/truth", quantize_s(truth.t_s if t_s is None else t_s), {
         "x_m": truth.north_m, "y_m": truth.east_m, "psi_deg": truth.psi_deg,
         "u_m_s": truth.u_m_s, "v_m_s": truth.v_m_s, "r_deg_s": truth.r_deg_s})
+
+
+def truth_pose_record(truth: Truth, t_s: float | None = None) -> Record:
+    """/sim/truth/pose: the true pose as foxglove.FrameTransform map → truth/base_link, at t_s as
+    truth_record stamps it."""
+    return Record("/sim/truth/pose", quantize_s(truth.t_s if t_s is None else t_s),
+                  frame_transform(TRUTH_BODY_FRAME, truth.north_m, truth.east_m, truth.psi_deg))
 
 
 Sentence = tuple[float, str, bytes]
@@ -109,7 +134,8 @@ def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | Non
                  sentence_filter: SentenceFilter | None = None,
                  metadata: dict[str, dict[str, str]] | None = None,
                  log_writer: LogWriter = LogProcess,
-                 actuator_wire: ActuatorWire | None = None) -> LockstepResult:
+                 actuator_wire: ActuatorWire | None = None,
+                 live: tuple[str, int] | None = None, pace: float | None = None) -> LockstepResult:
     """Sail the mission in simulated time until it finishes or duration_s (default: the mission's
     max_duration_s) has passed; every signal goes to the MCAP log at log_path. sentence_filter, if
     given, stands between the sensors and the gateway (see SentenceFilter); actuator_wire between
@@ -124,7 +150,7 @@ def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | Non
     gc.set_threshold(50_000, 50, 50)
     try:
         return _sail(mission, log_path, duration_s, progress, sentence_filter, metadata, log_writer,
-                     actuator_wire)
+                     actuator_wire, live, pace)
     finally:
         gc.set_threshold(*thresholds)
         gc.unfreeze()
@@ -133,7 +159,8 @@ def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | Non
 def _sail(mission: Mission, log_path: str | Path, duration_s: float,
           progress: Callable[[float], None] | None,
           sentence_filter: SentenceFilter | None, metadata: dict[str, dict[str, str]] | None,
-          log_writer: LogWriter, actuator_wire: ActuatorWire | None) -> LockstepResult:
+          log_writer: LogWriter, actuator_wire: ActuatorWire | None,
+          live: tuple[str, int] | None, pace: float | None) -> LockstepResult:
     seed = mission.sim.seed
     plant = build_plant(mission)
     sensors = (("dgps", DgpsSim(mission.sim.dgps, mission.frame, np.random.default_rng([seed, 1]),
@@ -150,7 +177,10 @@ def _sail(mission: Mission, log_path: str | Path, duration_s: float,
     finished = False
     meta = run_metadata(mission, "sim", epoch_ns, metadata)
     meta["run"]["seed"] = str(seed)
-    with log_writer(Path(log_path), meta, epoch_ns) as log:
+    server = (LiveProcess(*live, epoch_ns=epoch_ns, topics=LOCKSTEP_TOPICS) if live is not None
+              else None)
+    with log_writer(Path(log_path), meta, epoch_ns) as file_log, _closing(server):
+        log = Tee(file_log, server) if server is not None else file_log
         truth = plant.truth()
         in_flight.extend(poll_sensors(sensors, truth, sentence_filter))
         while True:
@@ -179,10 +209,15 @@ def _sail(mission: Mission, log_path: str | Path, duration_s: float,
             log.write_records(result.records)
             log.write_records(intake.after_tick(t_tick, gateway.plausibility))
             log.write_record(truth_record(truth, t_tick))
+            log.write_record(truth_pose_record(truth, t_tick))
             log.write_record(Record("/loop", t_tick, {"tick": tick, "latency_s": 0.0,
                                                       "exec_s": exec_s, "overrun": False}))
             if progress is not None:
                 progress(t_tick)
+            if pace is not None:  # watched live: hold each tick to pace × real time
+                wait_s = wall_start + t_tick / pace - time.perf_counter()
+                if wait_s > 0.0:
+                    time.sleep(wait_s)
             if result.finished or t_tick >= duration_s - 1e-9:
                 finished = result.finished
                 break

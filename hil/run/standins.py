@@ -66,7 +66,7 @@ from drivers.transport import LineWriter
 from hil.config.strict_toml import ConfigError
 from hil.config.devices import DEVICE_NAMES, NMEA_SOURCES, Devices
 from hil.run.faults import FaultInjector
-from hil.run.lockstep import build_plant, truth_record
+from hil.run.lockstep import build_plant, truth_pose_record, truth_record
 from hil.log.mcaplog import McapLog
 from hil.config.mission import Mission
 from hil.run.realtime import AsyncLogWriter, RealtimeLoop
@@ -397,6 +397,7 @@ class StandinDevices:
                 self._write(name, [(t_s, line)])
         if self._log is not None:
             self._log.put(truth_record(truth))
+            self._log.put(truth_pose_record(truth))
             self._log.put(Record("/actuators/state", quantize_s(truth.t_s),
                                  {"rudder_deg": truth.rudder_deg, "propeller": truth.propeller}))
 
