@@ -93,8 +93,9 @@ class FailsafeSettings:
 
     - ``dgps_timeout_s`` 1.5: no fix at all for three intervals of the 2 Hz DGPS (sensor rate, not
       scaled): one or two late fixes are normal, three are an outage.
-    - ``fix_qualities`` "245": GGA qualities used (DGPS, RTK fixed, RTK float); 1 (GPS) and 6 (DR)
-      raise ``position.degraded``, others (3 PPS, 7 manual, 8 simulation) ``position.refused``.
+    - ``fix_qualities`` "2345": GGA qualities used (DGPS, PPS, RTK fixed, RTK float; 3 is a
+      satellite fix, as hil.core.plausibility takes it); 1 (GPS) and 6 (DR) raise
+      ``position.degraded``, others (7 manual, 8 simulation) ``position.refused``.
     - ``fix_clear_count`` 2: consecutive good fixes that clear a position alarm (1 s at 2 Hz): one
       good fix between bad ones is not a recovery.
     - ``refused_fixes_limit`` 2: consecutive refused fixes that raise ``position.refused`` (one
@@ -133,7 +134,7 @@ class FailsafeSettings:
     - ``acknowledge`` false: when true, back to track control only after the operator acknowledges.
     """
     dgps_timeout_s: float = 1.5
-    fix_qualities: str = "245"
+    fix_qualities: str = "2345"
     fix_clear_count: int = 2
     refused_fixes_limit: int = 2
     dead_reckoning_max_s: float = 30.0
