@@ -1,4 +1,4 @@
-"""Constant wind and current on Lake Silm, and the wind force on the Blue Lady's topsides.
+"""Wind and current on Lake Silm, the lake's weather settings, and the wind force on the Blue Lady's topsides.
 
 Usage::
 
@@ -6,8 +6,13 @@ Usage::
     x_n, y_n, n_nm = env.wind_forces(psi_rad, u_m_s, v_m_s)
 
 Directions follow their trades: wind is given by where it blows FROM (meteorological, degrees
-clockwise from north), current by where it flows TO (oceanographic). Both are constant in time and
+clockwise from north), current by where it flows TO (oceanographic). The mean wind and current are
 uniform in space (the current is irrotational, so ``sim.blue_lady`` can apply it through ν_r = ν − ν_c).
+
+The lake's weather (gusts, wind direction, a slowly varying current, first-order wave forces and a slow
+wave drift) is on top of the means: its settings are the fields after ``air_density_kg_m3``, all zero
+(off) by default, and ``sim.weather.Weather`` turns them into seeded random processes (see there for
+the models and their sources). With every sigma zero the environment is constant, as before.
 
 Wind load (Fossen 2021, §10.1; Isherwood 1972 for the shape of the coefficients)::
 
@@ -39,11 +44,23 @@ from dataclasses import dataclass
 AIR_DENSITY_KG_M3 = 1.225  # ISA sea level, 15 °C
 
 
+def wind_velocity_ned(speed_m_s: float, from_deg: float) -> tuple[float, float]:
+    """Velocity (north, east m/s) of a wind of speed_m_s blowing FROM from_deg."""
+    direction = math.radians(from_deg)
+    return -speed_m_s * math.cos(direction), -speed_m_s * math.sin(direction)
+
+
 @dataclass(frozen=True, slots=True)
 class Environment:
-    """Constant wind (FROM, deg, m/s) and current (TO, deg, m/s); windage of the hull.
+    """Mean wind (FROM, deg, m/s) and current (TO, deg, m/s); windage of the hull; the lake's weather.
 
     frontal_area_m2 A_F, lateral_area_m2 A_L, windage_length_m L (m), wind coefficients c_x, c_y, c_n.
+    Weather (``sim.weather``; every sigma 0 = off): gusts gust_sigma_m_s (m/s) with correlation time
+    gust_time_constant_s; wind direction wandering wind_direction_sigma_deg, ..._time_constant_s;
+    current per north/east component current_sigma_m_s, current_time_constant_s; first-order wave
+    sway force wave_sway_sigma_n (N) and yaw moment wave_yaw_sigma_nm (N·m) at the peak period
+    wave_peak_period_s (s) with the filter's damping ratio wave_damping_ratio; slow wave drift
+    drift_sway_sigma_n (N), drift_yaw_sigma_nm (N·m), drift_time_constant_s (s).
     """
     wind_speed_m_s: float = 0.0
     wind_from_deg: float = 0.0
@@ -56,6 +73,37 @@ class Environment:
     c_y: float = 0.8
     c_n: float = 0.1
     air_density_kg_m3: float = AIR_DENSITY_KG_M3
+    gust_sigma_m_s: float = 0.0
+    gust_time_constant_s: float = 15.0
+    wind_direction_sigma_deg: float = 0.0
+    wind_direction_time_constant_s: float = 60.0
+    current_sigma_m_s: float = 0.0
+    current_time_constant_s: float = 300.0
+    wave_sway_sigma_n: float = 0.0
+    wave_yaw_sigma_nm: float = 0.0
+    wave_peak_period_s: float = 1.25
+    wave_damping_ratio: float = 0.1
+    drift_sway_sigma_n: float = 0.0
+    drift_yaw_sigma_nm: float = 0.0
+    drift_time_constant_s: float = 60.0
+
+    def __post_init__(self) -> None:
+        for name in ("wind_speed_m_s", "current_speed_m_s", "gust_sigma_m_s", "wind_direction_sigma_deg",
+                     "current_sigma_m_s", "wave_sway_sigma_n", "wave_yaw_sigma_nm", "drift_sway_sigma_n",
+                     "drift_yaw_sigma_nm"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("gust_time_constant_s", "wind_direction_time_constant_s", "current_time_constant_s",
+                     "wave_peak_period_s", "wave_damping_ratio", "drift_time_constant_s"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+
+    @property
+    def has_weather(self) -> bool:
+        """True when any random process is on (a sigma > 0): the plant then needs a ``sim.weather.Weather``."""
+        return any(value > 0.0 for value in (
+            self.gust_sigma_m_s, self.wind_direction_sigma_deg, self.current_sigma_m_s,
+            self.wave_sway_sigma_n, self.wave_yaw_sigma_nm, self.drift_sway_sigma_n, self.drift_yaw_sigma_nm))
 
     def current_ned_m_s(self) -> tuple[float, float]:
         """Current velocity (north m/s, east m/s)."""
@@ -64,14 +112,18 @@ class Environment:
 
     def wind_ned_m_s(self) -> tuple[float, float]:
         """Wind velocity (north m/s, east m/s): the air moves towards wind_from_deg + 180°."""
-        direction = math.radians(self.wind_from_deg)
-        return -self.wind_speed_m_s * math.cos(direction), -self.wind_speed_m_s * math.sin(direction)
+        return wind_velocity_ned(self.wind_speed_m_s, self.wind_from_deg)
 
     def wind_forces(self, psi_rad: float, u_m_s: float, v_m_s: float) -> tuple[float, float, float]:
         """Wind load τ_wind = [X N, Y N, N N·m] on a hull at heading ψ (rad) with ground velocities u, v."""
         if self.wind_speed_m_s == 0.0:
             return 0.0, 0.0, 0.0  # still air: the boat's own air drag is inside Table 2's damping
         wind_north, wind_east = self.wind_ned_m_s()
+        return self.wind_forces_from(wind_north, wind_east, psi_rad, u_m_s, v_m_s)
+
+    def wind_forces_from(self, wind_north: float, wind_east: float, psi_rad: float, u_m_s: float,
+                         v_m_s: float) -> tuple[float, float, float]:
+        """Wind load of a wind velocity (north, east m/s; where the air moves TO) on this hull."""
         c, s = math.cos(psi_rad), math.sin(psi_rad)
         u_rw = u_m_s - (c * wind_north + s * wind_east)
         v_rw = v_m_s - (-s * wind_north + c * wind_east)

@@ -22,19 +22,27 @@ sample exactly at τ = 0, h/2, h:
 The rudder's kink when it reaches δ_c inside a step costs RK4 its fourth order on that one step only
 (the force stays continuous); the comparison with an adaptive solver in the tests bounds the effect.
 
-Forces: τ = τ_propulsion(δ, n, u_r) + τ_wind(ψ, u, v) with u_r the surge speed through the water
-(``sim.actuators``, ``sim.environment``). Per-step cost is kept to plain-float arithmetic (no numpy).
+Forces: τ = τ_propulsion(δ, n, u_r) + τ_wind(ψ, u, v) + τ_waves with u_r the surge speed through the
+water (``sim.actuators``, ``sim.environment``). Per-step cost is kept to plain-float arithmetic (no numpy).
+
+Weather: when the environment has random processes on (``Environment.has_weather``), a
+``sim.weather.Weather`` drawn from ``weather_rng`` gives the wind (speed, direction), the current and the
+wave sway force and yaw moment, each held constant over one RK4 step (the processes change over
+seconds; the step is 0.02–0.05 s) and advanced after it. Without weather nothing of this runs.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from hil.base.frames import wrap_deg
 from sim.actuators import ActuatorConfig, steady_state_propeller
 from sim.blue_lady import BLUE_LADY, HullParameters, hull_terms, relative_accelerations
-from sim.environment import Environment
+from sim.environment import Environment, wind_velocity_ned
 from sim.truth import Truth
+from sim.weather import Weather
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,7 +65,8 @@ class BlueLadyPlant:
 
     def __init__(self, hull: HullParameters = BLUE_LADY, actuators: ActuatorConfig = ActuatorConfig(),
                  environment: Environment = Environment(), step_s: float = 0.02,
-                 initial: PlantState = PlantState(), t_s: float = 0.0) -> None:
+                 initial: PlantState = PlantState(), t_s: float = 0.0,
+                 weather_rng: np.random.Generator | None = None) -> None:
         if not step_s > 0.0:
             raise ValueError(f"step_s must be positive, got {step_s}")
         self.hull = hull
@@ -67,6 +76,13 @@ class BlueLadyPlant:
         self._terms = hull_terms(hull)
         self._current_north, self._current_east = environment.current_ned_m_s()
         self._has_wind = environment.wind_speed_m_s != 0.0
+        self._weather: Weather | None = None
+        self._wind_north = self._wind_east = 0.0
+        self._wave_sway_n = self._wave_yaw_nm = 0.0
+        if environment.has_weather:
+            self._weather = Weather(environment, weather_rng if weather_rng is not None
+                                    else np.random.default_rng(0))
+            self._hold_weather()
         self._t = float(t_s)
         self._north, self._east, self._psi = initial.north_m, initial.east_m, initial.psi_rad
         self._u, self._v, self._r = initial.u_m_s, initial.v_m_s, initial.r_rad_s
@@ -76,6 +92,19 @@ class BlueLadyPlant:
         self._propeller_target = initial.propeller
         self.set_command(initial.rudder_deg, initial.propeller)
         self._full_step_decays = self._propeller_decays(step_s)
+
+    @property
+    def weather(self) -> Weather | None:
+        """The random weather (None when the environment is constant)."""
+        return self._weather
+
+    def _hold_weather(self) -> None:
+        """Take the weather's current sample as the values held over the next step."""
+        sample = self._weather.sample
+        self._current_north, self._current_east = sample.current_north_m_s, sample.current_east_m_s
+        self._has_wind = sample.wind_speed_m_s > 0.0
+        self._wind_north, self._wind_east = wind_velocity_ned(sample.wind_speed_m_s, sample.wind_from_deg)
+        self._wave_sway_n, self._wave_yaw_nm = sample.wave_sway_n, sample.wave_yaw_nm
 
     @property
     def t_s(self) -> float:
@@ -150,7 +179,17 @@ class BlueLadyPlant:
         ratio = u_r / model.design_speed_m_s
         lift = rudder * ratio * abs(ratio)
         tau_x, tau_y, tau_n = thrust, -model.rudder_y_delta * lift, -model.rudder_n_delta * lift
-        if self._has_wind:
+        if self._weather is not None:
+            if self._has_wind:
+                wind_x, wind_y, wind_n = self.environment.wind_forces_from(self._wind_north, self._wind_east,
+                                                                           psi, u, v)
+                tau_x += wind_x
+                tau_y += wind_y + self._wave_sway_n
+                tau_n += wind_n + self._wave_yaw_nm
+            else:
+                tau_y += self._wave_sway_n
+                tau_n += self._wave_yaw_nm
+        elif self._has_wind:
             wind_x, wind_y, wind_n = self.environment.wind_forces(psi, u, v)
             tau_x += wind_x
             tau_y += wind_y
@@ -188,3 +227,6 @@ class BlueLadyPlant:
         self._v = v0 + sixth * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
         self._r = r0 + sixth * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
         self._rudder, self._propeller = rudder_end, propeller_end
+        if self._weather is not None:
+            self._weather.advance(h)
+            self._hold_weather()

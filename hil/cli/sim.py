@@ -53,7 +53,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     """Add ``sim`` and ``report`` to the `hil` command's subparsers."""
     sim = commands.add_parser("sim", help="sail a mission on the simulated boat in lockstep")
     sim.add_argument("mission", nargs="?", help="mission TOML (default: the bundled silm-3leg)")
-    sim.add_argument("--controller", choices=("lqg", "pdpi"), help="override the mission's controller")
+    sim.add_argument("--controller", choices=("lqg", "pdpi", "track-pilot"),
+                     help="override the mission's controller")
     sim.add_argument("--duration", type=positive_seconds, help="stop after S simulated seconds")
     sim.add_argument("--json", action="store_true", help="print one JSON summary object")
     sim.add_argument("--log", help="log path (default: logs/<mission>-<UTC time>.mcap)")

@@ -17,11 +17,15 @@ from hil.core.controllers import LqgGains, PdpiGains, SpeedGains
 from hil.base.frames import LocalFrame
 from hil.core.guidance import Route
 from hil.core.trials import TRIAL_KINDS, TrialSettings
+from hil.core.ekf import EkfSettings
+from hil.core.steering_model import SteeringModel
+from hil.core.track_pilot import TrackPilotSettings
+from hil.config.steering import steering_model
 from sim.actuators import ActuatorConfig
 from sim.environment import Environment
 from sim.sensors import DgpsConfig, GyroConfig
 
-CONTROLLERS = ("lqg", "pdpi")
+CONTROLLERS = ("lqg", "pdpi", "track-pilot")
 ESTIMATORS = ("paper", "filterpy")
 DEFAULT_MISSION = "silm-3leg"
 
@@ -85,6 +89,9 @@ class Mission:
     failsafe: FailsafeSettings = FailsafeSettings()
     trial: TrialSettings | None = None
     sim: SimSettings = SimSettings()
+    track_pilot: TrackPilotSettings = TrackPilotSettings()
+    ekf: EkfSettings = EkfSettings()
+    steering: SteeringModel = field(default_factory=steering_model)  # the track pilot's design model
     source_path: str = ""
     source_text: str = field(default="", repr=False)
 
@@ -104,8 +111,11 @@ def bundled_mission_path(name: str = DEFAULT_MISSION) -> Path:
 
 
 def load_mission(path: str | Path | None = None) -> Mission:
-    """Read and validate a mission file (the bundled default when path is None)."""
+    """Read and validate a mission file (the bundled default when path is None; a bare name that is
+    not a file names a bundled mission)."""
     path = Path(path) if path is not None else bundled_mission_path()
+    if not path.exists() and path.suffix == "" and path.parent == Path("."):
+        path = bundled_mission_path(path.name)  # a bundled mission by name: `hil sim silm-lake`
     data, text = load_toml(path)
     root = Table(data, path, "")
     mission = parse_mission(root, path)
@@ -126,6 +136,12 @@ def parse_mission(root: Table, path: str | Path) -> Mission:
                                    exclusive_minimum=True)
     head.refuse_unknown()
     route = _parse_route(root.table("route"), LocalFrame(lat, lon))
+    sim = _parse_sim(root.table("sim"))
+    track_table = root.table("track_pilot")
+    track_pilot = dataclass_from_table(TrackPilotSettings, track_table)
+    if track_pilot.problems():
+        name, reason = track_pilot.problems()[0].split(": ", 1)
+        raise track_table.error(name, reason)
     return Mission(
         name=name, origin_lat_deg=lat, origin_lon_deg=lon, route=route, rate_hz=rate_hz,
         controller=controller, estimator=estimator, max_duration_s=max_duration_s,
@@ -136,7 +152,10 @@ def parse_mission(root: Table, path: str | Path) -> Mission:
         speed=dataclass_from_table(SpeedGains, root.table("speed")),
         failsafe=dataclass_from_table(FailsafeSettings, root.table("failsafe")),
         trial=_parse_trial(root) if root.has("trial") else None,
-        sim=_parse_sim(root.table("sim")),
+        sim=sim,
+        track_pilot=track_pilot,
+        ekf=dataclass_from_table(EkfSettings, root.table("ekf")),
+        steering=steering_model(sim.actuators),
     )
 
 

@@ -13,12 +13,14 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from hil.core.controllers import LqgTrackController, PdpiTrackController, SpeedController
+from hil.core.ekf import SteeringEkf
 from hil.core.estimator import FilterpyKalman, PaperKalman
 from hil.core.guidance import GuidanceOutput, WaypointGuidance
 from hil.core.records import Record, event
 from hil.base.samples import (ActuatorCommand, ActuatorState, CourseSpeed, Heading, PositionFix,
                          PositionSigma, RateOfTurn, Sample)
 from hil.core.trials import make_manoeuvre
+from hil.core.track_pilot import TrackPilot
 
 if TYPE_CHECKING:  # the mission is built above the core (hil.config); the step only reads it
     from hil.config.mission import Mission
@@ -52,7 +54,9 @@ _MODE_EVENTS = {
 }
 
 
-def make_estimator(mission: Mission) -> PaperKalman | FilterpyKalman:
+def make_estimator(mission: Mission) -> PaperKalman | FilterpyKalman | SteeringEkf:
+    if mission.controller == "track-pilot":  # the pilot's own model-based estimator, fed its rudder
+        return SteeringEkf(mission.steering, mission.ekf)
     if mission.estimator == "filterpy":
         return FilterpyKalman()
     settings = mission.estimator_settings
@@ -61,7 +65,13 @@ def make_estimator(mission: Mission) -> PaperKalman | FilterpyKalman:
                        heading_interval_s=settings.heading_interval_s)
 
 
-def make_track_controller(mission: Mission) -> LqgTrackController | PdpiTrackController:
+def make_track_controller(mission: Mission, estimator=None
+                          ) -> LqgTrackController | PdpiTrackController | TrackPilot:
+    if mission.controller == "track-pilot":
+        if not isinstance(estimator, SteeringEkf):
+            estimator = SteeringEkf(mission.steering, mission.ekf)
+        return TrackPilot(mission.route, mission.steering, estimator, mission.track_pilot,
+                          rudder_limit_deg=mission.rudder_limit_deg)
     if mission.controller == "pdpi":
         return PdpiTrackController(mission.pdpi, rudder_limit_deg=mission.rudder_limit_deg)
     return LqgTrackController(mission.lqg, rudder_limit_deg=mission.rudder_limit_deg)
@@ -76,7 +86,7 @@ class Gateway:
         self.dt_s = 1.0 / mission.rate_hz
         self.estimator = make_estimator(mission)
         self.guidance = WaypointGuidance(mission.route)
-        self.track = make_track_controller(mission)
+        self.track = make_track_controller(mission, self.estimator)
         self.speed = SpeedController(mission.speed)
         self.manoeuvre = make_manoeuvre(mission.trial) if mission.trial is not None else None
         self.tick = 0

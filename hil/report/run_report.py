@@ -4,6 +4,18 @@ Indices over the N control ticks while the route is sailed (from the first /guid
 last):  v_E = mean|v| (m/s), r_E = mean|r| (deg/s), ψ_E = mean|ψ_k − ψ| (deg, wrapped),
 e_yE = mean|e_y| (m), δ_E = mean|δ_z| (deg). They use what the gateway knew (the /estimate topic),
 as on the lake; for simulated runs the same indices from /sim/truth are reported beside them.
+
+Indices that count the hardware and the turns (not in the paper), over the same ticks:
+
+- ``rudder_travel_deg_min``: Σ |Δδ_z| / (duration in minutes), the steering gear's travel (deg/min);
+- ``heading_overshoot_deg``: the largest overshoot of a course change: after each leg switch with
+  course change Δψ = wrap(ψ_k,new − ψ_k,old), s = sign Δψ, the heading first reaches the new course
+  (s · wrap(ψ − ψ_k,new) ≥ 0); the overshoot is the peak of s · wrap(ψ − ψ_k,new) from then until it
+  comes back to the course (or the leg ends). 0 when no turn overshoots (or the route has no turn);
+- ``cross_track_settled_m``: mean |e_y| over the samples of the legs after a turn, from the moment
+  the turn has settled (the first sample after the overshoot's peak, or after first reaching the new
+  course when there is none, with |wrap(ψ − ψ_k)| ≤ SETTLED_HEADING_DEG) to the leg's end;
+  None when no turn settled.
 """
 from __future__ import annotations
 
@@ -15,6 +27,10 @@ import numpy as np
 from hil.log.mcaplog import LogError, read_messages, read_metadata
 
 INDEX_TOPICS = ("/estimate", "/guidance", "/control", "/actuators/state", "/sim/truth", "/events")
+TABLE7_INDICES = ("v_E", "r_E", "psi_E", "e_yE", "delta_E")
+HARDWARE_INDICES = ("rudder_travel_deg_min", "heading_overshoot_deg", "cross_track_settled_m")
+SETTLED_HEADING_DEG = 5.0
+"""A turn has settled once the heading is back within this of the new leg's course (deg)."""
 
 
 @dataclass
@@ -73,13 +89,50 @@ def quality_indices(run: RunData, state_topic: str = "/estimate") -> dict[str, f
     idx_state = np.clip(np.searchsorted(state["t_s"], t - 1e-6), 0, state["t_s"].size - 1)
     idx_control = np.clip(np.searchsorted(control["t_s"], t - 1e-6), 0, control["t_s"].size - 1)
     heading_error = _wrap_deg(guidance["psi_k_deg"] - state["psi_deg"][idx_state])
+    rudder = control["rudder_cmd_deg"][idx_control]
+    overshoot, settled = turn_indices(guidance["leg"], guidance["psi_k_deg"], state["psi_deg"][idx_state],
+                                      guidance["cross_track_m"])
+    duration_min = (t[-1] - t[0]) / 60.0
     return {
         "v_E": float(np.mean(np.abs(state["v_m_s"][idx_state]))),
         "r_E": float(np.mean(np.abs(state["r_deg_s"][idx_state]))),
         "psi_E": float(np.mean(np.abs(heading_error))),
         "e_yE": float(np.mean(np.abs(guidance["cross_track_m"]))),
-        "delta_E": float(np.mean(np.abs(control["rudder_cmd_deg"][idx_control]))),
+        "delta_E": float(np.mean(np.abs(rudder))),
+        "rudder_travel_deg_min": float(np.sum(np.abs(np.diff(rudder))) / duration_min)
+        if duration_min > 0.0 else 0.0,
+        "heading_overshoot_deg": overshoot,
+        "cross_track_settled_m": settled,
     }
+
+
+def turn_indices(leg: np.ndarray, psi_k_deg: np.ndarray, psi_deg: np.ndarray,
+                 cross_track_m: np.ndarray) -> tuple[float, float | None]:
+    """(heading_overshoot_deg, cross_track_settled_m) of the module docstring, from per-tick arrays
+    of the leg index, its course ψ_k (deg), the heading ψ (deg) and the cross-track error (m)."""
+    leg = np.asarray(leg)
+    starts = np.flatnonzero(np.diff(leg) != 0) + 1
+    ends = np.append(starts[1:], leg.size)
+    overshoot = 0.0
+    settled_errors: list[np.ndarray] = []
+    for start, end in zip(starts, ends):
+        change = _wrap_deg(psi_k_deg[start] - psi_k_deg[start - 1])
+        if change == 0.0:
+            continue
+        past = np.sign(change) * _wrap_deg(psi_deg[start:end] - psi_k_deg[start])  # > 0: past the course
+        reached = np.flatnonzero(past >= 0.0)
+        if reached.size == 0:
+            continue  # the turn never completed on this leg
+        first = reached[0]
+        back = np.flatnonzero(past[first:] < 0.0)
+        stop = first + (back[0] if back.size else past.size - first)
+        peak = first + int(np.argmax(past[first:stop]))
+        overshoot = max(overshoot, float(past[peak]))
+        inside = np.flatnonzero(np.abs(past[peak:]) <= SETTLED_HEADING_DEG)
+        if inside.size:
+            settled_errors.append(np.abs(cross_track_m[start + peak + inside[0]:end]))
+    settled = float(np.mean(np.concatenate(settled_errors))) if settled_errors else None
+    return overshoot, settled
 
 
 def summarize(run: RunData) -> dict:
@@ -115,4 +168,12 @@ def format_report(summary: dict) -> str:
             i = summary[key]
             lines.append(f"{label:10}{i['v_E']:10.4f}{i['r_E']:11.4f}{i['psi_E']:11.4f}"
                          f"{i['e_yE']:9.4f}{i['delta_E']:13.4f}")
+    lines += ["", f"{'':10}{'rudder travel deg/min':>23}{'heading overshoot deg':>23}"
+                  f"{'settled e_y m':>15}"]
+    for label, key in (("estimate", "indices"), ("truth", "indices_truth")):
+        if key in summary:
+            i = summary[key]
+            settled = i["cross_track_settled_m"]
+            lines.append(f"{label:10}{i['rudder_travel_deg_min']:23.1f}{i['heading_overshoot_deg']:23.2f}"
+                         + (f"{settled:15.3f}" if settled is not None else f"{'-':>15}"))
     return "\n".join(lines)

@@ -78,7 +78,8 @@ def build_plant(mission: Mission) -> BlueLadyPlant:
                                             psi_rad=np.radians(initial.psi_deg),
                                             u_m_s=initial.u_m_s, v_m_s=0.0, r_rad_s=0.0,
                                             rudder_deg=0.0,
-                                            propeller=steady_state_propeller(initial.u_m_s)))
+                                            propeller=steady_state_propeller(initial.u_m_s)),
+                         weather_rng=np.random.default_rng([mission.sim.seed, 3]))
 
 
 def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | None = None,
