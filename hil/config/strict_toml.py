@@ -153,7 +153,11 @@ def dataclass_from_table(cls: type[T], table: Table, base: T | None = None) -> T
         else:
             raise table.error(field.name, f"cannot be set from a mission file ({hint})")
     table.refuse_unknown()
-    return dataclasses.replace(base, **changes)
+    try:
+        return dataclasses.replace(base, **changes)
+    except ValueError as exc:  # the dataclass's own check (__post_init__): one line naming the field
+        named = [name for name in changes if str(exc).startswith(name)]
+        raise table.error(named[0] if named else next(iter(changes), ""), str(exc)) from None
 
 
 def _pairs(table: Table, key: str, value: Any) -> tuple[tuple[float, float], ...]:

@@ -49,7 +49,7 @@ class TrackPilotSettings:
     Bryson maxima of the LQR: sway_max_m_s, yaw_rate_max_deg_s, heading_max_deg, cross_track_max_m,
     rudder_max_deg, cross_track_integral_max_m_s, rudder_rate_max_deg_s (the input's weight).
     """
-    design_rudder_deg: float = 10.0
+    design_rudder_deg: float = 5.0
     rudder_rate_limit_deg_s: float = 2.0
     sway_max_m_s: float = 0.5
     yaw_rate_max_deg_s: float = 0.5
