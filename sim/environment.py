@@ -60,7 +60,8 @@ class Environment:
     current per north/east component current_sigma_m_s, current_time_constant_s; first-order wave
     sway force wave_sway_sigma_n (N) and yaw moment wave_yaw_sigma_nm (N·m) at the peak period
     wave_peak_period_s (s) with the filter's damping ratio wave_damping_ratio; slow wave drift
-    drift_sway_sigma_n (N), drift_yaw_sigma_nm (N·m), drift_time_constant_s (s).
+    drift_sway_sigma_n (N), drift_yaw_sigma_nm (N·m), drift_time_constant_s (s); a steady yaw moment
+    on the hull yaw_moment_bias_nm (N·m, + turns the bow to starboard).
     """
     wind_speed_m_s: float = 0.0
     wind_from_deg: float = 0.0
@@ -86,6 +87,7 @@ class Environment:
     drift_sway_sigma_n: float = 0.0
     drift_yaw_sigma_nm: float = 0.0
     drift_time_constant_s: float = 60.0
+    yaw_moment_bias_nm: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("wind_speed_m_s", "current_speed_m_s", "gust_sigma_m_s", "wind_direction_sigma_deg",
@@ -103,7 +105,8 @@ class Environment:
         """True when any random process is on (a sigma > 0): the plant then needs a ``sim.weather.Weather``."""
         return any(value > 0.0 for value in (
             self.gust_sigma_m_s, self.wind_direction_sigma_deg, self.current_sigma_m_s,
-            self.wave_sway_sigma_n, self.wave_yaw_sigma_nm, self.drift_sway_sigma_n, self.drift_yaw_sigma_nm))
+            self.wave_sway_sigma_n, self.wave_yaw_sigma_nm, self.drift_sway_sigma_n, self.drift_yaw_sigma_nm)) \
+            or self.yaw_moment_bias_nm != 0.0
 
     def current_ned_m_s(self) -> tuple[float, float]:
         """Current velocity (north m/s, east m/s)."""

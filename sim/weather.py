@@ -41,6 +41,10 @@ Processes (sources):
   writes them for simulation, a slowly varying bias; here first-order Gauss–Markov with
   drift_sway_sigma_n, drift_yaw_sigma_nm and drift_time_constant_s (zero mean: the mean drift of a
   short-crested sea with the boat sailing several courses is taken into the current).
+- **Steady yaw moment** (yaw_moment_bias_nm, body axes, N·m): what the hull model has no term for and
+  a real single-screw model has: the propeller's transverse force, an asymmetric trim or windage.
+  It sets the rudder the boat needs on a straight leg (the paper's lake δ_E of 11.5° on a route of
+  long straight legs says that rudder was large).
 """
 from __future__ import annotations
 
@@ -186,7 +190,7 @@ class Weather:
             current_north_m_s=self._mean_north + self._current_north.value,
             current_east_m_s=self._mean_east + self._current_east.value,
             wave_sway_n=float(wave_sway_n) + self._drift_sway.value,
-            wave_yaw_nm=float(wave_yaw_nm) + self._drift_yaw.value)
+            wave_yaw_nm=float(wave_yaw_nm) + self._drift_yaw.value + env.yaw_moment_bias_nm)
 
     def advance(self, h: float) -> WeatherSample:
         """Move every process on by h (s) and return the weather to hold over the next step."""

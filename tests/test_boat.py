@@ -36,6 +36,7 @@ from support import wait_until
 SAIL_SECONDS = 30.0
 WAIT_S = 120.0  # deadline for a subprocess that should take about SAIL_SECONDS + 5 s
 INDEX_NAMES = ("v_E", "r_E", "psi_E", "e_yE", "delta_E")
+HARDWARE_INDICES = ("rudder_travel_deg_min", "heading_overshoot_deg", "cross_track_settled_m")
 
 # A 60 m leg north at 0.8 m/s, the boat starting 3 m to starboard of it (cross-track +3 m).
 MISSION = """
@@ -258,7 +259,7 @@ def test_sim_run_logs_raw_nmea_mavlink_both_ways_and_every_tick(sail):
     assert summary["stopped_by"] == "duration" and summary["mission"] == "short-leg"
     assert summary["sim_seconds"] == pytest.approx(SAIL_SECONDS, abs=0.2)
     assert summary["rejected_sentences"] == {}
-    assert set(summary["indices"]) == set(INDEX_NAMES) == set(summary["indices_truth"])
+    assert set(summary["indices"]) == set(INDEX_NAMES + HARDWARE_INDICES) == set(summary["indices_truth"])
     counts: Counter[str] = Counter()
     kinds: dict[str, Counter[str]] = {"/dgps/nmea": Counter(), "/gyro/nmea": Counter(),
                                       "/mavlink/in": Counter(), "/mavlink/out": Counter()}

@@ -23,7 +23,8 @@ def test_sim_json_summary_and_report_agree(tmp_path):
     for key in ("log", "controller", "legs_completed", "legs_total", "indices", "sim_seconds",
                 "wall_seconds"):
         assert key in summary
-    assert set(summary["indices"]) == {"v_E", "r_E", "psi_E", "e_yE", "delta_E"}
+    assert set(summary["indices"]) == {"v_E", "r_E", "psi_E", "e_yE", "delta_E", "rudder_travel_deg_min",
+                                       "heading_overshoot_deg", "cross_track_settled_m"}
     log = Path(tmp_path, summary["log"])
     assert log.parent.name == "logs" and log.name.startswith("silm-3leg-")
     assert summary["sim_seconds"] == pytest.approx(120.0)

@@ -19,12 +19,14 @@ PAPER_TABLE7 = {  # Tomera 2016, Table 7: lake, 0.8 m/s, wind <= 4 m/s
     "lqg": (0.0929, 0.3853, 13.3536, 3.7842, 11.4962),
     "pdpi": (0.0887, 0.3859, 14.0526, 3.9659, 10.4993),
 }
-KEYS = ("v_E", "r_E", "psi_E", "e_yE", "delta_E")
+KEYS = ("v_E", "r_E", "psi_E", "e_yE", "delta_E", "rudder_travel_deg_min", "heading_overshoot_deg",
+        "cross_track_settled_m")
 
 
 def main() -> None:
-    print("| run | legs | v_E m/s | r_E deg/s | psi_E deg | e_yE m | delta_E deg |")
-    print("|---|---|---|---|---|---|---|")
+    print("| run | legs | v_E m/s | r_E deg/s | psi_E deg | e_yE m | delta_E deg | rudder travel deg/min "
+          "| heading overshoot deg | settled e_y m |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         for controller in ("lqg", "pdpi"):
             print(f"| paper, lake, {controller.upper()} | 3/3 | "
@@ -40,7 +42,8 @@ def main() -> None:
                 label = f"sim, {'calm' if wind_m_s == 0 else f'wind {wind_m_s:.0f} m/s from W'}, " \
                         f"{controller.upper()}"
                 print(f"| {label} | {summary['legs_completed']}/{summary['legs_total']} | "
-                      + " | ".join(f"{summary['indices'][k]:.4f}" for k in KEYS) + " |")
+                      + " | ".join("-" if summary['indices'][k] is None else f"{summary['indices'][k]:.4f}"
+                                   for k in KEYS) + " |")
 
 
 if __name__ == "__main__":

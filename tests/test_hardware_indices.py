@@ -1,0 +1,40 @@
+"""The indices that count the hardware and the turns (hil/report/run_report.py): rudder travel,
+heading overshoot after a course change, cross-track error once the turn has settled."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hil.report.run_report import SETTLED_HEADING_DEG, turn_indices
+
+
+def test_overshoot_is_the_first_peak_past_the_new_course_and_settled_error_follows():
+    # leg 0 at course 0, then a 40 deg turn to starboard: the heading rises to 52 (12 past),
+    # comes back through 40 and settles; cross-track 3 m while unsettled, 0.5 m once settled
+    leg = np.array([0] * 10 + [1] * 50)
+    psi_k = np.where(leg == 0, 0.0, 40.0)
+    heading = np.concatenate([np.zeros(10), np.linspace(0.0, 52.0, 20), np.linspace(52.0, 38.0, 10),
+                              np.full(20, 41.0)])
+    cross = np.where(np.abs(heading - psi_k) <= SETTLED_HEADING_DEG, 0.5, 3.0)
+    overshoot, settled = turn_indices(leg, psi_k, heading, cross)
+    assert overshoot == pytest.approx(12.0)
+    # settled from the first sample after the peak within 5 deg: the last of the descent (38..52) at <= 45
+    assert settled == pytest.approx(np.mean(np.abs(cross[10 + 19 + np.flatnonzero(
+        np.abs(heading[29:] - 40.0) <= SETTLED_HEADING_DEG)[0]:])))
+
+
+def test_port_turn_and_wrap_through_north():
+    leg = np.array([0] * 5 + [1] * 30)
+    psi_k = np.where(leg == 0, 20.0, -30.0)           # 50 deg to port, through north
+    heading = np.concatenate([np.full(5, 20.0), np.linspace(20.0, -37.0, 15), np.full(15, -30.0)])
+    overshoot, settled = turn_indices(leg, psi_k, heading, np.ones(35))
+    assert overshoot == pytest.approx(7.0) and settled == pytest.approx(1.0)
+
+
+def test_no_overshoot_no_turn_no_settling():
+    leg = np.zeros(20, dtype=int)
+    assert turn_indices(leg, np.zeros(20), np.ones(20), np.ones(20)) == (0.0, None)
+    # a turn that never reaches the new course: no overshoot and never settled
+    leg = np.array([0] * 5 + [1] * 10)
+    psi_k = np.where(leg == 0, 0.0, 40.0)
+    assert turn_indices(leg, psi_k, np.linspace(0.0, 20.0, 15), np.ones(15)) == (0.0, None)
