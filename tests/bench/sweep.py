@@ -1,7 +1,8 @@
 """Seed sweeps of a mission in lockstep: medians of the run indices over many seeds, per case.
 
     .venv/bin/python tests/bench/sweep.py silm-lake --controllers lqg pdpi --seeds 20 [--workers 2]
-        [--set wind_speed_m_s=4.0 ...] [--calm] [--json out.json]
+        [--set wind_speed_m_s=4.0 ...] [--calm] [--json out.json] [--plot docs/img/x.png]
+    .venv/bin/python tests/bench/sweep.py --from-json out.json --plot docs/img/x.png   # re-plot only
 
 A stand-in for `hil batch` (issue 13, not merged when this was written): each (controller, seed) is
 one ``hil.run.lockstep.run_lockstep`` of the mission with ``sim.seed`` replaced, its log written to a
@@ -97,6 +98,32 @@ def format_table(results: dict[str, list[dict]]) -> str:
     return "\n".join(lines)
 
 
+PLOTTED = ("rudder_travel_deg_min", "e_yE", "psi_E", "heading_overshoot_deg")
+
+
+def box_plots(results: dict[str, list[dict]], path: str | Path, title: str = "") -> Path:
+    """A small PNG: one box plot per index in PLOTTED, one box per case, over the seeds."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, len(PLOTTED), figsize=(2.3 * len(PLOTTED), 2.6), dpi=90)
+    for ax, name in zip(axes, PLOTTED):
+        data = [[s["indices"][name] for s in results[case] if s["indices"][name] is not None]
+                for case in results]
+        ax.boxplot(data)
+        ax.set_xticks(range(1, len(results) + 1), list(results), fontsize=7)
+        ax.set_title(name, fontsize=8)
+        ax.tick_params(labelsize=7)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def parse_value(text: str):
     try:
         return float(text)
@@ -106,7 +133,7 @@ def parse_value(text: str):
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("mission", help="bundled mission name or a TOML path")
+    parser.add_argument("mission", nargs="?", help="bundled mission name or a TOML path")
     parser.add_argument("--controllers", nargs="+", default=["lqg"])
     parser.add_argument("--estimator", help="override the mission's estimator for every case")
     parser.add_argument("--seeds", type=int, default=20)
@@ -115,7 +142,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
     parser.add_argument("--calm", action="store_true")
     parser.add_argument("--json", help="write every summary to this file")
+    parser.add_argument("--plot", help="write box plots of the sweep to this PNG")
+    parser.add_argument("--title", default="", help="the plot's title")
+    parser.add_argument("--from-json", help="no runs: table and plot of a sweep written with --json")
     args = parser.parse_args(argv)
+    if args.from_json:
+        results = json.loads(Path(args.from_json).read_text())
+        print(format_table(results))
+        if args.plot:
+            box_plots(results, args.plot, args.title)
+        return 0
+    if args.mission is None:
+        parser.error("a mission is needed (or --from-json)")
     path = Path(args.mission) if Path(args.mission).suffix == ".toml" else bundled_mission_path(args.mission)
     base = load_mission(path)
     if args.calm:
@@ -137,6 +175,8 @@ def main(argv: list[str] | None = None) -> int:
     print(format_table(results))
     if args.json:
         Path(args.json).write_text(json.dumps(results))
+    if args.plot:
+        box_plots(results, args.plot, args.title)
     return 0
 
 
