@@ -57,20 +57,30 @@ def run_one(mission: Mission, seed: int) -> dict:
     return summary
 
 
-def sweep(missions: dict[str, Mission], seeds: list[int], workers: int = 2) -> dict[str, list[dict]]:
-    """{case: [summary per seed]} for every case (a mission) and seed."""
+def sweep(missions: dict[str, Mission], seeds: list[int], workers: int = 2,
+          partial: Path | None = None) -> dict[str, list[dict]]:
+    """{case: [summary per seed]} for every case (a mission) and seed; with ``partial`` the results
+    so far are rewritten there (JSON) after each run, so a long sweep can be read while it runs."""
     jobs = [(case, seed) for case in missions for seed in seeds]
+    out: dict[str, list[dict]] = {case: [] for case in missions}
+
+    def keep(case: str, summary: dict) -> None:
+        out[case].append(summary)
+        if partial is not None:
+            partial.write_text(json.dumps(out))
+
     if workers <= 1:
-        results = [run_one(missions[case], seed) for case, seed in jobs]
+        for case, seed in jobs:
+            keep(case, run_one(missions[case], seed))
     else:
-        from dask.distributed import Client, LocalCluster
+        from dask.distributed import Client, LocalCluster, as_completed
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                           dashboard_address=None) as cluster, Client(cluster) as client:
-            futures = [client.submit(run_one, missions[case], seed, pure=False) for case, seed in jobs]
-            results = client.gather(futures)
-    out: dict[str, list[dict]] = {case: [] for case in missions}
-    for (case, _), summary in zip(jobs, results):
-        out[case].append(summary)
+            futures = {client.submit(run_one, missions[case], seed, pure=False): case for case, seed in jobs}
+            for future in as_completed(futures):
+                keep(futures[future], future.result())
+    for case in out:
+        out[case].sort(key=lambda summary: summary["seed"])
     return out
 
 
@@ -171,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
             mission = dataclasses.replace(mission, estimator=args.estimator)
         missions[controller] = mission
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
-    results = sweep(missions, seeds, args.workers)
+    results = sweep(missions, seeds, args.workers, Path(args.json) if args.json else None)
     print(format_table(results))
     if args.json:
         Path(args.json).write_text(json.dumps(results))
