@@ -61,7 +61,7 @@ def sweep(missions: dict[str, Mission], seeds: list[int], workers: int = 2,
           partial: Path | None = None) -> dict[str, list[dict]]:
     """{case: [summary per seed]} for every case (a mission) and seed; with ``partial`` the results
     so far are rewritten there (JSON) after each run, so a long sweep can be read while it runs."""
-    jobs = [(case, seed) for case in missions for seed in seeds]
+    jobs = [(case, seed) for seed in seeds for case in missions]  # seed-major: partial results stay paired
     out: dict[str, list[dict]] = {case: [] for case in missions}
 
     def keep(case: str, summary: dict) -> None:
