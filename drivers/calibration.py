@@ -25,7 +25,20 @@ c → PWM is piecewise linear about the trim, as ArduPilot's SERVOn_MIN/TRIM/MAX
     pwm = trim + c (max - trim)   for c ≥ 0
     pwm = trim + c (trim - min)   for c < 0
 
-so an asymmetric trim keeps c = 0 exactly at the trim. For the throttle, trim is "stop": a reversible
+so an asymmetric trim keeps c = 0 exactly at the trim. A dead zone ``dead_zone_us`` = z (ArduPilot's
+RCn_DZ) is the band trim ± z that the board reads as c = 0: it maps c ∈ (0, 1] onto
+(trim + z, max] and c ∈ [-1, 0) onto [min, trim - z), as ArduPilot's ``pwm_to_angle_dz_trim``::
+
+    c = (pwm - (trim + z)) / (max - (trim + z))   for pwm > trim + z
+    c = (pwm - (trim - z)) / ((trim - z) - min)   for pwm < trim - z,   else 0
+
+so a small command is sent just outside the band and is not lost in it.
+
+Command calibration and feedback calibration are separate: on ArduPilot Rover RC_CHANNELS_OVERRIDE
+passes through the RC *input* calibration (RCn_MIN/TRIM/MAX/DZ: ``rudder``, ``throttle``), the
+servo outputs read back in SERVO_OUTPUT_RAW through the *output* one (SERVOn_MIN/TRIM/MAX:
+``rudder_output``, ``throttle_output``, channel = the servo output number). Without an output
+channel the feedback is read with the command channel's numbers and no dead zone. For the throttle, trim is "stop": a reversible
 ESC uses the ArduPilot defaults 1100/1500/1900; a one-direction ESC sets ``trim_us = min_us``.
 PWM is rounded to whole microseconds, so a round trip is good to half a step: 35°/400 µs / 2 ≈ 0.044°
 of rudder and 700/400 µs / 2 ≈ 0.88 propeller units with the defaults.
@@ -65,12 +78,13 @@ def _finite(value: float, name: str) -> float:
 
 @dataclass(frozen=True, slots=True)
 class PwmChannel:
-    """One output channel: 1-based channel number, PWM end points and trim (µs), reversal."""
+    """One channel: 1-based number, PWM end points and trim (µs), dead zone (µs) about trim, reversal."""
     channel: int
     min_us: int = 1100
     trim_us: int = 1500
     max_us: int = 1900
     reversed: bool = False
+    dead_zone_us: int = 0
 
     def __post_init__(self) -> None:
         if self.channel < 1:
@@ -79,21 +93,40 @@ class PwmChannel:
             raise ValueError(f"PWM range {self.min_us}..{self.max_us} µs is not within 500..2500")
         if not self.min_us <= self.trim_us <= self.max_us:
             raise ValueError(f"trim {self.trim_us} µs outside {self.min_us}..{self.max_us}")
+        if not 0 <= self.dead_zone_us < 200 or (self.dead_zone_us
+                                                and self.trim_us + self.dead_zone_us >= self.max_us):
+            raise ValueError(f"dead zone {self.dead_zone_us} µs must be 0..199 and inside the range")
+
+    def without_dead_zone(self) -> "PwmChannel":
+        """The same channel read without a dead zone (a servo output)."""
+        return PwmChannel(self.channel, self.min_us, self.trim_us, self.max_us, self.reversed)
 
     def value_to_pwm(self, command_value: float) -> int:
         """PWM (µs, whole) of a command value c ∈ [-1, 1] (clamped), piecewise linear about trim."""
         c = _clamp(_finite(command_value, "command value"), -1.0, 1.0)
-        span = (self.max_us - self.trim_us) if c >= 0.0 else (self.trim_us - self.min_us)
-        return int(round(self.trim_us + c * span))
+        z = self.dead_zone_us
+        if c == 0.0:
+            return self.trim_us
+        if c > 0.0:  # just outside the band at least, so the smallest command still counts
+            high = self.trim_us + z
+            pwm = int(round(high + c * (self.max_us - high)))
+            return min(max(pwm, high + 1) if z else pwm, self.max_us)
+        low = max(self.trim_us - z, self.min_us)
+        pwm = int(round(low + c * (low - self.min_us)))
+        return max(min(pwm, low - 1) if z else pwm, self.min_us)
 
     def pwm_to_value(self, pwm_us: float) -> float:
-        """Command value c ∈ [-1, 1] of a PWM (µs, clamped to min..max); inverse of value_to_pwm."""
+        """Command value c ∈ [-1, 1] of a PWM (µs, clamped to min..max); inverse of value_to_pwm.
+
+        Inside the dead zone (trim ± dead_zone_us) the value is 0.
+        """
         pwm = _clamp(_finite(pwm_us, "PWM"), self.min_us, self.max_us)
-        if pwm >= self.trim_us:
-            span = self.max_us - self.trim_us
-        else:
-            span = self.trim_us - self.min_us
-        return 0.0 if span == 0 else (pwm - self.trim_us) / span
+        high, low = self.trim_us + self.dead_zone_us, self.trim_us - self.dead_zone_us
+        if pwm > high:
+            return (pwm - high) / (self.max_us - high)
+        if pwm < low:
+            return (pwm - low) / (low - self.min_us)
+        return 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -102,7 +135,8 @@ class ActuatorCalibration:
 
     method: one of :data:`METHODS`. rudder_limit_deg: |δ| at full PWM span (commands saturate there).
     propeller_max: units at c = +1 (> 0); propeller_min: units at c = -1 (≤ 0, 0 = no astern).
-    control_group: group_mlx of SET_ACTUATOR_CONTROL_TARGET.
+    control_group: group_mlx of SET_ACTUATOR_CONTROL_TARGET. rudder_output/throttle_output: the servo
+    output calibration the feedback is read with (None: the command channel without dead zone).
     """
     method: str = "rc_override"
     rudder: PwmChannel = field(default_factory=lambda: PwmChannel(channel=1))
@@ -111,6 +145,18 @@ class ActuatorCalibration:
     propeller_max: float = 700.0
     propeller_min: float = 0.0
     control_group: int = 0
+    rudder_output: PwmChannel | None = None
+    throttle_output: PwmChannel | None = None
+
+    @property
+    def rudder_feedback(self) -> PwmChannel:
+        """The channel rudder feedback (SERVO_OUTPUT_RAW) is read with."""
+        return self.rudder_output or self.rudder.without_dead_zone()
+
+    @property
+    def throttle_feedback(self) -> PwmChannel:
+        """The channel propeller feedback is read with."""
+        return self.throttle_output or self.throttle.without_dead_zone()
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -175,6 +221,30 @@ class ActuatorCalibration:
         """Propeller speed (paper's units) of a throttle-channel PWM (µs)."""
         return self.normalized_to_propeller(self.throttle.pwm_to_value(pwm_us))
 
+    # --- feedback (servo output) forms ---
+
+    def feedback_pwm_to_rudder_deg(self, pwm_us: float) -> float:
+        """δ (deg) of a rudder servo output PWM (µs), by the output calibration (its reversal)."""
+        c = self.rudder_feedback.pwm_to_value(pwm_us)
+        return -(-c if self.rudder_feedback.reversed else c) * self.rudder_limit_deg + 0.0
+
+    def feedback_pwm_to_propeller(self, pwm_us: float) -> float:
+        """Propeller units of a throttle servo output PWM (µs), by the output calibration."""
+        c = self.throttle_feedback.pwm_to_value(pwm_us)
+        c = -c if self.throttle_feedback.reversed else c
+        return (c * self.propeller_max if c >= 0.0 else -c * self.propeller_min) + 0.0
+
+    def rudder_deg_to_feedback_pwm(self, rudder_deg: float) -> int:
+        """The rudder servo output PWM (µs) showing δ (deg) (the stand-in vehicle's feedback)."""
+        c = _clamp(-_finite(rudder_deg, "rudder") / self.rudder_limit_deg, -1.0, 1.0)
+        return self.rudder_feedback.value_to_pwm(-c if self.rudder_feedback.reversed else c)
+
+    def propeller_to_feedback_pwm(self, propeller: float) -> int:
+        """The throttle servo output PWM (µs) showing a propeller speed."""
+        n = _clamp(_finite(propeller, "propeller"), self.propeller_min, self.propeller_max)
+        c = n / self.propeller_max if n >= 0.0 else n / -self.propeller_min
+        return self.throttle_feedback.value_to_pwm(-c if self.throttle_feedback.reversed else c)
+
 
 def calibration_from_mapping(table: dict[str, Any]) -> ActuatorCalibration:
     """An ActuatorCalibration from a devices-file table (TOML), e.g.::
@@ -183,17 +253,19 @@ def calibration_from_mapping(table: dict[str, Any]) -> ActuatorCalibration:
         rudder_limit_deg = 35.0
         propeller_max = 700.0
         rudder = { channel = 1, min_us = 1100, trim_us = 1500, max_us = 1900, reversed = false }
-        throttle = { channel = 3 }
+        throttle = { channel = 3, dead_zone_us = 30 }
+        rudder_output = { channel = 1, min_us = 1000, trim_us = 1500, max_us = 2000 }
 
     Missing keys take the defaults; an unknown key is a ValueError (a typo must not pass silently).
     """
     scalars = {"method", "rudder_limit_deg", "propeller_max", "propeller_min", "control_group"}
-    channel_keys = {"channel", "min_us", "trim_us", "max_us", "reversed"}
-    unknown = set(table) - scalars - {"rudder", "throttle"}
+    channel_keys = {"channel", "min_us", "trim_us", "max_us", "reversed", "dead_zone_us"}
+    channels = ("rudder", "throttle", "rudder_output", "throttle_output")
+    unknown = set(table) - scalars - set(channels)
     if unknown:
         raise ValueError(f"unknown calibration keys: {sorted(unknown)}")
     arguments: dict[str, Any] = {key: table[key] for key in scalars & set(table)}
-    for name in ("rudder", "throttle"):
+    for name in channels:
         if name in table:
             sub = dict(table[name])
             if set(sub) - channel_keys:

@@ -26,6 +26,10 @@ then only counted) and ``closed`` (the thread ends after stop()).
 
 Both callbacks run on the reader's thread: they must be quick and thread-safe (append to a queue).
 
+UDP senders: ``allowed_senders`` ("HOST" or "HOST:PORT" strings; the devices file's
+``allowed_senders``) limits a udp:// reader to those sources; other datagrams are dropped unread and
+counted (``foreign_datagrams``). Empty: any sender, as before.
+
 UDP framing: a datagram is a unit of its own (senders put whole sentences in one datagram, and
 datagrams from different senders or reordered ones must not be glued together), so the end of a
 datagram ends its last sentence even without CR LF.
@@ -87,7 +91,8 @@ class ReaderStats:
     delivered to on_line; ``garbage``/``garbage_bytes``/``overlong``: dropped by the splitter,
     plus one garbage run for a sentence cut short by a loss; ``losses``: connections lost;
     ``reconnects``: successful reopens; ``failed_opens``: open attempts that failed;
-    ``callback_errors``: exceptions raised by on_line.
+    ``callback_errors``: exceptions raised by on_line; ``foreign_datagrams``: UDP datagrams from a
+    sender not in ``allowed_senders``, dropped.
     """
     bytes: int = 0
     chunks: int = 0
@@ -99,6 +104,7 @@ class ReaderStats:
     reconnects: int = 0
     failed_opens: int = 0
     callback_errors: int = 0
+    foreign_datagrams: int = 0
 
 
 class _Connection(Protocol):
@@ -131,11 +137,25 @@ class _SerialConnection:
         self._port.close()
 
 
+def sender_matches(allowed: tuple[str, ...], address: tuple) -> bool:
+    """True when a datagram's source (host, port, ...) is one of "HOST" or "HOST:PORT" (any when
+    allowed is empty)."""
+    if not allowed:
+        return True
+    host, port = address[0], address[1]
+    return any(entry == host or entry == f"{host}:{port}" or entry == f"[{host}]:{port}"
+               for entry in allowed)
+
+
 class _UdpConnection:
-    """A bound UDP socket; each read is one datagram."""
+    """A bound UDP socket; each read is one datagram, from an allowed sender (others counted in
+    ``foreign`` and dropped)."""
     datagrams = True
 
-    def __init__(self, endpoint: Endpoint, read_timeout_s: float) -> None:
+    def __init__(self, endpoint: Endpoint, read_timeout_s: float,
+                 allowed_senders: tuple[str, ...] = ()) -> None:
+        self.allowed_senders = allowed_senders
+        self.foreign = 0
         family = socket.AF_INET6 if ":" in endpoint.host else socket.AF_INET
         # No SO_REUSEADDR: on Linux it would let a second listener share the port and silently
         # take half of the datagrams; a busy port is an open failure, retried with back-off.
@@ -152,19 +172,24 @@ class _UdpConnection:
 
     def read(self) -> bytes:
         try:
-            return self._socket.recv(MAX_CHUNK_BYTES)
+            data, address = self._socket.recvfrom(MAX_CHUNK_BYTES)
         except TimeoutError:
             return b""
+        if not sender_matches(self.allowed_senders, address):
+            self.foreign += 1
+            return b""
+        return data
 
     def close(self) -> None:
         self._socket.close()
 
 
-def _open(endpoint: Endpoint, read_timeout_s: float) -> _SerialConnection | _UdpConnection:
+def _open(endpoint: Endpoint, read_timeout_s: float,
+          allowed_senders: tuple[str, ...] = ()) -> _SerialConnection | _UdpConnection:
     if endpoint.is_serial:
         return _SerialConnection(endpoint, read_timeout_s)
     if endpoint.kind == "udp":
-        return _UdpConnection(endpoint, read_timeout_s)
+        return _UdpConnection(endpoint, read_timeout_s, allowed_senders)
     raise ValueError(f"endpoint {endpoint} sends ({endpoint.kind}://); a reader listens on udp://")
 
 
@@ -183,8 +208,10 @@ class LineReader:
     def __init__(self, endpoint: Endpoint | str, name: str, on_line: LineCallback,
                  on_event: EventCallback, clock: Callable[[], float] = time.monotonic,
                  backoff_initial_s: float = 0.1, backoff_max_s: float = 2.0,
-                 read_timeout_s: float = READ_TIMEOUT_S) -> None:
+                 read_timeout_s: float = READ_TIMEOUT_S,
+                 allowed_senders: tuple[str, ...] = ()) -> None:
         self.endpoint = parse_endpoint(endpoint) if isinstance(endpoint, str) else endpoint
+        self.allowed_senders = tuple(allowed_senders)
         if self.endpoint.kind == "udpout":
             raise ValueError(f"endpoint {self.endpoint} sends; a reader listens on udp://")
         if not 0.0 < read_timeout_s <= 0.4:
@@ -203,6 +230,7 @@ class LineReader:
         self._counts: Counter[str] = Counter()
         self._splitter = LineSplitter()
         self._local_address: tuple | None = None
+        self._live: _Connection | None = None
 
     # -- control, from any thread ------------------------------------------------------------
     def start(self) -> LineReader:
@@ -239,6 +267,7 @@ class LineReader:
         """A consistent snapshot of the counters."""
         with self._lock:
             counts = self._counts + self._splitter.counts
+            counts["foreign_datagrams"] += getattr(self._live, "foreign", 0)
         return ReaderStats(**{field: counts[field] for field in ReaderStats.__dataclass_fields__})
 
     # -- the reader thread -------------------------------------------------------------------
@@ -251,7 +280,7 @@ class LineReader:
             if wait_s is not None and self._stopping.wait(wait_s):
                 break
             try:
-                connection = _open(self.endpoint, self._read_timeout_s)
+                connection = _open(self.endpoint, self._read_timeout_s, self.allowed_senders)
             except Exception as exc:  # any failure to open is retried, whatever raised it
                 failures += 1
                 with self._lock:
@@ -276,6 +305,7 @@ class LineReader:
             else:
                 self._event("info", "opened", f"opened {connection.description}")
             ever_opened, failures = True, 0
+            self._live = connection
             delivered, error = self._pump(connection)
             self._close(connection)
             if error is None:  # stopped
@@ -324,6 +354,9 @@ class LineReader:
 
     def _close(self, connection: _Connection) -> None:
         self._local_address = None
+        with self._lock:
+            self._counts["foreign_datagrams"] += getattr(connection, "foreign", 0)
+            self._live = None
         try:
             connection.close()
         except Exception:  # closing a vanished device can fail; the fd is gone either way

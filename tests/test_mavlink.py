@@ -206,11 +206,13 @@ def test_commands_feedback_and_heartbeats_over_udp(rig, method, cal, feedback_me
                                                    propeller_tol):
     port = free_port(socket.SOCK_DGRAM)
     vehicle_side, link_side, plant = Recorder(), Recorder(), Plant(rudder_deg=-7.0, propeller=250.0)
+    # Rover implements only RC overrides; the other methods are a generic (PX4-like) board's
+    kind = "ardupilot-rover" if method == "rc_override" else "generic"
     vehicle = rig(StandinVehicle(f"udpin:127.0.0.1:{port}", cal, vehicle_side.on_command,
                                  plant.feedback, on_event=vehicle_side.on_event,
-                                 feedback_message=feedback_message))
+                                 feedback_message=feedback_message, behaviour=kind, armed=True))
     link = rig(MavlinkActuatorLink(f"udpout:127.0.0.1:{port}", cal, link_side.on_message,
-                                   link_side.on_event))
+                                   link_side.on_event, vehicle=kind))
     wait_until(lambda: link.link_up, "the vehicle's heartbeat")
     assert link.target == (1, mavlink2.MAV_COMP_ID_AUTOPILOT1)
 
@@ -268,7 +270,7 @@ def test_last_command_is_resent_at_least_at_2_hz_without_new_calls(rig):
     port = free_port(socket.SOCK_DGRAM)
     cal, vehicle_side, link_side = ActuatorCalibration(), Recorder(), Recorder()
     vehicle = rig(StandinVehicle(f"udpin:127.0.0.1:{port}", cal, vehicle_side.on_command,
-                                 Plant().feedback, on_event=vehicle_side.on_event))
+                                 Plant().feedback, on_event=vehicle_side.on_event, armed=True))
     link = rig(MavlinkActuatorLink(f"udpout:127.0.0.1:{port}", cal, link_side.on_message,
                                    link_side.on_event))
     link.send_command(5.0, 300.0)

@@ -33,9 +33,13 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
+from typing import Any
+
 from drivers.calibration import METHODS, ActuatorCalibration, PwmChannel
 from drivers.endpoint import Endpoint, parse_endpoint
-from drivers.mavlink_link import parse_url
+from drivers.mavlink_signing import load_key
+from drivers.mavlink_transport import parse_url
+from drivers.vehicle_profile import DEFAULT_PROFILE, PROFILES, profile
 from hil.config.strict_toml import ConfigError, Table, dataclass_from_table, load_toml
 
 NMEA_SOURCES = ("dgps", "gyro")
@@ -47,23 +51,50 @@ DEVICE_NAMES = (*NMEA_SOURCES, "actuators")
 
 @dataclass(frozen=True)
 class NmeaDevice:
-    """A sensor speaking NMEA 0183 on one endpoint (drivers.endpoint); name is its intake source."""
+    """A sensor speaking NMEA 0183 on one endpoint (drivers.endpoint); name is its intake source.
+    allowed_senders: for udp:// endpoints, the only source addresses ("HOST" or "HOST:PORT")
+    whose datagrams are read (empty: any); others are dropped and counted."""
     name: str
     endpoint: Endpoint
     protocol: str = "nmea0183"
+    allowed_senders: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
 class ActuatorDevice:
     """The actuator board: a MAVLink 2 link (pymavlink URL), its calibration and link-lost timeout (s).
 
-    target_system: the vehicle's MAVLink system id, or None to take the first vehicle heard.
+    target_system: the vehicle's MAVLink system id, or None to take the first vehicle heard (of the
+    vehicle kind); the rest as drivers.mavlink_link.MavlinkActuatorLink's arguments (docs/hil.md).
     """
     endpoint: str
     calibration: ActuatorCalibration = ActuatorCalibration()
     protocol: str = "mavlink2"
     link_timeout_s: float = 2.0
     target_system: int | None = None
+    target_component: int | None = None
+    vehicle: str = DEFAULT_PROFILE
+    feedback_rate_hz: float = 10.0
+    feedback_timeout_s: float = 0.5
+    request_mode: bool = False
+    request_arm: bool = False
+    check_parameters: bool = False
+    signing_key_file: str | None = None
+    signing_link_id: int = 0
+    local_address: str | None = None
+
+    def link_options(self) -> dict[str, Any]:
+        """Keyword arguments of MavlinkActuatorLink (the signing key read from its file)."""
+        key = None
+        if self.signing_key_file is not None:
+            key = load_key(self.signing_key_file)
+        return dict(link_timeout_s=self.link_timeout_s, target_system=self.target_system,
+                    target_component=self.target_component, vehicle=self.vehicle,
+                    feedback_rate_hz=self.feedback_rate_hz,
+                    feedback_timeout_s=self.feedback_timeout_s, request_mode=self.request_mode,
+                    request_arm=self.request_arm, check_parameters=self.check_parameters,
+                    signing_key=key, signing_link_id=self.signing_link_id,
+                    local_address=self.local_address)
 
 
 @dataclass(frozen=True)
@@ -117,8 +148,22 @@ def _nmea_device(root: Table, name: str) -> NmeaDevice:
         raise table.error("endpoint", f"{text!r} sends; the gateway listens for a sensor "
                                       "(udp://HOST:PORT)")
     protocol = table.string("protocol", "nmea0183", choices=NMEA_PROTOCOLS)
+    senders = table.raw("allowed_senders", [])
+    if not isinstance(senders, list) or not all(isinstance(x, str) and x for x in senders):
+        raise table.error("allowed_senders", f"must be an array of \"HOST\" or \"HOST:PORT\" "
+                                             f"strings, got {senders!r}")
+    if senders and endpoint.kind != "udp":
+        raise table.error("allowed_senders", "only a udp:// endpoint has senders")
     table.refuse_unknown()
-    return NmeaDevice(name=name, endpoint=endpoint, protocol=protocol)
+    return NmeaDevice(name=name, endpoint=endpoint, protocol=protocol,
+                      allowed_senders=tuple(senders))
+
+
+def _boolean(table: Table, key: str, default: bool) -> bool:
+    value = table.raw(key, default)
+    if not isinstance(value, bool):
+        raise table.error(key, f"must be true or false, got {value!r}")
+    return value
 
 
 def _actuator_device(table: Table) -> ActuatorDevice:
@@ -134,16 +179,62 @@ def _actuator_device(table: Table) -> ActuatorDevice:
                      else None)
     if target_system is not None and target_system > 255:
         raise table.error("target_system", f"must be a MAVLink system id 1..255, got {target_system}")
-    calibration = _calibration(table.table("calibration"))
+    target_component = (table.integer("target_component", minimum=1) if table.has("target_component")
+                        else None)
+    if target_component is not None and (target_component > 255 or target_system is None):
+        raise table.error("target_component", "must be 1..255 and comes with target_system")
+    vehicle = table.string("vehicle", DEFAULT_PROFILE, choices=tuple(PROFILES))
+    kind = profile(vehicle)
+    feedback_rate_hz = table.number("feedback_rate_hz", 10.0, minimum=0.0, exclusive_minimum=True,
+                                    maximum=100.0)
+    feedback_timeout_s = table.number("feedback_timeout_s", max(0.5, 3.0 / feedback_rate_hz),
+                                      minimum=0.0, exclusive_minimum=True, maximum=60.0)
+    key_file = table.raw("signing_key_file")
+    if key_file is not None:
+        if not isinstance(key_file, str) or not key_file:
+            raise table.error("signing_key_file", f"must be a file name, got {key_file!r}")
+        key_path = Path(key_file) if Path(key_file).is_absolute() else \
+            Path(table.path).parent / key_file
+        try:
+            load_key(key_path)
+        except (OSError, ValueError) as exc:
+            raise table.error("signing_key_file", f"cannot read a key from {key_path}: {exc}") from None
+        key_file = str(key_path)
+    signing_link_id = table.integer("signing_link_id", 0, minimum=0)
+    if signing_link_id > 255:
+        raise table.error("signing_link_id", f"must be 0..255, got {signing_link_id}")
+    local_address = table.raw("local_address")
+    if local_address is not None and (not isinstance(local_address, str) or not local_address):
+        raise table.error("local_address", f"must be an IP address string, got {local_address!r}")
+    calibration = _calibration(table.table("calibration"), kind.default_dead_zone_us)
+    if calibration.method not in kind.methods:
+        raise table.error("calibration.method", f"vehicle {vehicle!r} does not implement "
+                                                f"{calibration.method!r} (only "
+                                                f"{', '.join(kind.methods)})")
+    options = dict(target_component=target_component, vehicle=vehicle,
+                   feedback_rate_hz=feedback_rate_hz, feedback_timeout_s=feedback_timeout_s,
+                   request_mode=_boolean(table, "request_mode", False),
+                   request_arm=_boolean(table, "request_arm", False),
+                   check_parameters=_boolean(table, "check_parameters", False),
+                   signing_key_file=key_file, signing_link_id=signing_link_id,
+                   local_address=local_address)
     table.refuse_unknown()
     return ActuatorDevice(endpoint=url, calibration=calibration, protocol=protocol,
-                          link_timeout_s=link_timeout_s, target_system=target_system)
+                          link_timeout_s=link_timeout_s, target_system=target_system, **options)
 
 
-def _calibration(table: Table) -> ActuatorCalibration:
+def _calibration(table: Table, dead_zone_us: int = 0) -> ActuatorCalibration:
     defaults = ActuatorCalibration()
-    rudder = _channel(table.table("rudder"), defaults.rudder)
-    throttle = _channel(table.table("throttle"), defaults.throttle)
+    rudder = _channel(table.table("rudder"), dataclasses.replace(defaults.rudder,
+                                                                 dead_zone_us=dead_zone_us))
+    throttle = _channel(table.table("throttle"), dataclasses.replace(defaults.throttle,
+                                                                     dead_zone_us=dead_zone_us))
+    outputs = {}
+    for name, command in (("rudder_output", rudder), ("throttle_output", throttle)):
+        if table.has(name):
+            outputs[name] = _channel(table.table(name), command.without_dead_zone())
+            if outputs[name].dead_zone_us:
+                raise table.error(f"{name}.dead_zone_us", "a servo output has no dead zone")
     method = table.string("method", defaults.method, choices=METHODS)
     rudder_limit_deg = table.number("rudder_limit_deg", defaults.rudder_limit_deg,
                                     minimum=0.0, exclusive_minimum=True, maximum=90.0)
@@ -155,7 +246,8 @@ def _calibration(table: Table) -> ActuatorCalibration:
     try:
         return ActuatorCalibration(method=method, rudder=rudder, throttle=throttle,
                                    rudder_limit_deg=rudder_limit_deg, propeller_max=propeller_max,
-                                   propeller_min=propeller_min, control_group=control_group)
+                                   propeller_min=propeller_min, control_group=control_group,
+                                   **outputs)
     except ValueError as exc:  # cross-field checks (shared channel, channel beyond the method's)
         raise ConfigError(table.path, table.where, str(exc)) from None
 

@@ -31,9 +31,13 @@ failsafes beyond the step's (which handles DGPS and heading loss from the sample
 - ``failsafe.transport_lost`` / ``failsafe.transport_reopened``: a sensor's port, pty or socket
   failed; its reader reopens it with back-off while the loop goes on (the step's timeouts then
   decide between dead reckoning, holding heading and midships);
+- ``actuators.<alarm>`` / ``actuators.<alarm>.cleared``: the link's own alarms (drivers.mavlink_link:
+  feedback_missing, feedback_stale, disarmed, wrong_mode, command_refused, second_vehicle), each an
+  alarm of its own (``alarms`` lists ``actuators.disarmed`` ...); ``health()`` of the link is there
+  for a wider alarm matrix;
 - stop (SIGINT, SIGTERM, the duration, the last waypoint): rudder midships and propeller stop are
-  commanded, then the link, the readers and the log are closed in that order, so the log holds the
-  stop commands as sent.
+  commanded, the link repeats them until its feedback confirms them (at most 1 s), releases the
+  RC overrides and closes, then the readers and the log are closed, so the log holds it all.
 
 Timing policy: after start-up the loop thread asks for SCHED_FIFO (devices file
 ``loop.realtime_priority``) and, when granted, puts the run's helper threads (readers, link, log
@@ -219,8 +223,15 @@ class BoatRun:
             self._writer.put(event(quantize_s(self.run_clock()), level, name, message))
 
     def _on_driver_event(self, level: str, name: str, message: str) -> None:
-        self._log_event(level, name, message)
         device, _, kind = name.partition(".")
+        if device == "actuators":  # the link's alarms: actuators.<alarm>, actuators.<alarm>.cleared
+            alarm, _, cleared = kind.partition(".")
+            if cleared:
+                self._clear_alarm(f"actuators.{alarm}", name, message)
+            else:
+                self._raise_alarm(f"actuators.{alarm}", name, message)
+            return
+        self._log_event(level, name, message)
         if device == "mavlink":
             if kind == "link_lost":
                 self._raise_alarm("actuators", "failsafe.actuator_link_lost",
@@ -251,6 +262,12 @@ class BoatRun:
             if self._alarms.pop(device, None) is None:
                 return
         self._log_event("info", name, message)
+
+    @property
+    def link_health(self):
+        """The actuator link's drivers.mavlink_link.LinkHealth (None before the run starts)."""
+        link = getattr(self, "_link", None)
+        return None if link is None else link.health()
 
     @property
     def alarms(self) -> tuple[str, ...]:
@@ -362,13 +379,13 @@ class BoatRun:
                         f"dgps {self.devices.dgps.endpoint}, gyro {self.devices.gyro.endpoint}, "
                         f"actuators {self.devices.actuators.endpoint}")
         readers = [LineReader(device.endpoint, device.name, self._line_sink(device.name),
-                              self._on_driver_event, clock=self.run_clock)
+                              self._on_driver_event, clock=self.run_clock,
+                              allowed_senders=device.allowed_senders)
                    for device in self.devices.nmea]
         actuators = self.devices.actuators
         self._link = MavlinkActuatorLink(actuators.endpoint, actuators.calibration, self._on_mavlink,
                                          self._on_driver_event, clock=self.run_clock,
-                                         link_timeout_s=actuators.link_timeout_s,
-                                         target_system=actuators.target_system)
+                                         **actuators.link_options())
         status_line = (StatusLine(self._status_stream, self.status)
                        if self._status_stream is not None else None)
         stats = None
@@ -415,7 +432,7 @@ class BoatRun:
         self._link.send_command(0.0, 0.0)
         self._log_event("info", "gateway.stop", f"stopped ({reason}): rudder midships, "
                                                 "propeller stop commanded")
-        self._link.stop()          # sends midships/stop once more, then closes
+        self._link.stop()          # midships/stop until confirmed (≤ 1 s), release, close
         for reader in readers:
             reader.stop()
         if status_line is not None:

@@ -29,8 +29,9 @@ sensor defaults measure about 420 B/s for the DGPS (GGA + RMC + GST at 2 Hz) and
 gyro (THS at 10 Hz, HDT at 1 Hz, ROT at 5 Hz): both fit 4 800 Bd (480 B/s), the DGPS with 12 %
 to spare, so a 5 Hz DGPS on a 4 800 Bd line is refused; the stand-ins' own ptys run at 38 400 Bd.
 
-Actuators: a ``sim.standins.vehicle.StandinVehicle`` (MAVLink 2, MAV_TYPE_SURFACE_BOAT, its own 0.5 s
-watchdog) whose on_command sets the plant's command and whose feedback is the plant's actual rudder
+Actuators: a ``sim.standins.vehicle.StandinVehicle`` with ArduPilot Rover's behaviour (MAVLink 2,
+MAV_TYPE_SURFACE_BOAT, 1 Hz feedback until asked, RC dead zone, 3 s override timeout), armed in
+MANUAL at start as an operator would, whose on_command sets the plant's command and whose feedback is the plant's actual rudder
 and propeller.
 
 Mirroring a devices file (:func:`plan_from_devices`): the stand-ins serve exactly what the gateway
@@ -308,6 +309,9 @@ class StandinDevices:
             self._vehicle = StandinVehicle(self.plan.vehicle_url, self.plan.calibration,
                                            on_command=self._on_command, feedback=self._feedback,
                                            on_event=self._event, clock=self._clock).start()
+            # the operator arms the board in MANUAL before the run, as on the lake (a Rover board
+            # boots disarmed; the gateway arms only when its devices file says request_arm)
+            self._vehicle.arm()
         return self.served()
 
     def served(self) -> dict[str, dict[str, Any]]:
