@@ -218,8 +218,10 @@ def test_commands_feedback_and_heartbeats_over_udp(rig, method, cal, feedback_me
 
     t_before = time.monotonic()
     link.send_command(12.3, 456.0)
+    # (do_set_actuator sends one COMMAND_LONG per set of six: the two values land one after the other)
     wait_until(lambda: vehicle_side.last_command() is not None
-               and abs(vehicle_side.last_command()[0] - 12.3) <= rudder_tol, "the command")
+               and abs(vehicle_side.last_command()[0] - 12.3) <= rudder_tol
+               and abs(vehicle_side.last_command()[1] - 456.0) <= propeller_tol, "the command")
     rudder_deg, propeller = vehicle_side.last_command()
     assert rudder_deg == pytest.approx(12.3, abs=rudder_tol)
     assert propeller == pytest.approx(456.0, abs=propeller_tol)
@@ -255,11 +257,14 @@ def test_commands_feedback_and_heartbeats_over_udp(rig, method, cal, feedback_me
     else:
         assert sent["command"] == mavlink2.MAV_CMD_DO_SET_ACTUATOR and sent["param7"] == 1.0
         assert sent["param2"] == pytest.approx(456.0 / 700.0, abs=FLOAT32_ABS)   # actuator 8
-        assert math.isnan(sent["param1"]) and math.isnan(sent["param3"])
+        assert sent["param1"] is None and sent["param3"] is None   # NaN ("ignore") logged as null
         first_set = [f for _, f in link_side.of_type("out", "COMMAND_LONG") if f["param7"] == 0.0][-1]
         assert first_set["param2"] == pytest.approx(-12.3 / 35.0, abs=FLOAT32_ABS)  # actuator 2
-        wait_until(lambda: link_side.of_type("in", "COMMAND_ACK"), "COMMAND_ACK")
-        assert link_side.of_type("in", "COMMAND_ACK")[0][1]["result"] == mavlink2.MAV_RESULT_ACCEPTED
+        def acks():
+            return [f for _, f in link_side.of_type("in", "COMMAND_ACK")
+                    if f["command"] == mavlink2.MAV_CMD_DO_SET_ACTUATOR]
+        wait_until(acks, "COMMAND_ACK")
+        assert acks()[0]["result"] == mavlink2.MAV_RESULT_ACCEPTED
 
     link.stop()
     wait_until(lambda: vehicle_side.last_command() == (0.0, 0.0), "midships and stop at link stop")
@@ -310,7 +315,8 @@ def test_standin_watchdog_stops_the_boat_after_half_a_second_of_silence(rig):
     port = free_port(socket.SOCK_DGRAM)
     cal, vehicle_side = ActuatorCalibration(), Recorder()
     vehicle = rig(StandinVehicle(f"udpin:127.0.0.1:{port}", cal, vehicle_side.on_command,
-                                 Plant().feedback, on_event=vehicle_side.on_event))
+                                 Plant().feedback, on_event=vehicle_side.on_event, armed=True,
+                                 watchdog_s=0.5))
     gcs = open_mavlink(f"udpout:127.0.0.1:{port}", 255, 190)   # a bare pymavlink sender
     try:
         gcs.mav.rc_channels_override_send(1, 1, 1300, UINT16_MAX, 1700, *([UINT16_MAX] * 5),
@@ -416,6 +422,9 @@ def test_link_over_a_serial_pty():
     try:
         link.send_command(-20.0, 600.0)
         board = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+        # commands go only to a pinned vehicle: the board answers the link's first heartbeat
+        # (once the link has the port open and raw, so nothing is echoed) with its own
+        hello = board.heartbeat_encode(mavlink2.MAV_TYPE_SURFACE_BOAT, 3, 129, 0, 4).pack(board)
         seen: Counter[str] = Counter()
         override = None
         deadline = time.monotonic() + DEADLINE_S
@@ -428,6 +437,8 @@ def test_link_over_a_serial_pty():
                 continue
             for msg in board.parse_buffer(chunk) or []:
                 seen[msg.get_type()] += 1
+                if msg.get_type() == "HEARTBEAT":
+                    os.write(master_fd, hello)
                 if msg.get_type() == "RC_CHANNELS_OVERRIDE":
                     override = msg
         assert seen["HEARTBEAT"] >= 1 and override is not None
@@ -542,8 +553,10 @@ def test_pymavlink_mavlogdump_decodes_the_vehicle_and_the_link(rig):
     try:
         rig(StandinVehicle(f"udpout:127.0.0.1:{vehicle_port}", ActuatorCalibration(),
                            lambda *a: None, Plant().feedback))
+        # no vehicle answers mavlogdump: with target_system configured the link addresses its
+        # commands to it before a heartbeat (without, it sends none until a vehicle is pinned)
         link = rig(MavlinkActuatorLink(f"udpout:127.0.0.1:{link_port}", ActuatorCalibration(),
-                                       lambda *a: None, lambda *a: None))
+                                       lambda *a: None, lambda *a: None, target_system=1))
         link.send_command(35.0, 700.0)
 
         vehicle_line = _read_until(_lines_of(dumps[0]), lambda line: line.startswith("{"),

@@ -34,8 +34,8 @@ Behaviour (``behaviour``):
   an override of 0 (channels 1-8) or UINT16_MAX-1 (9-18) releases the channel at once.
 
 ``"generic"`` — the lenient stand-in of before: armed, all three methods of
-:mod:`drivers.calibration` obeyed whatever the mode, feedback at ``feedback_rate_hz`` unasked,
-watchdog 0.5 s.
+:mod:`drivers.calibration` obeyed whatever the mode, feedback at ``feedback_rate_hz`` unasked
+(MAV_CMD_SET_MESSAGE_INTERVAL answered UNSUPPORTED), watchdog 0.5 s.
 
 Each change of the outputs calls ``on_command(rudder_deg, propeller)`` (deg, + bow to port;
 propeller units): what the outputs now command, on the stand-in's thread, so the simulated plant
@@ -289,7 +289,7 @@ class StandinVehicle:
         if msg.target_system not in (0, self.system_id) or name not in self.parameters:
             return
         conn.mav.param_value_send(name.encode(), float(self.parameters[name]),
-                                  mavlink2.MAV_PARAM_TYPE_REAL32, len(self.parameters), -1)
+                                  mavlink2.MAV_PARAM_TYPE_REAL32, len(self.parameters), 65535)
 
     def _ack(self, conn: Any, command: int, result: int) -> None:
         if result == mavlink2.MAV_RESULT_UNSUPPORTED:
@@ -304,7 +304,8 @@ class StandinVehicle:
             self._ack(conn, command, mavlink2.MAV_RESULT_ACCEPTED)
             self._normalized(lambda channel: params[channel - 1 - offset]
                              if 0 <= channel - 1 - offset < 6 else math.nan, t_s)
-        elif command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL and int(msg.param1) == SERVO_OUTPUT_RAW_ID:
+        elif (command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL and self.rover
+              and int(msg.param1) == SERVO_OUTPUT_RAW_ID):
             interval_us = msg.param2
             if interval_us < 0:
                 self.feedback_period_s = None
