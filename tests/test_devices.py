@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from drivers.calibration import ActuatorCalibration
+from drivers.calibration import ActuatorCalibration, PwmChannel
 from drivers.endpoint import parse_endpoint
 from drivers.mavlink_link import MavlinkActuatorLink
 from drivers.nmea import NmeaDecoder
@@ -52,7 +52,13 @@ def test_example_devices_file_reads_as_documented():
     assert devices.gyro.endpoint.kind == "udp" and devices.gyro.endpoint.port == 10110
     assert devices.actuators.endpoint.startswith("/dev/serial/by-id/")
     assert devices.actuators.link_timeout_s == 2.0 and devices.actuators.target_system is None
-    assert devices.actuators.calibration == ActuatorCalibration()   # the example spells the defaults
+    rover = ActuatorCalibration(rudder=PwmChannel(1, dead_zone_us=30),
+                                throttle=PwmChannel(3, dead_zone_us=30),
+                                rudder_output=PwmChannel(1), throttle_output=PwmChannel(3))
+    assert devices.actuators.calibration == rover     # the example spells Rover's defaults
+    assert devices.actuators.vehicle == "ardupilot-rover" and devices.actuators.check_parameters
+    assert devices.gyro.endpoint.host == "127.0.0.1"  # loopback, not all interfaces
+    assert devices.gyro.allowed_senders == ("127.0.0.1",)
     assert devices.loop.realtime_priority == 10
     assert "[actuators.calibration]" in devices.source_text
 
@@ -60,7 +66,9 @@ def test_example_devices_file_reads_as_documented():
 def test_defaults_and_a_written_devices_file_round_trip(tmp_path):
     devices = load_devices(write(tmp_path / "d.toml", GOOD))
     assert devices.dgps.protocol == "nmea0183" and devices.actuators.protocol == "mavlink2"
-    assert devices.actuators.calibration == ActuatorCalibration()
+    # ardupilot-rover by default: Rover's RCn_DZ of 30 us on the command channels
+    assert devices.actuators.calibration == ActuatorCalibration(
+        rudder=PwmChannel(1, dead_zone_us=30), throttle=PwmChannel(3, dead_zone_us=30))
     again = load_devices(write(tmp_path / "w.toml", devices_toml(
         "/dev/ttyUSB0?baud=38400", "udp://:10110", "udpout:127.0.0.1:14550", realtime_priority=0)))
     assert (again.dgps, again.gyro, again.actuators) == (devices.dgps, devices.gyro,

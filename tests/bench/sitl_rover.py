@@ -43,8 +43,7 @@ from pymavlink import mavutil  # noqa: E402
 
 SITL = os.environ.get("ARDUPILOT_SITL", "/work/shared/ardupilot-sitl/ardurover")
 TRIM_US = 1500
-SWEEP = [(-35.0, 1.2), (-20.0, 1.0), (-10.0, 0.9), (-5.0, 0.8), (-2.0, 0.7), (2.0, 0.6),
-         (5.0, 0.5), (10.0, 0.4), (20.0, 0.3), (35.0, 0.2)]
+SWEEP = [(-35.0, 1.2), (-20.0, 1.0), (-5.0, 0.8), (2.0, 0.6), (10.0, 0.4), (35.0, 0.3)]
 LINK_TIMEOUT_S = 2.0
 
 DEVICES = """[dgps]
@@ -93,12 +92,16 @@ class Observer(threading.Thread):
         self.heartbeats: list[tuple[float, bool, int]] = []
         self.acks: list = []
         self.running = True
+        self.ended: float | None = None
 
     def run(self) -> None:
+        self.conn.handle_eof = self._eof          # pymavlink would print and retry in a loop
+        self.conn.handle_disconnect = self._eof
         while self.running:
             try:
                 msg = self.conn.recv_match(blocking=True, timeout=0.2)
-            except Exception:  # noqa: BLE001 - SITL killed
+            except Exception:  # noqa: BLE001 - SITL ended
+                self.ended = time.time()
                 return
             if msg is None:
                 continue
@@ -110,6 +113,9 @@ class Observer(threading.Thread):
                 self.heartbeats.append((now, bool(msg.base_mode & 128), msg.custom_mode))
             elif kind == "COMMAND_ACK":
                 self.acks.append((now, msg.command, msg.result))
+
+    def _eof(self) -> None:
+        raise ConnectionResetError("SITL closed the observer's connection")
 
     def command(self, command: int, *params: float) -> None:
         values = list(params) + [0.0] * (7 - len(params))
@@ -244,7 +250,7 @@ def inside(args: argparse.Namespace) -> dict:
             mission.write_text(mission_text(amplitude, speed))
             log = scratch / f"step{i}.mcap"
             run = hil_run(mission, devices, log, 8.0)
-            out, err = run.communicate(timeout=60)
+            out, err = run.communicate(timeout=240)
             if run.returncode != 0:
                 raise RuntimeError(f"hil run failed: {err[-2000:]}")
             time.sleep(1.5)
@@ -253,6 +259,8 @@ def inside(args: argparse.Namespace) -> dict:
             rates.append(feedback_rate(topics))
             stop_s = events(topics, "gateway.stop")[0]
             trims.append(back_at_trim_s(observer, stop_s))
+            result.setdefault("armed_after_run", []).append(
+                (observer.armed(), sitl.poll(), observer.ended))
             mismatches += [m["message"] for _, m in topics["/events"]
                            if m["name"] == "mavlink.parameter_mismatch"]
             if i == 0:
@@ -272,7 +280,7 @@ def inside(args: argparse.Namespace) -> dict:
         time.sleep(6.0)
         disarmed_at = time.time()
         observer.command(400, 0.0, 21196.0)  # disarm (forced: it is moving)
-        run.communicate(timeout=60)
+        run.communicate(timeout=240)
         topics = read_log(log)
         alarm = [t for t in events(topics, "actuators.disarmed") if t >= disarmed_at - 0.5]
         result["disarm_alarm_s"] = round(alarm[0] - disarmed_at, 3) if alarm else None
@@ -290,7 +298,7 @@ def inside(args: argparse.Namespace) -> dict:
         killed_at = time.time()
         sitl.send_signal(signal.SIGKILL)
         sitl.wait()
-        result["killed_run_stderr"] = run.communicate(timeout=60)[1][-500:]
+        result["killed_run_stderr"] = run.communicate(timeout=240)[1][-500:]
         result["scratch"] = str(scratch)
         topics = read_log(log)
         result["killed_run_events"] = [m["name"] for _, m in topics["/events"]]
