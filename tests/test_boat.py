@@ -203,9 +203,13 @@ def test_sigterm_mid_run_commands_midships_and_stop_and_closes_the_log(tmp_path)
     cal = ActuatorCalibration()
     steering, throttle = f"chan{cal.rudder.channel}_raw", f"chan{cal.throttle.channel}_raw"
     assert any(m[throttle] > cal.throttle.trim_us for m in overrides), "it never sailed"
-    # the last commands sent: rudder and throttle at trim, i.e. midships and propeller stop
-    assert (overrides[-1][steering], overrides[-1][throttle]) == (cal.rudder.trim_us,
-                                                                  cal.throttle.trim_us)
+    # the last commands sent: rudder and throttle at trim (midships, propeller stop) until the
+    # feedback confirmed them, then the two overrides released (0: back to the RC radio)
+    releases = [m for m in overrides if (m[steering], m[throttle]) == (0, 0)]
+    assert releases and overrides[-len(releases):] == releases
+    last = overrides[-len(releases) - 1]
+    assert (last[steering], last[throttle]) == (cal.rudder.trim_us, cal.throttle.trim_us)
+    assert "mavlink.overrides_released" in [name for _, name, _ in events(log)]
     stop_events = [text for _, name, text in events(log) if name == "gateway.stop"]
     assert len(stop_events) == 1 and "SIGTERM" in stop_events[0]
     # and the stand-in boat took them: its last command is midships, stop

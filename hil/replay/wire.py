@@ -180,7 +180,10 @@ class WirePlayer:
             self.vehicle = StandinVehicle(actuators_url, calibration or ActuatorCalibration(),
                                           on_command=self.actuators.on_command,
                                           feedback=self.actuators.feedback, clock=clock,
-                                          feedback_rate_hz=rate_hz)
+                                          feedback_rate_hz=rate_hz,
+                                          # a player of recorded feedback at the recording's rate,
+                                          # not a Rover: armed, streaming unasked
+                                          behaviour="generic")
             self.vehicle.start()
 
     @property

@@ -15,9 +15,10 @@ with ``hil devices --only dgps,gyro`` and runs ``hil run`` against SITL's serial
    the /actuators/state rate; from the run's end (its ``gateway.stop`` event), how long until the
    observer (SERVO_OUTPUT_RAW asked at 20 Hz on its own link) sees servo1 and servo3 at trim
    (1500 ± 3 µs);
-2. disarm: the observer disarms SITL 4 s into a run; the delay to the ``actuators.disarmed`` event;
-3. link lost: SITL killed 4 s into a run; the delay from the last heartbeat in /mavlink/in to
-   ``mavlink.link_lost``.
+2. disarm: the observer disarms SITL 2 s after the gateway's commands reach the outputs; the delay
+   to the ``actuators.disarmed`` event;
+3. link lost: a fresh SITL killed 2 s after the gateway's commands reach its outputs; the delay from
+   the last heartbeat in /mavlink/in to ``mavlink.link_lost``.
 
 Real-time figures measured on a shared 2-core machine under other helpers' load.
 """
@@ -209,33 +210,45 @@ def back_at_trim_s(observer: Observer, end_s: float) -> float | None:
     return None
 
 
+def start_sitl(scratch: Path) -> tuple[subprocess.Popen, Observer]:
+    """SITL started, ready, ARMING_CHECK=0, armed in MANUAL; with its observer on serial1."""
+    parms = Path(SITL).parent
+    log = open(scratch / "sitl.log", "a")
+    sitl = subprocess.Popen([SITL, "--model", "motorboat", "--home", "53.596,19.563,0,0",
+                             "--defaults", f"{parms / 'rover.parm'},{parms / 'motorboat.parm'}",
+                             "-I0", "--serial0", "tcp:0"], cwd=scratch, stdout=log,
+                            stderr=subprocess.STDOUT)
+    time.sleep(1.0)
+    observer = Observer()
+    observer.start()
+    deadline = time.time() + 120
+    while not (observer.heartbeats and observer.heartbeats[-1][2] != 16):
+        if time.time() > deadline:
+            raise RuntimeError("SITL did not become ready")
+        time.sleep(0.2)
+    observer.command(511, 36.0, 50000.0)   # SET_MESSAGE_INTERVAL: servo outputs at 20 Hz here
+    observer.conn.mav.param_set_send(1, 1, b"ARMING_CHECK", 0, 6)
+    time.sleep(0.3)
+    observer.ensure_armed(sitl)
+    return sitl, observer
+
+
+def wait_for_commands(observer: Observer, run: subprocess.Popen, timeout_s: float = 120.0) -> None:
+    """Until the gateway's propeller command shows on the servo outputs (it is connected)."""
+    deadline = time.time() + timeout_s
+    while not (observer.servo and observer.servo[-1][2] > TRIM_US + 10):
+        if time.time() > deadline or run.poll() is not None:
+            raise RuntimeError("the gateway's commands never reached SITL's outputs")
+        time.sleep(0.05)
+
+
 def inside(args: argparse.Namespace) -> dict:
     subprocess.run(["ip", "link", "set", "lo", "up"], check=True)
     scratch = Path(tempfile.mkdtemp(prefix="sitl-rover-"))
-    parms = Path(SITL).parent
-    sitl = subprocess.Popen([SITL, "--model", "motorboat", "--home", "53.596,19.563,0,0",
-                             "--defaults", f"{parms / 'rover.parm'},{parms / 'motorboat.parm'}",
-                             "-I0", "--serial0", "tcp:0"], cwd=scratch,
-                            stdout=open(scratch / "sitl.log", "w"), stderr=subprocess.STDOUT)
-    result: dict = {"sitl": SITL}
+    result: dict = {"sitl": SITL, "load_average": os.getloadavg()}
     standins = None
+    sitl, observer = start_sitl(scratch)
     try:
-        time.sleep(1.0)
-        observer = Observer()
-        observer.start()
-        deadline = time.time() + 60
-        while not (observer.heartbeats and observer.heartbeats[-1][2] != 16):
-            if time.time() > deadline:
-                raise RuntimeError("SITL did not become ready")
-            time.sleep(0.2)
-        observer.command(511, 36.0, 50000.0)   # SET_MESSAGE_INTERVAL: servo outputs at 20 Hz here
-        observer.conn.mav.param_set_send(1, 1, b"ARMING_CHECK", 0, 6)
-        time.sleep(0.3)
-        observer.command(400, 1.0)   # MAV_CMD_COMPONENT_ARM_DISARM: arm
-        while not observer.armed():
-            if time.time() > deadline:
-                raise RuntimeError("SITL did not arm")
-            time.sleep(0.2)
         devices = scratch / "sitl.devices.toml"
         devices.write_text(DEVICES.format(dgps=10610, gyro=10611, timeout=LINK_TIMEOUT_S))
         env = dict(os.environ, PYTHONPATH=str(ROOT))
@@ -259,78 +272,114 @@ def inside(args: argparse.Namespace) -> dict:
             rates.append(feedback_rate(topics))
             stop_s = events(topics, "gateway.stop")[0]
             trims.append(back_at_trim_s(observer, stop_s))
-            result.setdefault("armed_after_run", []).append(
-                (observer.armed(), sitl.poll(), observer.ended))
             mismatches += [m["message"] for _, m in topics["/events"]
                            if m["name"] == "mavlink.parameter_mismatch"]
             if i == 0:
                 result["parameters_checked"] = [m["message"] for _, m in topics["/events"]
                                                 if m["name"] == "mavlink.parameters_checked"]
-                result["alarms_first_run"] = sorted({m["name"] for _, m in topics["/events"]
-                                                     if m["name"].startswith("actuators.")})
+            result.setdefault("alarms", []).extend(sorted({m["name"] for _, m in topics["/events"]
+                                                           if m["name"].startswith("actuators.")}))
         result.update(sweep=rows, feedback_rate_hz=rates, back_at_trim_s=trims,
                       parameter_mismatches=mismatches)
 
-        # disarm mid-run
-        result["arming_before_disarm_run"] = observer.arming_changes()
+        # disarm mid-run, 2 s after the gateway's commands reach the outputs
         observer.ensure_armed(sitl)
         mission = scratch / "step0.toml"
         log = scratch / "disarm.mcap"
-        run = hil_run(mission, devices, log, 9.0)
-        time.sleep(6.0)
+        run = hil_run(mission, devices, log, 30.0)
+        wait_for_commands(observer, run)
+        time.sleep(2.0)
         disarmed_at = time.time()
         observer.command(400, 0.0, 21196.0)  # disarm (forced: it is moving)
+        time.sleep(4.0)
+        run.send_signal(signal.SIGINT)
         run.communicate(timeout=240)
         topics = read_log(log)
         alarm = [t for t in events(topics, "actuators.disarmed") if t >= disarmed_at - 0.5]
         result["disarm_alarm_s"] = round(alarm[0] - disarmed_at, 3) if alarm else None
         result["disarm_alarm_message"] = next((m["message"] for _, m in topics["/events"]
                                                if m["name"] == "actuators.disarmed"), None)
-        time.sleep(1.0)
-        observer.ensure_armed(sitl)
-
-        # link lost: kill SITL mid-run
-        log = scratch / "killed.mcap"
-        run = hil_run(mission, devices, log, 12.0)
-        time.sleep(7.0)
-        observer.running = False
+        result["disarm_throttle_after_us"] = [s3 for t, _, s3 in observer.servo
+                                              if disarmed_at + 1.0 <= t <= disarmed_at + 3.0][-1:]
         result["arming_changes"] = observer.arming_changes()
+
+        # link lost: a fresh SITL (serial0 of the first was seen to stop accepting after a forced
+        # disarm on this loaded machine), killed mid-run
+        observer.running = False
+        sitl.kill()
+        sitl.wait()
+        sitl, observer = start_sitl(scratch)
+        log = scratch / "killed.mcap"
+        run = hil_run(mission, devices, log, 30.0)
+        wait_for_commands(observer, run)
+        time.sleep(2.0)
+        observer.running = False
         killed_at = time.time()
         sitl.send_signal(signal.SIGKILL)
         sitl.wait()
-        result["killed_run_stderr"] = run.communicate(timeout=240)[1][-500:]
-        result["scratch"] = str(scratch)
+        time.sleep(4.0)
+        run.send_signal(signal.SIGINT)
+        run.communicate(timeout=240)
         topics = read_log(log)
-        result["killed_run_events"] = [m["name"] for _, m in topics["/events"]]
         heartbeats = [t for t, m in topics.get("/mavlink/in", []) if m["mavpackettype"] == "HEARTBEAT"
                       and t <= killed_at + 0.2]
-        lost = events(topics, "mavlink.link_lost")
         if not heartbeats:
             raise RuntimeError(f"no heartbeat in the link-lost run: {result}")
+        lost = events(topics, "mavlink.link_lost")
         result["killed_after_last_heartbeat_s"] = round(killed_at - heartbeats[-1], 3)
         result["link_lost_after_last_heartbeat_s"] = (round(lost[0] - heartbeats[-1], 3)
                                                       if lost else None)
         result["link_timeout_s"] = LINK_TIMEOUT_S
+        result["load_average_end"] = os.getloadavg()
     finally:
         if standins is not None:
             standins.stdin.close()
-            standins.wait(10)
+            standins.wait(30)
         if sitl.poll() is None:
             sitl.kill()
             sitl.wait()
     return result
 
 
+def markdown(result: dict, propeller_range: float = 700.0) -> str:
+    """The README's tables of one result."""
+    lines = ["| rudder cmd (deg) | RC1 sent (µs) | rudder feedback (deg) | error (deg) | "
+             "propeller cmd | RC3 sent (µs) | propeller feedback | error (% of range) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for row in result["sweep"]:
+        lines.append(f"| {row['rudder_cmd_deg']:+.1f} | {row['chan1_us']:.0f} | "
+                     f"{row['rudder_deg']:+.2f} | {row['rudder_deg'] - row['rudder_cmd_deg']:+.2f} | "
+                     f"{row['propeller_cmd']:.1f} | {row['chan3_us']:.0f} | {row['propeller']:.1f} | "
+                     f"{100 * (row['propeller'] - row['propeller_cmd']) / propeller_range:+.2f} |")
+    rates = result["feedback_rate_hz"]
+    trims = [t for t in result["back_at_trim_s"] if t is not None]
+    lines += ["", "| figure | measured | target |", "|---|---|---|",
+              f"| `/actuators/state` rate (Hz), per run | {min(rates):.1f} … {max(rates):.1f} | ≥ 5 |",
+              f"| servo1/servo3 at trim after the run's end (s) | {min(trims):.2f} … "
+              f"{max(trims):.2f} ({len(trims)}/{len(result['back_at_trim_s'])} runs) | ≤ 1 |",
+              f"| `actuators.disarmed` after the disarm (s) | {result['disarm_alarm_s']} | ≤ 2 |",
+              f"| `mavlink.link_lost` after the last heartbeat (s) | "
+              f"{result['link_lost_after_last_heartbeat_s']} (timeout {result['link_timeout_s']}) | "
+              f"≤ {result['link_timeout_s'] + 0.3:g} |",
+              f"| board parameters compared | {'; '.join(result['parameters_checked'])} | — |"]
+    return "\n".join(lines)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", help="write the figures to this file")
+    parser.add_argument("--table-from", help="print the README tables of a --json file and exit")
     args = parser.parse_args()
+    if args.table_from:
+        print(markdown(json.loads(Path(args.table_from).read_text())))
+        return 0
     if os.environ.get("SITL_ROVER_NAMESPACE") != "1":
         env = dict(os.environ, SITL_ROVER_NAMESPACE="1")
         return subprocess.call(["unshare", "-n", sys.executable, __file__, *sys.argv[1:]], env=env)
     result = inside(args)
     text = json.dumps(result, indent=1)
     print(text)
+    print(markdown(result))
     if args.json:
         Path(args.json).write_text(text)
     return 0
