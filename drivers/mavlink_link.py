@@ -755,13 +755,17 @@ class MavlinkActuatorLink:
         expect = self.expect_control
         mode_needed = self.profile.mode_for_method.get(self.calibration.method)
         mode_name = self.profile.mode_name(self._custom_mode)
-        self._set_alarm("disarmed", expect and self._armed is False,
-                        f"vehicle {'disarmed' if not self._armed else 'armed'} in {mode_name}"
-                        + ("; commands are not applied" if not self._armed else ""))
+        disarmed = expect and self._armed is False
+        self._set_alarm("disarmed", disarmed,
+                        f"vehicle disarmed in {mode_name}; commands are not applied" if disarmed
+                        else f"vehicle {'armed' if self._armed else 'disarmed'} in {mode_name}"
+                        + ("" if expect else " (control no longer expected)"))
         wrong = expect and mode_needed is not None and self._custom_mode != mode_needed
         self._set_alarm("wrong_mode", wrong,
                         f"vehicle in {mode_name}, {self.calibration.method} needs "
-                        f"{self.profile.mode_name(mode_needed)}" if wrong else f"vehicle in {mode_name}")
+                        f"{self.profile.mode_name(mode_needed)}" if wrong
+                        else f"vehicle in {mode_name}" + ("" if expect else
+                                                          " (control no longer expected)"))
 
     def _second_vehicle(self, source: tuple[int, int], sender: Any) -> None:
         self.counts["second_vehicle"] += 1
