@@ -73,7 +73,7 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     "/loop": _object("hil.LoopTick", tick=INTEGER, latency_s=NUMBER, exec_s=NUMBER, overrun=BOOLEAN),
     "/events": LOG,
     # every MAVLink message of the actuator link, as pymavlink's to_dict() (fields vary by type;
-    # "mavpackettype" names it): an open object schema
+    # "mavpackettype" names it; bytes as hex, NaN/inf as null): an open object schema
     "/mavlink/in": {"title": "hil.MavlinkMessage", "type": "object"},
     "/mavlink/out": {"title": "hil.MavlinkMessage", "type": "object"},
 }
