@@ -478,3 +478,54 @@ def test_every_socket_binds_the_loopback_address_unless_asked(rig, tmp_path):
         assert lines == [b"$HEHDT,11.0,T*00"]
     finally:
         reader.stop()
+
+
+# --- the devices file -------------------------------------------------------------------------------
+
+DEVICES = """[dgps]
+endpoint = "udp://127.0.0.1:10610"
+allowed_senders = ["127.0.0.1", "127.0.0.1:5000"]
+[gyro]
+endpoint = "udp://127.0.0.1:10611"
+[actuators]
+endpoint = "tcp:127.0.0.1:5760"
+{extra}
+[actuators.calibration]
+method = "{method}"
+rudder = {{ channel = 1, min_us = 1000, trim_us = 1500, max_us = 2000 }}
+rudder_output = {{ channel = 1, min_us = 1000, trim_us = 1500, max_us = 2000 }}
+"""
+
+
+def test_devices_fields_of_issue_11_and_their_refusals(tmp_path):
+    from hil.config.devices import load_devices
+    from hil.config.strict_toml import ConfigError
+
+    (tmp_path / "boat.key").write_text("blue lady on lake silm\n")
+    path = tmp_path / "d.toml"
+    path.write_text(DEVICES.format(method="rc_override", extra='signing_key_file = "boat.key"\n'
+                                   'signing_link_id = 3\nfeedback_rate_hz = 20.0\n'
+                                   'check_parameters = true\nlocal_address = "127.0.0.1"'))
+    devices = load_devices(path)
+    actuators = devices.actuators
+    assert devices.dgps.allowed_senders == ("127.0.0.1", "127.0.0.1:5000")
+    assert actuators.vehicle == "ardupilot-rover" and actuators.feedback_timeout_s == 0.5
+    assert actuators.calibration.rudder.dead_zone_us == 30      # Rover's RCn_DZ by default
+    assert actuators.calibration.rudder_feedback.min_us == 1000
+    options = actuators.link_options()
+    assert options["signing_key"] == KEY and options["signing_link_id"] == 3
+    assert options["local_address"] == "127.0.0.1" and options["check_parameters"]
+    bad = [(dict(method="do_set_actuator", extra=""), "actuators.calibration.method"),
+           (dict(method="rc_override", extra='vehicle = "px5"'), "actuators.vehicle"),
+           (dict(method="rc_override", extra='signing_key_file = "missing.key"'),
+            "actuators.signing_key_file"),
+           (dict(method="rc_override", extra="request_arm = 1"), "actuators.request_arm"),
+           (dict(method="rc_override", extra="target_component = 1"), "actuators.target_component")]
+    for fields, where in bad:
+        path.write_text(DEVICES.format(**fields))
+        with pytest.raises(ConfigError, match=where.replace(".", r"\.")):
+            load_devices(path)
+    path.write_text(DEVICES.format(method="rc_override", extra="").replace(
+        'endpoint = "udp://127.0.0.1:10611"', 'endpoint = "/dev/ttyUSB9"\nallowed_senders = ["x"]'))
+    with pytest.raises(ConfigError, match=r"gyro\.allowed_senders"):
+        load_devices(path)
