@@ -206,6 +206,28 @@ def test_the_dead_zone_is_compensated_and_a_missing_one_loses_small_commands(rig
     assert sorted(m.split(":")[0] for m in mismatches) == ["RC1_DZ", "RC3_DZ"]
 
 
+def test_steady_commands_come_back_within_1_deg_and_2_percent_across_the_range(rig):
+    """Board 1000/1500/2000 with dz 30 (as the SITL), the devices file saying so; the stand-in's
+    outputs drive its feedback directly (Rover's servo outputs, no actuator dynamics)."""
+    board = ActuatorCalibration(rudder=PwmChannel(1, 1000, 1500, 2000, dead_zone_us=30),
+                                throttle=PwmChannel(3, 1000, 1500, 2000, dead_zone_us=30),
+                                rudder_output=PwmChannel(1, 1000, 1500, 2000),
+                                throttle_output=PwmChannel(3, 1000, 1500, 2000))
+    plant = Plant((0.0, 0.0))
+    vehicle, link, vehicle_side, _ = pair(rig, cal=board, plant=plant)
+    vehicle._on_command = lambda rudder, propeller: setattr(plant, "values", (rudder, propeller))
+    for rudder, propeller in ((-35.0, 600.0), (-20.0, 450.0), (-5.0, 300.0), (-1.0, 20.0),
+                              (0.0, 0.0), (1.0, 10.0), (5.0, 150.0), (20.0, 318.0), (35.0, 700.0)):
+        link.send_command(rudder, propeller)
+        wait_until(lambda: plant.values[0] == pytest.approx(rudder, abs=0.1), f"rudder {rudder}")
+        t_set = time.monotonic()
+        wait_until(lambda: link.latest_state() is not None and link.latest_state().t_s > t_set,
+                   "feedback after it")
+        state = link.latest_state()
+        assert abs(state.rudder_deg - rudder) <= 1.0
+        assert abs(state.propeller - propeller) <= 0.02 * board.propeller_max
+
+
 def test_shutdown_repeats_stop_until_confirmed_then_releases_then_closes(rig):
     vehicle, link, vehicle_side, link_side = pair(rig, plant=None)
     plant = Plant()
