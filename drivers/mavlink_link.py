@@ -426,8 +426,9 @@ class MavlinkActuatorLink:
         conn = self._conn
         return getattr(conn, "local_address", None) if conn is not None else None
 
-    def stop(self, timeout_s: float = 3.0) -> None:
-        """The shutdown sequence (module docstring), then join the threads."""
+    def stop(self, timeout_s: float = 6.0) -> None:
+        """The shutdown sequence (module docstring: about 1.5 s at most), then join the threads
+        (timeout_s each: generous, so a loaded machine still logs the release before the log closes)."""
         with self._lock:
             self.expect_control = False
             self._command = (0.0, 0.0)
