@@ -73,7 +73,9 @@ u_m_s = 0.8
 def hil_popen(*args: str, cwd: Path) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "hil.cli", *args], cwd=cwd, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            env={"MPLBACKEND": "Agg", "PATH": "/usr/bin:/bin"})
+                            # this tree's hil, not whatever the venv has installed
+                            env={"MPLBACKEND": "Agg", "PATH": "/usr/bin:/bin",
+                                 "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
 
 
 def topic_arrays(path: Path, topic: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
