@@ -97,8 +97,8 @@ def message_body(fields: dict[str, Any]) -> dict[str, Any]:
         value = fields[field]
         if c_type in _FLOATS:
             if length:
-                value = [float(v) if math.isfinite(v) else 0.0 for v in value]
-            elif not math.isfinite(value):
+                value = [float(v) if v is not None and math.isfinite(v) else 0.0 for v in value]
+            elif value is None or not math.isfinite(value):  # the link writes NaN as None (null)
                 continue
         elif length and c_type != "char":
             if isinstance(value, str):  # bytes the link wrote as hex
