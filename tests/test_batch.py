@@ -17,8 +17,6 @@ from hil.batch.sweep import load_sweep
 from hil.cli.main import main
 from hil.config.strict_toml import ConfigError
 from hil.log.mcaplog import read_metadata
-from hil.report.run_report import load_run
-from hil.batch.results import case_summary
 from tests.support import free_port, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -146,15 +144,14 @@ def test_local_cluster_table_matches_single_hil_sim_runs(local_batch, tmp_path, 
                                           "--json", "--no-plots", "--log", str(tmp_path / "alone.mcap")])
         assert status == 0
         alone = json.loads(out)
-        alone["indices"].update(rudder_travel_deg_min=case_summary(
-            load_run(tmp_path / "alone.mcap"))["indices"]["rudder_travel_deg_min"])
         # bit-identical: the same floats in the JSON and, through repr, in the CSV table
         assert case["indices"] == alone["indices"]
         assert case["indices_truth"] == alone["indices_truth"]
         assert (case["sim_seconds"], case["legs_completed"]) == (alone["sim_seconds"],
                                                                alone["legs_completed"])
         row = table[case["case"]]
-        assert {name: float(row[name]) for name in alone["indices"]} == alone["indices"]
+        assert {name: float(row[name]) if row[name] != "" else None
+                for name in alone["indices"]} == alone["indices"]
         assert int(row["seed"]) == case["seed"]
 
 
@@ -162,10 +159,10 @@ def test_failed_case_is_an_error_row(local_batch):
     failed = local_batch["cases"][5]
     assert local_batch["failed"] == 1
     assert failed["axes"] == {"controller": "lqg", "sim.dgps.outages": [[0.0, 1000.0]]}
-    assert "no /guidance messages" in failed["error"] and failed["indices"] == {}
+    assert "no usable DGPS fix" in failed["error"] and failed["indices"] == {}
     with open(local_batch["table"], newline="") as stream:
         rows = list(csv.DictReader(stream))
-    assert "no /guidance messages" in rows[5]["error"] and rows[5]["e_yE"] == ""
+    assert "no usable DGPS fix" in rows[5]["error"] and rows[5]["e_yE"] == ""
     assert all(row["error"] == "" for row in rows[:5])
 
 
@@ -246,6 +243,6 @@ def test_scheduler_on_loopback_gives_the_same_table(local_batch, loopback_schedu
     assert [c["error"] is None for c in result["cases"]] == [True] * 5 + [False]
     # without logs the case's log was a temporary file, gone once its summary was taken
     temporary = result["cases"][5]["error"].split(":")[0]
-    assert "no /guidance messages" in result["cases"][5]["error"] and not Path(temporary).exists()
+    assert "no usable DGPS fix" in result["cases"][5]["error"] and not Path(temporary).exists()
     assert all(c["log"] is None for c in result["cases"])
     assert not list(tmp_path.glob("**/*.mcap"))

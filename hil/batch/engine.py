@@ -52,10 +52,12 @@ class CaseTask:
 
 def one_line(exc: BaseException) -> str:
     """An exception as one line: our own errors already name file and reason."""
+    from hil.batch.results import NotSailed
     from hil.config.strict_toml import ConfigError
     from hil.log.mcaplog import LogError
 
-    text = str(exc) if isinstance(exc, (ConfigError, LogError)) else f"{type(exc).__name__}: {exc}"
+    text = (str(exc) if isinstance(exc, (ConfigError, LogError, NotSailed))
+            else f"{type(exc).__name__}: {exc}")
     return " ".join(text.split())
 
 

@@ -1,12 +1,10 @@
 """What a batch shows: each case's summary, the table of cases, the grouped summary, box plots.
 
 A case's summary is `hil sim --json`'s (hil.report.run_report.summarize: Table 7 indices from the
-/estimate topic, and from /sim/truth beside them, legs, time) with two more figures:
-
-- alarms: the /events at level warning or above (foxglove.Log level >= 3: the failsafes' alarms)
-- rudder_travel_deg_min, among the indices when the report does not give it already:
-  Σ|δ(t_i) − δ(t_{i−1})| / (t_N − t_0) × 60 over the /actuators/state samples while the route is
-  sailed (from the first /guidance record to the last), δ the rudder angle the servo reached (deg).
+/estimate topic, and from /sim/truth beside them, the hardware indices — rudder travel per minute,
+heading overshoot, settled cross-track error —, legs, time) with the alarms raised: the /events at
+level warning or above (foxglove.Log level >= 3). A run that never sailed (no usable fix) is a
+failed case whose error is the report's reason.
 
 Grouped summary: the cases are grouped by the values of the sweep's group_by axes (default: every
 axis but the seed); per group and index, the median and the 5th and 95th percentiles (linear
@@ -34,29 +32,22 @@ INDEX_UNITS = {"v_E": "m/s", "r_E": "deg/s", "psi_E": "deg", "e_yE": "m", "delta
 PLOTTED = ("e_yE", "psi_E", "delta_E", "r_E", "v_E", RUDDER_TRAVEL)
 
 
-def rudder_travel_deg_min(run: RunData) -> float:
-    """Rudder travel per minute while the route is sailed (deg/min; see the module docstring)."""
-    guidance_t = run.topic("/guidance")["t_s"]
-    state = run.topic("/actuators/state")
-    inside = (state["t_s"] >= guidance_t[0] - 1e-6) & (state["t_s"] <= guidance_t[-1] + 1e-6)
-    t, rudder = state["t_s"][inside], state["rudder_deg"][inside]
-    if t.size < 2 or t[-1] <= t[0]:
-        return 0.0
-    return float(np.sum(np.abs(np.diff(rudder))) / (t[-1] - t[0]) * 60.0)
-
-
 def alarms_raised(run: RunData) -> int:
     """How many /events of the run are alarms (level warning or above)."""
     return sum(1 for _, _, message in read_messages(run.path, ("/events",))
                if message.get("level", 0) >= ALARM_LEVEL)
 
 
+class NotSailed(Exception):
+    """A case whose run never sailed the route; str() is the report's reason."""
+
+
 def case_summary(run: RunData) -> dict[str, Any]:
-    """summarize(run) with the alarms and, when absent, the rudder travel per minute."""
+    """summarize(run) with the alarms raised; NotSailed when the run has no indices."""
     summary = summarize(run)
+    if summary["indices"] is None:
+        raise NotSailed(summary["missing"])
     summary["alarms"] = alarms_raised(run)
-    if RUDDER_TRAVEL not in summary["indices"]:
-        summary["indices"][RUDDER_TRAVEL] = rudder_travel_deg_min(run)
     return summary
 
 
