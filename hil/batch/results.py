@@ -39,14 +39,14 @@ def alarms_raised(run: RunData) -> int:
 
 
 class NotSailed(Exception):
-    """A case whose run never sailed the route; str() is the report's reason."""
+    """A case whose run never sailed the route; str() is its log and the report's reason."""
 
 
 def case_summary(run: RunData) -> dict[str, Any]:
     """summarize(run) with the alarms raised; NotSailed when the run has no indices."""
     summary = summarize(run)
     if summary["indices"] is None:
-        raise NotSailed(summary["missing"])
+        raise NotSailed(f"{run.path}: {summary['missing']}")
     summary["alarms"] = alarms_raised(run)
     return summary
 
