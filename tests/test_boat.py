@@ -273,7 +273,7 @@ def test_sim_run_logs_raw_nmea_mavlink_both_ways_and_every_tick(sail):
         counts[topic] += 1
         if topic.endswith("/nmea"):
             kinds[topic][message["sentence"][3:6]] += 1
-        elif topic.startswith("/mavlink/"):
+        elif topic in ("/mavlink/in", "/mavlink/out"):  # all types; /mavlink/in/<TYPE> has each
             kinds[topic][message["mavpackettype"]] += 1
     assert {"GGA", "RMC", "GST"} <= set(kinds["/dgps/nmea"])
     assert {"THS", "HDT", "ROT"} <= set(kinds["/gyro/nmea"])
