@@ -218,9 +218,8 @@ def dataclass_from_table(cls: type[T], table: Table, base: T | None = None) -> T
     table.refuse_unknown()
     try:
         return dataclasses.replace(base, **changes)
-    except ValueError as exc:  # the dataclass's own check (__post_init__): one line naming the field
-        named = [name for name in changes if str(exc).startswith(name)]
-        raise table.error(named[0] if named else next(iter(changes), ""), str(exc)) from None
+    except ValueError as exc:  # the class's own cross-field checks (__post_init__): one line
+        raise ConfigError(table.path, table.where, str(exc)) from None
 
 
 def _pairs(table: Table, key: str, value: Any, within: Range) -> tuple[tuple[float, float], ...]:

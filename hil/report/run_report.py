@@ -200,7 +200,7 @@ def format_report(summary: dict) -> str:
     lines += ["", f"{'':10}{'rudder travel deg/min':>23}{'heading overshoot deg':>23}"
                   f"{'settled e_y m':>15}"]
     for label, key in (("estimate", "indices"), ("truth", "indices_truth")):
-        if key in summary:
+        if summary.get(key) is not None:
             i = summary[key]
             settled = i["cross_track_settled_m"]
             lines.append(f"{label:10}{i['rudder_travel_deg_min']:23.1f}{i['heading_overshoot_deg']:23.2f}"
