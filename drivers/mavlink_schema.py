@@ -62,7 +62,7 @@ def message_schema(name: str) -> dict[str, Any]:
     units = getattr(cls, "fieldunits_by_name", {}) or {}
     properties: dict[str, Any] = {"mavpackettype": {"type": "string", "const": name}}
     required = ["mavpackettype"]
-    for field, c_type, length in zip(cls.fieldnames, cls.fieldtypes, cls.array_lengths):
+    for field, c_type, length in _fields(cls):
         if c_type == "char":  # pymavlink decodes char and char[N] as text
             schema: dict[str, Any] = {"type": "string", "maxLength": length or 1}
         elif length:
@@ -78,6 +78,14 @@ def message_schema(name: str) -> dict[str, Any]:
             "type": "object", "properties": properties, "required": required}
 
 
+def _fields(cls: Any) -> list[tuple[str, str, int]]:
+    """(name, C type, array length or 0) of each field in definition order. pymavlink keeps
+    fieldtypes in definition order but array_lengths in wire order (ordered_fieldnames: largest
+    types first), so the lengths are looked up by name."""
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))
+    return [(name, c_type, lengths[name]) for name, c_type in zip(cls.fieldnames, cls.fieldtypes)]
+
+
 def message_body(fields: dict[str, Any]) -> dict[str, Any]:
     """A message's fields (pymavlink's to_dict, bytes possibly already as hex) as its schema wants:
     non-finite floats left out, byte payloads as lists of integers (or hex for unknown ids)."""
@@ -91,7 +99,7 @@ def message_body(fields: dict[str, Any]) -> dict[str, Any]:
             data = str(data)
         return {"mavpackettype": str(name), "data": data}
     body: dict[str, Any] = {"mavpackettype": name}
-    for field, c_type, length in zip(cls.fieldnames, cls.fieldtypes, cls.array_lengths):
+    for field, c_type, length in _fields(cls):
         if field not in fields:
             continue
         value = fields[field]

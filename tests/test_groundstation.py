@@ -296,15 +296,17 @@ def test_every_alarm_of_a_run_reaches_mavproxy_behind_the_autopilot_link(tmp_pat
         gcs.stop()
 
     records = [Record("/events", t * 1e-9, m) for _, t, m in read_messages(result.log_path, ["/events"])]
-    alarms = [r for r in records if is_alarm_event(r)]
+    # what the run says while its link is closing (e.g. mavlink.stop_unconfirmed) may not make it out
+    stopped_s = next(r.t_s for r in records if r.message["name"] == "gateway.stop")
+    alarms = [r for r in records if is_alarm_event(r) and r.t_s <= stopped_s]
     names = [r.message["name"] for r in alarms]
-    for name in ("failsafe.transport_lost", "failsafe.transport_reopened", "failsafe.dgps_lost",
-                 "failsafe.cleared"):
+    for name in ("failsafe.transport_lost", "failsafe.transport_reopened", "alarm.position.no_fix",
+                 "alarm.position.no_fix.cleared", "failsafe.dead_reckoning", "failsafe.normal"):
         assert name in names, names
     received = gcs.received()
     expected = Counter((severity_of_level(level), text) for level, text in map(statustext_of, alarms))
     assert Counter(texts_of(received)) == expected      # every raise and clear, nothing else
-    assert {"failsafe.transport_lost", "failsafe.dgps_lost"} <= {
+    assert {"failsafe.transport_lost", "alarm.position.no_fix"} <= {
         line.split(":")[0] for line in gcs.shown()}      # and MAVProxy showed them to its operator
 
     values = [m for m in received if m.get_type() == "NAMED_VALUE_FLOAT"]

@@ -601,7 +601,9 @@ class BoatRun:
         self._link.stop()          # midships/stop until confirmed (≤ 1 s), release, close
         for reader in readers:
             reader.stop()
-        records, self._no_fix_reason = self._intake.finish(quantize_s(self._tick_s),
+        # stamped now, not at the last tick: the link's stop took up to a second since, and a record
+        # that far back would land outside the log's reorder window
+        records, self._no_fix_reason = self._intake.finish(quantize_s(self.run_clock()),
                                                            self._gateway.plausibility,
                                                            self._framing())
         self._writer.put_all(records)

@@ -2,10 +2,10 @@
 
 - **Alarms**: every /events record that raises or clears an alarm goes out as a STATUSTEXT (severity
   from its level, long texts chunked: drivers/mavlink_gcs.py), text ``"<name>: <message>"``. An
-  alarm event is one of level warning or above (every raise: the step's ``failsafe.dgps_lost``,
+  alarm event is one of level warning or above (every raise: the step's ``alarm.position.no_fix``,
   ``failsafe.hold_heading``, the run's ``failsafe.transport_lost``, the drivers' ``mavlink.link_lost``
   ...) or one in an alarm namespace (:data:`ALARM_NAMESPACES`: ``failsafe.``, ``alarm.``) at any
-  level, which takes in the clears (``failsafe.cleared``, ``failsafe.transport_reopened``, ...). The
+  level, which takes in the clears (``alarm.<name>.cleared``, ``failsafe.normal``, ``failsafe.transport_reopened``, ...). The
   rule reads the records, not who wrote them, so any alarm source that logs to /events is covered.
 - **Track state**, every :data:`TRACK_PERIOD_S` = 1 s (the first tick at or after each whole
   second of a grid started by the first tick), one NAMED_VALUE_FLOAT each:
