@@ -77,19 +77,19 @@ class Environment:
     c_y: Annotated[float, Range(-5.0, 5.0, "wind force coefficients are of order 1")] = 0.8
     c_n: Annotated[float, Range(-5.0, 5.0, "wind moment coefficients are of order 0.1")] = 0.1
     air_density_kg_m3: Annotated[float, Range(0.5, 2.0, "air from hot summer to cold winter", exclusive_minimum=False)] = AIR_DENSITY_KG_M3
-    gust_sigma_m_s: float = 0.0
-    gust_time_constant_s: float = 15.0
-    wind_direction_sigma_deg: float = 0.0
-    wind_direction_time_constant_s: float = 60.0
-    current_sigma_m_s: float = 0.0
-    current_time_constant_s: float = 300.0
-    wave_sway_sigma_n: float = 0.0
-    wave_yaw_sigma_nm: float = 0.0
-    wave_peak_period_s: float = 1.25
-    wave_damping_ratio: float = 0.1
-    drift_sway_sigma_n: float = 0.0
-    drift_yaw_sigma_nm: float = 0.0
-    drift_time_constant_s: float = 60.0
+    gust_sigma_m_s: Annotated[float, Range(0.0, 50.0, "a standard deviation of a speed")] = 0.0
+    gust_time_constant_s: Annotated[float, Range(0.0, 86400.0, "a time constant", exclusive_minimum=True)] = 15.0
+    wind_direction_sigma_deg: Annotated[float, Range(0.0, 180.0, "a standard deviation of a direction")] = 0.0
+    wind_direction_time_constant_s: Annotated[float, Range(0.0, 86400.0, "a time constant", exclusive_minimum=True)] = 60.0
+    current_sigma_m_s: Annotated[float, Range(0.0, 50.0, "a standard deviation of a speed")] = 0.0
+    current_time_constant_s: Annotated[float, Range(0.0, 86400.0, "a time constant", exclusive_minimum=True)] = 300.0
+    wave_sway_sigma_n: Annotated[float, Range(0.0, 1e6, "a standard deviation of a force or moment")] = 0.0
+    wave_yaw_sigma_nm: Annotated[float, Range(0.0, 1e6, "a standard deviation of a force or moment")] = 0.0
+    wave_peak_period_s: Annotated[float, Range(0.0, 86400.0, "a time constant", exclusive_minimum=True)] = 1.25
+    wave_damping_ratio: Annotated[float, Range(0.0, 10.0, "a damping ratio", exclusive_minimum=True)] = 0.1
+    drift_sway_sigma_n: Annotated[float, Range(0.0, 1e6, "a standard deviation of a force or moment")] = 0.0
+    drift_yaw_sigma_nm: Annotated[float, Range(0.0, 1e6, "a standard deviation of a force or moment")] = 0.0
+    drift_time_constant_s: Annotated[float, Range(0.0, 86400.0, "a time constant", exclusive_minimum=True)] = 60.0
     yaw_moment_bias_nm: float = 0.0
 
     def __post_init__(self) -> None:

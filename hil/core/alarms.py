@@ -34,8 +34,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Annotated
+
+from hil.base.ranges import Range
 
 from hil.core.records import Record, event
+
+# The ranges a [failsafe] file may give (hil.config.strict_toml checks them when it is read)
+_TIME = Range(0.0, 3600.0, "a limit of the model's dynamics or sensors, up to an hour",
+              exclusive_minimum=True)
+_ANGLE = Range(0.0, 180.0, "an angle limit", exclusive_minimum=True)
+_RATE = Range(0.0, 360.0, "a turn rate", exclusive_minimum=True)
+_DISTANCE = Range(0.0, 10_000.0, "a distance off the track on a lake", exclusive_minimum=True)
+_COUNT = Range(1, 1000, "a count of samples or ticks")
 
 NORMAL, DEAD_RECKONING, HOLD_HEADING, MIDSHIPS, STOP = (
     "normal", "dead_reckoning", "hold_heading", "midships", "stop")
@@ -133,27 +144,27 @@ class FailsafeSettings:
     - ``slow_speed_m_s`` 0.3: propeller at f(0.3 m/s) in ``midships``: steerage way without a heading.
     - ``acknowledge`` false: when true, back to track control only after the operator acknowledges.
     """
-    dgps_timeout_s: float = 1.5
+    dgps_timeout_s: Annotated[float, _TIME] = 1.5
     fix_qualities: str = "2345"
-    fix_clear_count: int = 2
-    refused_fixes_limit: int = 2
-    dead_reckoning_max_s: float = 30.0
-    heading_timeout_s: float = 0.3
+    fix_clear_count: Annotated[int, _COUNT] = 2
+    refused_fixes_limit: Annotated[int, _COUNT] = 2
+    dead_reckoning_max_s: Annotated[float, _TIME] = 30.0
+    heading_timeout_s: Annotated[float, _TIME] = 0.3
     heading_modes: str = "A"
-    frozen_heading_s: float = 1.0
-    frozen_rate_deg_s: float = 0.2
-    actuator_timeout_s: float = 0.5
-    rudder_tolerance_deg: float = 5.0
-    rudder_mismatch_s: float = 1.0
-    steering_rate_deg_s: float = 11.4
-    cross_track_limit_m: float = 10.0
-    cross_track_s: float = 2.0
-    course_difference_limit_deg: float = 45.0
-    course_difference_s: float = 12.0
-    overrun_streak: int = 5
-    log_stall_s: float = 2.0
-    disk_min_free_mb: float = 200.0
-    slow_speed_m_s: float = 0.3
+    frozen_heading_s: Annotated[float, _TIME] = 1.0
+    frozen_rate_deg_s: Annotated[float, Range(0.0, 360.0, "a turn rate")] = 0.2
+    actuator_timeout_s: Annotated[float, _TIME] = 0.5
+    rudder_tolerance_deg: Annotated[float, _ANGLE] = 5.0
+    rudder_mismatch_s: Annotated[float, _TIME] = 1.0
+    steering_rate_deg_s: Annotated[float, _RATE] = 11.4
+    cross_track_limit_m: Annotated[float, _DISTANCE] = 10.0
+    cross_track_s: Annotated[float, _TIME] = 2.0
+    course_difference_limit_deg: Annotated[float, _ANGLE] = 45.0
+    course_difference_s: Annotated[float, _TIME] = 12.0
+    overrun_streak: Annotated[int, _COUNT] = 5
+    log_stall_s: Annotated[float, _TIME] = 2.0
+    disk_min_free_mb: Annotated[float, Range(0.0, 1e7, "free space in MB")] = 200.0
+    slow_speed_m_s: Annotated[float, Range(0.0, 3.0, "a model speed")] = 0.3
     acknowledge: bool = False
 
     def problems(self) -> list[str]:

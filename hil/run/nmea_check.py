@@ -30,7 +30,7 @@ from pathlib import Path
 
 from drivers.lines import LineSplitter
 from drivers.nmea import CHECKSUM_REASONS, FRAME_REASONS, SENTENCE_TYPES
-from hil.base.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn
+from hil.base.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn, SensorInvalid
 from hil.core.plausibility import not_a_measurement
 from hil.run.intake import Intake
 
@@ -55,8 +55,8 @@ def check_capture(chunks: Iterable[bytes], roles: Iterable[str] = SENTENCE_TYPES
     def take(lines: list[bytes]) -> None:
         for line in lines:
             sample, _records = intake.receive("dgps", 0.0, line)
-            if sample is None:
-                continue
+            if sample is None or isinstance(sample, SensorInvalid):
+                continue  # a sensor's own "no fix"/"invalid" is counted among the rejected below
             problem = not_a_measurement(sample)
             if problem is not None:
                 not_used[problem] += 1
