@@ -458,12 +458,10 @@ def test_a_noise_burst_never_makes_the_feedback_older_than_its_limit(rig):
             time.sleep(0.005)
     watcher = threading.Thread(target=watch)
     watcher.start()
-    sent = 0
+    sent = 300  # a burst of a fixed size, as fast as this process can send it (~0.3 s idle)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as noise:
-        end = time.monotonic() + 0.3
-        while time.monotonic() < end:
+        for _ in range(sent):
             noise.sendto(os.urandom(1024), ("127.0.0.1", port))
-            sent += 1
     time.sleep(1.0)
     done.set()
     watcher.join()
