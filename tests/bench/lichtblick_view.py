@@ -10,7 +10,7 @@ Writes the screenshot (downscaled PNG) and exits 0 only when there is no alert a
 shows data.
 
     apt-get install -y chromium        # once per machine
-    .venv/bin/python tests/bench/lichtblick_view.py --lichtblick ../shared/lichtblick \\
+    .venv/bin/python tests/bench/lichtblick_view.py --lichtblick DIR_OF_THE_LICHTBLICK_BUILD \\
         --out docs/img/lichtblick.png
 
 The Lichtblick build (lichtblick-web.tar.gz, serve.py, shot.js, package.json) is not part of the
