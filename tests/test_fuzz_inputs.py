@@ -3,8 +3,6 @@ input paths, and it is able to see a refused input that changes state (a harness
 would prove nothing). The 10^6-input runs and their figures are in the README."""
 from __future__ import annotations
 
-import pytest
-
 import sys
 from pathlib import Path
 
@@ -43,9 +41,6 @@ def test_nmea_harness_sees_a_refused_line_that_leaves_state(monkeypatch):
     assert figures["state_mismatches"] > 0
 
 
-@pytest.mark.xfail(strict=False, reason="known defect, found when issue 11's link rework met issue 10's "
-                   "harness: in about one run in two, 1 of 1500 refused datagrams changes the link's "
-                   "state (refused_that_changed_state == 1); open, see the closing note")
 def test_mavlink_path_refuses_hostile_datagrams_without_a_trace():
     figures = fuzz_inputs.fuzz_mavlink(1500, seed=7)
     assert figures["uncaught_exceptions"] == 0, (figures["first_tracebacks"],

@@ -300,6 +300,8 @@ def mutate_mavlink(rng: random.Random, mav, kind: str | None = None) -> tuple[st
     raise AssertionError(kind)
 
 
+FUZZ_FEEDBACK_TIMEOUT_S = 3600.0  # s; longer than any fuzz run, so feedback never ages out mid-run
+
 MAVLINK_MUTATIONS = ("valid", "flip", "cut", "noise", "glued", "other_system", "unknown_id",
                      "v1_frame", "extreme_pwm", "port")
 
@@ -375,9 +377,13 @@ def fuzz_mavlink(inputs: int, seed: int, group: int = 50) -> dict:
             if event is not None:
                 event.set()
 
+    # Staleness is a rule of time, not a reaction to input (tests/test_rover_link.py covers it): with
+    # the default 0.5 s a slow refused-only group let the last feedback age out, and latest_state()
+    # turning None was counted as a refused datagram changing the state.
     link = MavlinkActuatorLink(f"udpin:127.0.0.1:{port}", calibration, on_message,
                                lambda *_: None, target_system=VEHICLE[0],
-                               target_component=VEHICLE[1]).start()
+                               target_component=VEHICLE[1],
+                               feedback_timeout_s=FUZZ_FEEDBACK_TIMEOUT_S).start()
     vehicle = mavlink2.MAVLink(None, srcSystem=VEHICLE[0], srcComponent=VEHICLE[1])
     sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     gateway = Gateway(load_mission())
