@@ -3,9 +3,11 @@
 Each simulator is polled with the true state at every plant step. It samples the truth at its own
 instants t_k = k / rate_hz (the first poll at or after t_k supplies the state, so the sampling error
 is at most one plant step), adds Gaussian noise, and hands back the sentences whose emission time
-t_k + latency_s has come, as (t_emit_s, sentence bytes with CR LF). Sentences are generated with
-pynmeagps (``NMEAMessage(...).serialize()``), so the bytes are what a receiver would put on the
-wire, and the decoder (:mod:`drivers.nmea`) reads them exactly as it reads a real one.
+t_k + latency_s has come, as (t_emit_s, sentence bytes with CR LF). The bytes are those
+pynmeagps's ``NMEAMessage(...).serialize()`` gives for the same fields (tests/test_sensors.py
+compares them), formatted here directly because building a pynmeagps message per sentence was a
+fifth of a lockstep run; the decoder (:mod:`drivers.nmea`) reads them exactly as it reads a real
+receiver's.
 
 Noise is white and Gaussian, drawn from the ``numpy.random.Generator`` given: the same seed and
 the same sequence of polls give the same bytes.
@@ -37,8 +39,6 @@ from dataclasses import dataclass
 from datetime import datetime, timedelta, timezone
 
 import numpy as np
-from pynmeagps import NMEAMessage
-from pynmeagps.nmeatypes_core import GET
 
 from hil.base.ranges import Range
 from hil.base.frames import LocalFrame
@@ -190,12 +190,34 @@ def _angle_field(angle_deg: float) -> str:
 
 
 def _on_dmm_grid(angle_deg: float) -> float:
-    """Round to the 0.00001' grid of NMEA ddmm.mmmmm before pynmeagps formats it.
+    """Round to the 0.00001' grid of NMEA ddmm.mmmmm before it is formatted.
 
-    pynmeagps formats divmod(deg · 60, 60) with 5 decimals; a value within 0.5e-5' below a whole
-    degree would print as "..60.00000" minutes. On the grid, no value lies in that gap.
+    The field is divmod(deg · 60, 60) with 5 decimals (as pynmeagps formats it); a value within
+    0.5e-5' below a whole degree would print as "..60.00000" minutes. On the grid, no value lies
+    in that gap.
     """
     return math.copysign(round(abs(angle_deg) * 6.0e6) / 6.0e6, angle_deg)
+
+
+def _dmm(angle_deg: float, degree_digits: int) -> str:
+    """|angle| as (d)ddmm.mmmmm, formatted as pynmeagps's ddd2dmm does (same float operations)."""
+    degrees, minutes = divmod(abs(angle_deg) * 60, 60)
+    return f"{int(degrees * 100) + minutes:.5f}".zfill(degree_digits + 8)
+
+
+def _position_fields(lat_deg: float, lon_deg: float) -> list[str]:
+    """Latitude, N/S, longitude, E/W."""
+    return [_dmm(lat_deg, 2), "S" if lat_deg < 0 else "N", _dmm(lon_deg, 3), "W" if lon_deg < 0 else "E"]
+
+
+def nmea_sentence(talker: str, sentence_type: str, fields: list[str]) -> bytes:
+    """$TTSSS,f1,...,fn*HH CR LF with the checksum in upper-case hex (the XOR of the bytes between
+    $ and *), as pynmeagps serializes a message of these payload fields."""
+    body = ",".join([talker + sentence_type, *fields]).encode("ascii")
+    checksum = 0
+    for byte in body:
+        checksum ^= byte
+    return b"$%s*%02X\r\n" % (body, checksum)
 
 
 _RMC_MODE = {1: "A", 2: "D", 4: "R", 5: "F", 6: "E"}
@@ -242,30 +264,28 @@ class DgpsSim:
         speed_kn = math.hypot(velocity_north_m_s, velocity_east_m_s) / KNOT_M_S
         course_deg = math.degrees(math.atan2(velocity_east_m_s, velocity_north_m_s))
         sigma = f"{cfg.sigma_m:.3f}"
-        gga = NMEAMessage(
-            cfg.talker, "GGA", GET, time=time_field, lat=lat_deg, lon=lon_deg,
-            quality=cfg.quality, numSV=f"{cfg.num_satellites:02d}", HDOP=f"{cfg.hdop:.1f}",
-            alt=f"{cfg.altitude_m + up_err_m:.1f}", altUnit="M",
-            sep=f"{cfg.geoid_separation_m:.1f}", sepUnit="M",
-            diffAge=f"{cfg.diff_age_s:.1f}", diffStation=f"{cfg.diff_station_id:04d}")
-        rmc = NMEAMessage(
-            cfg.talker, "RMC", GET, time=time_field, status="A", lat=lat_deg, lon=lon_deg,
-            spd=f"{speed_kn:.3f}", cog=_angle_field(course_deg), date=utc.date(), mv="", mvEW="",
-            posMode=_RMC_MODE.get(cfg.quality, "A"), navStatus="")
-        gst = NMEAMessage(
-            cfg.talker, "GST", GET, time=time_field, rangeRms=f"{cfg.range_rms_m:.3f}",
-            stdMajor=sigma, stdMinor=sigma, orient="0.0", stdLat=sigma, stdLong=sigma,
-            stdAlt=f"{cfg.sigma_altitude_m:.3f}")
-        return [gga.serialize(), rmc.serialize(), gst.serialize()]
+        position = _position_fields(lat_deg, lon_deg)
+        talker = cfg.talker
+        gga = nmea_sentence(talker, "GGA", [
+            time_field, *position, str(cfg.quality), f"{cfg.num_satellites:02d}", f"{cfg.hdop:.1f}",
+            f"{cfg.altitude_m + up_err_m:.1f}", "M", f"{cfg.geoid_separation_m:.1f}", "M",
+            f"{cfg.diff_age_s:.1f}", f"{cfg.diff_station_id:04d}"])
+        rmc = nmea_sentence(talker, "RMC", [
+            time_field, "A", *position, f"{speed_kn:.3f}", _angle_field(course_deg),
+            f"{utc:%d%m%y}", "", "", _RMC_MODE.get(cfg.quality, "A"), ""])
+        gst = nmea_sentence(talker, "GST", [
+            time_field, f"{cfg.range_rms_m:.3f}", sigma, sigma, "0.0", sigma, sigma,
+            f"{cfg.sigma_altitude_m:.3f}"])
+        return [gga, rmc, gst]
 
     def _no_fix(self, time_field: str, utc: datetime) -> list[bytes]:
-        """What a receiver without a fix sends. The payload form is used because pynmeagps's
-        keyword form fills N/S and E/W even when the position is empty."""
-        gga = NMEAMessage(self.config.talker, "GGA", GET, payload=[
+        """What a receiver without a fix sends: quality 0 and status V, the position empty (N/S
+        and E/W too)."""
+        gga = nmea_sentence(self.config.talker, "GGA", [
             time_field, "", "", "", "", "0", "00", "99.99", "", "", "", "", "", ""])
-        rmc = NMEAMessage(self.config.talker, "RMC", GET, payload=[
+        rmc = nmea_sentence(self.config.talker, "RMC", [
             time_field, "V", "", "", "", "", "", "", f"{utc:%d%m%y}", "", "", "N", ""])
-        return [gga.serialize(), rmc.serialize()]
+        return [gga, rmc]
 
 
 class GyroSim:
@@ -294,18 +314,16 @@ class GyroSim:
     def _heading(self, truth: Truth, t_sample_s: float) -> list[bytes]:
         cfg = self.config
         if _in_outage(t_sample_s, cfg.outages):
-            return [NMEAMessage(cfg.talker, "THS", GET, headt="", mi="V").serialize()]
+            return [nmea_sentence(cfg.talker, "THS", ["", "V"])]
         heading = _angle_field(truth.psi_deg + self._rng.normal(0.0, cfg.sigma_deg))
-        sentences = [NMEAMessage(cfg.talker, "THS", GET, headt=heading, mi="A").serialize()]
+        sentences = [nmea_sentence(cfg.talker, "THS", [heading, "A"])]
         if cfg.hdt_every and round(t_sample_s * cfg.rate_hz) % cfg.hdt_every == 0:
-            sentences.append(NMEAMessage(cfg.talker, "HDT", GET, headingT=heading,
-                                         headingTu="T").serialize())
+            sentences.append(nmea_sentence(cfg.talker, "HDT", [heading, "T"]))
         return sentences
 
     def _rate_of_turn(self, truth: Truth, t_sample_s: float) -> list[bytes]:
         cfg = self.config
         if _in_outage(t_sample_s, cfg.outages):
-            return [NMEAMessage(cfg.talker, "ROT", GET, rot="", valid="V").serialize()]
+            return [nmea_sentence(cfg.talker, "ROT", ["", "V"])]
         rate_deg_s = truth.r_deg_s + self._rng.normal(0.0, cfg.rot_sigma_deg_s)
-        return [NMEAMessage(cfg.talker, "ROT", GET, rot=f"{rate_deg_s * 60.0:.2f}",
-                            valid="A").serialize()]
+        return [nmea_sentence(cfg.talker, "ROT", [f"{rate_deg_s * 60.0:.2f}", "A"])]

@@ -6,13 +6,15 @@ from datetime import datetime, timezone
 
 import numpy as np
 import pytest
-from pynmeagps import NMEAReader
-from pynmeagps.nmeatypes_core import VALCKSUM, VALMSGID
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pynmeagps import NMEAMessage, NMEAReader
+from pynmeagps.nmeatypes_core import GET, VALCKSUM, VALMSGID
 
 from drivers.nmea import NmeaDecoder
 from hil.base.frames import LocalFrame, wrap_deg
 from hil.base.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn
-from sim.sensors import DgpsConfig, DgpsSim, GyroConfig, GyroSim
+from sim.sensors import DgpsConfig, DgpsSim, GyroConfig, GyroSim, _on_dmm_grid, _position_fields, nmea_sentence
 from sim.truth import Truth
 
 # Lake Silm, near 53.6° N, 19.6° E (brief §1: where Blue Lady sails)
@@ -279,6 +281,26 @@ def test_pynmeagps_and_a_hand_xor_both_accept_every_sentence():
         assert hand_checksum_ok(sentence)
         message = NMEAReader.parse(sentence, validate=VALCKSUM | VALMSGID)  # raises if not
         assert message.identity == sentence[1:6].decode()
+
+
+@settings(max_examples=300, deadline=None)
+@given(lat_deg=st.floats(-90.0, 90.0), lon_deg=st.floats(-180.0, 180.0),
+       heading_deg=st.floats(0.0, 359.99), talker=st.sampled_from(["GP", "GN", "HE", "II"]))
+def test_sentences_are_the_bytes_pynmeagps_serializes(lat_deg, lon_deg, heading_deg, talker):
+    """The simulators format sentences themselves (for speed); pynmeagps's serializer, given the
+    same fields in its keyword form, is the oracle, down to the byte and the checksum."""
+    lat_deg, lon_deg = _on_dmm_grid(lat_deg), _on_dmm_grid(lon_deg)
+    ours = nmea_sentence(talker, "GGA", ["101502.25", *_position_fields(lat_deg, lon_deg), "2",
+                                         "09", "0.9", "100.3", "M", "29.0", "M", "1.0", "0000"])
+    theirs = NMEAMessage(talker, "GGA", GET, time="101502.25", lat=lat_deg, lon=lon_deg, quality=2,
+                         numSV="09", HDOP="0.9", alt="100.3", altUnit="M", sep="29.0",
+                         sepUnit="M", diffAge="1.0", diffStation="0000").serialize()
+    assert ours == theirs
+    heading = f"{heading_deg:.2f}"
+    assert nmea_sentence(talker, "THS", [heading, "A"]) == NMEAMessage(
+        talker, "THS", GET, headt=heading, mi="A").serialize()
+    assert nmea_sentence(talker, "ROT", ["", "V"]) == NMEAMessage(
+        talker, "ROT", GET, rot="", valid="V").serialize()
 
 
 def test_pynmeagps_reads_back_the_fields_we_meant():
