@@ -34,7 +34,7 @@ from filterpy.common import Q_continuous_white_noise
 from filterpy.kalman import KalmanFilter
 from scipy.linalg import block_diag, solve_discrete_are
 
-from hil.base.frames import rotation_body_to_ned, wrap_deg
+from hil.base.frames import wrap_deg
 
 PAPER_GAIN = (0.07945, 0.36869)
 """L = [L1, L2] of eq. 49 (position gain, rate gain 1/s), the same on every axis."""
@@ -82,9 +82,12 @@ class Estimator(Protocol):
 
 def body_estimate(north_m: float, east_m: float, psi_deg: float, north_rate_m_s: float,
                   east_rate_m_s: float, psi_rate_deg_s: float) -> Estimate:
-    """Eq. 48: [u, v, r] = R(ψ)ᵀ [ẋ, ẏ, ψ̇]."""
-    u, v, _ = rotation_body_to_ned(math.radians(psi_deg)).T @ np.array([north_rate_m_s, east_rate_m_s, 0.0])
-    return Estimate(north_m, east_m, wrap_deg(psi_deg), float(u), float(v), psi_rate_deg_s)
+    """Eq. 48: [u, v, r] = R(ψ)ᵀ [ẋ, ẏ, ψ̇], written out (R of hil.base.frames.rotation_body_to_ned;
+    a 3×3 numpy product per call was a tenth of the step)."""
+    cos_psi, sin_psi = math.cos(math.radians(psi_deg)), math.sin(math.radians(psi_deg))
+    u_m_s = cos_psi * north_rate_m_s + sin_psi * east_rate_m_s
+    v_m_s = -sin_psi * north_rate_m_s + cos_psi * east_rate_m_s
+    return Estimate(north_m, east_m, wrap_deg(psi_deg), u_m_s, v_m_s, psi_rate_deg_s)
 
 
 def constant_velocity_gain(interval_s: float, noise_ratio_per_s3: float) -> tuple[float, float]:

@@ -115,11 +115,14 @@ class Gateway:
         filter); on REINITIALISE the filter restarts, keeping the other sensor's estimate."""
         if not isinstance(sample, (PositionFix, Heading, RateOfTurn, PositionSigma)):
             return True
+        estimate = None
         if isinstance(sample, PositionFix):  # the gate compares it with the prediction
             self.estimator.predict(sample.t_s)
-        estimate = self.estimator.estimate()
+            estimate = self.estimator.estimate()
         predicted = None if estimate is None else (estimate.north_m, estimate.east_m)
         verdict = self.plausibility.check(sample, predicted, records)
+        if verdict == REINITIALISE and estimate is None:
+            estimate = self.estimator.estimate()
         if verdict == REINITIALISE and estimate is not None:
             self.estimator.reset()
             if isinstance(sample, PositionFix):
