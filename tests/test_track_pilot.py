@@ -129,3 +129,22 @@ def test_short_lake_run_completes_every_leg(tmp_path):
     assert result.finished and summary["legs_completed"] == 2 == summary["legs_total"]
     assert summary["indices"]["e_yE"] < 5.0
     assert summary["indices"]["rudder_travel_deg_min"] < 100.0
+
+
+def test_after_midships_the_pilot_resumes_from_the_rudder_it_has(tmp_path):
+    """A gyro outage puts the rudder midships (the alarm matrix, not the pilot, steers then); when
+    the heading is back, the pilot starts from the rudder actually sent, at its own rate: no step
+    to the command it had before the outage (its EKF predicted with the rudder sent, too)."""
+    mission = load_mission().with_controller("track-pilot")
+    gyro = dataclasses.replace(mission.sim.gyro, outages=((50.0, 80.0),))
+    mission = dataclasses.replace(mission, sim=dataclasses.replace(mission.sim, gyro=gyro))
+    run = load_run(run_lockstep(mission, tmp_path / "midships.mcap", duration_s=110.0).log_path)
+    cleared = [t for t, name, _ in run.events if name == "failsafe.normal"]
+    assert len(cleared) == 1 and 80.0 <= cleared[0] < 81.0
+    control = run.topic("/control")
+    t_s, rudder_deg = control["t_s"], control["rudder_cmd_deg"]
+    assert abs(rudder_deg[t_s < 50.0][-1]) > 0.5              # it was steering before the outage
+    assert np.all(rudder_deg[(t_s > 52.0) & (t_s < cleared[0])] == 0.0)
+    after = t_s >= cleared[0] - 1.5 / mission.rate_hz   # from the last midships tick on
+    pilot_step_deg = mission.track_pilot.rudder_rate_limit_deg_s / mission.rate_hz
+    assert np.max(np.abs(np.diff(rudder_deg[after]))) <= pilot_step_deg + 1e-9

@@ -274,6 +274,8 @@ class Gateway:
                                   wrap_deg(guidance.psi_k_deg - estimate.psi_deg))
                 records += self.alarms.take_events()
         self.alarms.command(command.rudder_cmd_deg)
+        if isinstance(self.track, TrackPilot):
+            self.track.commanded(command.rudder_cmd_deg)
         records.append(Record("/estimate", t_s, {
             "x_m": estimate.north_m, "y_m": estimate.east_m, "psi_deg": estimate.psi_deg,
             "u_m_s": estimate.u_m_s, "v_m_s": estimate.v_m_s, "r_deg_s": estimate.r_deg_s}))

@@ -152,3 +152,13 @@ class TrackPilot:
         command_deg = math.degrees(self.rudder_rad)
         self.ekf.set_rudder(command_deg)
         return command_deg
+
+    def commanded(self, rudder_cmd_deg: float) -> None:
+        """The rudder actually sent this tick (deg): the pilot's own rudder state and its EKF's
+        input follow it. The step sends something else whenever the alarm matrix takes over
+        (midships, stop, the rate-bounded slew after a change of action): without this the EKF would
+        predict the turn the pilot asked for while the rudder stands midships, and the pilot would
+        resume from a rudder it no longer has."""
+        self.rudder_rad = min(max(math.radians(rudder_cmd_deg), -self.rudder_limit_rad),
+                              self.rudder_limit_rad)
+        self.ekf.set_rudder(math.degrees(self.rudder_rad))
