@@ -9,9 +9,9 @@ State (9): x = [N m, E m, ψ rad, u m/s, v m/s, r rad/s, c_N m/s, c_E m/s, b_r r
     ḃ_r = w_b                    (slowly varying yaw moment: wind, waves, the rudder's trim, model error)
 
 u, v are through the water; c = [c_N, c_E] is everything that moves the boat over ground besides
-them (current, wind drift, the model's error in v). δ is the rudder sent to the gear (``set_rudder``: the pilot's command, or what the
-alarm matrix sent instead):
-the steering gear at 11.4 °/s follows the pilot's rate-limited command within a tick.
+them (current, wind drift, the model's error in v). δ is the rudder sent to the gear
+(``set_rudder``: the pilot's command, or what the alarm matrix sent instead): the steering gear at
+11.4 °/s follows the pilot's rate-limited command within a tick.
 
 Measurements, as the paper's filter gets them: DGPS [N, E] with R from the GST sigmas (default
 sigma 1 m), gyrocompass ψ with σ heading_sigma_deg (wrapped innovation). Prediction integrates the
