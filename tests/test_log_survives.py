@@ -15,9 +15,10 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
+from mcap.writer import Writer
 
 from hil.core.records import Record
-from hil.log.mcaplog import CHUNK_S, REORDER_WINDOW_S, LogError, McapLog, read_messages
+from hil.log.mcaplog import CHUNK_S, REORDER_WINDOW_S, WRITER_LIBRARY, LogError, McapLog, read_messages
 from hil.log.order import message_order
 from hil.log.recover import recover_log
 from support import wait_until
@@ -73,6 +74,30 @@ def test_a_lockstep_log_is_in_strict_message_order_with_short_chunks(sim_log):
     assert report.ok and report.messages > 10_000, report
     spans = chunk_spans_s(sim_log)
     assert len(spans) > 100 and max(spans) < CHUNK_S, max(spans)
+
+
+def write_out_of_order(path: Path, library: str) -> None:
+    """An MCAP file whose second message is older than its first, in one chunk."""
+    with open(path, "wb") as stream:
+        writer = Writer(stream)
+        writer.start(profile="", library=library)
+        channel = writer.register_channel("/events", "json", writer.register_schema("e", "jsonschema", b"{}"))
+        for log_time_ns, text in ((2_000, "second"), (1_000, "first"), (3_000, "third")):
+            writer.add_message(channel, log_time=log_time_ns, publish_time=log_time_ns,
+                               data=json.dumps({"message": text}).encode())
+        writer.finish()
+
+
+def test_a_foreign_log_is_read_in_log_time_order_and_one_of_ours_out_of_order_is_refused(tmp_path):
+    """Our logs are read in file order (their log-time order by the writer's contract); a file of
+    another writer is merged by time, and one of ours that breaks the contract is a LogError."""
+    foreign = tmp_path / "foreign.mcap"
+    write_out_of_order(foreign, "another-writer")
+    assert [m["message"] for _, _, m in read_messages(foreign)] == ["first", "second", "third"]
+    ours = tmp_path / "ours.mcap"
+    write_out_of_order(ours, WRITER_LIBRARY)
+    with pytest.raises(LogError, match="follows one at 2000 ns"):
+        list(read_messages(ours))
 
 
 def test_sim_truth_is_stamped_on_the_tick(sim_log):

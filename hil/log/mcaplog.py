@@ -46,6 +46,9 @@ records lie within one control period (0.1 s at 10 Hz) of its raw sentences, wit
 late tick."""
 FSYNC_PERIOD_S = 1.0
 """Longest time between fsyncs of the file (s, monotonic clock; 0: after every chunk)."""
+WRITER_LIBRARY = "bluelady-hil"
+"""The MCAP header's library of files written here: their messages are in non-decreasing log
+time in file order (the module docstring), so a reader need not merge them by time."""
 
 
 class LogError(Exception):
@@ -73,7 +76,7 @@ class McapLog:
         # chunk_size far above what chunk_s of messages takes: chunks close by log time (below)
         self._writer = Writer(self._stream, compression=CompressionType.ZSTD,
                               chunk_size=64 * 1024 * 1024)
-        self._writer.start(profile="", library="bluelady-hil")
+        self._writer.start(profile="", library=WRITER_LIBRARY)
         self._channels: dict[str, int] = {}
         self._schemas: dict[bytes, int] = {}  # one schema record per schema, shared by its topics
         self._sequence = 0
@@ -200,16 +203,28 @@ def iter_log(path: str | Path, topics: Iterable[str] | None = None
              ) -> Iterator[tuple[str, int, int, dict[str, Any]]]:
     """(topic, log_time_ns, sequence, message) in log-time order for the given topics (all when None).
 
-    Any failure of the file itself (missing, truncated, foreign, not JSON) is a LogError."""
+    A file of this writer (header library WRITER_LIBRARY, also kept by ``hil log recover``) is read
+    in file order, which is its log-time order (ties in file order, as the mcap reader breaks
+    them); merging its chunks by time was a third of reading a log back. Any other file is merged
+    by the mcap reader. Any failure of the file itself (missing, truncated, foreign, not JSON, one
+    of ours out of order) is a LogError."""
     path = Path(path)
     wanted = list(topics) if topics is not None else None
     try:
         with open(path, "rb") as stream:
             reader = make_reader(stream)
-            for _schema, channel, message in reader.iter_messages(topics=wanted, log_time_order=True):
+            in_file_order = reader.get_header().library == WRITER_LIBRARY
+            previous_ns = -1
+            for _schema, channel, message in reader.iter_messages(
+                    topics=wanted, log_time_order=not in_file_order):
                 if channel.message_encoding != "json":
                     raise LogError(f"{path}: topic {channel.topic} is not JSON-encoded "
                                    f"({channel.message_encoding!r}); not a log of this gateway")
+                if in_file_order and message.log_time < previous_ns:
+                    raise LogError(f"{path}: a {channel.topic} message at log time "
+                                   f"{message.log_time} ns follows one at {previous_ns} ns; this "
+                                   f"writer's logs are in log-time order, so the file is damaged")
+                previous_ns = message.log_time
                 yield channel.topic, message.log_time, message.sequence, json.loads(message.data)
     except LogError:
         raise
