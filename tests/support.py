@@ -21,3 +21,36 @@ def free_port(kind: int) -> int:
     with socket.socket(socket.AF_INET, kind) as probe:
         probe.bind(("127.0.0.1", 0))
         return probe.getsockname()[1]
+
+# A 60 m leg north at 0.8 m/s, the boat starting 3 m to starboard of it (cross-track +3 m): the
+# end-to-end tests' mission (boat, ground station, viewers), short enough to sail in real time.
+SHORT_LEG_MISSION = """
+[mission]
+name = "short-leg"
+origin_lat_deg = 53.5960
+origin_lon_deg = 19.5630
+rate_hz = 10.0
+max_duration_s = 120.0
+
+[route]
+leg_speeds_m_s = [0.8]
+
+[[route.waypoint]]
+north_m = 0.0
+east_m = 0.0
+acceptance_radius_m = 10.0
+
+[[route.waypoint]]
+north_m = 60.0
+east_m = 0.0
+acceptance_radius_m = 10.0
+
+[sim]
+seed = 7
+
+[sim.initial]
+north_m = 0.0
+east_m = 3.0
+psi_deg = 0.0
+u_m_s = 0.8
+"""

@@ -31,44 +31,14 @@ from hil.log.mcaplog import read_messages
 from hil.config.mission import load_mission
 from hil.report.run_report import load_run, summarize
 from hil.run.standins import StandinDevices, plan_from_devices
-from support import wait_until
+from support import SHORT_LEG_MISSION, wait_until
 
 SAIL_SECONDS = 30.0
 WAIT_S = 120.0  # deadline for a subprocess that should take about SAIL_SECONDS + 5 s
 INDEX_NAMES = ("v_E", "r_E", "psi_E", "e_yE", "delta_E")
 HARDWARE_INDICES = ("rudder_travel_deg_min", "heading_overshoot_deg", "cross_track_settled_m")
 
-# A 60 m leg north at 0.8 m/s, the boat starting 3 m to starboard of it (cross-track +3 m).
-MISSION = """
-[mission]
-name = "short-leg"
-origin_lat_deg = 53.5960
-origin_lon_deg = 19.5630
-rate_hz = 10.0
-max_duration_s = 120.0
-
-[route]
-leg_speeds_m_s = [0.8]
-
-[[route.waypoint]]
-north_m = 0.0
-east_m = 0.0
-acceptance_radius_m = 10.0
-
-[[route.waypoint]]
-north_m = 60.0
-east_m = 0.0
-acceptance_radius_m = 10.0
-
-[sim]
-seed = 7
-
-[sim.initial]
-north_m = 0.0
-east_m = 3.0
-psi_deg = 0.0
-u_m_s = 0.8
-"""
+MISSION = SHORT_LEG_MISSION
 
 
 def hil_popen(*args: str, cwd: Path) -> subprocess.Popen:

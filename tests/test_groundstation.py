@@ -32,44 +32,14 @@ from hil.log.mcaplog import read_messages
 from hil.run.boat import BoatRun
 from hil.run.groundstation import GroundStationFeed, is_alarm_event, statustext_of
 from hil.run.standins import StandinDevices, plan_from_devices
-from support import free_port, wait_until
+from support import SHORT_LEG_MISSION, free_port, wait_until
 
 MAVPROXY = shutil.which("mavproxy.py", path=os.path.dirname(sys.executable)) or shutil.which("mavproxy.py")
 needs_mavproxy = pytest.mark.skipif(MAVPROXY is None, reason="MAVProxy is not installed")
 GATEWAY = (255, mavlink2.MAV_COMP_ID_ONBOARD_COMPUTER)
 TRACK_NAMES = {"xtrack_m", "wp_dist_m", "leg", "fs_mode"}
 
-# A 60 m leg north at 0.8 m/s, the boat starting 3 m to starboard of it (as tests/test_boat.py).
-MISSION = """
-[mission]
-name = "short-leg"
-origin_lat_deg = 53.5960
-origin_lon_deg = 19.5630
-rate_hz = 10.0
-max_duration_s = 120.0
-
-[route]
-leg_speeds_m_s = [0.8]
-
-[[route.waypoint]]
-north_m = 0.0
-east_m = 0.0
-acceptance_radius_m = 10.0
-
-[[route.waypoint]]
-north_m = 60.0
-east_m = 0.0
-acceptance_radius_m = 10.0
-
-[sim]
-seed = 7
-
-[sim.initial]
-north_m = 0.0
-east_m = 3.0
-psi_deg = 0.0
-u_m_s = 0.8
-"""
+MISSION = SHORT_LEG_MISSION
 
 
 def decoded(messages) -> list:

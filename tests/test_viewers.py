@@ -25,40 +25,11 @@ from mcap.writer import Writer
 from hil.log.contract import LOCATION_FIX
 from live_client import LiveClient
 from log_conformance import log_problems
-from support import free_port
+from support import SHORT_LEG_MISSION, free_port
 
 SAIL_SECONDS = 25.0
 WAIT_S = 150.0
-MISSION = """
-[mission]
-name = "live-leg"
-origin_lat_deg = 53.5960
-origin_lon_deg = 19.5630
-rate_hz = 10.0
-max_duration_s = 120.0
-
-[route]
-leg_speeds_m_s = [0.8]
-
-[[route.waypoint]]
-north_m = 0.0
-east_m = 0.0
-acceptance_radius_m = 10.0
-
-[[route.waypoint]]
-north_m = 60.0
-east_m = 0.0
-acceptance_radius_m = 10.0
-
-[sim]
-seed = 7
-
-[sim.initial]
-north_m = 0.0
-east_m = 3.0
-psi_deg = 0.0
-u_m_s = 0.8
-"""
+MISSION = SHORT_LEG_MISSION
 
 
 def hil(*args: str, cwd: Path) -> subprocess.Popen:

@@ -391,6 +391,7 @@ def fuzz_mavlink(inputs: int, seed: int, group: int = 50) -> dict:
     taken = refused = padded = 0
     unchanged_checks = changed_by_refused = value_checks = wrong_value = lost_markers = steps = 0
     marker_id = resent_markers = 0
+    wrong_groups: list[dict] = []
     started = time.perf_counter()
 
     def send(data: bytes) -> None:
@@ -419,6 +420,7 @@ def fuzz_mavlink(inputs: int, seed: int, group: int = 50) -> dict:
         group_end = min(inputs, sent + group)
         refused_only = groups % 2 == 1   # every other group: refused datagrams alone
         groups += 1
+        group_sent: list[tuple[str, str]] = []   # (kind, hex) of this group, for a finding
         while sent < group_end:
             kind, datagram = mutate_mavlink(rng, vehicle)
             value, pad = expected_feedback(datagram, calibration)
@@ -426,6 +428,7 @@ def fuzz_mavlink(inputs: int, seed: int, group: int = 50) -> dict:
                 continue
             kinds[kind] += 1
             sent += 1
+            group_sent.append((kind, datagram.hex()))
             send(datagram)
             if pad:
                 send(pad)
@@ -453,6 +456,9 @@ def fuzz_mavlink(inputs: int, seed: int, group: int = 50) -> dict:
         value_checks += 1
         if state is None or (state.rudder_deg, state.propeller) != expected:
             wrong_value += 1
+            if len(wrong_groups) < 3:
+                wrong_groups.append({"expected": expected, "got": None if state is None else
+                                     (state.rudder_deg, state.propeller), "sent": group_sent})
         if state is not None:
             steps += 1
             try:
@@ -466,7 +472,8 @@ def fuzz_mavlink(inputs: int, seed: int, group: int = 50) -> dict:
     return {"path": "mavlink", "inputs": inputs, "seed": seed, "taken": taken, "refused": refused,
             "padded": padded, "groups_all_refused": unchanged_checks,
             "refused_that_changed_state": changed_by_refused, "groups_with_feedback": value_checks,
-            "feedback_with_wrong_value": wrong_value, "markers_not_seen": lost_markers,
+            "feedback_with_wrong_value": wrong_value, "wrong_value_groups": wrong_groups,
+            "markers_not_seen": lost_markers,
             "markers_resent": resent_markers, "steps": steps,
             "uncaught_exceptions": failures.total + len(thread_deaths)
             + link.counts["io_errors"] + link.counts["callback_errors"],
