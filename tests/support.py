@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import socket
+import threading
 import time
 from collections.abc import Callable
 
@@ -54,3 +55,53 @@ east_m = 3.0
 psi_deg = 0.0
 u_m_s = 0.8
 """
+
+
+class LinkRecorder:
+    """The on_message / on_event / on_command callbacks of a MAVLink link or stand-in, recorded
+    with their arrival times (monotonic) and safe across the link's threads."""
+
+    def __init__(self, initial_command: tuple[float, float] | None = None) -> None:
+        """initial_command: what last_command() gives before any (a vehicle at trim: (0.0, 0.0))."""
+        self.lock = threading.Lock()
+        self.messages: list[tuple[str, float, dict]] = []
+        self.events: list[tuple[float, str, str, str]] = []   # (arrival s, level, name, message)
+        self.commands: list[tuple[float, float]] = [] if initial_command is None else [initial_command]
+
+    def on_message(self, direction: str, t_s: float, fields: dict) -> None:
+        with self.lock:
+            self.messages.append((direction, t_s, fields))
+
+    def on_event(self, level: str, name: str, message: str) -> None:
+        with self.lock:
+            self.events.append((time.monotonic(), level, name, message))
+
+    def on_command(self, rudder_deg: float, propeller: float) -> None:
+        with self.lock:
+            self.commands.append((rudder_deg, propeller))
+
+    def event_names(self) -> list[str]:
+        with self.lock:
+            return [name for _, _, name, _ in self.events]
+
+    def event_text(self, name: str) -> str:
+        """The message of the first event of this name."""
+        with self.lock:
+            return next(text for _, _, n, text in self.events if n == name)
+
+    def first(self, name: str) -> float | None:
+        """When the first event of this name arrived (monotonic s), None before."""
+        with self.lock:
+            return next((t for t, _, n, _ in self.events if n == name), None)
+
+    def of_type(self, direction: str, mtype: str) -> list[tuple[float, dict]]:
+        with self.lock:
+            return [(t, f) for d, t, f in self.messages
+                    if d == direction and f["mavpackettype"] == mtype]
+
+    def out(self, mtype: str) -> list[dict]:
+        return [fields for _, fields in self.of_type("out", mtype)]
+
+    def last_command(self) -> tuple[float, float] | None:
+        with self.lock:
+            return self.commands[-1] if self.commands else None

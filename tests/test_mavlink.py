@@ -23,47 +23,12 @@ from drivers.calibration import ActuatorCalibration, PwmChannel, calibration_fro
 from drivers.mavlink_link import (RESEND_PERIOD_S, UINT16_MAX, MavlinkActuatorLink, mavlink2,
                                   open_mavlink, parse_url)
 from sim.standins.vehicle import StandinVehicle
-from support import free_port, wait_until
+from support import LinkRecorder, free_port, wait_until
 
 DEADLINE_S = 8.0
 HALF_PWM_STEP_DEG = 35.0 / 400 / 2      # rudder resolution of 1 µs over 1500..1100 µs, halved
 HALF_PWM_STEP_UNITS = 700.0 / 400 / 2   # propeller resolution of 1 µs over 1500..1900 µs, halved
 FLOAT32_ABS = 1e-4                      # normalized values travel as float32
-
-
-class Recorder:
-    """on_message / on_event / on_command sink, safe across threads."""
-
-    def __init__(self) -> None:
-        self.lock = threading.Lock()
-        self.messages: list[tuple[str, float, dict]] = []
-        self.events: list[tuple[str, str, str]] = []
-        self.commands: list[tuple[float, float]] = []
-
-    def on_message(self, direction, t_s, fields):
-        with self.lock:
-            self.messages.append((direction, t_s, fields))
-
-    def on_event(self, level, name, message):
-        with self.lock:
-            self.events.append((level, name, message))
-
-    def on_command(self, rudder_deg, propeller):
-        with self.lock:
-            self.commands.append((rudder_deg, propeller))
-
-    def event_names(self) -> list[str]:
-        with self.lock:
-            return [name for _, name, _ in self.events]
-
-    def of_type(self, direction: str, mtype: str) -> list[tuple[float, dict]]:
-        with self.lock:
-            return [(t, f) for d, t, f in self.messages
-                    if d == direction and f["mavpackettype"] == mtype]
-
-    def last_command(self):
-        with self.lock:
-            return self.commands[-1] if self.commands else None
 
 
 @pytest.fixture
@@ -205,7 +170,7 @@ METHOD_CASES = [
 def test_commands_feedback_and_heartbeats_over_udp(rig, method, cal, feedback_message, rudder_tol,
                                                    propeller_tol):
     port = free_port(socket.SOCK_DGRAM)
-    vehicle_side, link_side, plant = Recorder(), Recorder(), Plant(rudder_deg=-7.0, propeller=250.0)
+    vehicle_side, link_side, plant = LinkRecorder(), LinkRecorder(), Plant(rudder_deg=-7.0, propeller=250.0)
     # Rover implements only RC overrides; the other methods are a generic (PX4-like) board's
     kind = "ardupilot-rover" if method == "rc_override" else "generic"
     vehicle = rig(StandinVehicle(f"udpin:127.0.0.1:{port}", cal, vehicle_side.on_command,
@@ -273,7 +238,7 @@ def test_commands_feedback_and_heartbeats_over_udp(rig, method, cal, feedback_me
 
 def test_last_command_is_resent_at_least_at_2_hz_without_new_calls(rig):
     port = free_port(socket.SOCK_DGRAM)
-    cal, vehicle_side, link_side = ActuatorCalibration(), Recorder(), Recorder()
+    cal, vehicle_side, link_side = ActuatorCalibration(), LinkRecorder(), LinkRecorder()
     vehicle = rig(StandinVehicle(f"udpin:127.0.0.1:{port}", cal, vehicle_side.on_command,
                                  Plant().feedback, on_event=vehicle_side.on_event, armed=True))
     link = rig(MavlinkActuatorLink(f"udpout:127.0.0.1:{port}", cal, link_side.on_message,
@@ -313,7 +278,7 @@ def test_the_link_speaks_mavlink_2_on_the_wire():
 
 def test_standin_watchdog_stops_the_boat_after_half_a_second_of_silence(rig):
     port = free_port(socket.SOCK_DGRAM)
-    cal, vehicle_side = ActuatorCalibration(), Recorder()
+    cal, vehicle_side = ActuatorCalibration(), LinkRecorder()
     vehicle = rig(StandinVehicle(f"udpin:127.0.0.1:{port}", cal, vehicle_side.on_command,
                                  Plant().feedback, on_event=vehicle_side.on_event, armed=True,
                                  watchdog_s=0.5))
@@ -348,7 +313,7 @@ def test_standin_watchdog_stops_the_boat_after_half_a_second_of_silence(rig):
 
 @pytest.mark.parametrize("transport", ["udp", "tcp"])
 def test_link_lost_when_the_vehicle_stops_and_regained_when_it_restarts(rig, transport):
-    cal, link_side = ActuatorCalibration(), Recorder()
+    cal, link_side = ActuatorCalibration(), LinkRecorder()
     if transport == "udp":
         port = free_port(socket.SOCK_DGRAM)
         vehicle_url, link_url = f"udpin:127.0.0.1:{port}", f"udpout:127.0.0.1:{port}"
@@ -383,7 +348,7 @@ def test_link_lost_when_the_vehicle_stops_and_regained_when_it_restarts(rig, tra
 
 def test_bad_bytes_are_counted_not_raised(rig):
     port = free_port(socket.SOCK_DGRAM)
-    cal, link_side = ActuatorCalibration(), Recorder()
+    cal, link_side = ActuatorCalibration(), LinkRecorder()
     link = rig(MavlinkActuatorLink(f"udpin:127.0.0.1:{port}", cal, link_side.on_message,
                                    link_side.on_event))
     rig(StandinVehicle(f"udpout:127.0.0.1:{port}", cal, lambda *a: None, Plant().feedback))
@@ -416,7 +381,7 @@ def test_link_over_a_serial_pty():
     """Serial transport: the link on a pseudo-terminal, the test playing the autopilot on its master."""
     master_fd, slave_fd = os.openpty()
     slave_path = os.ttyname(slave_fd)
-    link_side = Recorder()
+    link_side = LinkRecorder()
     link = MavlinkActuatorLink(f"{slave_path}?baud=57600", ActuatorCalibration(),
                                link_side.on_message, link_side.on_event).start()
     try:
@@ -466,7 +431,7 @@ def test_link_over_a_serial_pty():
 
 def test_a_non_finite_command_becomes_midships_and_stop(rig):
     port = free_port(socket.SOCK_DGRAM)
-    cal, vehicle_side, link_side = ActuatorCalibration(), Recorder(), Recorder()
+    cal, vehicle_side, link_side = ActuatorCalibration(), LinkRecorder(), LinkRecorder()
     rig(StandinVehicle(f"udpin:127.0.0.1:{port}", cal, vehicle_side.on_command, Plant().feedback))
     link = rig(MavlinkActuatorLink(f"udpout:127.0.0.1:{port}", cal, link_side.on_message,
                                    link_side.on_event))

@@ -23,49 +23,13 @@ from drivers.mavlink_signing import enable_signing, key_from_bytes
 from drivers.mavlink_transport import open_mavlink
 from drivers.transport import LineReader
 from sim.standins.vehicle import StandinVehicle
-from support import free_port, wait_until
+from support import LinkRecorder, free_port, wait_until
 
 ROVER_CAL = ActuatorCalibration(rudder=PwmChannel(1, dead_zone_us=30),
                                 throttle=PwmChannel(3, dead_zone_us=30))
 KEY = key_from_bytes(b"blue lady on lake silm")
 
-
-class Sink:
-    """on_message / on_event / on_command recorder with arrival times (monotonic)."""
-
-    def __init__(self) -> None:
-        self.lock = threading.Lock()
-        self.events: list[tuple[float, str, str]] = []
-        self.messages: list[tuple[str, float, dict]] = []
-        self.commands: list[tuple[float, float]] = [(0.0, 0.0)]
-
-    def on_event(self, level, name, message):
-        with self.lock:
-            self.events.append((time.monotonic(), name, message))
-
-    def on_message(self, direction, t_s, fields):
-        with self.lock:
-            self.messages.append((direction, t_s, fields))
-
-    def on_command(self, rudder_deg, propeller):
-        with self.lock:
-            self.commands.append((rudder_deg, propeller))
-
-    def names(self) -> list[str]:
-        with self.lock:
-            return [name for _, name, _ in self.events]
-
-    def first(self, name: str) -> float | None:
-        with self.lock:
-            return next((t for t, n, _ in self.events if n == name), None)
-
-    def out(self, mtype: str) -> list[dict]:
-        with self.lock:
-            return [f for d, _, f in self.messages if d == "out" and f["mavpackettype"] == mtype]
-
-    def last_command(self):
-        with self.lock:
-            return self.commands[-1]
+AT_TRIM = (0.0, 0.0)  # rudder deg, propeller: a Rover's outputs before any command
 
 
 class Plant:
@@ -97,7 +61,7 @@ def pair(rig, *, cal=ROVER_CAL, board=None, armed=True, plant=None, link_kwargs=
     vehicle_url, link_url = ((f"udpin:127.0.0.1:{port}", f"udpout:127.0.0.1:{port}")
                              if transport == "udp" else
                              (f"tcpin:127.0.0.1:{port}", f"tcp:127.0.0.1:{port}"))
-    vehicle_side, link_side = Sink(), Sink()
+    vehicle_side, link_side = LinkRecorder(AT_TRIM), LinkRecorder(AT_TRIM)
     plant = plant or Plant()
     vehicle = rig(StandinVehicle(vehicle_url, board or cal, vehicle_side.on_command, plant.feedback,
                                  on_event=vehicle_side.on_event, armed=armed,
@@ -119,16 +83,16 @@ def test_feedback_is_asked_for_and_then_arrives_at_the_devices_file_rate(rig):
     assert request["command"] == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL
     assert (request["param1"], request["param2"]) == (36.0, 100000.0)
     wait_until(lambda: link.health().feedback_rate_hz >= 5.0, "feedback at >= 5 Hz")
-    assert "actuators.feedback_missing" not in link_side.names()
+    assert "actuators.feedback_missing" not in link_side.event_names()
 
 
 def test_a_board_that_ignores_the_request_raises_feedback_missing_and_command_refused(rig):
     cal = ActuatorCalibration()
     _, link, _, link_side = pair(rig, cal=cal, link_kwargs=dict(vehicle="generic"),
                                  vehicle_kwargs=dict(behaviour="generic", feedback_rate_hz=1.0))
-    wait_until(lambda: "actuators.command_refused" in link_side.names(), "the refused request")
-    assert "UNSUPPORTED" in next(m for _, n, m in link_side.events if n == "mavlink.command_refused")
-    wait_until(lambda: "actuators.feedback_missing" in link_side.names(), "feedback missing", 10.0)
+    wait_until(lambda: "actuators.command_refused" in link_side.event_names(), "the refused request")
+    assert "UNSUPPORTED" in link_side.event_text("mavlink.command_refused")
+    wait_until(lambda: "actuators.feedback_missing" in link_side.event_names(), "feedback missing", 10.0)
     assert "feedback_missing" in link.health().alarms and link.counts["command_refused"] >= 1
 
 
@@ -138,7 +102,7 @@ def test_rover_answers_the_other_methods_as_the_firmware_does(rig):
         MavlinkActuatorLink("udpout:127.0.0.1:9", ActuatorCalibration(method="do_set_actuator"),
                             print, print)
     port = free_port(socket.SOCK_DGRAM)
-    vehicle_side = Sink()
+    vehicle_side = LinkRecorder(AT_TRIM)
     vehicle = rig(StandinVehicle(f"udpin:127.0.0.1:{port}", ActuatorCalibration(),
                                  vehicle_side.on_command, Plant().feedback, armed=True))
     sender = open_mavlink(f"udpout:127.0.0.1:{port}", 255, 191)
@@ -169,23 +133,23 @@ def test_disarm_mid_run_alarms_within_2_s_and_commands_are_not_applied(rig):
     wait_until(lambda: link.counts["commands_not_applied"] > before + 2, "commands while disarmed")
     assert link.health().armed is False and "disarmed" in link.health().alarms
     vehicle.arm()
-    wait_until(lambda: "actuators.disarmed.cleared" in link_side.names(), "the alarm cleared")
+    wait_until(lambda: "actuators.disarmed.cleared" in link_side.event_names(), "the alarm cleared")
 
 
 def test_wrong_mode_alarms_and_is_asked_back_only_when_the_devices_file_says_so(rig):
     vehicle, link, _, link_side = pair(rig)
     wait_until(lambda: link.link_up, "link up")
     vehicle.set_mode(4)                                     # HOLD
-    wait_until(lambda: "actuators.wrong_mode" in link_side.names(), "the mode alarm")
-    assert "HOLD" in next(m for _, n, m in link_side.events if n == "actuators.wrong_mode")
+    wait_until(lambda: "actuators.wrong_mode" in link_side.event_names(), "the mode alarm")
+    assert "HOLD" in link_side.event_text("actuators.wrong_mode")
     assert not [f for f in link_side.out("COMMAND_LONG")
                 if f["command"] == mavlink2.MAV_CMD_DO_SET_MODE]
     vehicle2, link2, _, side2 = pair(rig, armed=False, link_kwargs=dict(request_mode=True,
                                                                           request_arm=True))
     vehicle2.set_mode(4)
     wait_until(lambda: vehicle2.mode == 0 and vehicle2.armed, "MANUAL and armed on request")
-    wait_until(lambda: "actuators.wrong_mode.cleared" in side2.names()
-               or "actuators.wrong_mode" not in side2.names(), "no mode alarm left")
+    wait_until(lambda: "actuators.wrong_mode.cleared" in side2.event_names()
+               or "actuators.wrong_mode" not in side2.event_names(), "no mode alarm left")
     wait_until(lambda: not link2.health().alarms, "no alarm left")
 
 
@@ -201,8 +165,8 @@ def test_the_dead_zone_is_compensated_and_a_missing_one_loses_small_commands(rig
     naive.send_command(2.0, 40.0)
     wait_until(lambda: naive.counts["commands_applied"] >= 5, "commands")
     assert naive_side.last_command() == (0.0, 0.0)
-    wait_until(lambda: "mavlink.parameters_checked" in naive_events.names(), "the parameter check")
-    mismatches = [m for _, n, m in naive_events.events if n == "mavlink.parameter_mismatch"]
+    wait_until(lambda: "mavlink.parameters_checked" in naive_events.event_names(), "the parameter check")
+    mismatches = [m for _, _, n, m in naive_events.events if n == "mavlink.parameter_mismatch"]
     assert sorted(m.split(":")[0] for m in mismatches) == ["RC1_DZ", "RC3_DZ"]
 
 
@@ -244,7 +208,7 @@ def test_shutdown_repeats_stop_until_confirmed_then_releases_then_closes(rig):
     stop_s = time.monotonic()
     link.stop()
     elapsed = time.monotonic() - stop_s
-    names = link_side.names()
+    names = link_side.event_names()
     assert names.index("mavlink.stop_confirmed") < names.index("mavlink.overrides_released") \
         < names.index("mavlink.closed")
     overrides = link_side.out("RC_CHANNELS_OVERRIDE")
@@ -258,13 +222,13 @@ def test_shutdown_repeats_stop_until_confirmed_then_releases_then_closes(rig):
 
 def test_rover_override_timeout_is_3_s(rig):
     port = free_port(socket.SOCK_DGRAM)
-    vehicle_side = Sink()
+    vehicle_side = LinkRecorder(AT_TRIM)
     vehicle = rig(StandinVehicle(f"udpin:127.0.0.1:{port}", ROVER_CAL, vehicle_side.on_command,
                                  Plant().feedback, armed=True))
     sender = open_mavlink(f"udpout:127.0.0.1:{port}", 255, 191)     # one override, then silence
     try:
+        sent_s = time.monotonic()   # before sending: the vehicle's thread may take it at once
         sender.mav.rc_channels_override_send(1, 1, 1300, 65535, 1700, *([65535] * 5), *([0] * 10))
-        sent_s = time.monotonic()
         wait_until(lambda: vehicle_side.last_command()[1] > 0.0, "the override")
         wait_until(lambda: vehicle.watchdog_tripped, "the override timeout", 10.0)
         assert time.monotonic() - sent_s >= 3.0
@@ -286,7 +250,7 @@ def test_link_lost_on_its_own_timer_within_timeout_plus_a_tick_while_reconnectin
     delay = link_side.first("mavlink.link_lost") - last
     assert 1.5 <= delay <= 1.5 + 0.3
     assert link.latest_state() is None           # the feedback is stale by now, not kept
-    assert link.health().feedback_stale and "actuators.feedback_stale" in link_side.names()
+    assert link.health().feedback_stale and "actuators.feedback_stale" in link_side.event_names()
 
 
 def test_stale_feedback_is_marked_alarmed_and_never_handed_out(rig):
@@ -298,7 +262,7 @@ def test_stale_feedback_is_marked_alarmed_and_never_handed_out(rig):
     assert link_side.first("actuators.feedback_stale") - stopped_s <= 0.4 + 0.3
     assert link.latest_state() is None and link.link_up
     vehicle.feedback_period_s = 0.1
-    wait_until(lambda: "actuators.feedback_stale.cleared" in link_side.names(), "fresh again")
+    wait_until(lambda: "actuators.feedback_stale.cleared" in link_side.event_names(), "fresh again")
     assert link.latest_state() is not None
 
 
@@ -354,7 +318,7 @@ def test_a_signed_link_works_and_unsigned_or_wrongly_signed_packets_are_refused(
 def test_the_link_refuses_and_counts_unsigned_and_badly_signed_input(rig):
     """udpin link: forged packets from the vehicle's own address are the hard case."""
     port = free_port(socket.SOCK_DGRAM)
-    link_side = Sink()
+    link_side = LinkRecorder(AT_TRIM)
     link = rig(MavlinkActuatorLink(f"udpin:127.0.0.1:{port}", ROVER_CAL, link_side.on_message,
                                    link_side.on_event, signing_key=KEY))
     board = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -384,7 +348,7 @@ def test_the_link_refuses_and_counts_unsigned_and_badly_signed_input(rig):
         wait_until(lambda: link.counts["unsigned_refused"] >= 4 and link.counts["bad_signature"] >= 4,
                    "refusals counted")
         assert link.latest_state().rudder_deg == 0.0
-        assert "mavlink.signature_refused" in link_side.names()
+        assert "mavlink.signature_refused" in link_side.event_names()
         board.settimeout(5.0)
         frame = board.recv(512)                       # the link answers the pinned address, signed
         assert frame[0] == 0xFD and frame[2] & 0x01
@@ -394,7 +358,7 @@ def test_the_link_refuses_and_counts_unsigned_and_badly_signed_input(rig):
 
 def test_a_forged_second_vehicle_raises_an_alarm_and_takes_nothing(rig):
     port = free_port(socket.SOCK_DGRAM)
-    link_side, real_side, forged_side = Sink(), Sink(), Sink()
+    link_side, real_side, forged_side = LinkRecorder(AT_TRIM), LinkRecorder(AT_TRIM), LinkRecorder(AT_TRIM)
     link = rig(MavlinkActuatorLink(f"udpin:127.0.0.1:{port}", ROVER_CAL, link_side.on_message,
                                    link_side.on_event))
     real = rig(StandinVehicle(f"udpout:127.0.0.1:{port}", ROVER_CAL, real_side.on_command,
@@ -407,7 +371,7 @@ def test_a_forged_second_vehicle_raises_an_alarm_and_takes_nothing(rig):
                                   Plant((-30.0, 700.0)).feedback, armed=True, system_id=1,
                                   feedback_rate_hz=50.0))      # the real ids from another port
     link.send_command(-15.0, 400.0)
-    wait_until(lambda: "actuators.second_vehicle" in link_side.names(), "the alarm")
+    wait_until(lambda: "actuators.second_vehicle" in link_side.event_names(), "the alarm")
     wait_until(lambda: link.counts["second_vehicle"] >= 1 and link.counts["wrong_address"] >= 5,
                "both forgers counted")
     wait_until(lambda: real_side.last_command()[1] > 350.0, "the real vehicle commanded")
@@ -420,7 +384,7 @@ def test_a_forged_second_vehicle_raises_an_alarm_and_takes_nothing(rig):
 
 def test_the_first_heartbeat_must_be_of_the_configured_kind_or_ids(rig):
     port = free_port(socket.SOCK_DGRAM)
-    link_side = Sink()
+    link_side = LinkRecorder(AT_TRIM)
     link = rig(MavlinkActuatorLink(f"udpin:127.0.0.1:{port}", ROVER_CAL, link_side.on_message,
                                    link_side.on_event, target_system=1))
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as forger:
@@ -442,7 +406,7 @@ def test_the_first_heartbeat_must_be_of_the_configured_kind_or_ids(rig):
 
 def test_a_noise_burst_never_makes_the_feedback_older_than_its_limit(rig):
     port = free_port(socket.SOCK_DGRAM)
-    link_side = Sink()
+    link_side = LinkRecorder(AT_TRIM)
     link = rig(MavlinkActuatorLink(f"udpin:127.0.0.1:{port}", ROVER_CAL, link_side.on_message,
                                    link_side.on_event, feedback_timeout_s=0.5))
     rig(StandinVehicle(f"udpout:127.0.0.1:{port}", ROVER_CAL, lambda *a: None, Plant().feedback,
@@ -467,8 +431,8 @@ def test_a_noise_burst_never_makes_the_feedback_older_than_its_limit(rig):
     watcher.join()
     assert sent > 200 and link.counts["bad_data"] > 100   # (the kernel may drop some of a flood)
     assert worst[0] <= 0.5
-    assert "mavlink.link_lost" not in link_side.names()
-    assert "actuators.feedback_stale" not in link_side.names()
+    assert "mavlink.link_lost" not in link_side.event_names()
+    assert "actuators.feedback_stale" not in link_side.event_names()
 
 
 def test_every_socket_binds_the_loopback_address_unless_asked(rig, tmp_path):
@@ -483,7 +447,7 @@ def test_every_socket_binds_the_loopback_address_unless_asked(rig, tmp_path):
     wait_until(lambda: asked.local_socket_address is not None, "the socket")
     assert asked.local_socket_address[0] == "0.0.0.0"           # asked for
     # a UDP NMEA endpoint takes datagrams only from its allowed senders
-    lines, sink = [], Sink()
+    lines, sink = [], LinkRecorder(AT_TRIM)
     nmea_port = free_port(socket.SOCK_DGRAM)
     reader = LineReader(f"udp://127.0.0.1:{nmea_port}", "gyro", lambda t, line: lines.append(line),
                         sink.on_event, allowed_senders=("127.0.0.1",)).start()
