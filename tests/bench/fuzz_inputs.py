@@ -306,45 +306,26 @@ MAVLINK_MUTATIONS = ("valid", "flip", "cut", "noise", "glued", "other_system", "
                      "v1_frame", "extreme_pwm", "port")
 
 
-_PARSER: list = []
-
-
-def _clean_parser():
-    """One pymavlink parser, reused: every datagram leaves it empty (the pad completes a packet)."""
-    if not _PARSER:
-        from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-        parser = mavlink2.MAVLink(None)
-        parser.robust_parsing = True
-        _PARSER.append(parser)
-    return _PARSER[0]
-
-
-def expected_feedback(datagram: bytes, calibration: ActuatorCalibration) -> tuple[tuple | None, bytes]:
+def expected_feedback(datagram: bytes, calibration: ActuatorCalibration) -> tuple | None:
     """What the link must make of a datagram, by an independent pymavlink parser started clean:
     the (rudder_deg, propeller) it must take (the last feedback in it) or None when it must refuse
-    it all; and the pad: the zero bytes that complete a packet the datagram leaves half-read.
+    it all.
 
-    MAVLink over UDP is parsed as one byte stream, so a cut or garbage datagram that looks like
-    the start of a packet would take the next datagram's bytes as its payload. The harness sends
-    the pad after such a datagram (it is then refused by its CRC), so each fuzz input meets a link
-    in step and is judged on its own."""
-    parser = _clean_parser()
-    last = None
+    MAVLink over UDP carries whole packets in each datagram, and the link parses each datagram on
+    its own (drivers/mavlink_transport.py): a packet cut at a datagram's end is dropped, never
+    completed by the next datagram's bytes. So a fresh parser per datagram, whatever it leaves
+    half-read at the end taken by nothing. (An earlier harness completed such a packet with zero
+    bytes, as a byte-stream link needed; that oracle took a cut packet whose missing last CRC byte
+    happened to be 0x00, which the datagram link rightly drops.)"""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+    parser = mavlink2.MAVLink(None)
+    parser.robust_parsing = True
     try:
         messages = parser.parse_buffer(datagram) or []
     except Exception:  # noqa: BLE001 - the link's parser refuses what this one cannot parse
         messages = []
-    pad = 0
-    while parser.buf_len() > 0 and pad < 600:
-        # completing a bogus packet makes the parser rescan the bytes after its start, which can
-        # hold a whole packet (glued datagrams): the link takes that one too
-        try:
-            found = parser.parse_char(b"\x00")
-        except Exception:  # noqa: BLE001
-            found = None
-        if found is not None:
-            messages.append(found)
-        pad += 1
+    last = None
     for msg in messages:
         if msg.get_type() != "SERVO_OUTPUT_RAW" or msg.get_srcSystem() != VEHICLE[0]:
             continue
@@ -352,7 +333,7 @@ def expected_feedback(datagram: bytes, calibration: ActuatorCalibration) -> tupl
         throttle = feedback_pwm(msg, calibration.throttle.channel)
         if rudder is not None and throttle is not None:
             last = (calibration.pwm_to_rudder_deg(rudder), calibration.pwm_to_propeller(throttle))
-    return last, bytes(pad)
+    return last
 
 
 def fuzz_mavlink(inputs: int, seed: int, group: int = 50) -> dict:
@@ -388,7 +369,7 @@ def fuzz_mavlink(inputs: int, seed: int, group: int = 50) -> dict:
     sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     gateway = Gateway(load_mission())
     kinds: Counter[str] = Counter()
-    taken = refused = padded = 0
+    taken = refused = 0
     unchanged_checks = changed_by_refused = value_checks = wrong_value = lost_markers = steps = 0
     marker_id = resent_markers = 0
     wrong_groups: list[dict] = []
@@ -423,16 +404,13 @@ def fuzz_mavlink(inputs: int, seed: int, group: int = 50) -> dict:
         group_sent: list[tuple[str, str]] = []   # (kind, hex) of this group, for a finding
         while sent < group_end:
             kind, datagram = mutate_mavlink(rng, vehicle)
-            value, pad = expected_feedback(datagram, calibration)
+            value = expected_feedback(datagram, calibration)
             if refused_only and value is not None:
                 continue
             kinds[kind] += 1
             sent += 1
             group_sent.append((kind, datagram.hex()))
             send(datagram)
-            if pad:
-                send(pad)
-                padded += 1
             if value is None:
                 refused += 1
             else:
@@ -470,7 +448,7 @@ def fuzz_mavlink(inputs: int, seed: int, group: int = 50) -> dict:
     sender.close()
     wall_s = time.perf_counter() - started
     return {"path": "mavlink", "inputs": inputs, "seed": seed, "taken": taken, "refused": refused,
-            "padded": padded, "groups_all_refused": unchanged_checks,
+            "groups_all_refused": unchanged_checks,
             "refused_that_changed_state": changed_by_refused, "groups_with_feedback": value_checks,
             "feedback_with_wrong_value": wrong_value, "wrong_value_groups": wrong_groups,
             "markers_not_seen": lost_markers,
