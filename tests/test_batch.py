@@ -34,12 +34,24 @@ seed = 5
 [[case]]   # DGPS dark the whole run: the route is never sailed, the case fails
 controller = "lqg"
 "sim.dgps.outages" = [[0.0, 1000.0]]
+[[case]]   # the gyro's wire dark for 4 s: the faults injected as `hil sim --faults` does
+controller = "lqg"
+seed = 3
+faults = "gyro-dropout.toml"
 """
+FAULTS = '[[fault]]\nkind = "gyro_dropout"\nstart_s = 8.0\nduration_s = 4.0\n'
+
 
 
 def write(path: Path, text: str) -> Path:
     path.write_text(text, encoding="utf-8")
     return path
+
+
+def write_sweep(path: Path) -> Path:
+    """SWEEP at path, its fault file beside it."""
+    write(path.parent / "gyro-dropout.toml", FAULTS)
+    return write(path, SWEEP)
 
 
 def run_cli(capsys, argv: list[str]) -> tuple[int, str, str]:
@@ -50,14 +62,17 @@ def run_cli(capsys, argv: list[str]) -> tuple[int, str, str]:
 
 # -- the sweep file ----------------------------------------------------------------------------
 def test_sweep_product_then_explicit_cases(tmp_path):
-    sweep = load_sweep(write(tmp_path / "s.toml", SWEEP))
+    sweep = load_sweep(write_sweep(tmp_path / "s.toml"))
     assert [c.axes for c in sweep.cases[:4]] == [
         {"controller": "lqg", "sim.seed": 3}, {"controller": "lqg", "sim.seed": 4},
         {"controller": "pdpi", "sim.seed": 3}, {"controller": "pdpi", "sim.seed": 4}]
-    assert [c.seed for c in sweep.cases] == [3, 4, 3, 4, 5, 1]
+    assert [c.seed for c in sweep.cases] == [3, 4, 3, 4, 5, 1, 3]
     assert sweep.duration_s == DURATION_S
     # every axis but the seed groups the summary
-    assert sweep.group_by == ("controller", "wind_speed_m_s", "sim.dgps.outages")
+    assert sweep.group_by == ("controller", "wind_speed_m_s", "sim.dgps.outages", "faults")
+    # the fault file is read with the sweep and travels with its case; the others have none
+    assert [c.faults is not None for c in sweep.cases] == [False] * 6 + [True]
+    assert sweep.cases[6].faults.faults[0].kind == "gyro_dropout"
     assert 'wind_speed_m_s = 4.0' in sweep.cases[4].mission_text  # under [sim.environment]
     assert "[sim.environment]" in sweep.cases[4].mission_text
 
@@ -81,7 +96,8 @@ set_speed_m_s = [0.6]
     ('', "axes: no cases"),
     ('[axes]\n"sim.seed" = [1, -2]\n', "axes.sim.seed: mission field sim.seed: must be >= 0, got -2"),
     ('[axes]\ncontroller = ["lqg", "mpc"]\n', "axes.controller: mission field mission.controller: must be one of lqg, pdpi"),
-    ('[axes]\nfaults = ["f.toml"]\n', "axes.faults: fault files wait for fault injection"),
+    ('[axes]\nfaults = ["f.toml"]\n', "axes.faults: no fault file"),
+    ('[axes]\nfaults = [3]\n', "axes.faults: must be a fault file's path"),
     ('[axes]\n"mission.controller.x" = [1]\n', "axes.mission.controller.x: mission.controller is a value, not a table"),
     ('[[case]]\nseed = 1\n[axes]\nseed = 2\n', "axes.seed: must be an array of values"),
     ('speed = 3\n[axes]\nseed = [2]\n', "speed: unknown field"),
@@ -107,13 +123,13 @@ def test_missing_base_mission_is_one_line(tmp_path, capsys):
     ("tcp://127.0.0.1:0", "needs a host and a port 1..65535"),
 ])
 def test_bad_scheduler_address_is_one_line_exit_2(tmp_path, capsys, address, expected):
-    path = write(tmp_path / "s.toml", SWEEP)
+    path = write_sweep(tmp_path / "s.toml")
     status, _, err = run_cli(capsys, ["batch", str(path), "--scheduler", address])
     assert status == 2 and err.count("\n") == 1 and expected in err, err
 
 
 def test_no_scheduler_there_is_one_line_exit_2(tmp_path, capsys):
-    path = write(tmp_path / "s.toml", SWEEP)
+    path = write_sweep(tmp_path / "s.toml")
     address = f"tcp://127.0.0.1:{free_port(socket.SOCK_STREAM)}"
     status, _, err = run_cli(capsys, ["batch", str(path), "--scheduler", address,
                                       "--connect-timeout", "2"])
@@ -126,7 +142,7 @@ def test_no_scheduler_there_is_one_line_exit_2(tmp_path, capsys):
 def local_batch(tmp_path_factory) -> dict:
     """The sweep on a LocalCluster of 2 worker processes, logs kept: the JSON of `hil batch --json`."""
     out = tmp_path_factory.mktemp("batch")
-    sweep = write(out / "sweep.toml", SWEEP)
+    sweep = write_sweep(out / "sweep.toml")
     status = main(["batch", str(sweep), "--workers", "2", "--out", str(out / "results"), "--json"])
     assert status == 0
     return json.loads((out / "results" / "results.json").read_text())
@@ -134,7 +150,7 @@ def local_batch(tmp_path_factory) -> dict:
 
 def test_local_cluster_table_matches_single_hil_sim_runs(local_batch, tmp_path, capsys):
     cases = local_batch["cases"]
-    assert len(cases) == 6 and local_batch["workers"] == 2
+    assert len(cases) == 7 and local_batch["workers"] == 2
     with open(local_batch["table"], newline="") as stream:
         table = {int(row["case"]): row for row in csv.DictReader(stream)}
     for case in cases[:5]:
@@ -163,7 +179,23 @@ def test_failed_case_is_an_error_row(local_batch):
     with open(local_batch["table"], newline="") as stream:
         rows = list(csv.DictReader(stream))
     assert "no usable DGPS fix" in rows[5]["error"] and rows[5]["e_yE"] == ""
-    assert all(row["error"] == "" for row in rows[:5])
+    assert all(row["error"] == "" for row in rows[:5] + rows[6:])
+
+
+def test_a_fault_file_case_is_the_same_as_hil_sim_with_its_faults(local_batch, tmp_path, capsys):
+    faulty, clean = local_batch["cases"][6], local_batch["cases"][0]
+    assert faulty["axes"]["faults"] == "gyro-dropout.toml" and faulty["error"] is None
+    assert (faulty["axes"]["controller"], faulty["seed"]) == (clean["axes"]["controller"], clean["seed"])
+    assert faulty["alarms"] > clean["alarms"]        # the dropout raised the heading alarm
+    mission_file = Path(faulty["log"]).with_suffix(".toml")
+    fault_file = Path(local_batch["sweep"]).parent / "gyro-dropout.toml"
+    assert f"--faults {fault_file}" in mission_file.read_text()
+    status, out, _ = run_cli(capsys, ["sim", str(mission_file), "--faults", str(fault_file),
+                                      "--duration", str(DURATION_S), "--json", "--no-plots",
+                                      "--log", str(tmp_path / "alone.mcap")])
+    assert status == 0
+    alone = json.loads(out)
+    assert faulty["indices"] == alone["indices"] and faulty["indices"] != clean["indices"]
 
 
 def test_parquet_table_is_the_csv_table(local_batch):
@@ -179,7 +211,8 @@ def test_parquet_table_is_the_csv_table(local_batch):
 def test_summary_groups_and_plot(local_batch):
     summary = local_batch["summary"]
     groups = {json.dumps(g["axes"]): g for g in summary["groups"]}
-    lqg = groups[json.dumps({"controller": "lqg", "wind_speed_m_s": None, "sim.dgps.outages": None})]
+    lqg = groups[json.dumps({"controller": "lqg", "wind_speed_m_s": None, "sim.dgps.outages": None,
+                             "faults": None})]
     values = sorted(c["indices"]["e_yE"] for c in local_batch["cases"][:2])
     assert lqg["cases"] == 2 and lqg["failed"] == 0
     assert lqg["indices"]["e_yE"]["median"] == pytest.approx(sum(values) / 2)
@@ -232,7 +265,7 @@ def test_scheduler_on_loopback_gives_the_same_table(local_batch, loopback_schedu
 
     with Client(loopback_scheduler, timeout=120) as client:
         client.wait_for_workers(1, timeout=600)  # a bound for a loaded machine
-    sweep = write(tmp_path / "sweep.toml", SWEEP)
+    sweep = write_sweep(tmp_path / "sweep.toml")
     status, out, _ = run_cli(capsys, ["batch", str(sweep), "--scheduler", loopback_scheduler,
                                       "--connect-timeout", "120", "--no-logs",
                                       "--out", str(tmp_path / "out"), "--json"])
@@ -240,7 +273,7 @@ def test_scheduler_on_loopback_gives_the_same_table(local_batch, loopback_schedu
     result = json.loads(out.strip().splitlines()[-1])
     assert result["workers"] == 1
     assert [c["indices"] for c in result["cases"]] == [c["indices"] for c in local_batch["cases"]]
-    assert [c["error"] is None for c in result["cases"]] == [True] * 5 + [False]
+    assert [c["error"] is None for c in result["cases"]] == [True] * 5 + [False, True]
     # without logs the case's log was a temporary file, gone once its summary was taken
     temporary = result["cases"][5]["error"].split(":")[0]
     assert "no usable DGPS fix" in result["cases"][5]["error"] and not Path(temporary).exists()

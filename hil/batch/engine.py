@@ -48,6 +48,7 @@ class CaseTask:
     log_path: str | None  # None: no log kept (a temporary file, deleted after the summary)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     log_writer: str = "inline"  # "inline" (McapLog in the worker) or "process" (LogProcess)
+    faults: Any = None          # hil.config.faults.FaultPlan injected on the case's wires, or None
 
 
 def one_line(exc: BaseException) -> str:
@@ -88,9 +89,15 @@ def _run_case(task: CaseTask, start: float, cpu_start: float) -> dict[str, Any]:
     mission = mission_from_toml(tomllib.loads(task.mission_text), task.mission_text,
                                 task.mission_path)
     writer = McapLog if task.log_writer == "inline" else LogProcess
+    wires = {}
+    if task.faults is not None:  # as `hil sim --faults` injects them
+        from hil.run.faults import FaultInjector
+
+        injector = FaultInjector(task.faults, mission.frame)
+        wires = {"sentence_filter": injector.sentence_filter, "actuator_wire": injector.wire()}
     with _log_file(task.log_path) as log_path:
         result = run_lockstep(mission, log_path, duration_s=task.duration_s,
-                              metadata=task.metadata, log_writer=writer)
+                              metadata=task.metadata, log_writer=writer, **wires)
         ran = time.perf_counter()
         summary = case_summary(load_run(log_path))
     done = time.perf_counter()

@@ -18,7 +18,10 @@ with its axes' values put in, read by the same strict reader as a mission file
 runs, with one line naming the sweep file, the axis and the reason. The case's mission is also kept
 as TOML text (``Case.mission_text``): `hil sim` on that text sails the same case.
 
-Fault files (a ``faults`` axis) wait for fault injection in `hil sim` (issue 10a) and are refused.
+The ``faults`` axis is not a mission field: its values are fault files (hil/config/faults.py; a
+path relative to the sweep file, or "" for none), injected on the case's wires as `hil sim --faults`
+does. Each file is read and checked with the sweep; the plan travels with the case (``Case.faults``),
+so a worker needs no copy of the file.
 """
 from __future__ import annotations
 
@@ -30,6 +33,7 @@ from typing import Any
 
 import tomli_w
 
+from hil.config.faults import FaultPlan, load_faults
 from hil.config.mission import Mission, bundled_mission_path, mission_from_toml
 from hil.config.strict_toml import ConfigError, Table, load_toml
 
@@ -48,8 +52,7 @@ ALIASES = {
 
 SET_SPEED = "set_speed_m_s"  # every leg's u_z: route.leg_speeds_m_s = [v] * legs
 SEED_PATH = "sim.seed"
-PENDING_AXES = {"faults": "fault files wait for fault injection in `hil sim` (issue 10a); "
-                          "not on this version"}
+FAULTS = "faults"  # a fault file per case (not a mission field)
 
 
 @dataclass(frozen=True)
@@ -59,6 +62,7 @@ class Case:
     axes: dict[str, Any]
     mission_text: str
     seed: int
+    faults: FaultPlan | None = None   # the case's fault file, read (None: no faults)
 
     @property
     def name(self) -> str:
@@ -84,8 +88,8 @@ def field_path(axis: str) -> str:
 def set_field(data: dict[str, Any], axis: str, value: Any) -> None:
     """Put value at the axis' dotted path in a mission's TOML table (in place), making the tables
     on the way. ValueError (the reason) when the path runs through something that is not a table."""
-    if axis in PENDING_AXES:
-        raise ValueError(PENDING_AXES[axis])
+    if axis == FAULTS:
+        return  # not a mission field: see fault_plan
     if axis == SET_SPEED:
         legs = len(data.get("route", {}).get("leg_speeds_m_s", []))
         data.setdefault("route", {})["leg_speeds_m_s"] = [value] * max(legs, 1)
@@ -147,10 +151,12 @@ def load_sweep(path: str | Path) -> Sweep:
     product = [("axes", dict(zip(axes, combo))) for combo in itertools.product(*axes.values())] \
         if axes else []
     cases = []
+    plans: dict[str, FaultPlan | None] = {}
     for index, (where, case_axes) in enumerate(product + explicit):
         mission = _check(base, base_text, mission_path, case_axes, path, where)
+        faults = fault_plan(case_axes.get(FAULTS, ""), path, f"{where}.{FAULTS}", plans)
         cases.append(Case(index, case_axes, mission_toml(base, case_axes, path, index),
-                          mission.sim.seed))
+                          mission.sim.seed, faults))
     return Sweep(path, text, mission_path, duration_s, axis_names, group_by, tuple(cases))
 
 
@@ -158,7 +164,27 @@ def mission_toml(base: dict[str, Any], axes: dict[str, Any], sweep_path: Path, i
     """A case's whole mission as TOML text (the base table with the axes put in)."""
     header = (f"# case {index} of the sweep {sweep_path}: "
               + ", ".join(f"{k} = {v!r}" for k, v in axes.items()) + "\n")
+    if axes.get(FAULTS):
+        header += (f"# sail it with its faults: hil sim THIS.toml --faults "
+                   f"{sweep_path.parent / axes[FAULTS]}\n")
     return header + tomli_w.dumps(case_mission(base, axes))
+
+
+def fault_plan(value: Any, sweep_path: Path, where: str,
+               plans: dict[str, FaultPlan | None]) -> FaultPlan | None:
+    """The fault file a ``faults`` value names (relative to the sweep file), read once per name;
+    None for "". ConfigError naming the sweep's axis, or the fault file's own field, when bad."""
+    if not isinstance(value, str):
+        raise ConfigError(sweep_path, where, f"must be a fault file's path or \"\", got {value!r}")
+    if value not in plans:
+        if not value:
+            plans[value] = None
+        else:
+            fault_path = sweep_path.parent / value
+            if not fault_path.is_file():
+                raise ConfigError(sweep_path, where, f"no fault file {fault_path}")
+            plans[value] = load_faults(fault_path)
+    return plans[value]
 
 
 def _mission_path(root: Table, sweep_path: Path) -> Path:
