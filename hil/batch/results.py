@@ -28,8 +28,10 @@ from hil.report.run_report import RunData, summarize
 ALARM_LEVEL = 3  # foxglove.Log WARNING
 RUDDER_TRAVEL = "rudder_travel_deg_min"
 INDEX_UNITS = {"v_E": "m/s", "r_E": "deg/s", "psi_E": "deg", "e_yE": "m", "delta_E": "deg",
-               RUDDER_TRAVEL: "deg/min"}
-PLOTTED = ("e_yE", "psi_E", "delta_E", "r_E", "v_E", RUDDER_TRAVEL)
+               RUDDER_TRAVEL: "deg/min", "heading_overshoot_deg": "deg",
+               "cross_track_settled_m": "m"}
+PLOTTED = ("e_yE", "psi_E", "delta_E", "r_E", "v_E", RUDDER_TRAVEL, "heading_overshoot_deg",
+           "cross_track_settled_m")
 
 
 def alarms_raised(run: RunData) -> int:
@@ -181,11 +183,11 @@ def write_box_plots(cases: Sequence[dict[str, Any]], group_by: Sequence[str], pa
         groups.setdefault(group_key(case, group_by), []).append(case)
     labels = [group_label({a: members[0]["axes"].get(a) for a in group_by}).replace(", ", "\n")
               for members in groups.values()]
-    columns = 3 if len(names) > 2 else len(names)
+    columns = 4 if len(names) > 6 else 3 if len(names) > 2 else len(names)
     rows = math.ceil(len(names) / columns)
     fig, axes = plt.subplots(rows, columns, figsize=(3.4 * columns, 2.9 * rows), squeeze=False)
     for ax, name in zip(axes.flat, names):
-        data = [[c["indices"][name] for c in members if name in c["indices"]]
+        data = [[c["indices"][name] for c in members if c["indices"].get(name) is not None]
                 for members in groups.values()]
         ax.boxplot(data, whis=(5, 95), showfliers=True)
         ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=7)
