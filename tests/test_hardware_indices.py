@@ -38,3 +38,24 @@ def test_no_overshoot_no_turn_no_settling():
     leg = np.array([0] * 5 + [1] * 10)
     psi_k = np.where(leg == 0, 0.0, 40.0)
     assert turn_indices(leg, psi_k, np.linspace(0.0, 20.0, 15), np.ones(15)) == (0.0, None)
+
+
+def test_a_steady_crab_is_not_an_overshoot():
+    """Against a current across the legs the boat holds its heading 10 deg off the course to make
+    good the line: measured from the held heading (course + crab) the turn has no overshoot and
+    settles; measured from the course alone the crab would look like a 10 deg overshoot."""
+    from hil.report.run_report import crab_deg
+
+    leg = np.array([0] * 20 + [1] * 60)
+    psi_k = np.where(leg == 0, 0.0, 40.0)
+    course_over_ground = psi_k.copy()
+    course_over_ground[20:30] = np.linspace(4.0, 40.0, 10)     # the track turns, never past 40
+    heading = course_over_ground + 10.0                          # always 10 deg to starboard of it
+    step_m = 0.08
+    north = np.cumsum(step_m * np.cos(np.radians(course_over_ground)))
+    east = np.cumsum(step_m * np.sin(np.radians(course_over_ground)))
+    crab = crab_deg(heading, np.concatenate([[0.0], north[:-1]]), np.concatenate([[0.0], east[:-1]]))
+    assert np.allclose(crab[1:-1], 10.0)
+    overshoot, settled = turn_indices(leg, psi_k, heading, np.full(80, 0.5), crab)
+    assert overshoot == pytest.approx(0.0, abs=1e-9) and settled == pytest.approx(0.5)
+    assert turn_indices(leg, psi_k, heading, np.full(80, 0.5))[0] == pytest.approx(10.0)

@@ -9,13 +9,20 @@ Indices that count the hardware and the turns (not in the paper), over the same 
 
 - ``rudder_travel_deg_min``: Σ |Δδ_z| / (duration in minutes), the steering gear's travel (deg/min);
 - ``heading_overshoot_deg``: the largest overshoot of a course change: after each leg switch with
-  course change Δψ = wrap(ψ_k,new − ψ_k,old), s = sign Δψ, the heading first reaches the new course
-  (s · wrap(ψ − ψ_k,new) ≥ 0); the overshoot is the peak of s · wrap(ψ − ψ_k,new) from then until it
-  comes back to the course (or the leg ends). 0 when no turn overshoots (or the route has no turn);
+  course change Δψ = wrap(ψ_k,new − ψ_k,old), s = sign Δψ, the heading first reaches the heading
+  held on the new leg, ψ_h = ψ_k,new + β (s · wrap(ψ − ψ_h) ≥ 0); the overshoot is the peak of
+  s · wrap(ψ − ψ_h) from then until it comes back to ψ_h (or the leg ends). 0 when no turn
+  overshoots (or the route has no turn);
 - ``cross_track_settled_m``: mean |e_y| over the samples of the legs after a turn, from the moment
-  the turn has settled (the first sample after the overshoot's peak, or after first reaching the new
-  course when there is none, with |wrap(ψ − ψ_k)| ≤ SETTLED_HEADING_DEG) to the leg's end;
+  the turn has settled (the first sample after the overshoot's peak, or after first reaching ψ_h
+  when there is none, with |wrap(ψ − ψ_h)| ≤ SETTLED_HEADING_DEG) to the leg's end;
   None when no turn settled.
+
+β is the leg's crab angle, the heading held against the course made good: the median over the
+leg's second half of wrap(ψ − χ), χ = atan2(Δy, Δx) the course over ground between ticks of the
+same state (estimate or truth). In still water β ≈ 0 and ψ_h is the leg's course; against a
+current or wind across the leg the boat must hold ψ_k + β to stay on the line, and measured from
+ψ_k a steady crab would count as an overshoot (or keep the turn from ever settling).
 """
 from __future__ import annotations
 
@@ -96,8 +103,9 @@ def quality_indices(run: RunData, state_topic: str = "/estimate") -> dict[str, f
     idx_control = np.clip(np.searchsorted(control["t_s"], t - 1e-6), 0, control["t_s"].size - 1)
     heading_error = _wrap_deg(guidance["psi_k_deg"] - state["psi_deg"][idx_state])
     rudder = control["rudder_cmd_deg"][idx_control]
+    crab = crab_deg(state["psi_deg"], state["x_m"], state["y_m"])[idx_state]
     overshoot, settled = turn_indices(guidance["leg"], guidance["psi_k_deg"], state["psi_deg"][idx_state],
-                                      guidance["cross_track_m"])
+                                      guidance["cross_track_m"], crab)
     duration_min = (t[-1] - t[0]) / 60.0
     return {
         "v_E": float(np.mean(np.abs(state["v_m_s"][idx_state]))),
@@ -128,10 +136,21 @@ def missing(run: RunData) -> str | None:
             "position fix and a heading)")
 
 
+def crab_deg(psi_deg: np.ndarray, north_m: np.ndarray, east_m: np.ndarray) -> np.ndarray:
+    """wrap(ψ − χ) per tick (deg), χ the course over ground from the position to the next tick's
+    (the last tick repeats the one before; 0 where the boat did not move)."""
+    course_deg = np.degrees(np.arctan2(np.diff(east_m), np.diff(north_m)))
+    moved = np.hypot(np.diff(east_m), np.diff(north_m)) > 0.0
+    crab = np.where(moved, _wrap_deg(psi_deg[:-1] - course_deg), 0.0)
+    return np.append(crab, crab[-1:]) if crab.size else np.zeros_like(psi_deg)
+
+
 def turn_indices(leg: np.ndarray, psi_k_deg: np.ndarray, psi_deg: np.ndarray,
-                 cross_track_m: np.ndarray) -> tuple[float, float | None]:
+                 cross_track_m: np.ndarray, crab: np.ndarray | None = None
+                 ) -> tuple[float, float | None]:
     """(heading_overshoot_deg, cross_track_settled_m) of the module docstring, from per-tick arrays
-    of the leg index, its course ψ_k (deg), the heading ψ (deg) and the cross-track error (m)."""
+    of the leg index, its course ψ_k (deg), the heading ψ (deg), the cross-track error (m) and the
+    crab wrap(ψ − χ) (deg, :func:`crab_deg`; None: no crab, ψ_h = ψ_k)."""
     leg = np.asarray(leg)
     starts = np.flatnonzero(np.diff(leg) != 0) + 1
     ends = np.append(starts[1:], leg.size)
@@ -141,7 +160,9 @@ def turn_indices(leg: np.ndarray, psi_k_deg: np.ndarray, psi_deg: np.ndarray,
         change = _wrap_deg(psi_k_deg[start] - psi_k_deg[start - 1])
         if change == 0.0:
             continue
-        past = np.sign(change) * _wrap_deg(psi_deg[start:end] - psi_k_deg[start])  # > 0: past the course
+        held_deg = psi_k_deg[start] + (0.0 if crab is None else
+                                       float(np.median(crab[(start + end) // 2:end])))
+        past = np.sign(change) * _wrap_deg(psi_deg[start:end] - held_deg)  # > 0: past the held heading
         reached = np.flatnonzero(past >= 0.0)
         if reached.size == 0:
             continue  # the turn never completed on this leg
