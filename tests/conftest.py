@@ -1,4 +1,5 @@
-"""Shared fixtures: a lockstep run of the bundled mission per controller, made once per session."""
+"""Shared fixtures: a lockstep run of the bundled mission per controller, made once per session;
+the rig that starts MAVLink links and vehicles and stops them whatever a test did."""
 from __future__ import annotations
 
 import os
@@ -21,3 +22,17 @@ def default_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         mission = load_mission().with_controller(controller)
         logs[controller] = run_lockstep(mission, out / f"{controller}.mcap").log_path
     return logs
+
+
+@pytest.fixture
+def rig():
+    """Start links and vehicles; stop every one at the end, whatever the test did."""
+    started: list = []
+
+    def add(thing):
+        started.append(thing)
+        return thing.start()
+
+    yield add
+    for thing in reversed(started):
+        thing.stop()

@@ -31,20 +31,6 @@ HALF_PWM_STEP_UNITS = 700.0 / 400 / 2   # propeller resolution of 1 µs over 150
 FLOAT32_ABS = 1e-4                      # normalized values travel as float32
 
 
-@pytest.fixture
-def rig():
-    """Start links and vehicles; stop every one at the end, whatever the test did."""
-    started: list = []
-
-    def add(thing):
-        started.append(thing)
-        return thing.start()
-
-    yield add
-    for thing in reversed(started):
-        thing.stop()
-
-
 # --- calibration ------------------------------------------------------------------------------------
 
 def test_default_calibration_maps_ardupilot_rover_pwm_with_the_project_rudder_sign():

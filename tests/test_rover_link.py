@@ -40,19 +40,6 @@ class Plant:
         return self.values
 
 
-@pytest.fixture
-def rig():
-    started: list = []
-
-    def add(thing):
-        started.append(thing)
-        return thing.start()
-
-    yield add
-    for thing in reversed(started):
-        thing.stop()
-
-
 def pair(rig, *, cal=ROVER_CAL, board=None, armed=True, plant=None, link_kwargs=None,
          vehicle_kwargs=None, transport="udp"):
     """A Rover stand-in (board parameters ``board``) and a link to it; their sinks."""
