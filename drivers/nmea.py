@@ -5,9 +5,10 @@ without CR LF) and returns a :class:`Decoded`: the raw text for the log, the sen
 and either a :mod:`hil.base.samples` sample or the reason it was rejected. It never raises, whatever
 the bytes; every outcome is counted in ``decoder.counts``.
 
-Decoding is by meaning, not by shape: pynmeagps parses the payload (it knows every NMEA 0183
-2.x-4.x layout and tolerates missing trailing fields and extra ones), and this module asks only
-what the sample needs. Real receivers send GGA with 13, 14 or 15 fields (Saab R4, NMEA 4.x,
+Decoding is by meaning, not by shape: pynmeagps types the payload (its payload definitions know
+every NMEA 0183 2.x-4.x layout, its converters read each field, missing trailing fields and extra
+ones are tolerated; :func:`typed_fields` reads them as ``NMEAReader.parse`` does, without building
+an NMEAMessage), and this module asks only what the sample needs. Real receivers send GGA with 13, 14 or 15 fields (Saab R4, NMEA 4.x,
 BeiDou), RMC with 11 to 14 (NMEA 2.0 to 4.11, a mode letter in place of the magnetic E/W), empty
 satellites/HDOP/altitude/SOG/COG/magnetic variation; all are accepted.
 
@@ -56,9 +57,10 @@ Angles in the samples follow :mod:`hil.base.frames`: heading and course over gro
 (-180, 180] (NMEA sends [0, 360)). Speed over ground is converted from knots to m/s with the exact
 international knot, 1852 m / 3600 s.
 
-Cost (timeit on the development machine; the tests do no wall-clock timing): GGA 57 µs, RMC
-64 µs, GST 40 µs, HDT/THS/ROT 17 µs, most of it inside pynmeagps; a line rejected before parsing
-(framing, checksum, unsupported type) costs 2–4 µs.
+Cost (timeit on this 2-core machine; the tests do no wall-clock timing): GGA 89 µs, RMC 105 µs,
+GST 66 µs, HDT/THS/ROT 21-28 µs (with an NMEAMessage built per sentence: 196, 207, 135, 60), half of
+GGA's in pynmeagps's time and date converters (``datetime.strptime``); a line rejected before
+parsing (framing, checksum, unsupported type) costs 2–4 µs.
 """
 from __future__ import annotations
 
@@ -68,10 +70,12 @@ from collections import Counter
 from dataclasses import dataclass
 from functools import reduce
 from operator import xor
+from types import SimpleNamespace
 from typing import Any, Callable
 
-from pynmeagps import NMEAMessage, NMEAParseError, NMEAReader, NMEATypeError
-from pynmeagps.nmeatypes_core import GET
+from pynmeagps import NMEAMessage
+from pynmeagps.nmeatypes_core import LAD, LND
+from pynmeagps.nmeatypes_get import NMEA_PAYLOADS_GET
 
 from drivers.lines import MAX_SENTENCE_BYTES
 from hil.base.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn, Sample
@@ -209,15 +213,52 @@ def _to_sample(data: bytes, header: str, payload: str, t_s: float) -> Sample:
     fields = payload.split(",")
     if len(fields) < MIN_FIELDS[kind]:
         raise _Rejected("field count")
-    # the checksum was verified above (and required, which pynmeagps does not insist on); the
-    # upper-cased copy keeps pynmeagps from judging the checksum's case, which is not its business
     try:
-        message = NMEAReader.parse(data[:-2] + data[-2:].upper(), msgmode=GET, validate=0)
-    except (NMEATypeError, NMEAParseError):
+        message = typed_fields(kind, fields)
+    except _TYPE_ERRORS:
         raise _Rejected("bad field") from None
-    if message is None:
-        raise _Rejected("parse error")
     return _TO_SAMPLE[kind](message, fields, t_s)
+
+
+_TYPE_ERRORS = (AttributeError, OverflowError, TypeError, ValueError)
+"""What pynmeagps's converters raise for a field that is not of its type (NMEAMessage wraps the
+same four in NMEATypeError)."""
+
+
+class TypedFields(SimpleNamespace):
+    """A sentence's fields by pynmeagps's attribute names (``lat``, ``quality``, ``headt`` ...),
+    typed as pynmeagps types them; a field beyond the sentence's end is absent."""
+
+
+def typed_fields(kind: str, fields: list[str]) -> TypedFields:
+    """The payload fields of a standard sentence of type kind ("GGA" ...), read as
+    ``pynmeagps.NMEAReader.parse(..., msgmode=GET)`` reads them: by pynmeagps's own payload
+    definition for the type (``NMEA_PAYLOADS_GET``, NMEA 0183 4.11 layouts), each field converted by
+    its own converter (``NMEAMessage.str2val``: float, int, (d)ddmm.mm to degrees, hhmmss.ss and
+    ddmmyy to time and date, "" for an empty field or a time/date that is not one), the definition
+    cut at the sentence's last field and latitude/longitude signed by N/S and E/W.
+
+    Why not ``NMEAReader.parse`` itself: it builds an immutable NMEAMessage whose per-attribute
+    bookkeeping costs three to seven times the conversions (GGA 156 µs against 44 µs, THS 37 against
+    5); lockstep decodes two sentences every 0.1 s tick. tests/test_nmea.py checks, on every
+    sentence of the real receivers' corpus and on generated ones, that both give the same values
+    and refuse the same fields.
+
+    Raises one of ``_TYPE_ERRORS`` for a field pynmeagps cannot read as its type."""
+    typed = TypedFields()
+    values = typed.__dict__
+    for (name, field_type), text in zip(NMEA_PAYLOADS_GET[kind].items(), fields):
+        value = _str2val(text, field_type)
+        values[name] = value
+        # pynmeagps signs the magnitude by the hemisphere letter that follows it
+        if field_type == LND and isinstance(values.get("lon"), (int, float)):
+            values["lon"] = -abs(values["lon"]) if value == "W" else abs(values["lon"])
+        elif field_type == LAD and isinstance(values.get("lat"), (int, float)):
+            values["lat"] = -abs(values["lat"]) if value == "S" else abs(values["lat"])
+    return typed
+
+
+_str2val = NMEAMessage.str2val
 
 
 def _present(value: Any) -> bool:
@@ -249,7 +290,7 @@ def _frames_deg(nmea_deg: float) -> float:
     return nmea_deg - 360.0 if nmea_deg > 180.0 else nmea_deg
 
 
-def _utc_s(message: NMEAMessage, fields: list[str]) -> float | None:
+def _utc_s(message: TypedFields, fields: list[str]) -> float | None:
     """Seconds since midnight UTC from the sentence's hhmmss.ss time field (None when empty)."""
     time = getattr(message, "time", "")
     if not _present(time):  # pynmeagps gives "" for an empty field and for e.g. 246060
@@ -266,7 +307,7 @@ def _dmm_magnitude(field: str) -> None:
         raise _Rejected("out of range")
 
 
-def _position_deg(message: NMEAMessage, fields: list[str], lat_index: int) -> tuple[float, float]:
+def _position_deg(message: TypedFields, fields: list[str], lat_index: int) -> tuple[float, float]:
     """Latitude and longitude (deg, signed by N/S, E/W), each checked for its meaning."""
     lat_field, ns, lon_field, ew = fields[lat_index:lat_index + 4]
     if not (lat_field and ns and lon_field and ew):
@@ -280,7 +321,7 @@ def _position_deg(message: NMEAMessage, fields: list[str], lat_index: int) -> tu
     return _number(message.lat, -90.0, 90.0), _number(message.lon, -180.0, 180.0)
 
 
-def _gga(message: NMEAMessage, fields: list[str], t_s: float) -> PositionFix:
+def _gga(message: TypedFields, fields: list[str], t_s: float) -> PositionFix:
     quality = int(_number(message.quality, 0.0, 8.0))
     if quality == 0:
         raise _Rejected(NO_FIX)
@@ -299,7 +340,7 @@ RMC_MODES = "ADEFMNPRSV"
 N no fix, Precise, Simulator, V invalid."""
 
 
-def _rmc_mode(message: NMEAMessage, fields: list[str]) -> str:
+def _rmc_mode(message: TypedFields, fields: list[str]) -> str:
     """The mode letter: field 12 (NMEA 2.3+), or field 11 when a receiver puts it in place of the
     magnetic variation's E/W with the variation empty (Saab R4, Motorola: 11 fields)."""
     mode = getattr(message, "posMode", "")
@@ -310,7 +351,7 @@ def _rmc_mode(message: NMEAMessage, fields: list[str]) -> str:
     return ""
 
 
-def _rmc(message: NMEAMessage, fields: list[str], t_s: float) -> CourseSpeed:
+def _rmc(message: TypedFields, fields: list[str], t_s: float) -> CourseSpeed:
     if message.status == "V" or _rmc_mode(message, fields) in ("N", "V"):
         raise _Rejected(NO_FIX)
     if message.status != "A":
@@ -326,20 +367,20 @@ def _rmc(message: NMEAMessage, fields: list[str], t_s: float) -> CourseSpeed:
                        utc_s=_utc_s(message, fields))
 
 
-def _gst(message: NMEAMessage, fields: list[str], t_s: float) -> PositionSigma:
+def _gst(message: TypedFields, fields: list[str], t_s: float) -> PositionSigma:
     return PositionSigma(t_s=t_s, sigma_lat_m=_number(message.stdLat, 0.0),
                          sigma_lon_m=_number(message.stdLong, 0.0),
                          utc_s=_utc_s(message, fields),
                          sigma_alt_m=_optional(getattr(message, "stdAlt", ""), 0.0))
 
 
-def _hdt(message: NMEAMessage, fields: list[str], t_s: float) -> Heading:
+def _hdt(message: TypedFields, fields: list[str], t_s: float) -> Heading:
     if _field(fields, 1) not in ("T", ""):
         raise _Rejected("bad field")  # "M" would be a magnetic heading in a true-heading sentence
     return Heading(t_s=t_s, heading_deg=_frames_deg(_number(message.headingT, 0.0, 360.0)), mode="")
 
 
-def _ths(message: NMEAMessage, fields: list[str], t_s: float) -> Heading:
+def _ths(message: TypedFields, fields: list[str], t_s: float) -> Heading:
     mode = fields[1]
     if mode == "V":
         raise _Rejected(INVALID)
@@ -350,7 +391,7 @@ def _ths(message: NMEAMessage, fields: list[str], t_s: float) -> Heading:
     return Heading(t_s=t_s, heading_deg=_frames_deg(_number(message.headt, 0.0, 360.0)), mode=mode)
 
 
-def _rot(message: NMEAMessage, fields: list[str], t_s: float) -> RateOfTurn:
+def _rot(message: TypedFields, fields: list[str], t_s: float) -> RateOfTurn:
     status = fields[1]
     if status != "A":
         raise _Rejected(INVALID if status == "V" else "missing field" if not status else "bad field")
@@ -358,6 +399,6 @@ def _rot(message: NMEAMessage, fields: list[str], t_s: float) -> RateOfTurn:
     return RateOfTurn(t_s=t_s, rate_of_turn_deg_s=rate_deg_min / 60.0)
 
 
-_TO_SAMPLE: dict[str, Callable[[NMEAMessage, list[str], float], Sample]] = {
+_TO_SAMPLE: dict[str, Callable[[TypedFields, list[str], float], Sample]] = {
     "GGA": _gga, "RMC": _rmc, "GST": _gst, "HDT": _hdt, "THS": _ths, "ROT": _rot,
 }
