@@ -68,13 +68,13 @@ import math
 import re
 from collections import Counter
 from dataclasses import dataclass
-from functools import reduce
+from functools import lru_cache, reduce
 from operator import xor
 from types import SimpleNamespace
 from typing import Any, Callable
 
 from pynmeagps import NMEAMessage
-from pynmeagps.nmeatypes_core import LAD, LND
+from pynmeagps.nmeatypes_core import DM, DT, LAD, LND, TM
 from pynmeagps.nmeatypes_get import NMEA_PAYLOADS_GET
 
 from drivers.lines import MAX_SENTENCE_BYTES
@@ -258,7 +258,21 @@ def typed_fields(kind: str, fields: list[str]) -> TypedFields:
     return typed
 
 
-_str2val = NMEAMessage.str2val
+@lru_cache(maxsize=16)
+def _clock_value(text: str, field_type: str) -> Any:
+    """pynmeagps's time/date conversion (``datetime.strptime``, 16 µs) of one field text: a pure
+    function, and a receiver repeats the same time in GGA, RMC and GST and the same date in every
+    RMC of the day, so the last few are kept."""
+    return NMEAMessage.str2val(text, field_type)
+
+
+def _str2val(text: str, field_type: str) -> Any:
+    if field_type in _CLOCK_TYPES:
+        return _clock_value(text, field_type)
+    return NMEAMessage.str2val(text, field_type)
+
+
+_CLOCK_TYPES = (TM, DT, DM)
 
 
 def _present(value: Any) -> bool:
