@@ -240,15 +240,11 @@ class Plausibility:
                                 f"fix not finite ({fix.lat_deg}, {fix.lon_deg})", records)
         if fix.quality not in POSITION_QUALITIES:
             name = QUALITY_NAMES.get(fix.quality, "unknown")
-            self.dgps.detail[not_a_measurement(fix)] += 1
-            if fix.quality not in self._qualities_seen:  # its own message the first time
-                self._qualities_seen.add(fix.quality)
-                return self._refuse(self.dgps, "dgps", "quality", t_s, "error",
-                                    f"DGPS reports {name} mode (GGA quality {fix.quality}): its "
-                                    "fixes are not position measurements", records, force=True)
-            return self._refuse(self.dgps, "dgps", "quality", t_s, "warning",
-                                f"GGA quality {fix.quality} ({name}) is not a position "
-                                "measurement", records)
+            return self._not_a_measurement(
+                self.dgps, "dgps", "quality", fix, fix.quality, self._qualities_seen, records,
+                f"DGPS reports {name} mode (GGA quality {fix.quality}): its fixes are not position "
+                "measurements",
+                f"GGA quality {fix.quality} ({name}) is not a position measurement")
         north_m, east_m = self.frame.to_local(fix.lat_deg, fix.lon_deg)
         if not (math.isfinite(north_m) and math.isfinite(east_m)):
             return self._refuse(self.dgps, "dgps", "value", t_s, "error",
@@ -306,14 +302,11 @@ class Plausibility:
                                 f"heading not finite ({psi})", records)
         if heading.mode not in HEADING_MODES:
             name = MODE_NAMES.get(heading.mode, "unknown")
-            self.gyro.detail[not_a_measurement(heading)] += 1
-            if heading.mode not in self._modes_seen:  # its own message the first time
-                self._modes_seen.add(heading.mode)
-                return self._refuse(self.gyro, "gyro", "mode", t_s, "error",
-                                    f"gyro reports {name} mode (THS mode {heading.mode}): its "
-                                    "headings are not measurements", records, force=True)
-            return self._refuse(self.gyro, "gyro", "mode", t_s, "warning",
-                                f"THS mode {heading.mode} ({name}) is not a heading", records)
+            return self._not_a_measurement(
+                self.gyro, "gyro", "mode", heading, heading.mode, self._modes_seen, records,
+                f"gyro reports {name} mode (THS mode {heading.mode}): its headings are not "
+                "measurements",
+                f"THS mode {heading.mode} ({name}) is not a heading")
         if self._last_heading is not None:
             allowed_deg = self._turn_allowed_deg(t_s - self._last_heading[0])
             change_deg = wrap_deg(psi - self._last_heading[1])
@@ -355,6 +348,18 @@ class Plausibility:
         state.refused[reason] += 1
         state.consecutive += 1
         state.last_reason = reason
+
+    def _not_a_measurement(self, state: GateState, sensor: str, reason: str, sample: Sample,
+                           value: object, seen: set, records: list[Record], first_text: str,
+                           later_text: str) -> str:
+        """Refuse a sample whose own quality or mode (value) says it is no measurement: an error
+        with first_text the first time the sensor reports that value, warnings after."""
+        state.detail[not_a_measurement(sample)] += 1
+        if value not in seen:
+            seen.add(value)
+            return self._refuse(state, sensor, reason, sample.t_s, "error", first_text, records,
+                                force=True)
+        return self._refuse(state, sensor, reason, sample.t_s, "warning", later_text, records)
 
     def _refuse(self, state: GateState, sensor: str, reason: str, t_s: float, level: str,
                 text: str, records: list[Record], force: bool = False) -> str:
