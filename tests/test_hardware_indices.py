@@ -59,3 +59,28 @@ def test_a_steady_crab_is_not_an_overshoot():
     overshoot, settled = turn_indices(leg, psi_k, heading, np.full(80, 0.5), crab)
     assert overshoot == pytest.approx(0.0, abs=1e-9) and settled == pytest.approx(0.5)
     assert turn_indices(leg, psi_k, heading, np.full(80, 0.5))[0] == pytest.approx(10.0)
+
+
+def test_entering_the_next_turn_early_is_not_an_overshoot_of_this_one():
+    """Two turns to starboard (0 -> 30 -> 70 deg). A pilot on arcs settles on 30 deg, then starts
+    the second turn before guidance switches legs: on leg 1 the heading passes 30 and never comes
+    back, since it is turning on to 70. That is the next turn, not an overshoot of the first; a
+    pilot turning at the switch that overshoots 70 by 6 and comes back still counts."""
+    leg = np.array([0] * 10 + [1] * 40 + [2] * 40)
+    psi_k = np.select([leg == 0, leg == 1], [0.0, 30.0], 70.0)
+    heading = np.concatenate([np.zeros(10), np.linspace(0.0, 30.0, 10), np.full(15, 30.0),
+                              np.linspace(30.0, 45.0, 15),            # the arc onto leg 2 begins
+                              np.linspace(45.0, 76.0, 15), np.linspace(76.0, 70.0, 5), np.full(20, 70.0)])
+    overshoot, _ = turn_indices(leg, psi_k, heading, np.ones(90))
+    assert overshoot == pytest.approx(6.0)
+    # the same leg 1 ending with the heading 15 past and the route ending there: that counts
+    assert turn_indices(leg[:50], psi_k[:50], heading[:50], np.ones(50))[0] == pytest.approx(15.0)
+
+
+def test_an_overshoot_partly_undone_before_the_next_turn_counts_what_came_back():
+    # 8 past 30, back to 3 past, then on into the next turn to starboard: 5 deg came back
+    leg = np.array([0] * 10 + [1] * 40 + [2] * 10)
+    psi_k = np.select([leg == 0, leg == 1], [0.0, 30.0], 70.0)
+    heading = np.concatenate([np.zeros(10), np.linspace(0.0, 38.0, 12), np.linspace(38.0, 33.0, 8),
+                              np.full(10, 33.0), np.linspace(33.0, 50.0, 10), np.full(10, 70.0)])
+    assert turn_indices(leg, psi_k, heading, np.ones(60))[0] == pytest.approx(5.0)

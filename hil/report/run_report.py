@@ -11,7 +11,11 @@ Indices that count the hardware and the turns (not in the paper), over the same 
 - ``heading_overshoot_deg``: the largest overshoot of a course change: after each leg switch with
   course change Δψ = wrap(ψ_k,new − ψ_k,old), s = sign Δψ, the heading first reaches the heading
   held on the new leg, ψ_h = ψ_k,new + β (s · wrap(ψ − ψ_h) ≥ 0); the overshoot is the peak of
-  s · wrap(ψ − ψ_h) from then until it comes back to ψ_h (or the leg ends). 0 when no turn
+  s · wrap(ψ − ψ_h) from then until it comes back to ψ_h (or the leg ends). When it has not come
+  back by the leg's end and the next course change turns the same way, only what the heading came
+  back from counts (at each sample the smaller of s · wrap(ψ − ψ_h) and its drop to the lowest
+  value after it on the leg): a pilot on arcs (the track pilot) starts the next turn before the
+  guidance switches legs, and that turn is not an overshoot of this one. 0 when no turn
   overshoots (or the route has no turn);
 - ``cross_track_settled_m``: mean |e_y| over the samples of the legs after a turn, from the moment
   the turn has settled (the first sample after the overshoot's peak, or after first reaching ψ_h
@@ -156,10 +160,12 @@ def turn_indices(leg: np.ndarray, psi_k_deg: np.ndarray, psi_deg: np.ndarray,
     ends = np.append(starts[1:], leg.size)
     overshoot = 0.0
     settled_errors: list[np.ndarray] = []
-    for start, end in zip(starts, ends):
-        change = _wrap_deg(psi_k_deg[start] - psi_k_deg[start - 1])
+    changes = _wrap_deg(psi_k_deg[starts] - psi_k_deg[starts - 1])
+    for turn, (start, end) in enumerate(zip(starts, ends)):
+        change = changes[turn]
         if change == 0.0:
             continue
+        next_same_way = turn + 1 < changes.size and np.sign(changes[turn + 1]) == np.sign(change)
         held_deg = psi_k_deg[start] + (0.0 if crab is None else
                                        float(np.median(crab[(start + end) // 2:end])))
         past = np.sign(change) * _wrap_deg(psi_deg[start:end] - held_deg)  # > 0: past the held heading
@@ -169,8 +175,17 @@ def turn_indices(leg: np.ndarray, psi_k_deg: np.ndarray, psi_deg: np.ndarray,
         first = reached[0]
         back = np.flatnonzero(past[first:] < 0.0)
         stop = first + (back[0] if back.size else past.size - first)
-        peak = first + int(np.argmax(past[first:stop]))
-        overshoot = max(overshoot, float(past[peak]))
+        window = past[first:stop]
+        if back.size == 0 and next_same_way:
+            # never back before the next leg, which turns the same way: a pilot that enters the
+            # next turn before guidance switches legs (on arcs) is turning, not overshooting, so
+            # only what the heading came back from counts
+            came_back = window - np.minimum.accumulate(window[::-1])[::-1]
+            counted = np.minimum(window, came_back)
+        else:
+            counted = window
+        peak = first + int(np.argmax(counted))
+        overshoot = max(overshoot, float(counted[peak - first]))
         inside = np.flatnonzero(np.abs(past[peak:]) <= SETTLED_HEADING_DEG)
         if inside.size:
             settled_errors.append(np.abs(cross_track_m[start + peak + inside[0]:end]))
