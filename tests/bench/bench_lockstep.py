@@ -6,6 +6,9 @@
    simulated seconds per wall second (issue 2 target >= 300).
 2. The gateway step alone, fed the recorded inputs of that log: CPU time per step
    (time.thread_time_ns, median and p99; target median <= 0.5 ms), for each controller/estimator.
+3. The same lockstep run (LQG, paper's estimator) with every record thrown away instead of logged:
+   what the closed loop alone (plant, sensors, decoding, step) reaches, the ceiling any log writer
+   leaves below it.
 Prints markdown tables.
 """
 from __future__ import annotations
@@ -59,6 +62,25 @@ def step_cpu_times_ns(log_path: Path, mission) -> list[int]:
     return times
 
 
+class DiscardRecords:
+    """A log writer that keeps nothing (run_lockstep's LogWriter interface): bench part 3 only."""
+
+    def __init__(self, path: Path, metadata: dict, epoch_ns: int) -> None:
+        pass
+
+    def __enter__(self) -> "DiscardRecords":
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        pass
+
+    def write_record(self, record) -> None:
+        pass
+
+    def write_records(self, records) -> None:
+        pass
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=30.0)
@@ -80,6 +102,15 @@ def main() -> None:
     for c, e, sim_s, wall_s, speedup, mb, median_ms, p99_ms in rows:
         print(f"| {c} | {e} | {sim_s:.0f} | {wall_s:.2f} | {speedup:.0f} | {mb:.1f} | {median_ms:.3f} "
               f"| {p99_ms:.3f} |")
+    alone = run_lockstep(long_mission("lqg", "paper"), Path("unused.mcap"), duration_s=duration_s,
+                         log_writer=DiscardRecords)
+    print()
+    print("| lqg, paper: records | simulated s | wall s | speed-up |")
+    print("|---|---|---|---|")
+    lqg = rows[0]
+    print(f"| logged (full logging, above) | {lqg[2]:.0f} | {lqg[3]:.2f} | {lqg[4]:.0f} |")
+    print(f"| thrown away (the closed loop alone) | {alone.sim_seconds:.0f} | "
+          f"{alone.wall_seconds:.2f} | {alone.sim_seconds / alone.wall_seconds:.0f} |")
 
 
 if __name__ == "__main__":
