@@ -22,6 +22,7 @@ import foxglove
 import foxglove.websocket
 
 from hil.core.records import Record
+from hil.log.json_message import encode_message
 from hil.log.contract import foxglove_time, schema_for, stamped
 
 DEFAULT_HOST = "127.0.0.1"
@@ -32,8 +33,6 @@ MESSAGE_BACKLOG = 1024
 LATCHED_TOPICS = frozenset({"/route"})
 """Topics written rarely (at the start, on a change) whose last message a viewer needs whenever it
 connects: it is sent again after a client subscribes to it (with the next record written)."""
-
-_encode = json.JSONEncoder(separators=(",", ":"), check_circular=False).encode
 
 
 class LiveError(Exception):
@@ -78,7 +77,7 @@ class LiveServer:
 
     def write(self, topic: str, log_time_ns: int, message: dict[str, Any]) -> None:
         channel, _ = self._channel(topic)
-        data = _encode(message).encode()
+        data = encode_message(message)
         if self._resend:  # someone subscribed to a latched topic: send its last message again
             for latched in [t for t in list(self._resend) if t in self._latched]:
                 self._resend.discard(latched)

@@ -33,10 +33,9 @@ from typing import Any, BinaryIO
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
+from hil.log.json_message import decode_message, encode_message
 from hil.log.contract import foxglove_time, schema_for, stamped
 from hil.core.records import Record
-
-_encode = json.JSONEncoder(separators=(",", ":"), check_circular=False).encode
 
 CHUNK_S = 0.5
 """Longest log-time span of one MCAP chunk (s): what a killed writer can lose besides the buffer."""
@@ -117,7 +116,7 @@ class McapLog:
         """Append one message; log_time_ns is when the value was produced (ns since the epoch)."""
         self._sequence += 1
         self._channel(topic)
-        heapq.heappush(self._held, (log_time_ns, self._sequence, topic, _encode(message).encode()))
+        heapq.heappush(self._held, (log_time_ns, self._sequence, topic, encode_message(message)))
         if self._newest_ns is None or log_time_ns > self._newest_ns:
             self._newest_ns = log_time_ns
         self._release(self._newest_ns - self._window_ns)
@@ -225,7 +224,7 @@ def iter_log(path: str | Path, topics: Iterable[str] | None = None
                                    f"{message.log_time} ns follows one at {previous_ns} ns; this "
                                    f"writer's logs are in log-time order, so the file is damaged")
                 previous_ns = message.log_time
-                yield channel.topic, message.log_time, message.sequence, json.loads(message.data)
+                yield channel.topic, message.log_time, message.sequence, decode_message(message.data)
     except LogError:
         raise
     except Exception as exc:  # the mcap library raises struct.error, McapError, EOFError ... on bad files
