@@ -57,7 +57,7 @@ def test_healthy_sensors_raise_nothing():
 
 def test_each_alarm_has_an_action_or_is_an_alarm_only():
     assert {kind.action for kind in ALARMS.values()} == {None, DEAD_RECKONING, MIDSHIPS, STOP}
-    assert len(ALARMS) == 13
+    assert len(ALARMS) == 17
 
 
 def test_heading_loss_within_the_timeout_and_position_loss_at_once_both_raised_worse_wins():
@@ -157,6 +157,75 @@ def test_outside_observations_raise_alarm_only_alarms():
     assert feed.tick() == STOP
     with pytest.raises(ValueError):
         feed.matrix.observe("heading.missing", "not observed outside")
+
+
+def test_the_vehicle_refusing_to_be_commanded_stops_and_clears_with_the_link():
+    """actuator.disarmed and actuator.wrong_mode, observed on the link, each call for stop by
+    itself: clearing one while the other holds keeps the stop."""
+    feed = Feed()
+    feed.tick(5)
+    feed.matrix.observe("actuator.disarmed", "vehicle disarmed in MANUAL; commands are not applied")
+    assert feed.tick() == STOP
+    assert feed.names()[-3:] == ["observed.actuator.disarmed", "alarm.actuator.disarmed",
+                                 "failsafe.stop"]
+    assert feed.matrix.active["actuator.disarmed"][1] == ("vehicle disarmed in MANUAL; "
+                                                          "commands are not applied")
+    assert ALARMS["actuator.disarmed"].level == ALARMS["actuator.wrong_mode"].level == "error"
+    feed.matrix.observe("actuator.wrong_mode", "vehicle in HOLD, rc_override needs MANUAL")
+    assert feed.tick() == STOP
+    feed.matrix.observe("actuator.disarmed", None)
+    assert feed.tick(3) == STOP  # the wrong mode still holds
+    assert "alarm.actuator.disarmed.cleared" in feed.names()
+    assert feed.matrix.names == ("actuator.wrong_mode",)
+    feed.matrix.observe("actuator.wrong_mode", None)
+    assert feed.tick() == NORMAL
+    assert feed.names()[-3:] == ["observed.actuator.wrong_mode.gone",
+                                 "alarm.actuator.wrong_mode.cleared", "failsafe.normal"]
+
+
+def test_a_refused_command_and_a_second_vehicle_are_alarms_only():
+    feed = Feed()
+    feed.tick(5)
+    feed.matrix.observe("actuator.command_refused", "MAV_CMD_DO_SET_MODE answered DENIED")
+    feed.matrix.observe("actuator.second_vehicle", "another vehicle 2:1 on the link; not believed")
+    assert feed.tick(10) == NORMAL
+    assert {"alarm.actuator.command_refused", "alarm.actuator.second_vehicle"} <= set(feed.names())
+    assert feed.matrix.names == ("actuator.command_refused", "actuator.second_vehicle")
+    feed.matrix.observe("actuator.command_refused", None)
+    feed.tick()
+    assert feed.matrix.names == ("actuator.second_vehicle",)
+    # alarm only: nothing to acknowledge before track control, even when the mission asks for it
+    ack = Feed(FailsafeSettings(acknowledge=True))
+    ack.tick(5)
+    ack.matrix.observe("actuator.second_vehicle", "another vehicle 2:1 on the link; not believed")
+    assert ack.tick(20) == NORMAL and not ack.matrix.awaiting_ack
+
+
+def test_a_disarmed_vehicle_is_held_stopped_until_acknowledged_after_it_is_armed_again():
+    feed = Feed(FailsafeSettings(acknowledge=True))
+    feed.tick(5)
+    feed.matrix.observe("actuator.disarmed", "vehicle disarmed in MANUAL; commands are not applied")
+    assert feed.tick() == STOP
+    feed.matrix.acknowledge(feed.t)    # seen while still disarmed: that raise is acknowledged
+    assert feed.tick(3) == STOP        # ... but the cause holds
+    feed.matrix.observe("actuator.disarmed", None)
+    assert feed.tick() == NORMAL       # back as soon as it is armed
+    feed.matrix.observe("actuator.disarmed", "vehicle disarmed in MANUAL; commands are not applied")
+    assert feed.tick() == STOP
+    feed.matrix.observe("actuator.disarmed", None)
+    assert feed.tick(10) == STOP       # armed again, nobody acknowledged this raise
+    assert "alarm.actuator.disarmed.cleared" in feed.names() and feed.matrix.awaiting_ack
+    feed.matrix.acknowledge(feed.t, "test")
+    assert feed.tick() == NORMAL
+
+
+def test_the_link_feedback_alarms_are_not_observed_twice():
+    """feedback_stale and feedback_missing are the step's own judgement (feedback timeout,
+    not_following): the matrix takes no observation of them."""
+    matrix = AlarmMatrix(FailsafeSettings())
+    for name in ("actuator.feedback_stale", "actuator.feedback_missing"):
+        with pytest.raises(ValueError):
+            matrix.observe(name, "stale")
 
 
 def test_acknowledgement_before_track_control_when_the_mission_asks():

@@ -11,9 +11,11 @@ active alarm calls for, in this order (each includes what the ones before it do)
 - ``hold_heading``: dead reckoning has lasted ``dead_reckoning_max_s``: steer the heading the boat
   had, no cross-track feedback;
 - ``midships``: no trustworthy heading: rudder midships, propeller at f(``slow_speed_m_s``);
-- ``stop``: the actuators are lost or do not follow: rudder midships, propeller stop.
+- ``stop``: the actuators are lost, do not follow, or the vehicle will not take the commands
+  (disarmed, in a mode that ignores them): rudder midships, propeller stop.
 
-Alarm-only alarms (cross-track, course difference, loop overruns, log writer, disk) change no action:
+Alarm-only alarms (cross-track, course difference, loop overruns, log writer, disk, a refused
+command, a second vehicle on the actuator link) change no action:
 the operator is told, the boat keeps going. Back to ``normal`` only when every alarm with an action
 has cleared and, when ``acknowledge`` is set, the operator has acknowledged since the last raise
 (:meth:`AlarmMatrix.acknowledge`: the key `a` on the status line of `hil run`, or SIGUSR1 on a headless
@@ -27,8 +29,17 @@ dynamics are divided by √24 ≈ 4.90 (Froude scaling of the 1:24 model), lengt
 about sensor rates are kept.
 
 No I/O and no clock: every input carries its time on the run's clock, so lockstep, the real-time
-loop and replay raise the same alarms at the same ticks. Conditions observed outside the core (loop
-overruns, the log writer, the disk) come in through :meth:`AlarmMatrix.observe`.
+loop and replay raise the same alarms at the same ticks. Conditions observed outside the core
+(:data:`EXTERNAL_ALARMS`: loop overruns, the log writer, the disk, and the actuator link's own
+alarms: heartbeat lost, vehicle disarmed, in the wrong mode, a command refused, a second vehicle)
+come in through :meth:`AlarmMatrix.observe`. Each observation's appearing and going is logged at
+the tick it takes effect, as ``/events`` ``observed.<alarm>`` (the cause) and
+``observed.<alarm>.gone`` (level debug): replay (hil.replay.gateway) feeds them back at those ticks,
+so a replayed run raises and clears the observed alarms at the run's ticks.
+
+The actuator link's ``feedback_stale`` and ``feedback_missing`` are not observed: the step judges
+the feedback itself from the ActuatorState sample times (no feedback for ``actuator_timeout_s``:
+``actuator.link_lost``) and values (``actuator.not_following``).
 """
 from __future__ import annotations
 
@@ -80,6 +91,28 @@ ALARMS = {kind.name: kind for kind in (
     AlarmKind("heading.invalid", MIDSHIPS, "error", "heading reported invalid"),
     AlarmKind("actuator.link_lost", STOP, "error", "actuator link lost"),
     AlarmKind("actuator.not_following", STOP, "error", "rudder not following its command"),
+    # The vehicle will not take the commands: a disarmed Rover holds its throttle output at trim
+    # whatever it is sent, and in a mode other than the one the command method needs (MANUAL for RC
+    # overrides) it ignores them or steers itself. Stop, not alarm only: the gateway's commands
+    # then agree with what the vehicle does (no speed controller winding up against a dead
+    # propeller, no not_following hidden behind it), the operator or the autopilot who disarmed
+    # or switched mode is not fought, and when the vehicle takes commands again its outputs leave
+    # midships/stop at the steering gear's rate, not jump to a stale track command.
+    AlarmKind("actuator.disarmed", STOP, "error", "vehicle disarmed: it applies no command"),
+    AlarmKind("actuator.wrong_mode", STOP, "error",
+              "vehicle in a mode that ignores the gateway's commands"),
+    # A refused COMMAND_LONG (a set-mode or arm request, the feedback-rate request, a
+    # DO_SET_ACTUATOR) is a warning: each of its consequences has its own alarm with an action
+    # (wrong_mode, disarmed, link_lost on missing feedback, not_following on a refused actuator
+    # command), so stopping on the refusal itself would double them.
+    AlarmKind("actuator.command_refused", None, "warning", "a command refused by the vehicle"),
+    # Another vehicle's heartbeats, or our vehicle's ids from another address: the link has pinned
+    # its vehicle and believes only it (its heartbeats, feedback and acks), and commands go to its
+    # ids (on UDP its address) only, so the step's own checks still judge the vehicle that is
+    # controlled. Alarm only: stopping would let any stray heartbeat on a shared radio or network
+    # (another boat, a forgotten SITL) halt the trial for the rest of the run (the link holds the
+    # alarm for the run); the operator is told, at level error, and decides.
+    AlarmKind("actuator.second_vehicle", None, "error", "a second vehicle on the actuator link"),
     AlarmKind("track.cross_track", None, "warning", "cross-track limit exceeded"),
     AlarmKind("track.course_difference", None, "warning", "course difference limit exceeded"),
     AlarmKind("loop.overrun_streak", None, "warning", "control loop overrunning"),
@@ -89,8 +122,16 @@ ALARMS = {kind.name: kind for kind in (
 """Every alarm the gateway raises, by name."""
 
 POSITION_ALARMS = ("position.no_fix", "position.degraded", "position.refused")
-EXTERNAL_ALARMS = ("loop.overrun_streak", "log.writer", "disk.nearly_full", "actuator.link_lost")
+EXTERNAL_ALARMS = ("loop.overrun_streak", "log.writer", "disk.nearly_full", "actuator.link_lost",
+                   "actuator.disarmed", "actuator.wrong_mode", "actuator.command_refused",
+                   "actuator.second_vehicle")
 """Alarms whose condition is observed outside the core (hil/run) and fed by observe()."""
+OBSERVED_ONLY = tuple(name for name in EXTERNAL_ALARMS if name != "actuator.link_lost")
+"""External alarms raised and cleared by their observation alone (link_lost also by the feedback
+timeout)."""
+OBSERVED_EVENT = "observed."
+"""Prefix of the /events that log an observation appearing (``observed.<alarm>``, the cause) and
+going (``observed.<alarm>.gone``) at the tick it takes effect."""
 
 GGA_QUALITY_TEXT = {0: "invalid", 1: "GPS", 2: "DGPS", 3: "PPS", 4: "RTK fixed", 5: "RTK float",
                     6: "dead reckoning", 7: "manual input", 8: "simulation"}
@@ -281,6 +322,7 @@ class AlarmMatrix:
         self._course = NotClosing(settings.course_difference_limit_deg, settings.course_difference_s,
                                   COURSE_CLOSING_DEG_S)
         self._external: dict[str, str | None] = {}
+        self._observed: set[str] = set()   # the observations present at the last update
 
     # -- raising and clearing ------------------------------------------------------------------
     def _set(self, t_s: float, name: str, active: bool, cause: str = "") -> None:
@@ -424,7 +466,8 @@ class AlarmMatrix:
     # -- from outside the core -----------------------------------------------------------------
     def observe(self, name: str, cause: str | None) -> None:
         """A condition seen outside the core: cause text while it holds, None when it is gone.
-        Takes effect at the next update()."""
+        Takes effect at the next update(), which logs its appearing and going
+        (``observed.<name>``, ``observed.<name>.gone``) so replay can feed it back."""
         if name not in EXTERNAL_ALARMS:
             raise ValueError(f"{name!r} is not an alarm observed outside the core")
         self._external[name] = cause
@@ -440,6 +483,7 @@ class AlarmMatrix:
     def update(self, t_s: float) -> tuple[str, list[Record]]:
         """Evaluate the timeouts at tick t_s; return the action and the events since the last tick."""
         s = self.settings
+        self._log_observations(t_s)
         if self._last_fix_s == -math.inf:  # timeouts count from the first tick (the step waits
             self._last_fix_s = t_s         # for a first fix and heading before it asks)
         if self._last_heading_rx_s == -math.inf:
@@ -459,12 +503,25 @@ class AlarmMatrix:
                       f"no actuator feedback for {t_s - self._last_feedback_s:.2f} s")
         elif "actuator.link_lost" in self.active:
             self._set(t_s, "actuator.link_lost", False, "feedback again")
-        for name in ("loop.overrun_streak", "log.writer", "disk.nearly_full"):
+        for name in OBSERVED_ONLY:
             cause = self._external.get(name)
             self._set(t_s, name, cause is not None, cause or "")
         self._choose_action(t_s)
         records, self._pending = self._pending, []
         return self.action, records
+
+    def _log_observations(self, t_s: float) -> None:
+        """An /events record for each observation that appeared or went since the last update."""
+        for name in EXTERNAL_ALARMS:
+            cause = self._external.get(name)
+            if (cause is not None) == (name in self._observed):
+                continue
+            if cause is not None:
+                self._observed.add(name)
+                self._pending.append(event(t_s, "debug", f"{OBSERVED_EVENT}{name}", cause))
+            else:
+                self._observed.discard(name)
+                self._pending.append(event(t_s, "debug", f"{OBSERVED_EVENT}{name}.gone", "gone"))
 
     def _called_for(self, t_s: float) -> tuple[str, str]:
         """The most conservative action the active alarms call for, and the alarm that calls for it."""
