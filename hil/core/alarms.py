@@ -133,6 +133,27 @@ OBSERVED_EVENT = "observed."
 """Prefix of the /events that log an observation appearing (``observed.<alarm>``, the cause) and
 going (``observed.<alarm>.gone``) at the tick it takes effect."""
 
+ACKNOWLEDGED_EVENT = "failsafe.acknowledged"
+
+
+def observation_of(name: str, message: str) -> tuple[str, str | None] | None:
+    """An /events record's (name, message) read back as the observation it logged: (alarm, cause),
+    cause None when it went; None for any other event."""
+    if not name.startswith(OBSERVED_EVENT):
+        return None
+    alarm = name[len(OBSERVED_EVENT):]
+    if alarm.endswith(".gone") and alarm[:-len(".gone")] in EXTERNAL_ALARMS:
+        return alarm[:-len(".gone")], None
+    return (alarm, message) if alarm in EXTERNAL_ALARMS else None
+
+
+def acknowledged_by(name: str, message: str) -> str | None:
+    """Who acknowledged, read back from a ``failsafe.acknowledged`` event (None for other events)."""
+    if name != ACKNOWLEDGED_EVENT:
+        return None
+    return message.split(" acknowledged: ", 1)[0]
+
+
 GGA_QUALITY_TEXT = {0: "invalid", 1: "GPS", 2: "DGPS", 3: "PPS", 4: "RTK fixed", 5: "RTK float",
                     6: "dead reckoning", 7: "manual input", 8: "simulation"}
 DEGRADED_QUALITIES = (1, 6)
@@ -476,7 +497,7 @@ class AlarmMatrix:
         """The operator has seen the alarms: allows the return to track control once all clear."""
         names = sorted(self._unacknowledged | set(self.active))
         self._unacknowledged.clear()
-        self._pending.append(event(t_s, "info", "failsafe.acknowledged",
+        self._pending.append(event(t_s, "info", ACKNOWLEDGED_EVENT,
                                    f"{who} acknowledged: {', '.join(names) if names else 'no alarms'}"))
 
     # -- the tick ------------------------------------------------------------------------------

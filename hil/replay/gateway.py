@@ -6,6 +6,14 @@ log time, as the loop that recorded it did. Inputs with equal log times keep the
 (the MCAP sequence number). Because every time on the run clock is quantized to whole nanoseconds
 (hil.core.records.quantize_s), the replayed step sees bit-identical inputs: with the recorded
 configuration it reproduces the recorded commands bit for bit.
+
+What the run observed outside the step (hil.core.alarms.EXTERNAL_ALARMS: the actuator link's alarms,
+loop overruns, the log writer, the disk) and the operator's acknowledgements are not in those
+inputs: the step logged each at the tick it took effect (``/events`` ``observed.<alarm>``,
+``observed.<alarm>.gone``, ``failsafe.acknowledged``), and replay hands them to the fresh gateway
+(``Gateway.observe``, ``Gateway.acknowledge``) before the step of that tick, so the observed alarms
+and the actions they call for come at the run's ticks. With a changed configuration they are fed
+all the same: they are the world's (a disarmed vehicle was disarmed whatever the mission says).
 """
 from __future__ import annotations
 
@@ -23,6 +31,7 @@ from hil.log.loginfo import check_complete
 from hil.log.logprocess import LogProcess
 from hil.log.mcaplog import LogError, iter_log, read_metadata
 from hil.config.mission import Mission, parse_mission
+from hil.core.alarms import acknowledged_by, observation_of
 from hil.core.records import Record
 from hil.log.runmeta import run_metadata
 from hil.base.samples import ActuatorState
@@ -43,6 +52,8 @@ class RecordedRun:
     inputs: list[tuple[int, int, str, dict]]
     # the ports' sentence roles of the recorded devices file (None: a simulated run, the defaults)
     roles: dict[str, tuple[str, ...]] | None = None
+    # (log_time_ns, event name, message) of the observations and acknowledgements the step logged
+    observations: tuple[tuple[int, str, str], ...] = ()
 
 
 def recorded_mission(path: Path, metadata: dict[str, dict[str, str]]) -> Mission:
@@ -80,7 +91,13 @@ def load_recorded(path: str | Path) -> RecordedRun:
         epoch_ns = int(metadata.get("run", {})["epoch_ns"])
     except (KeyError, ValueError):
         raise LogError(f"{path}: no run clock (metadata run.epoch_ns); log too old to replay") from None
-    rows = list(iter_log(path, INPUT_TOPICS))
+    rows, observations = [], []
+    for row in iter_log(path, INPUT_TOPICS + ("/events",)):
+        if row[0] != "/events":
+            rows.append(row)
+        elif (observation_of(row[3]["name"], row[3]["message"]) is not None
+              or acknowledged_by(row[3]["name"], row[3]["message"]) is not None):
+            observations.append((row[1], row[3]["name"], row[3]["message"]))
     rows.sort(key=lambda row: (row[1], row[2]))
     controls = [row for row in rows if row[0] == "/control"]
     if not controls:
@@ -93,7 +110,19 @@ def load_recorded(path: str | Path) -> RecordedRun:
                                           for row in controls],
                        inputs=[(t, seq, topic, msg) for topic, t, seq, msg in rows
                                if topic != "/control"],
-                       roles=recorded_roles(path, metadata))
+                       roles=recorded_roles(path, metadata), observations=tuple(observations))
+
+
+def feed_back(gateway: Gateway, logged: tuple[int, str, str], epoch_ns: int) -> None:
+    """One logged observation or acknowledgement handed to the gateway as the run handed it."""
+    log_time_ns, name, message = logged
+    observation = observation_of(name, message)
+    if observation is not None:
+        gateway.observe(*observation)
+        return
+    who = acknowledged_by(name, message)
+    if who is not None:
+        gateway.acknowledge((log_time_ns - epoch_ns) / 1e9, who)
 
 
 @dataclass(frozen=True)
@@ -116,6 +145,7 @@ def replay_gateway(recorded: RecordedRun, out_path: str | Path, mission: Mission
     wall_start = time.perf_counter()
     replayed: list[tuple[float, float]] = []
     inputs, n_inputs, next_input = recorded.inputs, len(recorded.inputs), 0
+    observations, next_observation = recorded.observations, 0
     with LogProcess(out_path, run_metadata(mission, "replay-gateway", epoch_ns),
                     epoch_ns=epoch_ns) as log:
         # first: the log is written in log-time order (hil/log/mcaplog.py), and this is at t = 0
@@ -134,6 +164,10 @@ def replay_gateway(recorded: RecordedRun, out_path: str | Path, mission: Mission
                 log.write_records(records)
                 if sample is not None:
                     samples.append(sample)
+            while (next_observation < len(observations)
+                   and observations[next_observation][0] <= tick_ns):
+                feed_back(gateway, observations[next_observation], epoch_ns)
+                next_observation += 1
             result = gateway.step((tick_ns - epoch_ns) / 1e9, samples)
             log.write_records(result.records)
             replayed.append((result.command.rudder_cmd_deg, result.command.propeller_cmd))

@@ -38,8 +38,12 @@ the first failsafes beyond the step's (which handles DGPS and heading loss from 
   decide between dead reckoning, holding heading and midships);
 - ``actuators.<alarm>`` / ``actuators.<alarm>.cleared``: the link's own alarms (drivers.mavlink_link:
   feedback_missing, feedback_stale, disarmed, wrong_mode, command_refused, second_vehicle), each an
-  alarm of its own (``alarms`` lists ``actuators.disarmed`` ...); ``health()`` of the link is there
-  for a wider alarm matrix;
+  alarm of its own (``alarms`` lists ``actuators.disarmed`` ...). Those of :data:`LINK_ALARMS` are
+  also handed to the step's alarm matrix with the link's message as their cause, so they change what
+  the gateway does: ``actuator.disarmed`` and ``actuator.wrong_mode`` stop (rudder midships,
+  propeller stop), ``actuator.command_refused`` and ``actuator.second_vehicle`` are alarms only
+  (hil.core.alarms says why); each clears when the link's clears. feedback_missing and
+  feedback_stale are not: the step judges the feedback it is given itself;
 - stop (SIGINT, SIGTERM, the duration, the last waypoint): rudder midships and propeller stop are
   commanded, the link repeats them until its feedback confirms them (at most 1 s), releases the
   RC overrides and closes, then the readers and the log are closed, so the log holds it all.
@@ -97,6 +101,12 @@ ACKNOWLEDGE_KEY = "a"
 """The key on the status line's terminal that acknowledges the alarms (SIGUSR1 on a headless run)."""
 
 _ONE_NS = 1e-9
+
+LINK_ALARMS = {"disarmed": "actuator.disarmed", "wrong_mode": "actuator.wrong_mode",
+               "command_refused": "actuator.command_refused",
+               "second_vehicle": "actuator.second_vehicle"}
+"""The actuator link's alarms (drivers.mavlink_link.ALARMS) that the step's alarm matrix observes, by
+the matrix's name (link_lost comes from mavlink.link_lost; the feedback alarms are the step's own)."""
 
 
 def epoch_ns_at(monotonic_s: float) -> int:
@@ -296,6 +306,7 @@ class BoatRun:
         self._loop: RealtimeLoop | None = None
         self._stop_reason: str | None = None
         self._alarms: dict[str, str] = {}
+        self._link_causes: dict[str, str] = {}  # the link's active alarms: their messages
         self._alarm_lock = threading.Lock()
         self._status = Status(legs_total=mission.route.legs_total)
         self._writer: AsyncLogWriter | None = None
@@ -327,6 +338,11 @@ class BoatRun:
         device, _, kind = name.partition(".")
         if device == "actuators":  # the link's alarms: actuators.<alarm>, actuators.<alarm>.cleared
             alarm, _, cleared = kind.partition(".")
+            with self._alarm_lock:
+                if cleared:
+                    self._link_causes.pop(alarm, None)
+                else:
+                    self._link_causes[alarm] = message
             if cleared:
                 self._clear_alarm(f"actuators.{alarm}", name, message)
             else:
@@ -400,8 +416,11 @@ class BoatRun:
                 gateway.observe(name, cause)
         with self._alarm_lock:
             link = self._alarms.get("actuators")
+            causes = {name: self._link_causes.get(alarm) for alarm, name in LINK_ALARMS.items()}
         gateway.observe("actuator.link_lost",
                         None if link is None else "no vehicle heartbeat (the MAVLink link is lost)")
+        for name, cause in causes.items():
+            gateway.observe(name, cause)
 
     # -- driver callbacks (their threads: quick, thread-safe) ----------------------------------
     def _line_sink(self, source: str) -> Callable[[float, bytes], None]:

@@ -322,6 +322,12 @@ class StandinDevices:
             self._vehicle.arm()
         return self.served()
 
+    @property
+    def vehicle(self) -> StandinVehicle | None:
+        """The stand-in actuator board once started (None before, or when not served): the
+        operator's side of it, arm(), disarm(), set_mode(), as someone at the boat would."""
+        return self._vehicle
+
     def served(self) -> dict[str, dict[str, Any]]:
         """Per device: where it is served and, for NMEA, its rate against its line's budget."""
         served: dict[str, dict[str, Any]] = {}

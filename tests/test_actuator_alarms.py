@@ -1,0 +1,158 @@
+"""The actuator link's own alarms in the alarm matrix, end to end: a real-time run (hil.run.boat) on
+the stand-in devices (real ptys, the stand-in Rover over MAVLink on UDP loopback) whose vehicle is
+disarmed mid-run, armed again, then switched out of MANUAL and back, as someone at the boat would.
+The run's MCAP log, read back with the mcap library, must show each alarm raised, the gateway
+stopping (on /control and in the RC overrides on the wire), the alarm clearing with the link's,
+the acknowledgement the mission asks for, and the return to track control; replaying the log must
+give the same alarms and actions at the same ticks and the same commands.
+
+Nothing here asserts how fast anything ran; every wait has a deadline (tests/support.py).
+"""
+from __future__ import annotations
+
+import json
+import socket
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from hil.config.devices import devices_toml, load_devices
+from hil.config.mission import load_mission
+from hil.replay.gateway import load_recorded, replay_gateway
+from hil.run.boat import BoatRun
+from hil.run.standins import StandinDevices, plan_from_devices
+from support import SHORT_LEG_MISSION, free_port, wait_until
+
+ROVER_HOLD = 4        # an ArduPilot Rover mode that ignores RC overrides
+MANUAL = 0
+TRIM_US = 1500        # the stand-in board's RC trim: rudder midships, propeller stop
+MISSION = SHORT_LEG_MISSION + "\n[failsafe]\nacknowledge = true\n"
+
+
+def read_log(path: Path) -> dict[str, list[tuple[int, dict]]]:
+    """{topic: [(log_time_ns, message), ...]} in log-time order, read with the mcap library."""
+    topics: dict[str, list[tuple[int, dict]]] = {}
+    with open(path, "rb") as stream:
+        for _schema, channel, message in make_reader(stream).iter_messages(log_time_order=True):
+            topics.setdefault(channel.topic, []).append((message.log_time, json.loads(message.data)))
+    return topics
+
+
+def first(events: list[tuple[int, dict]], name: str, after_ns: int = 0) -> int:
+    times = [t for t, m in events if m["name"] == name and t >= after_ns]
+    assert times, f"no {name} after {after_ns}: {[m['name'] for _, m in events]}"
+    return times[0]
+
+
+def alarm_events(events: list[tuple[int, dict]]) -> list[tuple[int, str]]:
+    return [(t, m["name"]) for t, m in events
+            if m["name"].startswith(("alarm.", "failsafe.", "observed."))]
+
+
+@pytest.fixture(scope="module")
+def disarmed_run(tmp_path_factory):
+    """One real-time run: armed, disarmed, armed and acknowledged, HOLD, MANUAL and acknowledged."""
+    workdir = tmp_path_factory.mktemp("actuator-alarms")
+    (workdir / "m.toml").write_text(MISSION)
+    mission = load_mission(workdir / "m.toml")
+    devices_path = workdir / "devices.toml"
+    devices_path.write_text(devices_toml(f"{workdir / 'dgps'}?baud=38400", f"{workdir / 'gyro'}?baud=38400",
+                                         f"udpout:127.0.0.1:{free_port(socket.SOCK_DGRAM)}",
+                                         realtime_priority=0))
+    devices = load_devices(devices_path)
+    standins = StandinDevices(mission, plan_from_devices(devices))
+    standins.start()
+    plant = threading.Thread(target=standins.run, kwargs={"manage_gc": False}, daemon=True)
+    plant.start()
+    boat = BoatRun(mission, devices, workdir / "disarmed.mcap", mode="test")
+    done: list[str] = []
+    failure: list[BaseException] = []
+
+    def operator() -> None:
+        vehicle = standins.vehicle
+        try:
+            wait_until(lambda: boat.status().leg is not None and boat.status().mode == "normal",
+                       "the gateway on track control")
+            time.sleep(2.0)
+            for name, refuse, accept in (("actuator.disarmed", vehicle.disarm, vehicle.arm),
+                                         ("actuator.wrong_mode", lambda: vehicle.set_mode(ROVER_HOLD),
+                                          lambda: vehicle.set_mode(MANUAL))):
+                refuse()
+                wait_until(lambda: boat.status().mode == "stop", f"{name}: stop")
+                time.sleep(3.5)  # the rudder command back at midships at the gear's rate
+                accept()
+                wait_until(lambda: name not in boat.status().alarms, f"{name} cleared")
+                time.sleep(0.5)  # awaiting the acknowledgement, still stopped
+                boat.acknowledge("test operator")
+                wait_until(lambda: boat.status().mode == "normal", f"{name}: track control again")
+                time.sleep(1.5)
+                done.append(name)
+        except BaseException as exc:  # noqa: BLE001 - reported by the fixture
+            failure.append(exc)
+        finally:
+            boat.stop("test done")
+
+    thread = threading.Thread(target=operator, daemon=True)
+    thread.start()
+    try:
+        result = boat.run(duration_s=90.0)
+    finally:
+        thread.join(30.0)
+        standins.close()
+        plant.join(5.0)
+    if failure:
+        raise failure[0]
+    assert done == ["actuator.disarmed", "actuator.wrong_mode"]
+    return result.log_path
+
+
+@pytest.mark.parametrize("name, link_alarm", [("actuator.disarmed", "actuators.disarmed"),
+                                              ("actuator.wrong_mode", "actuators.wrong_mode")])
+def test_the_vehicle_refusing_commands_stops_the_boat_until_it_takes_them_again(disarmed_run, name,
+                                                                               link_alarm):
+    topics = read_log(disarmed_run)
+    events = topics["/events"]
+    start = 0 if name == "actuator.disarmed" else first(events, "alarm.actuator.disarmed.cleared")
+    link_raised = first(events, link_alarm, start)
+    raised = first(events, f"alarm.{name}", start)
+    assert raised >= link_raised
+    assert first(events, "failsafe.stop", start) == raised        # the same tick
+    cleared = first(events, f"alarm.{name}.cleared", raised)
+    assert cleared >= first(events, f"{link_alarm}.cleared", raised)
+    acknowledged = first(events, "failsafe.acknowledged", cleared)
+    resumed = first(events, "failsafe.normal", cleared)
+    assert first(events, "failsafe.awaiting_ack", cleared) == cleared < acknowledged <= resumed
+    message = next(m["message"] for t, m in events if t == raised and m["name"] == f"alarm.{name}")
+    assert ("disarmed" if name == "actuator.disarmed" else "needs MANUAL") in message
+
+    control = topics["/control"]
+    before = [m for t, m in control if t < raised]
+    assert before[-1]["propeller_cmd"] > 0.0                      # it was sailing
+    stopped = [m for t, m in control if raised <= t < resumed]
+    assert stopped and all(m["propeller_cmd"] == 0.0 for m in stopped)  # propeller stop at once
+    settled = [m for t, m in control if raised + 3.1e9 <= t < resumed]  # 35 deg at 11.4 deg/s
+    assert settled and all(m["rudder_cmd_deg"] == 0.0 for m in settled)
+    rudder = [abs(m["rudder_cmd_deg"]) for m in stopped]
+    assert all(b <= a + 1e-9 for a, b in zip(rudder, rudder[1:]))  # back to midships, never a step
+    # on the wire: the RC overrides sent while stopped are both at trim (midships, stop)
+    overrides = [m for t, m in topics["/mavlink/out"]
+                 if m["mavpackettype"] == "RC_CHANNELS_OVERRIDE" and raised + 3.5e9 <= t < resumed]
+    assert overrides and all(m["chan1_raw"] == TRIM_US and m["chan3_raw"] == TRIM_US
+                             for m in overrides)
+    after = [m for t, m in control if t > resumed + 1e9]
+    assert after and after[-1]["propeller_cmd"] > 0.0              # sailing again
+
+
+def test_replay_gives_the_runs_alarms_at_the_runs_ticks(disarmed_run, tmp_path):
+    recorded = load_recorded(disarmed_run)
+    assert any(name == "observed.actuator.disarmed" for _, name, _ in recorded.observations)
+    result = replay_gateway(recorded, tmp_path / "replayed.mcap")
+    assert result.identical, (result.max_rudder_difference_deg, result.max_propeller_difference)
+    run_alarms = alarm_events(read_log(disarmed_run)["/events"])
+    replayed_alarms = alarm_events(read_log(result.log_path)["/events"])
+    assert replayed_alarms == run_alarms
+    assert ("alarm.actuator.wrong_mode" in [n for _, n in run_alarms]
+            and "failsafe.acknowledged" in [n for _, n in run_alarms])
