@@ -10,15 +10,14 @@ Nothing here asserts how fast anything ran; every wait has a deadline (tests/sup
 """
 from __future__ import annotations
 
-import json
 import socket
 import threading
 import time
 from pathlib import Path
 
 import pytest
-from mcap.reader import make_reader
 
+from alarm_log import alarm_events, check_stop_episode, first, read_log
 from hil.config.devices import devices_toml, load_devices
 from hil.config.mission import load_mission
 from hil.replay.gateway import load_recorded, replay_gateway
@@ -28,28 +27,7 @@ from support import SHORT_LEG_MISSION, free_port, wait_until
 
 ROVER_HOLD = 4        # an ArduPilot Rover mode that ignores RC overrides
 MANUAL = 0
-TRIM_US = 1500        # the stand-in board's RC trim: rudder midships, propeller stop
 MISSION = SHORT_LEG_MISSION + "\n[failsafe]\nacknowledge = true\n"
-
-
-def read_log(path: Path) -> dict[str, list[tuple[int, dict]]]:
-    """{topic: [(log_time_ns, message), ...]} in log-time order, read with the mcap library."""
-    topics: dict[str, list[tuple[int, dict]]] = {}
-    with open(path, "rb") as stream:
-        for _schema, channel, message in make_reader(stream).iter_messages(log_time_order=True):
-            topics.setdefault(channel.topic, []).append((message.log_time, json.loads(message.data)))
-    return topics
-
-
-def first(events: list[tuple[int, dict]], name: str, after_ns: int = 0) -> int:
-    times = [t for t, m in events if m["name"] == name and t >= after_ns]
-    assert times, f"no {name} after {after_ns}: {[m['name'] for _, m in events]}"
-    return times[0]
-
-
-def alarm_events(events: list[tuple[int, dict]]) -> list[tuple[int, str]]:
-    return [(t, m["name"]) for t, m in events
-            if m["name"].startswith(("alarm.", "failsafe.", "observed."))]
 
 
 @pytest.fixture(scope="module")
@@ -116,33 +94,10 @@ def test_the_vehicle_refusing_commands_stops_the_boat_until_it_takes_them_again(
     topics = read_log(disarmed_run)
     events = topics["/events"]
     start = 0 if name == "actuator.disarmed" else first(events, "alarm.actuator.disarmed.cleared")
-    link_raised = first(events, link_alarm, start)
-    raised = first(events, f"alarm.{name}", start)
-    assert raised >= link_raised
-    assert first(events, "failsafe.stop", start) == raised        # the same tick
-    cleared = first(events, f"alarm.{name}.cleared", raised)
-    assert cleared >= first(events, f"{link_alarm}.cleared", raised)
-    acknowledged = first(events, "failsafe.acknowledged", cleared)
-    resumed = first(events, "failsafe.normal", cleared)
-    assert first(events, "failsafe.awaiting_ack", cleared) == cleared < acknowledged <= resumed
+    raised, _, resumed = check_stop_episode(topics, name, link_alarm, start, acknowledge=True)
     message = next(m["message"] for t, m in events if t == raised and m["name"] == f"alarm.{name}")
     assert ("disarmed" if name == "actuator.disarmed" else "needs MANUAL") in message
-
-    control = topics["/control"]
-    before = [m for t, m in control if t < raised]
-    assert before[-1]["propeller_cmd"] > 0.0                      # it was sailing
-    stopped = [m for t, m in control if raised <= t < resumed]
-    assert stopped and all(m["propeller_cmd"] == 0.0 for m in stopped)  # propeller stop at once
-    settled = [m for t, m in control if raised + 3.1e9 <= t < resumed]  # 35 deg at 11.4 deg/s
-    assert settled and all(m["rudder_cmd_deg"] == 0.0 for m in settled)
-    rudder = [abs(m["rudder_cmd_deg"]) for m in stopped]
-    assert all(b <= a + 1e-9 for a, b in zip(rudder, rudder[1:]))  # back to midships, never a step
-    # on the wire: the RC overrides sent while stopped are both at trim (midships, stop)
-    overrides = [m for t, m in topics["/mavlink/out"]
-                 if m["mavpackettype"] == "RC_CHANNELS_OVERRIDE" and raised + 3.5e9 <= t < resumed]
-    assert overrides and all(m["chan1_raw"] == TRIM_US and m["chan3_raw"] == TRIM_US
-                             for m in overrides)
-    after = [m for t, m in control if t > resumed + 1e9]
+    after = [m for t, m in topics["/control"] if t > resumed + 1e9]
     assert after and after[-1]["propeller_cmd"] > 0.0              # sailing again
 
 

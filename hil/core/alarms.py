@@ -98,9 +98,8 @@ ALARMS = {kind.name: kind for kind in (
     # propeller, no not_following hidden behind it), the operator or the autopilot who disarmed
     # or switched mode is not fought, and when the vehicle takes commands again its outputs leave
     # midships/stop at the steering gear's rate, not jump to a stale track command.
-    AlarmKind("actuator.disarmed", STOP, "error", "vehicle disarmed: it applies no command"),
-    AlarmKind("actuator.wrong_mode", STOP, "error",
-              "vehicle in a mode that ignores the gateway's commands"),
+    AlarmKind("actuator.disarmed", STOP, "error", "vehicle disarmed"),
+    AlarmKind("actuator.wrong_mode", STOP, "error", "vehicle in a mode that ignores the commands"),
     # A refused COMMAND_LONG (a set-mode or arm request, the feedback-rate request, a
     # DO_SET_ACTUATOR) is a warning: each of its consequences has its own alarm with an action
     # (wrong_mode, disarmed, link_lost on missing feedback, not_following on a refused actuator
