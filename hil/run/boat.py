@@ -509,9 +509,15 @@ class BoatRun:
                       rudder_cmd_deg=result.command.rudder_cmd_deg,
                       rudder_deg=None if state is None else state.rudder_deg,
                       speed_m_s=speed, mode=result.mode,
-                      alarms=self.alarms + self._gateway.alarms.names,
+                      alarms=self._device_alarms_not_in(self._gateway.alarms.names)
+                      + self._gateway.alarms.names,
                       awaiting_ack=self._gateway.alarms.awaiting_ack,
                       last_transition=self._last_transition)
+
+    def _device_alarms_not_in(self, matrix: tuple[str, ...]) -> tuple[str, ...]:
+        """The devices' alarms but those of the link the matrix shows under its own name."""
+        shown = {f"actuators.{alarm}" for alarm, name in LINK_ALARMS.items() if name in matrix}
+        return tuple(name for name in self.alarms if name not in shown)
 
     def _on_tick_stats(self, k: int, _deadline_s: float, latency_s: float, exec_s: float,
                        overrun: bool) -> None:
