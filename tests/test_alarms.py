@@ -10,7 +10,8 @@ import pytest
 from hil.config.mission import load_mission
 from hil.config.strict_toml import ConfigError
 from hil.core.alarms import (ALARMS, DEAD_RECKONING, HOLD_HEADING, MIDSHIPS, NORMAL, STOP,
-                             AlarmMatrix, FailsafeSettings, NotClosing, bounded_rudder)
+                             AlarmMatrix, FailsafeSettings, NotClosing, acknowledged_by,
+                             bounded_rudder, observation_of)
 
 DT = 0.1
 
@@ -43,6 +44,7 @@ class Feed:
             self.matrix.command(0.0)
             action, records = self.matrix.update(self.t)
             self.events += [(r.t_s, r.message["name"]) for r in records]
+            self.last_records = records
         return action
 
     def names(self) -> list[str]:
@@ -226,6 +228,55 @@ def test_the_link_feedback_alarms_are_not_observed_twice():
     for name in ("actuator.feedback_stale", "actuator.feedback_missing"):
         with pytest.raises(ValueError):
             matrix.observe(name, "stale")
+
+
+def test_the_logged_observations_fed_back_give_the_same_alarms_at_the_same_ticks():
+    """What replay does (hil.replay.gateway): a second matrix given the same samples but the
+    observations and acknowledgements only as the first one logged them raises, clears and acts
+    alike, tick for tick, also where the link's heartbeat loss overlaps the feedback timeout."""
+    script = {  # tick: what the run saw outside the core before that tick
+        12: [("actuator.disarmed", "vehicle disarmed in MANUAL; commands are not applied")],
+        14: [("loop.overrun_streak", "5 loop overruns in a row (limit 5)")],
+        15: [("loop.overrun_streak", "6 loop overruns in a row (limit 5)")],  # text only changes
+        16: [("loop.overrun_streak", None)],
+        20: [("actuator.disarmed", None)],
+        24: ["ack"],
+        40: [("actuator.link_lost", "no vehicle heartbeat (the MAVLink link is lost)")],
+        46: [("actuator.link_lost", None)],
+        60: [("actuator.second_vehicle", "another vehicle 2:1 on the link; not believed")],
+    }
+    no_feedback = range(30, 50)  # the feedback times out first, the heartbeat goes and comes back,
+                                 # then the feedback: one link_lost from tick 35 to 50
+
+    def run(feed_back: list[tuple[float, str, str]] | None) -> tuple[list, list]:
+        feed, actions, logged = Feed(FailsafeSettings(acknowledge=True)), [], []
+        for k in range(1, 80):
+            t = round(k * DT, 9)
+            if feed_back is None:  # the run: what it saw
+                for item in script.get(k, []):
+                    if item == "ack":
+                        feed.matrix.acknowledge(t, "test operator")
+                    else:
+                        feed.matrix.observe(*item)
+            for t_logged, name, message in feed_back or ():  # replay: what the run logged
+                if t_logged == t and observation_of(name, message) is not None:
+                    feed.matrix.observe(*observation_of(name, message))
+                elif t_logged == t and acknowledged_by(name, message) is not None:
+                    feed.matrix.acknowledge(t, acknowledged_by(name, message))
+            feed.rudder = None if k in no_feedback else 0.0
+            actions.append(feed.tick())
+            logged += [(r.t_s, r.message["name"], r.message["message"]) for r in feed.last_records]
+        return actions, logged
+
+    actions, events = run(None)
+    replayed_actions, replayed_events = run([(t, n, m) for t, n, m in events])
+    assert replayed_events == events and replayed_actions == actions
+    names = [n for _, n, _ in events]
+    assert {"alarm.actuator.disarmed", "alarm.actuator.link_lost", "failsafe.acknowledged",
+            "alarm.actuator.second_vehicle", "alarm.loop.overrun_streak.cleared"} <= set(names)
+    assert names.count("observed.loop.overrun_streak") == 1  # the appearing, not each new text
+    link_lost = [t for t, n, _ in events if n.startswith("alarm.actuator.link_lost")]
+    assert link_lost == [3.5, 5.0]  # raised by the feedback timeout, the heartbeat loss inside it
 
 
 def test_acknowledgement_before_track_control_when_the_mission_asks():
