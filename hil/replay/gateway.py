@@ -95,9 +95,10 @@ def load_recorded(path: str | Path) -> RecordedRun:
     for row in iter_log(path, INPUT_TOPICS + ("/events",)):
         if row[0] != "/events":
             rows.append(row)
-        elif (observation_of(row[3]["name"], row[3]["message"]) is not None
-              or acknowledged_by(row[3]["name"], row[3]["message"]) is not None):
-            observations.append((row[1], row[3]["name"], row[3]["message"]))
+        else:  # a foreign or damaged event is not one of these: skipped, never a crash
+            name, message = str(row[3].get("name", "")), str(row[3].get("message", ""))
+            if observation_of(name, message) is not None or acknowledged_by(name, message) is not None:
+                observations.append((row[1], name, message))
     rows.sort(key=lambda row: (row[1], row[2]))
     controls = [row for row in rows if row[0] == "/control"]
     if not controls:
