@@ -10,7 +10,8 @@ import pytest
 from hil.config.mission import load_mission
 from hil.config.strict_toml import ConfigError
 from hil.core.alarms import (ALARMS, DEAD_RECKONING, HOLD_HEADING, MIDSHIPS, NORMAL, STOP,
-                             AlarmMatrix, FailsafeSettings, NotClosing, bounded_rudder)
+                             AlarmMatrix, FailsafeSettings, NotClosing, acknowledged_by,
+                             bounded_rudder, observation_of)
 
 DT = 0.1
 
@@ -43,6 +44,7 @@ class Feed:
             self.matrix.command(0.0)
             action, records = self.matrix.update(self.t)
             self.events += [(r.t_s, r.message["name"]) for r in records]
+            self.last_records = records
         return action
 
     def names(self) -> list[str]:
@@ -57,7 +59,7 @@ def test_healthy_sensors_raise_nothing():
 
 def test_each_alarm_has_an_action_or_is_an_alarm_only():
     assert {kind.action for kind in ALARMS.values()} == {None, DEAD_RECKONING, MIDSHIPS, STOP}
-    assert len(ALARMS) == 13
+    assert len(ALARMS) == 17
 
 
 def test_heading_loss_within_the_timeout_and_position_loss_at_once_both_raised_worse_wins():
@@ -157,6 +159,124 @@ def test_outside_observations_raise_alarm_only_alarms():
     assert feed.tick() == STOP
     with pytest.raises(ValueError):
         feed.matrix.observe("heading.missing", "not observed outside")
+
+
+def test_the_vehicle_refusing_to_be_commanded_stops_and_clears_with_the_link():
+    """actuator.disarmed and actuator.wrong_mode, observed on the link, each call for stop by
+    itself: clearing one while the other holds keeps the stop."""
+    feed = Feed()
+    feed.tick(5)
+    feed.matrix.observe("actuator.disarmed", "vehicle disarmed in MANUAL; commands are not applied")
+    assert feed.tick() == STOP
+    assert feed.names()[-3:] == ["observed.actuator.disarmed", "alarm.actuator.disarmed",
+                                 "failsafe.stop"]
+    assert feed.matrix.active["actuator.disarmed"][1] == ("vehicle disarmed in MANUAL; "
+                                                          "commands are not applied")
+    assert ALARMS["actuator.disarmed"].level == ALARMS["actuator.wrong_mode"].level == "error"
+    feed.matrix.observe("actuator.wrong_mode", "vehicle in HOLD, rc_override needs MANUAL")
+    assert feed.tick() == STOP
+    feed.matrix.observe("actuator.disarmed", None)
+    assert feed.tick(3) == STOP  # the wrong mode still holds
+    assert "alarm.actuator.disarmed.cleared" in feed.names()
+    assert feed.matrix.names == ("actuator.wrong_mode",)
+    feed.matrix.observe("actuator.wrong_mode", None)
+    assert feed.tick() == NORMAL
+    assert feed.names()[-3:] == ["observed.actuator.wrong_mode.gone",
+                                 "alarm.actuator.wrong_mode.cleared", "failsafe.normal"]
+
+
+def test_a_refused_command_and_a_second_vehicle_are_alarms_only():
+    feed = Feed()
+    feed.tick(5)
+    feed.matrix.observe("actuator.command_refused", "MAV_CMD_DO_SET_MODE answered DENIED")
+    feed.matrix.observe("actuator.second_vehicle", "another vehicle 2:1 on the link; not believed")
+    assert feed.tick(10) == NORMAL
+    assert {"alarm.actuator.command_refused", "alarm.actuator.second_vehicle"} <= set(feed.names())
+    assert feed.matrix.names == ("actuator.command_refused", "actuator.second_vehicle")
+    feed.matrix.observe("actuator.command_refused", None)
+    feed.tick()
+    assert feed.matrix.names == ("actuator.second_vehicle",)
+    # alarm only: nothing to acknowledge before track control, even when the mission asks for it
+    ack = Feed(FailsafeSettings(acknowledge=True))
+    ack.tick(5)
+    ack.matrix.observe("actuator.second_vehicle", "another vehicle 2:1 on the link; not believed")
+    assert ack.tick(20) == NORMAL and not ack.matrix.awaiting_ack
+
+
+def test_a_disarmed_vehicle_is_held_stopped_until_acknowledged_after_it_is_armed_again():
+    feed = Feed(FailsafeSettings(acknowledge=True))
+    feed.tick(5)
+    feed.matrix.observe("actuator.disarmed", "vehicle disarmed in MANUAL; commands are not applied")
+    assert feed.tick() == STOP
+    feed.matrix.acknowledge(feed.t)    # seen while still disarmed: that raise is acknowledged
+    assert feed.tick(3) == STOP        # ... but the cause holds
+    feed.matrix.observe("actuator.disarmed", None)
+    assert feed.tick() == NORMAL       # back as soon as it is armed
+    feed.matrix.observe("actuator.disarmed", "vehicle disarmed in MANUAL; commands are not applied")
+    assert feed.tick() == STOP
+    feed.matrix.observe("actuator.disarmed", None)
+    assert feed.tick(10) == STOP       # armed again, nobody acknowledged this raise
+    assert "alarm.actuator.disarmed.cleared" in feed.names() and feed.matrix.awaiting_ack
+    feed.matrix.acknowledge(feed.t, "test")
+    assert feed.tick() == NORMAL
+
+
+def test_the_link_feedback_alarms_are_not_observed_twice():
+    """feedback_stale and feedback_missing are the step's own judgement (feedback timeout,
+    not_following): the matrix takes no observation of them."""
+    matrix = AlarmMatrix(FailsafeSettings())
+    for name in ("actuator.feedback_stale", "actuator.feedback_missing"):
+        with pytest.raises(ValueError):
+            matrix.observe(name, "stale")
+
+
+def test_the_logged_observations_fed_back_give_the_same_alarms_at_the_same_ticks():
+    """What replay does (hil.replay.gateway): a second matrix given the same samples but the
+    observations and acknowledgements only as the first one logged them raises, clears and acts
+    alike, tick for tick, also where the link's heartbeat loss overlaps the feedback timeout."""
+    script = {  # tick: what the run saw outside the core before that tick
+        12: [("actuator.disarmed", "vehicle disarmed in MANUAL; commands are not applied")],
+        14: [("loop.overrun_streak", "5 loop overruns in a row (limit 5)")],
+        15: [("loop.overrun_streak", "6 loop overruns in a row (limit 5)")],  # text only changes
+        16: [("loop.overrun_streak", None)],
+        20: [("actuator.disarmed", None)],
+        24: ["ack"],
+        40: [("actuator.link_lost", "no vehicle heartbeat (the MAVLink link is lost)")],
+        46: [("actuator.link_lost", None)],
+        60: [("actuator.second_vehicle", "another vehicle 2:1 on the link; not believed")],
+    }
+    no_feedback = range(30, 50)  # the feedback times out first, the heartbeat goes and comes back,
+                                 # then the feedback: one link_lost from tick 35 to 50
+
+    def run(feed_back: list[tuple[float, str, str]] | None) -> tuple[list, list]:
+        feed, actions, logged = Feed(FailsafeSettings(acknowledge=True)), [], []
+        for k in range(1, 80):
+            t = round(k * DT, 9)
+            if feed_back is None:  # the run: what it saw
+                for item in script.get(k, []):
+                    if item == "ack":
+                        feed.matrix.acknowledge(t, "test operator")
+                    else:
+                        feed.matrix.observe(*item)
+            for t_logged, name, message in feed_back or ():  # replay: what the run logged
+                if t_logged == t and observation_of(name, message) is not None:
+                    feed.matrix.observe(*observation_of(name, message))
+                elif t_logged == t and acknowledged_by(name, message) is not None:
+                    feed.matrix.acknowledge(t, acknowledged_by(name, message))
+            feed.rudder = None if k in no_feedback else 0.0
+            actions.append(feed.tick())
+            logged += [(r.t_s, r.message["name"], r.message["message"]) for r in feed.last_records]
+        return actions, logged
+
+    actions, events = run(None)
+    replayed_actions, replayed_events = run([(t, n, m) for t, n, m in events])
+    assert replayed_events == events and replayed_actions == actions
+    names = [n for _, n, _ in events]
+    assert {"alarm.actuator.disarmed", "alarm.actuator.link_lost", "failsafe.acknowledged",
+            "alarm.actuator.second_vehicle", "alarm.loop.overrun_streak.cleared"} <= set(names)
+    assert names.count("observed.loop.overrun_streak") == 1  # the appearing, not each new text
+    link_lost = [t for t, n, _ in events if n.startswith("alarm.actuator.link_lost")]
+    assert link_lost == [3.5, 5.0]  # raised by the feedback timeout, the heartbeat loss inside it
 
 
 def test_acknowledgement_before_track_control_when_the_mission_asks():
