@@ -14,6 +14,7 @@ Client → server: ``subscribe`` {subscriptions: [{id, channelId}]}.
 from __future__ import annotations
 
 import json
+import re
 import struct
 import threading
 import time
@@ -24,6 +25,9 @@ from websockets.sync.client import ClientConnection, connect
 
 SUBPROTOCOLS = ("foxglove.websocket.v1", "foxglove.sdk.v1")
 MESSAGE_DATA = 0x01
+UNKNOWN_CHANNEL = re.compile(r"Unknown channel ID: (\d+)")
+MAX_RESUBSCRIPTIONS = 5
+"""Times one channel is subscribed to again after refusals before the client gives up on it."""
 _HEADER = struct.Struct("<BIQ")
 
 
@@ -43,6 +47,10 @@ class Received:
     messages: dict[str, list[tuple[int, float, bytes]]] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
     server_info: dict | None = None
+    statuses: list[dict] = field(default_factory=list)
+    """The server's status messages ({level, message}), e.g. a refused subscription."""
+    resubscribed: list[str] = field(default_factory=list)
+    """Topics subscribed to again after the server refused the first subscription."""
 
 
 def open_connection(uri: str, timeout_s: float = 30.0) -> ClientConnection:
@@ -71,6 +79,7 @@ class LiveClient:
         self._stall_at = None if stall_after_s is None else time.monotonic() + stall_after_s
         self._next_subscription = 1
         self._topic_by_subscription: dict[int, str] = {}
+        self._resubscriptions: dict[int, int] = {}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="live-client", daemon=True)
         self._thread.start()
@@ -83,11 +92,19 @@ class LiveClient:
                             channel.get("schemaEncoding", ""))
             self.received.channels[entry.id] = entry
             self.received.messages.setdefault(entry.topic, [])
-            subscriptions.append({"id": self._next_subscription, "channelId": entry.id})
-            self._topic_by_subscription[self._next_subscription] = entry.topic
-            self._next_subscription += 1
+            subscriptions.append(self._subscription(entry))
         if subscriptions:
             self.connection.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
+
+    def _subscription(self, channel: Channel) -> dict:
+        subscription = {"id": self._next_subscription, "channelId": channel.id}
+        self._topic_by_subscription[self._next_subscription] = channel.topic
+        self._next_subscription += 1
+        return subscription
+
+    def _subscribe_to(self, channel: Channel) -> None:
+        self.connection.send(json.dumps({"op": "subscribe",
+                                         "subscriptions": [self._subscription(channel)]}))
 
     def _run(self) -> None:
         try:
@@ -104,6 +121,8 @@ class LiveClient:
                         self.received.server_info = message
                     elif message["op"] == "advertise":
                         self._subscribe(message["channels"])
+                    elif message["op"] == "status":
+                        self._on_status(message)
                 elif frame and frame[0] == MESSAGE_DATA:
                     _op, subscription, log_time_ns = _HEADER.unpack_from(frame)
                     topic = self._topic_by_subscription.get(subscription)
@@ -112,6 +131,37 @@ class LiveClient:
                             (log_time_ns, time.monotonic(), bytes(frame[_HEADER.size:])))
         except ConnectionClosed:
             return
+
+    def _on_status(self, message: dict) -> None:
+        """Keep the server's status; subscribe again to a channel it refused as unknown although
+        it had advertised it. foxglove-sdk 0.30 sends a new channel's advertisement before it adds
+        the channel to the client's table, so a subscription that comes back quickly enough is
+        refused ("Unknown channel ID: N") and, without this, that topic stays empty for good."""
+        self.received.statuses.append(message)
+        refused = UNKNOWN_CHANNEL.search(str(message.get("message", "")))
+        if refused is None:
+            return
+        channel = self.received.channels.get(int(refused.group(1)))
+        if channel is None or self._resubscriptions.get(channel.id, 0) >= MAX_RESUBSCRIPTIONS:
+            return
+        self._resubscriptions[channel.id] = self._resubscriptions.get(channel.id, 0) + 1
+        self.received.resubscribed.append(channel.topic)
+        self._subscribe_to(channel)
+
+    def wait_for_messages(self, topics: set[str], timeout_s: float) -> None:
+        """Until a message has arrived on each of these topics: the server's acknowledgement of
+        the subscriptions (the protocol has no other). Fails naming the topics still empty and
+        what the server said."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            empty = sorted(t for t in topics if not self.received.messages.get(t))
+            if not empty:
+                return
+            if time.monotonic() > deadline or not self._thread.is_alive():
+                raise AssertionError(f"no message within {timeout_s} s on {empty}; advertised "
+                                     f"{sorted(c.topic for c in self.received.channels.values())}; "
+                                     f"server status messages: {self.received.statuses}")
+            time.sleep(0.05)
 
     def close(self) -> Received:
         self._stop.set()

@@ -30,6 +30,9 @@ from support import SHORT_LEG_MISSION, free_port
 SAIL_SECONDS = 25.0
 WAIT_S = 150.0
 MISSION = SHORT_LEG_MISSION
+STREAMED = {"/mavlink/in/SERVO_OUTPUT_RAW", "/mavlink/out/RC_CHANNELS_OVERRIDE", "/estimate/pose",
+            "/estimate/fix"}
+"""Topics written all through the run: a message on each acknowledges the live subscriptions."""
 
 
 def hil(*args: str, cwd: Path) -> subprocess.Popen:
@@ -68,6 +71,9 @@ def live_sail(tmp_path_factory):
         # the server opens when the gateway starts, after the stand-in devices are up
         wait_for_server(process, port, WAIT_S)
         reader = LiveClient(f"ws://127.0.0.1:{port}")
+        # the reader's subscriptions took (the first message of each is the server's only
+        # acknowledgement), including the MAVLink channels advertised once the run writes them
+        reader.wait_for_messages(STREAMED, WAIT_S)
         # connected, subscribed, then never reads again: a viewer on a frozen laptop
         stalled = LiveClient(f"ws://127.0.0.1:{port}", stall_after_s=3.0)
         out, err = process.communicate(timeout=WAIT_S)
@@ -93,8 +99,7 @@ def test_live_client_sees_every_channel_of_the_log_at_its_rate(live_sail):
     received, logged = live_sail["received"], log_messages(live_sail["log"])
     advertised = {channel.topic: channel for channel in received.channels.values()}
     assert set(logged) <= set(advertised), set(logged) - set(advertised)
-    assert {"/mavlink/in/SERVO_OUTPUT_RAW", "/mavlink/out/RC_CHANNELS_OVERRIDE",
-            "/estimate/pose", "/estimate/fix", "/route"} <= set(logged)
+    assert STREAMED | {"/route"} <= set(logged)
     for topic, rows in logged.items():
         channel = advertised[topic]
         assert channel.encoding == "json" and channel.schema_encoding == "jsonschema"
@@ -110,12 +115,51 @@ def test_live_client_sees_every_channel_of_the_log_at_its_rate(live_sail):
         times = [t for t, _ in rows]
         if len(times) < 20:
             continue  # events: too few to speak of a rate
+        assert live, (f"{topic}: none of its {len(times)} messages arrived live; the server said "
+                      f"{received.statuses}, resubscribed {received.resubscribed}")
         # over the time the client was subscribed, it got (nearly) all the log has
         first, last = min(t for t, _a, _p in live), max(t for t, _a, _p in live)
         in_window = sum(first <= t <= last for t in times)
         span_s = (last - first) * 1e-9
         assert span_s > SAIL_SECONDS / 2, (topic, span_s)
         assert len(live) >= 0.95 * in_window, (topic, len(live), in_window)
+
+
+def test_channels_advertised_while_a_viewer_is_connected_all_reach_it(tmp_path):
+    """Topics first written while a client is connected (as the run's /mavlink/<dir>/<TYPE>
+    channels are): every one is advertised and its messages arrive. foxglove-sdk 0.30 sends a new
+    channel's advertisement before it enters the client's channel table, so a subscription that
+    comes back within that moment is refused ("Unknown channel ID"); the client subscribes again
+    on that refusal (tests/live_client.py), and every refusal must name a channel it advertised."""
+    from hil.log.live import LiveServer
+
+    server = LiveServer("127.0.0.1", 0, topics=())
+    try:
+        client = LiveClient(f"ws://127.0.0.1:{server.port}")
+        client.wait_for_messages(set(), 30.0)
+        topics = [f"/mavlink/in/TYPE_{k}" for k in range(200)]
+        for k, topic in enumerate(topics):
+            server.write(topic, k, {"k": k})        # advertised now, while the client listens
+        wait_for_advertised = time.monotonic() + 60.0
+        while len(client.received.channels) < len(topics) and time.monotonic() < wait_for_advertised:
+            time.sleep(0.05)
+        # the client subscribes to each as it is advertised; then every topic gets messages
+        # until each has arrived (a bounded wait, not a rate)
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline and not all(client.received.messages.get(t) for t in topics):
+            for k, topic in enumerate(topics):
+                server.write(topic, 1_000 + k, {"k": k})
+            time.sleep(0.1)
+        received = client.close()
+    finally:
+        server.close()
+    assert {c.topic for c in received.channels.values()} == set(topics)
+    empty = [t for t in topics if not received.messages.get(t)]
+    assert not empty, (empty, received.statuses)
+    advertised_ids = {str(channel_id) for channel_id in received.channels}
+    for status in received.statuses:
+        assert status["message"].startswith("Unknown channel ID: "), status
+        assert status["message"].rsplit(" ", 1)[1] in advertised_ids, status
 
 
 def test_a_stalled_viewer_never_delays_the_loop(live_sail):
