@@ -260,25 +260,58 @@ def test_sim_run_logs_raw_nmea_mavlink_both_ways_and_every_tick(sail):
     assert "failsafe.actuator_link_lost" not in names and "failsafe.transport_lost" not in names
 
 
+def fix_delays(path: Path, latency_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per GGA in a gateway log: its arrival (s, the log time) and how much later than sampled plus
+    the simulated receiver's own latency_s it arrived (s), from the fix's own UTC time: the
+    stand-ins' and the gateway's scheduling and the serial line, zero on an ideal machine."""
+    arrivals, delays = [], []
+    for _, t_ns, message in read_messages(path, ["/dgps/nmea"]):
+        fields = message["sentence"].split(",")
+        if fields[0][3:6] != "GGA" or not fields[1]:
+            continue
+        arrival_s = t_ns * 1e-9
+        of_day_s = int(fields[1][0:2]) * 3600 + int(fields[1][2:4]) * 60 + float(fields[1][4:])
+        sampled_s = arrival_s - (arrival_s - of_day_s) % 86_400.0   # the day of the arrival
+        if arrival_s - sampled_s > 43_200.0:
+            sampled_s += 86_400.0   # sampled just before midnight UTC, arrived after it
+        arrivals.append(arrival_s)
+        delays.append(arrival_s - sampled_s - latency_s)
+    assert arrivals, f"no GGA in {path}"
+    return np.array(arrivals), np.array(delays)
+
+
 def test_estimate_follows_the_standin_truth(sail):
     """After 10 s of settling, the gateway's estimate of the stand-in's true state, both logs on one
     time axis: position within the DGPS's own 1-sigma (0.5 m per axis; the filter must beat a raw
-    fix), heading within the gyro's 0.1 deg, surge speed within 0.15 m/s."""
+    fix), heading within the gyro's 0.1 deg, surge speed within 0.15 m/s.
+
+    The estimate at tick t_k is compared with the truth at t_k less the scheduling delay of the
+    fixes it rests on (fix_delays: measured per fix from its own UTC time, so a loaded machine that
+    delivers the sentences late shifts the comparison instead of failing it); the simulated
+    sensors' own latency stays in the error, as on the lake."""
     sail.summary()
     t_est, estimate = topic_arrays(sail.log, "/estimate")
     t_truth, truth = topic_arrays(sail.truth, "/sim/truth")
     assert t_truth[0] < t_est[0] and t_truth[-1] > t_est[-1] - 0.1
+    t_fix, delay = fix_delays(sail.log, load_mission(sail.mission_path).sim.dgps.latency_s)
+    assert np.all(delay > -0.01), delay.min()   # never before it was sampled (0.01 s UTC field)
+    t_matching = t_est - np.interp(t_est, t_fix, delay)
     settled = t_est > t_est[0] + 10.0
     def rms(name):
-        error = estimate[name][settled] - np.interp(t_est[settled], t_truth, truth[name])
+        error = estimate[name][settled] - np.interp(t_matching[settled], t_truth, truth[name])
         return float(np.sqrt(np.mean(error ** 2)))
     assert rms("x_m") < 0.5 and rms("y_m") < 0.5
     assert rms("psi_deg") < 0.1
     assert rms("u_m_s") < 0.15
-    # the fed-back rudder is the stand-in's actual rudder (PWM steps of 0.0875 deg, 0.1 s of motion)
+    # the fed-back rudder is the stand-in's actual rudder (PWM steps of 0.0875 deg, 0.1 s of motion),
+    # taken at when the vehicle sent it: the arrival less how much longer than the quickest
+    # feedback it took (the vehicle's own time_usec against the arrival), not at the arrival
     t_state, state = topic_arrays(sail.log, "/actuators/state")
     t_actual, actual = topic_arrays(sail.truth, "/actuators/state")
-    assert np.max(np.abs(state["rudder_deg"] - np.interp(t_state, t_actual, actual["rudder_deg"]))
+    t_servo, servo = topic_arrays(sail.log, "/mavlink/in/SERVO_OUTPUT_RAW")
+    in_transit = t_servo - servo["time_usec"] * 1e-6
+    t_sent = t_state - np.interp(t_state, t_servo, in_transit - in_transit.min())
+    assert np.max(np.abs(state["rudder_deg"] - np.interp(t_sent, t_actual, actual["rudder_deg"]))
                   ) < 1.0
 
 
