@@ -1,5 +1,13 @@
 """Shared fixtures: a lockstep run of the bundled mission per controller, made once per session;
-the rig that starts MAVLink links and vehicles and stops them whatever a test did."""
+the rig that starts MAVLink links and vehicles and stops them whatever a test did.
+
+Two processes (``make test`` runs ``pytest -n 2 --dist loadgroup``, pytest-xdist): every test gets
+an ``xdist_group``, so a group runs whole on one worker, one test after another. The files whose
+tests run in real time (the wall clock, real ptys and sockets, MAVProxy, `hil run`) share ONE
+group, so no two of them ever run beside each other; every other file is a group of its own, so
+its module-scoped fixtures are made once. The files that share the session's ``default_runs``
+are one group for the same reason.
+"""
 from __future__ import annotations
 
 import os
@@ -8,6 +16,27 @@ from pathlib import Path
 import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+REAL_TIME_FILES = frozenset({
+    "test_boat", "test_viewers", "test_groundstation", "test_run_alarms", "test_log_survives",
+    "test_replay", "test_devices", "test_mavlink", "test_rover_link", "test_transport",
+    "test_bench_probe"})
+"""Files with tests that run against the wall clock: never two of them at once (one xdist group)."""
+SHARED_GROUPS = {"test_lockstep": "default-runs", "test_map_messages": "default-runs"}
+"""Files that share a session fixture: one group, so the fixture is made on one worker only."""
+
+
+def xdist_group_of(name: str) -> str:
+    """The group of a test file, by its name without .py."""
+    if name in REAL_TIME_FILES:
+        return "real-time"
+    return SHARED_GROUPS.get(name, name)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        item.add_marker(pytest.mark.xdist_group(xdist_group_of(item.path.stem)))
 
 
 @pytest.fixture(scope="session")
