@@ -1,8 +1,9 @@
 """Shared fixtures: a lockstep run of the bundled mission per controller, made once per session;
 the rig that starts MAVLink links and vehicles and stops them whatever a test did.
 
-Two processes (``make test`` runs ``pytest -n 2 --dist loadgroup``, pytest-xdist): every test gets
-an ``xdist_group``, so a group runs whole on one worker, one test after another. The files whose
+Two processes (``make test`` runs ``pytest -n 2 --dist loadgroup``, pytest-xdist): every test is in
+a group (pytest_xdist_make_scheduler below), and a group runs whole on one worker, one test after
+another. The files whose
 tests run in real time (the wall clock, real ptys and sockets, MAVProxy, `hil run`) share ONE
 group, so no two of them ever run beside each other; every other file is a group of its own, so
 its module-scoped fixtures are made once. The files that share the session's ``default_runs``
@@ -19,10 +20,13 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 
 REAL_TIME_FILES = frozenset({
-    "test_boat", "test_viewers", "test_groundstation", "test_run_alarms", "test_log_survives",
-    "test_replay", "test_devices", "test_mavlink", "test_rover_link", "test_transport",
-    "test_bench_probe"})
+    "test_boat", "test_viewers", "test_groundstation", "test_run_alarms", "test_replay",
+    "test_devices", "test_mavlink", "test_rover_link", "test_transport", "test_bench_probe",
+    "test_logprocess"})
 """Files with tests that run against the wall clock: never two of them at once (one xdist group)."""
+REAL_TIME_TESTS = frozenset({
+    "test_log_survives.py::test_run_killed_with_sigkill_loses_at_most_a_second_and_never_an_earlier_log"})
+"""Real-time tests in files whose other tests are not (file::function): in the real-time group."""
 SHARED_GROUPS = {"test_lockstep": "default-runs", "test_map_messages": "default-runs"}
 """Files that share a session fixture: one group, so the fixture is made on one worker only."""
 
@@ -34,9 +38,28 @@ def xdist_group_of(name: str) -> str:
     return SHARED_GROUPS.get(name, name)
 
 
-def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    for item in items:
-        item.add_marker(pytest.mark.xdist_group(xdist_group_of(item.path.stem)))
+def xdist_group_of_test(nodeid: str) -> str:
+    """The group of a test by its id (tests/test_x.py::test_y[param])."""
+    path, _, name = nodeid.partition("::")
+    file_name = path.rsplit("/", 1)[-1]
+    if f"{file_name}::{name.split('[', 1)[0]}" in REAL_TIME_TESTS:
+        return "real-time"
+    return xdist_group_of(file_name.removesuffix(".py"))
+
+
+def pytest_xdist_make_scheduler(config: pytest.Config, log):
+    """With --dist loadgroup: xdist's scope scheduling, a scope being the group above. (xdist 3.8
+    reads xdist_group marks by renaming the test ids, which pytest 9 no longer lets it do, so
+    the groups are given to the scheduler directly.)"""
+    if config.getvalue("dist") != "loadgroup":
+        return None
+    from xdist.scheduler import LoadScopeScheduling
+
+    class GroupScheduling(LoadScopeScheduling):
+        def _split_scope(self, nodeid: str) -> str:
+            return xdist_group_of_test(nodeid)
+
+    return GroupScheduling(config, log)
 
 
 @pytest.fixture(scope="session")
