@@ -94,6 +94,14 @@ with LogProcess(sys.argv[1]) as log:
 """
 
 
+def as_from_a_shell() -> None:
+    """In the caller before it starts: Ctrl-C at its default and no signal blocked, as a shell
+    starts a program, whatever the test's own process was left with (a pytest-xdist worker that
+    had run other tests started it with SIGINT not acted on, and it paused for good)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_SETMASK, [])
+
+
 @pytest.mark.parametrize("signal_name", ["SIGINT", "SIGKILL"])
 def test_the_file_is_finished_when_the_caller_is_interrupted_or_killed(tmp_path, signal_name):
     """Ctrl-C: the caller closes the log on its way out. SIGKILL: the child, in a session of its
@@ -102,7 +110,8 @@ def test_the_file_is_finished_when_the_caller_is_interrupted_or_killed(tmp_path,
     script.write_text(CALLER)
     log_path = tmp_path / "run.mcap"
     done = subprocess.run([sys.executable, str(script), str(log_path), signal_name],
-                          capture_output=True, text=True, timeout=60, start_new_session=True)
+                          capture_output=True, text=True, timeout=60, start_new_session=True,
+                          preexec_fn=as_from_a_shell)
     assert done.returncode == -getattr(signal, signal_name), done.stderr   # died of it
     def finished() -> bool:
         try:
