@@ -85,7 +85,7 @@ class Environment:
     current_time_constant_s: Annotated[float, Range(0.0, 86400.0, "a time constant", exclusive_minimum=True)] = 300.0
     wave_sway_sigma_n: Annotated[float, Range(0.0, 1e6, "a standard deviation of a force or moment")] = 0.0
     wave_yaw_sigma_nm: Annotated[float, Range(0.0, 1e6, "a standard deviation of a force or moment")] = 0.0
-    wave_peak_period_s: Annotated[float, Range(0.0, 86400.0, "a time constant", exclusive_minimum=True)] = 1.25
+    wave_peak_period_s: Annotated[float, Range(0.1, 30.0, "a wave's peak period: from capillary-gravity ripples, 0.1 s, to ocean swell")] = 1.25
     wave_damping_ratio: Annotated[float, Range(0.0, 10.0, "a damping ratio", exclusive_minimum=True)] = 0.1
     drift_sway_sigma_n: Annotated[float, Range(0.0, 1e6, "a standard deviation of a force or moment")] = 0.0
     drift_yaw_sigma_nm: Annotated[float, Range(0.0, 1e6, "a standard deviation of a force or moment")] = 0.0

@@ -122,16 +122,24 @@ class _WaveResponse:
         self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
     def _discrete(self, h: float) -> tuple[np.ndarray, np.ndarray]:
-        """Φ and the Cholesky factor of Q_d (Van Loan) of the filter normalised to std(ξ') = 1."""
+        """Φ = e^{Ah} and the Cholesky factor of Q_d of the filter normalised to std(ξ') = 1.
+
+        The white-noise intensity 4λω_0 makes the stationary covariance P = diag(1/ω_0², 1), so
+        Q_d = P − Φ P Φᵀ (the discrete Lyapunov equation of a stationary process). Unlike Van
+        Loan's method this needs only e^{Ah} of the stable A, which cannot overflow: with a short
+        peak period, heavy damping and the longest plant step, Van Loan's e^{−Ah} reached e^125
+        and its Q_d was lost to rounding."""
         w0, lam = self.omega, self.damping
         a = np.array([[0.0, 1.0], [-w0 * w0, -2.0 * lam * w0]])
-        intensity = 4.0 * lam * w0  # white-noise intensity that gives var(ξ') = 1
-        g_q_g = np.array([[0.0, 0.0], [0.0, intensity]])
-        van_loan = expm(np.block([[-a, g_q_g], [np.zeros((2, 2)), a.T]]) * h)
-        phi = van_loan[2:, 2:].T
-        q_d = phi @ van_loan[:2, 2:]
+        phi = expm(a * h)
+        stationary = np.diag([1.0 / (w0 * w0), 1.0])
+        q_d = stationary - phi @ stationary @ phi.T
         q_d = 0.5 * (q_d + q_d.T)
-        return phi, np.linalg.cholesky(q_d + 1e-15 * np.eye(2))
+        try:
+            return phi, np.linalg.cholesky(q_d + 1e-15 * np.eye(2))
+        except np.linalg.LinAlgError:  # rounding left Q_d a hair short of definite: its square root
+            values, vectors = np.linalg.eigh(q_d)
+            return phi, vectors * np.sqrt(np.clip(values, 0.0, None))
 
     def advance(self, h: float, noise: tuple[float, float]) -> float:
         matrices = self._cache.get(h)

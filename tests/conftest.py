@@ -22,7 +22,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 REAL_TIME_FILES = frozenset({
     "test_boat", "test_viewers", "test_groundstation", "test_run_alarms", "test_replay",
     "test_devices", "test_mavlink", "test_rover_link", "test_transport", "test_bench_probe",
-    "test_logprocess"})
+    "test_logprocess", "test_actuator_alarms", "test_sitl_alarms"})
 """Files with tests that run against the wall clock: never two of them at once (one xdist group)."""
 REAL_TIME_TESTS = frozenset({
     "test_log_survives.py::test_run_killed_with_sigkill_loses_at_most_a_second_and_never_an_earlier_log"})

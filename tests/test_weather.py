@@ -110,3 +110,31 @@ def test_lake_mission_loads_by_name_and_bad_weather_is_one_line(tmp_path):
     bad.write_text(text)
     with pytest.raises(ConfigError, match="gust_sigma_m_s"):
         load_mission(bad)
+
+
+@pytest.mark.parametrize("peak_period_s", [0.1, 1.25, 30.0])
+@pytest.mark.parametrize("damping", [1e-300, 0.1, 10.0])
+@pytest.mark.parametrize("step_s", [1e-4, 0.05, 0.1])
+def test_the_wave_filter_keeps_its_variance_across_its_ranges(peak_period_s, damping, step_s):
+    """Every peak period and damping ratio a mission may give, at every plant step: the discrete
+    filter holds the stationary covariance P = diag(1/ω_0², 1) (Φ P Φᵀ + Q_d = P) with finite
+    numbers. (Van Loan's method, used before, overflowed at a 0.1 s period, damping 10 and a 0.1 s
+    step; a period of 5e-324 s, then inside the range, made the boat's position NaN.)"""
+    from sim.weather import _WaveResponse
+
+    wave = _WaveResponse(1.0, peak_period_s, damping, np.zeros(2))
+    phi, factor = wave._discrete(step_s)
+    assert np.all(np.isfinite(phi)) and np.all(np.isfinite(factor))
+    stationary = np.diag([1.0 / wave.omega ** 2, 1.0])
+    assert phi @ stationary @ phi.T + factor @ factor.T == pytest.approx(stationary, abs=1e-12 * stationary.max())
+
+
+@pytest.mark.parametrize("period", ["5e-324", "0.05", "31.0"])
+def test_a_wave_period_outside_its_range_is_refused(tmp_path, period):
+    text = bundled_mission_path("silm-lake").read_text().replace(
+        "wave_peak_period_s = 3.0", f"wave_peak_period_s = {period}")
+    assert f"wave_peak_period_s = {period}" in text
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text)
+    with pytest.raises(ConfigError, match="wave_peak_period_s"):
+        load_mission(bad)
