@@ -81,7 +81,7 @@ from drivers.transport import LineReader
 from hil.config.devices import Devices
 from hil.run.groundstation import GroundStationFeed
 from hil.run.intake import Intake
-from hil.log.contract import DEVICE_RUN_TOPICS
+from hil.log.contract import DEVICE_RUN_TOPICS, MAVLINK_PREFIXES
 from hil.log.live import LiveError, Tee
 from hil.log.liveprocess import LiveProcess
 from hil.log.mcaplog import McapLog
@@ -107,6 +107,18 @@ LINK_ALARMS = {"disarmed": "actuator.disarmed", "wrong_mode": "actuator.wrong_mo
                "second_vehicle": "actuator.second_vehicle"}
 """The actuator link's alarms (drivers.mavlink_link.ALARMS) that the step's alarm matrix observes, by
 the matrix's name (link_lost comes from mavlink.link_lost; the feedback alarms are the step's own)."""
+
+
+LIVE_MAVLINK_TYPES = ("HEARTBEAT", "RC_CHANNELS_OVERRIDE", "COMMAND_LONG", "SET_ACTUATOR_CONTROL_TARGET",
+                      "PARAM_REQUEST_READ", "SERVO_OUTPUT_RAW", "ACTUATOR_OUTPUT_STATUS", "COMMAND_ACK",
+                      "PARAM_VALUE", "STATUSTEXT")
+"""MAVLink types the actuator link sends, and those ArduPilot Rover and the stand-in vehicle answer
+with: their /mavlink/in/<TYPE> and /mavlink/out/<TYPE> channels are advertised to the live view from
+the start. foxglove-sdk 0.30.3 refuses a viewer's subscription to a channel created while the viewer
+is connected ("Unknown channel ID"), for good, once in a few runs; a type outside this list is
+still served, created when it first arrives."""
+LIVE_TOPICS = DEVICE_RUN_TOPICS + tuple(prefix + name for prefix in MAVLINK_PREFIXES
+                                        for name in LIVE_MAVLINK_TYPES)
 
 
 def epoch_ns_at(monotonic_s: float) -> int:
@@ -547,7 +559,7 @@ class BoatRun:
                                      fsync_period_s=durability.fsync_period_s)
         if self.live is not None:  # served by the writer thread, never the loop's (hil/log/live.py)
             try:
-                server = LiveProcess(*self.live, epoch_ns=epoch_ns, topics=DEVICE_RUN_TOPICS)
+                server = LiveProcess(*self.live, epoch_ns=epoch_ns, topics=LIVE_TOPICS)
             except LiveError:
                 log.close()
                 raise
