@@ -15,14 +15,14 @@ OUTDIR/sitl_disarm.json (the observer's arming changes, epoch s). Exit status 0 
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-from bench.sitl_rover import DEVICES, ROOT, hil_run, start_sitl, wait_for_commands
+from bench.sitl_rover import (DEVICES, hil_run, start_sitl, start_standins,
+                               stop_standins_and_sitl, wait_for_commands)
 from support import SHORT_LEG_MISSION
 
 MAV_CMD_COMPONENT_ARM_DISARM = 400
@@ -42,12 +42,7 @@ def main(outdir: Path) -> int:
         devices.write_text(DEVICES.format(dgps=10610, gyro=10611, timeout=2.0))
         mission = outdir / "short-leg.toml"
         mission.write_text(SHORT_LEG_MISSION)
-        env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
-        standins = subprocess.Popen([sys.executable, "-m", "hil.cli", "devices", "--devices",
-                                     str(devices), "--only", "dgps,gyro", "--until-stdin-closes"],
-                                    cwd=ROOT, env=env, stdin=subprocess.PIPE,
-                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        time.sleep(3.0)
+        standins = start_standins(devices)
         run = hil_run(mission, devices, outdir / "disarm.mcap", 120.0)
         wait_for_commands(observer, run)
         time.sleep(2.0)
@@ -74,12 +69,7 @@ def main(outdir: Path) -> int:
         if run is not None and run.poll() is None:
             run.kill()
             run.wait()
-        if standins is not None:
-            standins.stdin.close()
-            standins.wait(30)
-        if sitl.poll() is None:
-            sitl.kill()
-            sitl.wait()
+        stop_standins_and_sitl(standins, sitl)
     return 0
 
 

@@ -4,7 +4,8 @@ from __future__ import annotations
 import socket
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 
 def wait_until(predicate: Callable[[], object], what: str, timeout_s: float = 20.0) -> None:
@@ -15,6 +16,34 @@ def wait_until(predicate: Callable[[], object], what: str, timeout_s: float = 20
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
         time.sleep(0.01)
+
+
+@contextmanager
+def standins_running(mission, plan) -> Iterator:
+    """hil.run.standins.StandinDevices of plan started, their plant sailing in a thread of its own;
+    on the way out they are closed and the plant's thread is joined."""
+    from hil.run.standins import StandinDevices
+
+    standins = StandinDevices(mission, plan)
+    standins.start()
+    plant = threading.Thread(target=standins.run, kwargs={"manage_gc": False}, daemon=True)
+    plant.start()
+    try:
+        yield standins
+    finally:
+        standins.close()
+        plant.join(5.0)
+
+
+def run_beside(boat, operator: Callable[[], None], duration_s: float, join_s: float = 30.0):
+    """boat.run(duration_s=...) while operator() acts on the run from a thread of its own (given
+    join_s to finish once the run has ended); the run's result."""
+    thread = threading.Thread(target=operator, daemon=True)
+    thread.start()
+    try:
+        return boat.run(duration_s=duration_s)
+    finally:
+        thread.join(join_s)
 
 
 def free_port(kind: int) -> int:

@@ -11,7 +11,6 @@ Nothing here asserts how fast anything ran; every wait has a deadline (tests/sup
 from __future__ import annotations
 
 import socket
-import threading
 import time
 from pathlib import Path
 
@@ -22,8 +21,8 @@ from hil.config.devices import devices_toml, load_devices
 from hil.config.mission import load_mission
 from hil.replay.gateway import load_recorded, replay_gateway
 from hil.run.boat import BoatRun
-from hil.run.standins import StandinDevices, plan_from_devices
-from support import SHORT_LEG_MISSION, free_port, wait_until
+from hil.run.standins import plan_from_devices
+from support import SHORT_LEG_MISSION, free_port, run_beside, standins_running, wait_until
 
 ROVER_HOLD = 4        # an ArduPilot Rover mode that ignores RC overrides
 MANUAL = 0
@@ -41,46 +40,36 @@ def disarmed_run(tmp_path_factory):
                                          f"udpout:127.0.0.1:{free_port(socket.SOCK_DGRAM)}",
                                          realtime_priority=0))
     devices = load_devices(devices_path)
-    standins = StandinDevices(mission, plan_from_devices(devices))
-    standins.start()
-    plant = threading.Thread(target=standins.run, kwargs={"manage_gc": False}, daemon=True)
-    plant.start()
-    boat = BoatRun(mission, devices, workdir / "disarmed.mcap", mode="test")
-    done: list[str] = []
-    failure: list[BaseException] = []
+    with standins_running(mission, plan_from_devices(devices)) as standins:
+        boat = BoatRun(mission, devices, workdir / "disarmed.mcap", mode="test")
+        done: list[str] = []
+        failure: list[BaseException] = []
 
-    def operator() -> None:
-        vehicle = standins.vehicle
-        try:
-            wait_until(lambda: boat.status().leg is not None and boat.status().mode == "normal",
-                       "the gateway on track control")
-            time.sleep(2.0)
-            for name, refuse, accept in (("actuator.disarmed", vehicle.disarm, vehicle.arm),
-                                         ("actuator.wrong_mode", lambda: vehicle.set_mode(ROVER_HOLD),
-                                          lambda: vehicle.set_mode(MANUAL))):
-                refuse()
-                wait_until(lambda: boat.status().mode == "stop", f"{name}: stop")
-                time.sleep(3.5)  # the rudder command back at midships at the gear's rate
-                accept()
-                wait_until(lambda: name not in boat.status().alarms, f"{name} cleared")
-                time.sleep(0.5)  # awaiting the acknowledgement, still stopped
-                boat.acknowledge("test operator")
-                wait_until(lambda: boat.status().mode == "normal", f"{name}: track control again")
-                time.sleep(1.5)
-                done.append(name)
-        except BaseException as exc:  # noqa: BLE001 - reported by the fixture
-            failure.append(exc)
-        finally:
-            boat.stop("test done")
+        def operator() -> None:
+            vehicle = standins.vehicle
+            try:
+                wait_until(lambda: boat.status().leg is not None and boat.status().mode == "normal",
+                           "the gateway on track control")
+                time.sleep(2.0)
+                for name, refuse, accept in (("actuator.disarmed", vehicle.disarm, vehicle.arm),
+                                             ("actuator.wrong_mode", lambda: vehicle.set_mode(ROVER_HOLD),
+                                              lambda: vehicle.set_mode(MANUAL))):
+                    refuse()
+                    wait_until(lambda: boat.status().mode == "stop", f"{name}: stop")
+                    time.sleep(3.5)  # the rudder command back at midships at the gear's rate
+                    accept()
+                    wait_until(lambda: name not in boat.status().alarms, f"{name} cleared")
+                    time.sleep(0.5)  # awaiting the acknowledgement, still stopped
+                    boat.acknowledge("test operator")
+                    wait_until(lambda: boat.status().mode == "normal", f"{name}: track control again")
+                    time.sleep(1.5)
+                    done.append(name)
+            except BaseException as exc:  # noqa: BLE001 - reported by the fixture
+                failure.append(exc)
+            finally:
+                boat.stop("test done")
 
-    thread = threading.Thread(target=operator, daemon=True)
-    thread.start()
-    try:
-        result = boat.run(duration_s=90.0)
-    finally:
-        thread.join(30.0)
-        standins.close()
-        plant.join(5.0)
+        result = run_beside(boat, operator, 90.0)
     if failure:
         raise failure[0]
     assert done == ["actuator.disarmed", "actuator.wrong_mode"]

@@ -14,7 +14,6 @@ import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 from collections import Counter
 from pathlib import Path
@@ -30,8 +29,8 @@ from hil.run.lockstep import run_lockstep
 from hil.log.mcaplog import read_messages
 from hil.config.mission import load_mission
 from hil.report.run_report import load_run, summarize
-from hil.run.standins import StandinDevices, plan_from_devices
-from support import SHORT_LEG_MISSION, wait_until
+from hil.run.standins import plan_from_devices
+from support import SHORT_LEG_MISSION, run_beside, standins_running, wait_until
 
 SAIL_SECONDS = 30.0
 WAIT_S = 120.0  # deadline for a subprocess that should take about SAIL_SECONDS + 5 s
@@ -113,28 +112,18 @@ def test_unplugging_a_pty_mid_run_never_stops_the_loop(tmp_path):
     gateway's failsafe events are logged in order."""
     mission = load_mission(_write(tmp_path / "m.toml", MISSION))
     devices = load_devices(write_devices(tmp_path, free_udp_port()))
-    standins = StandinDevices(mission, plan_from_devices(devices))
-    standins.start()
-    plant = threading.Thread(target=standins.run, kwargs={"manage_gc": False}, daemon=True)
-    plant.start()
-    boat = BoatRun(mission, devices, tmp_path / "unplug.mcap", mode="test")
-    unplugged_at: list[float] = []
+    with standins_running(mission, plan_from_devices(devices)) as standins:
+        boat = BoatRun(mission, devices, tmp_path / "unplug.mcap", mode="test")
+        unplugged_at: list[float] = []
 
-    def unplug_and_replug() -> None:
-        wait_until(lambda: boat.status().leg is not None, "the gateway estimating")
-        standins.unplug("dgps")
-        unplugged_at.append(boat.run_clock())
-        time.sleep(1.0)
-        standins.replug("dgps")
+        def unplug_and_replug() -> None:
+            wait_until(lambda: boat.status().leg is not None, "the gateway estimating")
+            standins.unplug("dgps")
+            unplugged_at.append(boat.run_clock())
+            time.sleep(1.0)
+            standins.replug("dgps")
 
-    operator = threading.Thread(target=unplug_and_replug, daemon=True)
-    operator.start()
-    try:
-        result = boat.run(duration_s=8.0)
-    finally:
-        operator.join(25.0)
-        standins.close()
-        plant.join(5.0)
+        result = run_beside(boat, unplug_and_replug, 8.0, join_s=25.0)
     assert unplugged_at, "the pty was never unplugged"
     names = [name for _, name, _ in events(result.log_path)]
     sequence = [n for n in names if n in ("dgps.lost", "failsafe.transport_lost", "dgps.reopened",

@@ -31,8 +31,8 @@ from hil.core.records import Record, event
 from hil.log.mcaplog import read_messages
 from hil.run.boat import BoatRun
 from hil.run.groundstation import GroundStationFeed, is_alarm_event, statustext_of
-from hil.run.standins import StandinDevices, plan_from_devices
-from support import SHORT_LEG_MISSION, free_port, wait_until
+from hil.run.standins import plan_from_devices
+from support import SHORT_LEG_MISSION, free_port, run_beside, standins_running, wait_until
 
 MAVPROXY = shutil.which("mavproxy.py", path=os.path.dirname(sys.executable)) or shutil.which("mavproxy.py")
 needs_mavproxy = pytest.mark.skipif(MAVPROXY is None, reason="MAVProxy is not installed")
@@ -242,27 +242,20 @@ def test_every_alarm_of_a_run_reaches_mavproxy_behind_the_autopilot_link(tmp_pat
     devices = load_devices(tmp_path / "devices.toml")
     plan = dataclasses.replace(plan_from_devices(devices), vehicle_url=f"udpin:127.0.0.1:{vehicle_port}")
     gcs = MavProxy(tmp_path, gateway_port, out_port=vehicle_port)
-    standins = StandinDevices(mission, plan)
-    standins.start()
-    plant = threading.Thread(target=standins.run, kwargs={"manage_gc": False}, daemon=True)
-    plant.start()
-    boat = BoatRun(mission, devices, tmp_path / "run.mcap", mode="test")
-
-    def unplug_and_replug() -> None:
-        wait_until(lambda: boat.status().leg is not None, "the gateway estimating", timeout_s=30.0)
-        standins.unplug("dgps")
-        time.sleep(5.5)
-        standins.replug("dgps")
-
-    operator = threading.Thread(target=unplug_and_replug, daemon=True)
-    operator.start()
     try:
-        result = boat.run(duration_s=16.0)
-        time.sleep(1.0)   # the last datagrams through MAVProxy into its log
+        with standins_running(mission, plan) as standins:
+            boat = BoatRun(mission, devices, tmp_path / "run.mcap", mode="test")
+
+            def unplug_and_replug() -> None:
+                wait_until(lambda: boat.status().leg is not None, "the gateway estimating",
+                           timeout_s=30.0)
+                standins.unplug("dgps")
+                time.sleep(5.5)
+                standins.replug("dgps")
+
+            result = run_beside(boat, unplug_and_replug, 16.0)
+            time.sleep(1.0)   # the last datagrams through MAVProxy into its log
     finally:
-        operator.join(30.0)
-        standins.close()
-        plant.join(5.0)
         gcs.stop()
 
     records = [Record("/events", t * 1e-9, m) for _, t, m in read_messages(result.log_path, ["/events"])]

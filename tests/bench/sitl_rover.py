@@ -233,6 +233,28 @@ def start_sitl(scratch: Path) -> tuple[subprocess.Popen, Observer]:
     return sitl, observer
 
 
+def start_standins(devices: Path) -> subprocess.Popen:
+    """The DGPS and gyro stand-ins of the devices file (``hil devices --only dgps,gyro``), until
+    their stdin closes; given 3 s to open their ports."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
+    standins = subprocess.Popen([sys.executable, "-m", "hil.cli", "devices", "--devices",
+                                 str(devices), "--only", "dgps,gyro", "--until-stdin-closes"],
+                                cwd=ROOT, env=env, stdin=subprocess.PIPE,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(3.0)
+    return standins
+
+
+def stop_standins_and_sitl(standins: subprocess.Popen | None, sitl: subprocess.Popen) -> None:
+    """Close the stand-ins (their stdin) and kill SITL, waiting for both."""
+    if standins is not None:
+        standins.stdin.close()
+        standins.wait(30)
+    if sitl.poll() is None:
+        sitl.kill()
+        sitl.wait()
+
+
 def wait_for_commands(observer: Observer, run: subprocess.Popen, timeout_s: float = 120.0) -> None:
     """Until the gateway's propeller command shows on the servo outputs (it is connected)."""
     deadline = time.time() + timeout_s
@@ -251,12 +273,7 @@ def inside(args: argparse.Namespace) -> dict:
     try:
         devices = scratch / "sitl.devices.toml"
         devices.write_text(DEVICES.format(dgps=10610, gyro=10611, timeout=LINK_TIMEOUT_S))
-        env = dict(os.environ, PYTHONPATH=str(ROOT))
-        standins = subprocess.Popen([sys.executable, "-m", "hil.cli", "devices", "--devices",
-                                     str(devices), "--only", "dgps,gyro", "--until-stdin-closes"],
-                                    cwd=ROOT, env=env, stdin=subprocess.PIPE,
-                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        time.sleep(3.0)
+        standins = start_standins(devices)
         rows, rates, trims, mismatches = [], [], [], []
         for i, (amplitude, speed) in enumerate(SWEEP):
             mission = scratch / f"step{i}.toml"
@@ -332,12 +349,7 @@ def inside(args: argparse.Namespace) -> dict:
         result["link_timeout_s"] = LINK_TIMEOUT_S
         result["load_average_end"] = os.getloadavg()
     finally:
-        if standins is not None:
-            standins.stdin.close()
-            standins.wait(30)
-        if sitl.poll() is None:
-            sitl.kill()
-            sitl.wait()
+        stop_standins_and_sitl(standins, sitl)
     return result
 
 
