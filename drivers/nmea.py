@@ -68,13 +68,13 @@ import math
 import re
 from collections import Counter
 from dataclasses import dataclass
-from functools import lru_cache, reduce
+from functools import lru_cache, partial, reduce
 from operator import xor
 from types import SimpleNamespace
 from typing import Any, Callable
 
 from pynmeagps import NMEAMessage
-from pynmeagps.nmeatypes_core import DM, DT, LAD, LND, TM
+from pynmeagps.nmeatypes_core import CH, DE, DM, DT, HX, IN, LAD, LND, QS, ST, TM
 from pynmeagps.nmeatypes_get import NMEA_PAYLOADS_GET
 
 from drivers.lines import MAX_SENTENCE_BYTES
@@ -109,7 +109,10 @@ THS_MODES = "AEMSV"
 """THS mode indicator: Autonomous, Estimated (dead reckoning), Manual input, Simulator, V invalid."""
 
 _HEADER = re.compile(r"[A-Z0-9]{5}")
-_CHECKSUM = re.compile(r"[0-9A-Fa-f]{2}")
+_CHECKSUM_VALUES = {f"{high}{low}": int(f"{high}{low}", 16)
+                    for high in "0123456789ABCDEFabcdef" for low in "0123456789ABCDEFabcdef"}
+"""Every two-hex-digit checksum field (either case) and its value: one lookup checks the form and
+reads the number (a regex and int() cost five times as much, and decoding runs every tick)."""
 
 
 class _Rejected(Exception):
@@ -193,9 +196,7 @@ def _checked_frame(data: bytes) -> tuple[str, str]:
     star = text.find("*")
     if star < 0:
         raise _Rejected("no checksum")
-    if star != len(text) - 3 or not _CHECKSUM.fullmatch(text, star + 1):
-        raise _Rejected("bad checksum")
-    if int(text[star + 1:], 16) != nmea_checksum(data[1:star]):
+    if star != len(text) - 3 or _CHECKSUM_VALUES.get(text[star + 1:]) != nmea_checksum(data[1:star]):
         raise _Rejected("bad checksum")
     header, _, payload = text[1:star].partition(",")
     return header, payload
@@ -240,21 +241,23 @@ def typed_fields(kind: str, fields: list[str]) -> TypedFields:
 
     Why not ``NMEAReader.parse`` itself: it builds an immutable NMEAMessage whose per-attribute
     bookkeeping costs three to seven times the conversions (GGA 156 µs against 44 µs, THS 37 against
-    5); lockstep decodes two sentences every 0.1 s tick. tests/test_nmea.py checks, on every
+    5); lockstep decodes two sentences every 0.1 s tick. tests/test_nmea_fields.py checks, on every
     sentence of the real receivers' corpus and on generated ones, that both give the same values
     and refuse the same fields.
 
     Raises one of ``_TYPE_ERRORS`` for a field pynmeagps cannot read as its type."""
     typed = TypedFields()
     values = typed.__dict__
-    for (name, field_type), text in zip(NMEA_PAYLOADS_GET[kind].items(), fields):
-        value = _str2val(text, field_type)
-        values[name] = value
-        # pynmeagps signs the magnitude by the hemisphere letter that follows it
-        if field_type == LND and isinstance(values.get("lon"), (int, float)):
-            values["lon"] = -abs(values["lon"]) if value == "W" else abs(values["lon"])
-        elif field_type == LAD and isinstance(values.get("lat"), (int, float)):
-            values["lat"] = -abs(values["lat"]) if value == "S" else abs(values["lat"])
+    for (name, field_type, convert), text in zip(_LAYOUTS[kind], fields):
+        if convert is None:
+            values[name] = text
+            # pynmeagps signs the magnitude by the hemisphere letter that follows it
+            if field_type == LND and isinstance(values.get("lon"), (int, float)):
+                values["lon"] = -abs(values["lon"]) if text == "W" else abs(values["lon"])
+            elif field_type == LAD and isinstance(values.get("lat"), (int, float)):
+                values["lat"] = -abs(values["lat"]) if text == "S" else abs(values["lat"])
+        else:
+            values[name] = convert(text)
     return typed
 
 
@@ -266,13 +269,39 @@ def _clock_value(text: str, field_type: str) -> Any:
     return NMEAMessage.str2val(text, field_type)
 
 
-def _str2val(text: str, field_type: str) -> Any:
-    if field_type in _CLOCK_TYPES:
-        return _clock_value(text, field_type)
-    return NMEAMessage.str2val(text, field_type)
+def _decimal(text: str) -> float | str:
+    """``NMEAMessage.str2val(text, DE)``: float, an empty field left as ""."""
+    return float(text) if text != "" else text
 
 
-_CLOCK_TYPES = (TM, DT, DM)
+def _integer(text: str) -> int | str:
+    """``NMEAMessage.str2val(text, IN)``: int, an empty field left as ""."""
+    return int(text) if text != "" else text
+
+
+def _converter(field_type: str) -> Callable[[str], Any] | None:
+    """The conversion ``NMEAMessage.str2val`` applies to a field of field_type, chosen once per
+    layout instead of by its chain of comparisons for every field: None for the types it leaves as
+    text, its two one-liners for decimals and integers, the cached clock conversion for times and
+    dates, and str2val itself for the rest ((d)ddmm.mm, and any type it refuses)."""
+    if field_type in _AS_TEXT:
+        return None
+    if field_type == DE:
+        return _decimal
+    if field_type == IN:
+        return _integer
+    if field_type in (TM, DT, DM):
+        return partial(_clock_value, field_type=field_type)
+    return partial(NMEAMessage.str2val, att=field_type)
+
+
+_AS_TEXT = (CH, ST, LAD, LND, QS, HX)
+"""The field types ``NMEAMessage.str2val`` returns unchanged."""
+
+_LAYOUTS = {kind: tuple((name, field_type, _converter(field_type))
+                        for name, field_type in NMEA_PAYLOADS_GET[kind].items())
+            for kind in SENTENCE_TYPES}
+"""Per decoded type: pynmeagps's payload definition as (attribute, field type, converter)."""
 
 
 def _present(value: Any) -> bool:

@@ -346,13 +346,14 @@ class AlarmMatrix:
 
     # -- raising and clearing ------------------------------------------------------------------
     def _set(self, t_s: float, name: str, active: bool, cause: str = "") -> None:
-        kind = ALARMS[name]
         if active and name not in self.active:
+            kind = ALARMS[name]
             self.active[name] = (t_s, cause)
             if kind.action is not None:
                 self._unacknowledged.add(name)
             self._pending.append(event(t_s, kind.level, f"alarm.{name}", f"{kind.text}: {cause}"))
         elif not active and name in self.active:
+            kind = ALARMS[name]
             raised_s, _ = self.active.pop(name)
             self._pending.append(event(t_s, "info", f"alarm.{name}.cleared",
                                        f"{kind.text} cleared after {t_s - raised_s:.2f} s"
@@ -365,11 +366,11 @@ class AlarmMatrix:
         n = self.settings.fix_clear_count
         self._last_fix_s = t_s
         self._fixes_in_row += 1
-        if self._fixes_in_row >= n:
+        if self._fixes_in_row >= n and "position.no_fix" in self.active:
             self._set(t_s, "position.no_fix", False, f"{self._fixes_in_row} fixes in a row")
         if quality in self._accepted_qualities:
             self._good_quality_in_row += 1
-            if self._good_quality_in_row >= n:
+            if self._good_quality_in_row >= n and "position.degraded" in self.active:
                 self._set(t_s, "position.degraded", False,
                           f"{self._good_quality_in_row} fixes of quality {self.settings.fix_qualities}")
             return True
@@ -393,7 +394,7 @@ class AlarmMatrix:
         """A fix went into the filter."""
         self._refused_in_row = 0
         self._used_in_row += 1
-        if self._used_in_row >= self.settings.fix_clear_count:
+        if self._used_in_row >= self.settings.fix_clear_count and "position.refused" in self.active:
             self._set(t_s, "position.refused", False, f"{self._used_in_row} fixes in a row used")
 
     def no_fix_reported(self, t_s: float) -> None:
@@ -473,13 +474,14 @@ class AlarmMatrix:
             self._set(t_s, "track.cross_track", True,
                       f"{cross_track_m:+.1f} m off track (limit {s.cross_track_limit_m:g} m), "
                       f"not closing for {s.cross_track_s:g} s")
-        elif abs(cross_track_m) < 0.8 * s.cross_track_limit_m:
+        elif abs(cross_track_m) < 0.8 * s.cross_track_limit_m and "track.cross_track" in self.active:
             self._set(t_s, "track.cross_track", False, f"{cross_track_m:+.1f} m off track")
         if self._course.exceeded(t_s, abs(course_difference_deg)):
             self._set(t_s, "track.course_difference", True,
                       f"heading {course_difference_deg:+.1f}° off the track course (limit "
                       f"{s.course_difference_limit_deg:g}°), not closing for {s.course_difference_s:g} s")
-        elif abs(course_difference_deg) < 0.8 * s.course_difference_limit_deg:
+        elif (abs(course_difference_deg) < 0.8 * s.course_difference_limit_deg
+              and "track.course_difference" in self.active):
             self._set(t_s, "track.course_difference", False,
                       f"{course_difference_deg:+.1f}° off the track course")
 
@@ -525,13 +527,16 @@ class AlarmMatrix:
             self._set(t_s, "actuator.link_lost", False, "feedback again")
         for name in OBSERVED_ONLY:
             cause = self._external.get(name)
-            self._set(t_s, name, cause is not None, cause or "")
+            if (cause is not None) != (name in self.active):
+                self._set(t_s, name, cause is not None, cause or "")
         self._choose_action(t_s)
         records, self._pending = self._pending, []
         return self.action, records
 
     def _log_observations(self, t_s: float) -> None:
         """An /events record for each observation that appeared or went since the last update."""
+        if not self._external and not self._observed:
+            return  # nothing was ever observed (every tick of most runs)
         for name in EXTERNAL_ALARMS:
             cause = self._external.get(name)
             if (cause is not None) == (name in self._observed):
