@@ -115,6 +115,10 @@ class _StateFeedbackTrackController:
         if not rudder_limit_deg > 0.0:
             raise ValueError(f"rudder limit must be > 0, got {rudder_limit_deg}")
         self.feedback = np.asarray(feedback, dtype=float)
+        # the tick's product on plain floats: a 5-vector through numpy costs more than the sum
+        # (the same left-to-right sum numpy gives for five terms)
+        self._gains = tuple(float(k) for k in self.feedback)
+        self._integral_sign = math.copysign(1.0, self._gains[4])
         self.rudder_limit_deg = rudder_limit_deg
         k5 = self.feedback[4]
         self.integral_limit_m_s = rudder_limit_deg / abs(k5) if k5 != 0.0 else math.inf
@@ -125,25 +129,22 @@ class _StateFeedbackTrackController:
         self.cross_track_integral_m_s = 0.0
         self.saturated = False
 
-    def state(self, est: Estimate, guidance: GuidanceOutput) -> np.ndarray:
-        """x over STATE_NAMES."""
-        return np.array([est.v_m_s, est.r_deg_s, wrap_deg(est.psi_deg - guidance.psi_k_deg),
-                         guidance.cross_track_m, self.cross_track_integral_m_s])
-
     def update(self, dt_s: float, est: Estimate, guidance: GuidanceOutput) -> float:
         """Rudder command (deg, + turns the bow to port) for this tick; dt_s (s) ≥ 0 integrates y."""
         if dt_s < 0.0:
             raise ValueError(f"dt must be >= 0, got {dt_s}")
         if guidance.switched:
             self.cross_track_integral_m_s = 0.0
-        unsaturated = float(self.feedback @ self.state(est, guidance))
+        k1, k2, k3, k4, k5 = self._gains  # K · x, x over STATE_NAMES
+        unsaturated = (k1 * est.v_m_s + k2 * est.r_deg_s + k3 * wrap_deg(est.psi_deg - guidance.psi_k_deg)
+                       + k4 * guidance.cross_track_m + k5 * self.cross_track_integral_m_s)
         command = min(max(unsaturated, -self.rudder_limit_deg), self.rudder_limit_deg)
         self.saturated = command != unsaturated
         saturated_sign = math.copysign(1.0, unsaturated) if self.saturated else 0.0
         # the integral's effect on δ has the sign of k5 · y
         self.cross_track_integral_m_s = _conditional_integral(
             self.cross_track_integral_m_s, guidance.cross_track_m, dt_s,
-            saturated_sign * math.copysign(1.0, self.feedback[4]), self.integral_limit_m_s)
+            saturated_sign * self._integral_sign, self.integral_limit_m_s)
         return command
 
 
