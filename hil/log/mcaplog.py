@@ -31,9 +31,9 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 from mcap.reader import make_reader
-from mcap.writer import CompressionType, Writer
 
 from hil.log.json_message import decode_message, encode_message
+from hil.log.mcap_writer import ChunkedMcapWriter
 from hil.log.contract import foxglove_time, schema_for, stamped
 from hil.core.records import Record
 
@@ -72,9 +72,8 @@ class McapLog:
         self._stamped_topics: set[str] = set()
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._stream: BinaryIO = open(self.path, "wb")
-        # chunk_size far above what chunk_s of messages takes: chunks close by log time (below)
-        self._writer = Writer(self._stream, compression=CompressionType.ZSTD,
-                              chunk_size=64 * 1024 * 1024)
+        # chunks close by log time (below); the file is mcap.writer.Writer's (hil/log/mcap_writer.py)
+        self._writer = ChunkedMcapWriter(self._stream)
         self._writer.start(profile="", library=WRITER_LIBRARY)
         self._channels: dict[str, int] = {}
         self._schemas: dict[bytes, int] = {}  # one schema record per schema, shared by its topics
