@@ -135,38 +135,52 @@ class _Schedule:
     def __init__(self, rate_hz: float) -> None:
         self._rate_hz = rate_hz
         self._next_index: int | None = None
+        self._next_s = math.inf  # next_index / rate_hz, kept so a poll between samples costs one compare
 
     def due(self, t_s: float) -> list[float]:
         """Sample instants reached by t_s and not yet taken, in order."""
         if self._next_index is None:
             self._next_index = max(0, math.ceil(t_s * self._rate_hz - _SCHEDULE_TOLERANCE_S))
+            self._next_s = self._next_index / self._rate_hz
         instants = []
-        while self._next_index / self._rate_hz <= t_s + _SCHEDULE_TOLERANCE_S:
-            instants.append(self._next_index / self._rate_hz)
+        while self._next_s <= t_s + _SCHEDULE_TOLERANCE_S:
+            instants.append(self._next_s)
             self._next_index += 1
+            self._next_s = self._next_index / self._rate_hz
         return instants
 
 
 class _Outbox:
-    """Sentences waiting for their emission time."""
+    """Sentences waiting for their emission time, kept in emission order (stable: sentence order kept).
+
+    The latency is constant, so new sentences almost always come after the pending ones; the list is
+    sorted only when they do not. A stable sort at every put gives the same order as one at take.
+    """
 
     def __init__(self) -> None:
         self._pending: list[Sentence] = []
 
     def put(self, t_emit_s: float, sentences: list[bytes]) -> None:
+        in_order = not self._pending or self._pending[-1][0] <= t_emit_s
         self._pending.extend((t_emit_s, sentence) for sentence in sentences)
+        if not in_order:
+            self._pending.sort(key=lambda entry: entry[0])
 
     def take(self, t_s: float) -> list[Sentence]:
-        """Sentences with t_emit_s <= t_s, by emission time (stable: sentence order kept)."""
-        self._pending.sort(key=lambda entry: entry[0])
-        n_due = 0
-        while n_due < len(self._pending) and self._pending[n_due][0] <= t_s + _SCHEDULE_TOLERANCE_S:
+        """Sentences with t_emit_s <= t_s, by emission time."""
+        pending = self._pending
+        if not pending or pending[0][0] > t_s + _SCHEDULE_TOLERANCE_S:
+            return []
+        n_due = 1
+        while n_due < len(pending) and pending[n_due][0] <= t_s + _SCHEDULE_TOLERANCE_S:
             n_due += 1
-        due, self._pending = self._pending[:n_due], self._pending[n_due:]
+        due, self._pending = pending[:n_due], pending[n_due:]
         return due
 
 
 def _in_outage(t_s: float, outages: tuple[tuple[float, float], ...]) -> bool:
+    if not outages:  # the usual case: no generator to build
+        return False
     return any(t_start_s <= t_s < t_end_s for t_start_s, t_end_s in outages)
 
 
