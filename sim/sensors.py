@@ -9,8 +9,9 @@ compares them), formatted here directly because building a pynmeagps message per
 fifth of a lockstep run; the decoder (:mod:`drivers.nmea`) reads them exactly as it reads a real
 receiver's.
 
-Noise is white and Gaussian, drawn from the ``numpy.random.Generator`` given: the same seed and
-the same sequence of polls give the same bytes.
+Noise is white and Gaussian, drawn from the ``numpy.random.Generator`` given (the sensor's own: it
+draws a block ahead, see ``_GaussianNoise``): the same seed and the same sequence of polls give the
+same bytes.
 
 Settings not in the papers (the brief lists the DGPS and gyro accuracy among the lost figures),
 chosen here and kept as settings:
@@ -40,6 +41,7 @@ from datetime import datetime, timedelta, timezone
 
 import numpy as np
 
+from drivers.nmea import nmea_checksum
 from hil.base.ranges import Range
 from hil.base.frames import LocalFrame
 from sim.truth import Truth
@@ -178,6 +180,34 @@ class _Outbox:
         return due
 
 
+class _GaussianNoise:
+    """Zero-mean Gaussian draws N(0, σ²) from a generator's stream of standard normals z.
+
+    numpy's ``Generator.normal(loc, scale)`` is loc + scale · z with z the stream's next standard
+    normal, element by element in order (for a list of scales or a size too). Forming 0.0 + σ · z
+    from z drawn a block at a time gives the same numbers bit for bit (tests/test_sensors.py checks
+    it) without a numpy call per sample: a scalar ``normal`` costs about 2 µs, one with a list of
+    three scales 25 µs, a sensor draws one to five per sample. The generator must be this sensor's
+    own: the block runs ahead of the draws handed out.
+    """
+
+    _BLOCK = 256
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self._rng = rng
+        self._block: list[float] = []
+        self._next = 0
+
+    def normal(self, sigma: float) -> float:
+        """One draw of N(0, sigma²), formed as Generator.normal(0.0, sigma) forms it."""
+        if self._next == len(self._block):
+            self._block = self._rng.standard_normal(self._BLOCK).tolist()
+            self._next = 0
+        z = self._block[self._next]
+        self._next += 1
+        return 0.0 + sigma * z
+
+
 def _in_outage(t_s: float, outages: tuple[tuple[float, float], ...]) -> bool:
     if not outages:  # the usual case: no generator to build
         return False
@@ -195,7 +225,14 @@ def _nmea_time(utc: datetime) -> tuple[str, datetime]:
     """hhmmss.ss rounded to the centisecond, and the rounded instant (for the RMC date)."""
     rounded = utc + timedelta(microseconds=5000)
     rounded = rounded.replace(microsecond=rounded.microsecond // 10000 * 10000)
-    return f"{rounded:%H%M%S}.{rounded.microsecond // 10000:02d}", rounded
+    # the fields formatted directly: strftime costs about 5 µs a call
+    return (f"{rounded.hour:02d}{rounded.minute:02d}{rounded.second:02d}.{rounded.microsecond // 10000:02d}",
+            rounded)
+
+
+def _nmea_date(utc: datetime) -> str:
+    """ddmmyy (as strftime's %d%m%y)."""
+    return f"{utc.day:02d}{utc.month:02d}{utc.year % 100:02d}"
 
 
 def _angle_field(angle_deg: float) -> str:
@@ -228,10 +265,7 @@ def nmea_sentence(talker: str, sentence_type: str, fields: list[str]) -> bytes:
     """$TTSSS,f1,...,fn*HH CR LF with the checksum in upper-case hex (the XOR of the bytes between
     $ and *), as pynmeagps serializes a message of these payload fields."""
     body = ",".join([talker + sentence_type, *fields]).encode("ascii")
-    checksum = 0
-    for byte in body:
-        checksum ^= byte
-    return b"$%s*%02X\r\n" % (body, checksum)
+    return b"$%s*%02X\r\n" % (body, nmea_checksum(body))
 
 
 _RMC_MODE = {1: "A", 2: "D", 4: "R", 5: "F", 6: "E"}
@@ -250,7 +284,7 @@ class DgpsSim:
                  epoch_utc: datetime) -> None:
         self.config = config
         self._frame = frame
-        self._rng = rng
+        self._noise = _GaussianNoise(rng)
         self._epoch_utc = _utc(epoch_utc)
         self._schedule = _Schedule(config.rate_hz)
         self._outbox = _Outbox()
@@ -266,13 +300,14 @@ class DgpsSim:
         time_field, utc = _nmea_time(self._epoch_utc + timedelta(seconds=t_sample_s))
         if _in_outage(t_sample_s, cfg.outages):
             return self._no_fix(time_field, utc)
-        north_err_m, east_err_m, up_err_m = self._rng.normal(
-            0.0, [cfg.sigma_m, cfg.sigma_m, cfg.sigma_altitude_m])
+        noise = self._noise
+        north_err_m, east_err_m = noise.normal(cfg.sigma_m), noise.normal(cfg.sigma_m)
+        up_err_m = noise.normal(cfg.sigma_altitude_m)
         lat_deg, lon_deg = self._frame.to_geodetic(truth.north_m + north_err_m,
                                                    truth.east_m + east_err_m)
         lat_deg, lon_deg = _on_dmm_grid(lat_deg), _on_dmm_grid(lon_deg)
         course_rad = math.radians(truth.course_over_ground_deg)
-        north_vel_err, east_vel_err = self._rng.normal(0.0, cfg.sigma_velocity_m_s, 2)
+        north_vel_err, east_vel_err = noise.normal(cfg.sigma_velocity_m_s), noise.normal(cfg.sigma_velocity_m_s)
         velocity_north_m_s = truth.speed_over_ground_m_s * math.cos(course_rad) + north_vel_err
         velocity_east_m_s = truth.speed_over_ground_m_s * math.sin(course_rad) + east_vel_err
         speed_kn = math.hypot(velocity_north_m_s, velocity_east_m_s) / KNOT_M_S
@@ -286,7 +321,7 @@ class DgpsSim:
             f"{cfg.diff_age_s:.1f}", f"{cfg.diff_station_id:04d}"])
         rmc = nmea_sentence(talker, "RMC", [
             time_field, "A", *position, f"{speed_kn:.3f}", _angle_field(course_deg),
-            f"{utc:%d%m%y}", "", "", _RMC_MODE.get(cfg.quality, "A"), ""])
+            _nmea_date(utc), "", "", _RMC_MODE.get(cfg.quality, "A"), ""])
         gst = nmea_sentence(talker, "GST", [
             time_field, f"{cfg.range_rms_m:.3f}", sigma, sigma, "0.0", sigma, sigma,
             f"{cfg.sigma_altitude_m:.3f}"])
@@ -298,7 +333,7 @@ class DgpsSim:
         gga = nmea_sentence(self.config.talker, "GGA", [
             time_field, "", "", "", "", "0", "00", "99.99", "", "", "", "", "", ""])
         rmc = nmea_sentence(self.config.talker, "RMC", [
-            time_field, "V", "", "", "", "", "", "", f"{utc:%d%m%y}", "", "", "N", ""])
+            time_field, "V", "", "", "", "", "", "", _nmea_date(utc), "", "", "N", ""])
         return [gga, rmc]
 
 
@@ -311,7 +346,7 @@ class GyroSim:
 
     def __init__(self, config: GyroConfig, rng: np.random.Generator, epoch_utc: datetime) -> None:
         self.config = config
-        self._rng = rng
+        self._noise = _GaussianNoise(rng)
         self._epoch_utc = _utc(epoch_utc)
         self._heading_schedule = _Schedule(config.rate_hz)
         self._rot_schedule = _Schedule(config.rot_rate_hz)
@@ -329,7 +364,7 @@ class GyroSim:
         cfg = self.config
         if _in_outage(t_sample_s, cfg.outages):
             return [nmea_sentence(cfg.talker, "THS", ["", "V"])]
-        heading = _angle_field(truth.psi_deg + self._rng.normal(0.0, cfg.sigma_deg))
+        heading = _angle_field(truth.psi_deg + self._noise.normal(cfg.sigma_deg))
         sentences = [nmea_sentence(cfg.talker, "THS", [heading, "A"])]
         if cfg.hdt_every and round(t_sample_s * cfg.rate_hz) % cfg.hdt_every == 0:
             sentences.append(nmea_sentence(cfg.talker, "HDT", [heading, "T"]))
@@ -339,5 +374,5 @@ class GyroSim:
         cfg = self.config
         if _in_outage(t_sample_s, cfg.outages):
             return [nmea_sentence(cfg.talker, "ROT", ["", "V"])]
-        rate_deg_s = truth.r_deg_s + self._rng.normal(0.0, cfg.rot_sigma_deg_s)
+        rate_deg_s = truth.r_deg_s + self._noise.normal(cfg.rot_sigma_deg_s)
         return [nmea_sentence(cfg.talker, "ROT", [f"{rate_deg_s * 60.0:.2f}", "A"])]

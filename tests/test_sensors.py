@@ -14,7 +14,8 @@ from pynmeagps.nmeatypes_core import GET, VALCKSUM, VALMSGID
 from drivers.nmea import NmeaDecoder
 from hil.base.frames import LocalFrame, wrap_deg
 from hil.base.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn
-from sim.sensors import DgpsConfig, DgpsSim, GyroConfig, GyroSim, _on_dmm_grid, _position_fields, nmea_sentence
+from sim.sensors import (DgpsConfig, DgpsSim, GyroConfig, GyroSim, _GaussianNoise, _on_dmm_grid, _position_fields,
+                         nmea_sentence)
 from sim.truth import Truth
 
 # Lake Silm, near 53.6° N, 19.6° E (brief §1: where Blue Lady sails)
@@ -270,6 +271,24 @@ def test_same_seed_same_bytes_other_seed_other_bytes():
         other = run(make(seed=43), duration_s=30.0, step_s=0.05)
         assert first == again
         assert [s for *_, s in first] != [s for *_, s in other]
+
+
+def test_block_drawn_noise_is_numpys_normal_bit_for_bit():
+    """The sensors' noise (standard normals drawn 256 at a time) is the number, bit for bit and
+    sign of zero included, that the per-sample Generator.normal calls it replaced gave: a list of
+    three scales (DGPS position and altitude), a size of 2 (DGPS velocity), scalars (gyro), over
+    several blocks and with σ = 0 among the scales."""
+    sigmas = np.random.default_rng(5).choice([0.0, 1e-300, 0.02, 0.1, 0.5, 1.0, 37.0, 1e300], size=(1000, 4))
+    numpy_normal, block_drawn = np.random.default_rng(2016), _GaussianNoise(np.random.default_rng(2016))
+    expected, drawn = [], []
+    for s_position, s_altitude, s_velocity, s_heading in sigmas.tolist():
+        expected.extend(numpy_normal.normal(0.0, [s_position, s_position, s_altitude]).tolist())
+        expected.extend(numpy_normal.normal(0.0, s_velocity, 2).tolist())
+        expected.append(float(numpy_normal.normal(0.0, s_heading)))
+        drawn.extend(block_drawn.normal(sigma) for sigma in
+                     (s_position, s_position, s_altitude, s_velocity, s_velocity, s_heading))
+    assert len(drawn) > 20 * _GaussianNoise._BLOCK
+    assert [x.hex() for x in drawn] == [x.hex() for x in expected]
 
 
 def test_pynmeagps_and_a_hand_xor_both_accept_every_sentence():
