@@ -157,7 +157,7 @@ class Weather:
     def __init__(self, environment: Environment, rng: np.random.Generator) -> None:
         self.environment = environment
         self._rng = rng
-        self._noise = np.empty((0, _CHANNELS))
+        self._noise: list[list[float]] = []
         self._row = 0
         env = environment
         first = self._draws()  # the stationary initial state of every process
@@ -182,9 +182,12 @@ class Weather:
         self.sample = self._sample(self._wave_sway.sigma * self._wave_sway.state[1],
                                    self._wave_yaw.sigma * self._wave_yaw.state[1])
 
-    def _draws(self) -> np.ndarray:
-        if self._row >= self._noise.shape[0]:
-            self._noise = self._rng.standard_normal((_NOISE_BLOCK, _CHANNELS))
+    def _draws(self) -> list[float]:
+        """The next row of _CHANNELS standard normals, as Python floats: numpy scalars would carry
+        into every process value and from there into the plant's RK4, where each arithmetic
+        operation on one costs several times a float's (the values are the same IEEE doubles)."""
+        if self._row >= len(self._noise):
+            self._noise = self._rng.standard_normal((_NOISE_BLOCK, _CHANNELS)).tolist()
             self._row = 0
         row = self._noise[self._row]
         self._row += 1
