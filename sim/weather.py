@@ -75,10 +75,13 @@ def fetch_limited_sea(wind_m_s: float, fetch_m: float) -> tuple[float, float]:
     return height, period
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class WeatherSample:
     """The weather held over one plant step: wind (FROM deg, m/s), current (north, east m/s) and the
-    wave forces on the hull in body axes (sway N, yaw moment N·m; first order plus slow drift)."""
+    wave forces on the hull in body axes (sway N, yaw moment N·m; first order plus slow drift).
+
+    A value, not declared frozen for speed, as ``sim.truth.Truth``: one is built per plant step.
+    """
     wind_speed_m_s: float
     wind_from_deg: float
     current_north_m_s: float
