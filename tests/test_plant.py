@@ -1,6 +1,7 @@
 """The simulated Blue Lady: equations of motion, integration, actuators, wind and current."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -255,3 +256,19 @@ def test_truth_units_and_wrapping():
     assert (truth.rudder_deg, truth.propeller) == (-7.0, 200.0)
     plant.advance(0.02)
     assert -math.pi <= plant.state.psi_rad <= math.pi
+
+
+def test_the_plant_stays_on_python_floats_in_the_lake_weather():
+    # numpy scalars from the weather's noise would make every RK4 operation several times slower
+    # (same values); the plant and its truth must stay plain floats with every process on
+    env = Environment(wind_speed_m_s=4.0, wind_from_deg=30.0, current_speed_m_s=0.05, current_to_deg=200.0,
+                      gust_sigma_m_s=1.0, wind_direction_sigma_deg=5.0, current_sigma_m_s=0.02,
+                      wave_sway_sigma_n=10.0, wave_yaw_sigma_nm=20.0, drift_sway_sigma_n=2.0,
+                      drift_yaw_sigma_nm=5.0)
+    plant = BlueLadyPlant(environment=env, initial=PlantState(u_m_s=0.5, propeller=speed_map(0.5)),
+                          weather_rng=np.random.default_rng(4))
+    plant.set_command(10.0, speed_map(0.6))
+    plant.advance(2.0)
+    values = [getattr(held, field.name) for held in (plant.weather.sample, plant.state, plant.truth())
+              for field in dataclasses.fields(held)]
+    assert {type(value) for value in values} == {float}
