@@ -75,10 +75,13 @@ def fetch_limited_sea(wind_m_s: float, fetch_m: float) -> tuple[float, float]:
     return height, period
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class WeatherSample:
     """The weather held over one plant step: wind (FROM deg, m/s), current (north, east m/s) and the
-    wave forces on the hull in body axes (sway N, yaw moment N·m; first order plus slow drift)."""
+    wave forces on the hull in body axes (sway N, yaw moment N·m; first order plus slow drift).
+
+    A value, not declared frozen for speed, as ``sim.truth.Truth``: one is built per plant step.
+    """
     wind_speed_m_s: float
     wind_from_deg: float
     current_north_m_s: float
@@ -157,7 +160,7 @@ class Weather:
     def __init__(self, environment: Environment, rng: np.random.Generator) -> None:
         self.environment = environment
         self._rng = rng
-        self._noise = np.empty((0, _CHANNELS))
+        self._noise: list[list[float]] = []
         self._row = 0
         env = environment
         first = self._draws()  # the stationary initial state of every process
@@ -182,9 +185,12 @@ class Weather:
         self.sample = self._sample(self._wave_sway.sigma * self._wave_sway.state[1],
                                    self._wave_yaw.sigma * self._wave_yaw.state[1])
 
-    def _draws(self) -> np.ndarray:
-        if self._row >= self._noise.shape[0]:
-            self._noise = self._rng.standard_normal((_NOISE_BLOCK, _CHANNELS))
+    def _draws(self) -> list[float]:
+        """The next row of _CHANNELS standard normals, as Python floats: numpy scalars would carry
+        into every process value and from there into the plant's RK4, where each arithmetic
+        operation on one costs several times a float's (the values are the same IEEE doubles)."""
+        if self._row >= len(self._noise):
+            self._noise = self._rng.standard_normal((_NOISE_BLOCK, _CHANNELS)).tolist()
             self._row = 0
         row = self._noise[self._row]
         self._row += 1
