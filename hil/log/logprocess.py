@@ -9,16 +9,18 @@ re-import the caller's main module (as multiprocessing would), Ctrl-C on the ter
 reach it, and when the caller dies its stdin ends and it still finishes the file. Protocol: the
 metadata and then batches of (topic, t_s, message) tuples as pickles on its stdin, None to end;
 one status line back on its stdout after opening (``ready`` or ``error TEXT``) and one at the end
-(``done MESSAGES`` or ``error TEXT``).
+(``done MESSAGES`` or ``error TEXT``), both read by the caller at close.
 
 Not for the real-time loop: there the writer must drop records when it falls behind
 (hil/run/realtime.py), whereas this one never drops and makes the caller wait when the child is busy.
 
-Errors: a log that cannot be opened raises LogError at construction; one that fails while being
-written (disk full, the child killed) raises LogError at close, after the caller's run has ended.
+Errors: a log that cannot be opened raises LogError at construction (the caller tries the file
+itself); one that fails while being written (disk full, the child killed) raises LogError at close,
+after the caller's run has ended.
 """
 from __future__ import annotations
 
+import fcntl
 import os
 import pickle
 import signal
@@ -35,6 +37,9 @@ BATCH_RECORDS = 2000   # about 0.1 MB pickled: few writes, and the child starts 
 BATCH_SPAN_S = 0.25
 """Longest log-time span of a batch (s): a killed caller loses at most this much besides what its
 child holds (McapLog's reorder window and open chunk), so the log's 1 s bound holds here too."""
+PIPE_BYTES = 1 << 20
+"""The pipe to the child (Linux's default ceiling for a user, fs.pipe-max-size): room for the
+batches of the child's start-up, about a second of a lockstep run's records."""
 _PACKAGE_ROOT = str(Path(__file__).resolve().parents[2])
 
 
@@ -48,6 +53,15 @@ class LogProcess:
         self._batch: list[tuple] = []
         self._closed = False
         self._child_gone = False
+        # the caller finds out at once whether the file can be written (McapLog's own checks), and
+        # does not wait for the child to start up (a quarter of a second of imports): the pipe
+        # holds the first batches meanwhile, and the child's "ready" is read at close
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            with open(self.path, "wb"):
+                pass
+        except OSError as exc:
+            raise LogError(f"{self.path}: cannot write the log ({exc.strerror or exc})") from None
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(
             p for p in (_PACKAGE_ROOT, os.environ.get("PYTHONPATH")) if p))
         self._process = subprocess.Popen(
@@ -56,11 +70,11 @@ class LogProcess:
             start_new_session=True)
         assert self._process.stdin is not None and self._process.stdout is not None
         self._stdin: BinaryIO = self._process.stdin
+        try:
+            fcntl.fcntl(self._stdin.fileno(), fcntl.F_SETPIPE_SZ, PIPE_BYTES)
+        except OSError:
+            pass  # above the system's pipe-max-size: the default pipe, the caller waits sooner
         self._send(metadata)
-        status, text = self._answer()
-        if status != "ready":
-            self._finish_process()
-            raise LogError(text)
 
     def _answer(self) -> tuple[str, str]:
         line = self._process.stdout.readline().decode(errors="replace").rstrip("\n")
@@ -84,7 +98,7 @@ class LogProcess:
         self._send_when_due()
 
     def write_records(self, records: Iterable[Record]) -> None:
-        self._batch.extend(tuple(record) for record in records)
+        self._batch.extend(map(tuple, records))
         self._send_when_due()
 
     def _send_when_due(self) -> None:
@@ -112,7 +126,9 @@ class LogProcess:
         try:
             self._send_batch()
             self._send(None)
-            status, text = self._answer()
+            status, text = self._answer()      # the child's "ready" (or why not)
+            if status == "ready":
+                status, text = self._answer()  # "done MESSAGES"
         finally:
             self._finish_process()
         if status != "done":
@@ -130,8 +146,11 @@ def _serve(path: str, epoch_ns: int, requests: BinaryIO, answers: BinaryIO) -> N
     """The child: open the log, answer, write every batch until None or the end of the input
     (the caller died: finish the file anyway), answer."""
     def answer(text: str) -> None:
-        answers.write(text.encode() + b"\n")
-        answers.flush()
+        try:
+            answers.write(text.encode() + b"\n")
+            answers.flush()
+        except BrokenPipeError:
+            pass  # the caller is gone (it does not wait for "ready"): the file is finished all the same
 
     metadata = pickle.load(requests)
     try:
@@ -155,10 +174,7 @@ def _serve(path: str, epoch_ns: int, requests: BinaryIO, answers: BinaryIO) -> N
                 log.write_records(Record(*fields) for fields in batch)
             except Exception as exc:  # reported to the caller at close, with the file named
                 failure = f"{path}: writing the log failed ({type(exc).__name__}: {exc})"
-    try:
-        answer(f"error {failure}" if failure else f"done {log.messages_written}")
-    except BrokenPipeError:
-        pass  # the caller is gone; the file is finished all the same
+    answer(f"error {failure}" if failure else f"done {log.messages_written}")
 
 
 def main(argv: list[str]) -> int:

@@ -187,12 +187,13 @@ def _sail(mission: Mission, log_path: str | Path, duration_s: float,
         while True:
             t_tick = quantize_s(tick * dt_s)
             samples = []
+            tick_records: list[Record] = []  # handed to the log once a tick, in the order made
             # a sentence delayed past this tick (by the filter) waits for the tick it arrives in
             due = [s for s in in_flight if s[0] <= t_tick + 1e-9]
             in_flight[:] = [s for s in in_flight if s[0] > t_tick + 1e-9]
             for t_emit, source, line in sorted(due, key=lambda s: s[0]) if sentence_filter else due:
                 sample, records = intake.receive(source, t_emit, line)
-                log.write_records(records)
+                tick_records += records
                 if sample is not None:
                     samples.append(sample)
             state = ActuatorState(t_tick, truth.rudder_deg, truth.propeller)
@@ -207,12 +208,13 @@ def _sail(mission: Mission, log_path: str | Path, duration_s: float,
                        else actuator_wire.command(t_tick, result.command))
             if command is not None:
                 plant.set_command(command.rudder_cmd_deg, command.propeller_cmd)
-            log.write_records(result.records)
-            log.write_records(intake.after_tick(t_tick, gateway.plausibility))
-            log.write_record(truth_record(truth, t_tick))
-            log.write_record(truth_pose_record(truth, t_tick))
-            log.write_record(Record("/loop", t_tick, {"tick": tick, "latency_s": 0.0,
-                                                      "exec_s": exec_s, "overrun": False}))
+            tick_records += result.records
+            tick_records += intake.after_tick(t_tick, gateway.plausibility)
+            tick_records.append(truth_record(truth, t_tick))
+            tick_records.append(truth_pose_record(truth, t_tick))
+            tick_records.append(Record("/loop", t_tick, {"tick": tick, "latency_s": 0.0,
+                                                         "exec_s": exec_s, "overrun": False}))
+            log.write_records(tick_records)
             if progress is not None:
                 progress(t_tick)
             if pace is not None:  # watched live: hold each tick to pace × real time

@@ -9,12 +9,16 @@
 3. The same lockstep run (LQG, paper's estimator) with every record thrown away instead of logged:
    what the closed loop alone (plant, sensors, decoding, step) reaches, the ceiling any log writer
    leaves below it.
+Before and after: the machine's own speed, as the time of a fixed pure-Python loop. This VM's
+speed drifts by up to 1.6x over minutes with nothing else running; the figures are only comparable
+between runs at the same loop time.
 Prints markdown tables.
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import statistics
 import tempfile
 import time
@@ -62,6 +66,17 @@ def step_cpu_times_ns(log_path: Path, mission) -> list[int]:
     return times
 
 
+def python_loop_s() -> float:
+    """Wall time of a fixed pure-Python loop (2 million multiply-adds), best of three (s)."""
+    best = math.inf
+    for _ in range(3):
+        start, total = time.perf_counter(), 0
+        for i in range(2_000_000):
+            total += i * i
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
 class DiscardRecords:
     """A log writer that keeps nothing (run_lockstep's LogWriter interface): bench part 3 only."""
 
@@ -84,33 +99,49 @@ class DiscardRecords:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=30.0)
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="lockstep runs per configuration (the filterpy one runs once); the "
+                             "median and the best are shown, the order interleaved")
     args = parser.parse_args()
     duration_s = args.minutes * 60.0
+    loop_before_s = python_loop_s()
+    configurations = (("lqg", "paper"), ("pdpi", "paper"), ("lqg", "filterpy"))
+    speedups = {configuration: [] for configuration in configurations}
+    alone_speedups = []
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for controller, estimator in (("lqg", "paper"), ("pdpi", "paper"), ("lqg", "filterpy")):
-            mission = long_mission(controller, estimator)
-            log = Path(tmp, f"{controller}-{estimator}.mcap")
-            result = run_lockstep(mission, log, duration_s=duration_s)
-            cpu = sorted(step_cpu_times_ns(log, mission))
-            rows.append((controller, estimator, result.sim_seconds, result.wall_seconds,
-                         result.sim_seconds / result.wall_seconds, log.stat().st_size / 1e6,
-                         statistics.median(cpu) / 1e6, cpu[int(0.99 * (len(cpu) - 1))] / 1e6))
-    print(f"| controller | estimator | simulated s | wall s | speed-up (sim s / wall s) | log MB "
-          f"| step CPU median ms | step CPU p99 ms |")
-    print("|---|---|---|---|---|---|---|---|")
-    for c, e, sim_s, wall_s, speedup, mb, median_ms, p99_ms in rows:
-        print(f"| {c} | {e} | {sim_s:.0f} | {wall_s:.2f} | {speedup:.0f} | {mb:.1f} | {median_ms:.3f} "
-              f"| {p99_ms:.3f} |")
-    alone = run_lockstep(long_mission("lqg", "paper"), Path("unused.mcap"), duration_s=duration_s,
-                         log_writer=DiscardRecords)
+        for repeat in range(args.repeats):
+            for controller, estimator in configurations:
+                if estimator == "filterpy" and repeat > 0:
+                    continue
+                mission = long_mission(controller, estimator)
+                log = Path(tmp, f"{controller}-{estimator}.mcap")
+                result = run_lockstep(mission, log, duration_s=duration_s)
+                speedups[controller, estimator].append(result.sim_seconds / result.wall_seconds)
+                if repeat == 0:
+                    cpu = sorted(step_cpu_times_ns(log, mission))
+                    rows.append((controller, estimator, result.sim_seconds, log.stat().st_size / 1e6,
+                                 statistics.median(cpu) / 1e6, cpu[int(0.99 * (len(cpu) - 1))] / 1e6))
+            alone = run_lockstep(long_mission("lqg", "paper"), Path(tmp, "unused.mcap"),
+                                 duration_s=duration_s, log_writer=DiscardRecords)
+            alone_speedups.append(alone.sim_seconds / alone.wall_seconds)
+    print(f"| controller | estimator | simulated s | runs | speed-up median (sim s / wall s) "
+          f"| best | log MB | step CPU median ms | step CPU p99 ms |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for c, e, sim_s, mb, median_ms, p99_ms in rows:
+        runs = speedups[c, e]
+        print(f"| {c} | {e} | {sim_s:.0f} | {len(runs)} | {statistics.median(runs):.0f} | "
+              f"{max(runs):.0f} | {mb:.1f} | {median_ms:.3f} | {p99_ms:.3f} |")
     print()
-    print("| lqg, paper: records | simulated s | wall s | speed-up |")
+    print("| lqg, paper: records | runs | speed-up median | best |")
     print("|---|---|---|---|")
-    lqg = rows[0]
-    print(f"| logged (full logging, above) | {lqg[2]:.0f} | {lqg[3]:.2f} | {lqg[4]:.0f} |")
-    print(f"| thrown away (the closed loop alone) | {alone.sim_seconds:.0f} | "
-          f"{alone.wall_seconds:.2f} | {alone.sim_seconds / alone.wall_seconds:.0f} |")
+    logged = speedups["lqg", "paper"]
+    print(f"| logged (full logging, above) | {len(logged)} | {statistics.median(logged):.0f} | "
+          f"{max(logged):.0f} |")
+    print(f"| thrown away (the closed loop alone) | {len(alone_speedups)} | "
+          f"{statistics.median(alone_speedups):.0f} | {max(alone_speedups):.0f} |")
+    print(f"\nMachine speed (python_loop_s, lower is faster): {loop_before_s:.3f} s before, "
+          f"{python_loop_s():.3f} s after")
 
 
 if __name__ == "__main__":
