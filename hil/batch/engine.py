@@ -147,6 +147,18 @@ def check_scheduler_address(address: str) -> str:
     return address
 
 
+QUIET_LOCAL_CLUSTER = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+"""Dask settings of the LocalCluster a batch starts (its worker processes inherit them). By default
+each worker samples its task thread's stack every 10 ms for the dashboard's profile, and every
+process polls its own load and memory several times a second: an idle 2-worker cluster took 15 %
+of a core, and on a machine whose every core runs a case that is taken from the cases (one case is
+one long task; nobody reads its profile). A scheduler given by address keeps its own settings."""
+
+
 @contextmanager
 def dask_client(scheduler: str | None = None, workers: int | None = None,
                 timeout_s: float = SCHEDULER_TIMEOUT_S) -> Iterator[Any]:
@@ -165,9 +177,12 @@ def dask_client(scheduler: str | None = None, workers: int | None = None,
         with client:
             yield client
         return
+    import dask
+
     n_workers = workers if workers is not None else (os.cpu_count() or 1)
-    with LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                      dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as cluster, \
+    with dask.config.set(QUIET_LOCAL_CLUSTER), \
+            LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                         dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as cluster, \
             Client(cluster) as client:
         yield client
 
