@@ -30,7 +30,7 @@ from hil.log.mcaplog import read_messages
 from hil.config.mission import load_mission
 from hil.report.run_report import load_run, summarize
 from hil.run.standins import plan_from_devices
-from support import SHORT_LEG_MISSION, run_beside, standins_running, wait_until
+from support import SHORT_LEG_MISSION, free_port, run_beside, standins_running, wait_until
 
 SAIL_SECONDS = 30.0
 WAIT_S = 120.0  # deadline for a subprocess that should take about SAIL_SECONDS + 5 s
@@ -100,18 +100,12 @@ def write_devices(workdir: Path, port: int) -> Path:
     return path
 
 
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
 def test_unplugging_a_pty_mid_run_never_stops_the_loop(tmp_path):
     """The DGPS pty closed for 1 s and reopened behind the same symlink, at the gateway level: the
     reader reconnects, the loop ticks through the outage, and both the driver's events and the
     gateway's failsafe events are logged in order."""
     mission = load_mission(_write(tmp_path / "m.toml", MISSION))
-    devices = load_devices(write_devices(tmp_path, free_udp_port()))
+    devices = load_devices(write_devices(tmp_path, free_port(socket.SOCK_DGRAM)))
     with standins_running(mission, plan_from_devices(devices)) as standins:
         boat = BoatRun(mission, devices, tmp_path / "unplug.mcap", mode="test")
         unplugged_at: list[float] = []
