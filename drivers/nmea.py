@@ -67,11 +67,11 @@ from __future__ import annotations
 import math
 import re
 from collections import Counter
-from dataclasses import dataclass
+import datetime
 from functools import lru_cache, partial, reduce
 from operator import xor
 from types import SimpleNamespace
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 from pynmeagps import NMEAMessage
 from pynmeagps.nmeatypes_core import CH, DE, DM, DT, HX, IN, LAD, LND, QS, ST, TM
@@ -123,10 +123,12 @@ class _Rejected(Exception):
         self.reason = reason
 
 
-@dataclass(frozen=True, slots=True)
-class Decoded:
+class Decoded(NamedTuple):
     """One decoded line: raw text (CR LF stripped, non-ASCII escaped), sentence identity such as
-    "GPGGA" ("" when the header could not be read), and exactly one of sample or error."""
+    "GPGGA" ("" when the header could not be read), and exactly one of sample or error.
+
+    A NamedTuple, immutable as a frozen dataclass but built in a third of the time: one per line
+    received."""
     raw: str
     talker_sentence: str
     sample: Sample | None
@@ -263,10 +265,32 @@ def typed_fields(kind: str, fields: list[str]) -> TypedFields:
 
 @lru_cache(maxsize=16)
 def _clock_value(text: str, field_type: str) -> Any:
-    """pynmeagps's time/date conversion (``datetime.strptime``, 16 µs) of one field text: a pure
-    function, and a receiver repeats the same time in GGA, RMC and GST and the same date in every
-    RMC of the day, so the last few are kept."""
+    """pynmeagps's date conversion (``datetime.strptime``, 16 µs) of one field text: a pure
+    function, and a receiver repeats the same date in every RMC of the day, so the last few are
+    kept."""
     return NMEAMessage.str2val(text, field_type)
+
+
+_PLAIN_TIME = re.compile(r"([01][0-9]|2[0-3])([0-5][0-9])([0-5][0-9])(?:\.([0-9]{1,6}))?")
+"""hhmmss or hhmmss.f to hhmmss.ffffff with every part in its range: the shape nearly every time
+field has, which ``datetime.strptime(text, "%H%M%S.%f")`` (pynmeagps's ``time2utc``, a 6-digit
+text given ".00" first) reads as exactly these numbers."""
+
+
+def _utc_time(text: str) -> Any:
+    """``NMEAMessage.str2val(text, TM)``: a ``datetime.time``, or "" for a text that is not one.
+
+    The time changes with every fix, so a cache does not help; strptime costs 16 µs a field, about
+    a fifth of decoding a GGA. A plain hhmmss[.f] is read directly (the same time: %H, %M and %S
+    each match their two digits first and %f up to six, padded right with zeros); anything else
+    (leap second 60, one-digit fields, spaces, out of range) goes to pynmeagps itself.
+    tests/test_nmea_fields.py compares both on the corpus and on generated texts."""
+    plain = _PLAIN_TIME.fullmatch(text)
+    if plain is None:
+        return NMEAMessage.str2val(text, TM)
+    hours, minutes, seconds, fraction = plain.groups()
+    micro = int(fraction.ljust(6, "0")) if fraction else 0
+    return datetime.time(int(hours), int(minutes), int(seconds), micro)
 
 
 def _decimal(text: str) -> float | str:
@@ -290,7 +314,9 @@ def _converter(field_type: str) -> Callable[[str], Any] | None:
         return _decimal
     if field_type == IN:
         return _integer
-    if field_type in (TM, DT, DM):
+    if field_type == TM:
+        return _utc_time
+    if field_type in (DT, DM):
         return partial(_clock_value, field_type=field_type)
     return partial(NMEAMessage.str2val, att=field_type)
 

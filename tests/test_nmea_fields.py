@@ -8,17 +8,18 @@ lists, both must give the same attributes with the same values, and refuse the s
 """
 from __future__ import annotations
 
+import datetime
 import re
 from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from pynmeagps import NMEAReader, NMEATypeError
-from pynmeagps.nmeatypes_core import GET
+from pynmeagps import NMEAMessage, NMEAReader, NMEATypeError
+from pynmeagps.nmeatypes_core import GET, TM
 from pynmeagps.nmeatypes_get import NMEA_PAYLOADS_GET
 
-from drivers.nmea import SENTENCE_TYPES, typed_fields
+from drivers.nmea import SENTENCE_TYPES, _utc_time, typed_fields
 
 CORPUS = Path(__file__).parent / "data" / "nmea-corpus"
 _SENTENCE = re.compile(rb"\$([A-Z0-9]{2}(GGA|RMC|GST|HDT|THS|ROT)),([\x20-\x29\x2b-\x7e]*)\*[0-9A-Fa-f]{2}")
@@ -91,3 +92,23 @@ def test_a_field_of_the_wrong_type_is_refused_and_hemispheres_sign_the_position(
     west = lean(b"$GPGGA,100000,5335.7,S,01933.7,W,2,09*00")
     assert float(west["lat"]) < 0 and float(west["lon"]) < 0
     assert "HDOP" not in west     # beyond the sentence's last field: absent, as in pynmeagps
+
+
+TIME_FRACTIONS = ("", ".0", ".5", ".25", ".125", ".999999", ".1234567", ".")
+
+
+def test_a_time_field_is_read_as_pynmeagps_reads_it_across_the_clock():
+    """The decoder reads a plain hhmmss[.f] itself (strptime is a fifth of a GGA's cost): every hour
+    0-25, minutes and seconds at and past their ends, fractions of 0 to 7 digits and a bare point."""
+    texts = [f"{hours:02d}{minutes:02d}{seconds:02d}{fraction}" for hours in range(26)
+             for minutes in (0, 1, 9, 10, 59, 60, 61) for seconds in (0, 9, 59, 60, 61)
+             for fraction in TIME_FRACTIONS]
+    differing = [text for text in texts if repr(_utc_time(text)) != repr(NMEAMessage.str2val(text, TM))]
+    assert differing == []
+    assert _utc_time("235959.125") == datetime.time(23, 59, 59, 125000)
+
+
+@settings(max_examples=600, deadline=None)
+@given(text=st.text(alphabet="0123456789. +-", max_size=14))
+def test_any_time_text_is_read_or_refused_as_pynmeagps_does(text):
+    assert repr(_utc_time(text)) == repr(NMEAMessage.str2val(text, TM))

@@ -10,6 +10,7 @@ import dataclasses
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
+from operator import attrgetter
 from typing import TYPE_CHECKING
 
 from hil.core.alarms import (DEAD_RECKONING, HOLD_HEADING, MIDSHIPS, NORMAL, STOP, AlarmMatrix,
@@ -39,6 +40,8 @@ SIGMA_MAX_AGE_S = 5.0
 # validity mode) keeps arriving, HDT is ignored, so the filter takes each measurement once (s).
 THS_PREFERRED_S = 1.0
 
+
+_ARRIVAL = attrgetter("t_s")  # a tick takes its samples in time order (stable for equal times)
 
 @dataclass(frozen=True, slots=True)
 class StepResult:
@@ -207,7 +210,7 @@ class Gateway:
     def step(self, t_s: float, samples: Iterable[Sample]) -> StepResult:
         """Advance to tick time t_s with the samples that arrived since the last tick."""
         records: list[Record] = []
-        for sample in sorted(samples, key=lambda s: s.t_s):
+        for sample in sorted(samples, key=_ARRIVAL):
             self._take(sample, records)
         self.tick += 1
         if not self._route_written:
