@@ -57,10 +57,9 @@ Angles in the samples follow :mod:`hil.base.frames`: heading and course over gro
 (-180, 180] (NMEA sends [0, 360)). Speed over ground is converted from knots to m/s with the exact
 international knot, 1852 m / 3600 s.
 
-Cost (timeit on this 2-core machine; the tests do no wall-clock timing): GGA 89 µs, RMC 105 µs,
-GST 66 µs, HDT/THS/ROT 21-28 µs (with an NMEAMessage built per sentence: 196, 207, 135, 60), half of
-GGA's in pynmeagps's time and date converters (``datetime.strptime``); a line rejected before
-parsing (framing, checksum, unsupported type) costs 2–4 µs.
+Cost (timeit on this 2-core machine, 19 Dec 2026; the tests do no wall-clock timing): GGA 31 µs,
+RMC 24 µs, GST 14 µs, HDT/THS/ROT 7 µs (with an NMEAMessage built per sentence and strptime for
+every time field, as first written: 196, 207, 135, 60); a line rejected at its checksum 4 µs.
 """
 from __future__ import annotations
 
