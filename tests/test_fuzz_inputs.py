@@ -33,7 +33,7 @@ def test_nmea_harness_sees_a_refused_line_that_leaves_state(monkeypatch):
         elif isinstance(decoded.sample, Heading):   # ... and lets it bias what it accepts
             sample = dataclasses.replace(decoded.sample, heading_deg=(
                 decoded.sample.heading_deg + 1e-3 * self.__dict__.get("rejections_seen", 0)) % 360)
-            decoded = dataclasses.replace(decoded, sample=sample)
+            decoded = decoded._replace(sample=sample)
         return decoded
 
     monkeypatch.setattr(NmeaDecoder, "decode", remembering)
