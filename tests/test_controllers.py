@@ -146,6 +146,14 @@ def test_integral_is_clamped_where_it_alone_would_saturate() -> None:
     assert controller.cross_track_integral_m_s == pytest.approx(3500.0)
 
 
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("k5", [0.0, 5e-324, -5e-324])
+def test_an_integral_gain_too_small_to_divide_by_leaves_the_integral_unbounded(k5) -> None:
+    """As a zero gain does, and quietly (numpy warned of the overflow; test_values_in_range's
+    generated gains reach such values)."""
+    assert LqgTrackController(LqgGains(k5=k5)).integral_limit_m_s == math.inf
+
+
 @pytest.mark.parametrize("make", [LqgTrackController, PdpiTrackController])
 def test_integral_resets_on_leg_switch(make) -> None:
     controller = make()

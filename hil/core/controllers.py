@@ -120,7 +120,8 @@ class _StateFeedbackTrackController:
         self._gains = tuple(float(k) for k in self.feedback)
         self._integral_sign = math.copysign(1.0, self._gains[4])
         self.rudder_limit_deg = rudder_limit_deg
-        k5 = self.feedback[4]
+        # a Python float: a gain too small to divide by gives inf, as 0 does, without numpy's warning
+        k5 = self._gains[4]
         self.integral_limit_m_s = rudder_limit_deg / abs(k5) if k5 != 0.0 else math.inf
         self.cross_track_integral_m_s = 0.0
         self.saturated = False
