@@ -63,10 +63,10 @@ every time field, as first written: 196, 207, 135, 60); a line rejected at its c
 """
 from __future__ import annotations
 
+import datetime
 import math
 import re
 from collections import Counter
-import datetime
 from functools import lru_cache, partial, reduce
 from operator import xor
 from types import SimpleNamespace

@@ -43,6 +43,7 @@ THS_PREFERRED_S = 1.0
 
 _ARRIVAL = attrgetter("t_s")  # a tick takes its samples in time order (stable for equal times)
 
+
 @dataclass(frozen=True, slots=True)
 class StepResult:
     command: ActuatorCommand
