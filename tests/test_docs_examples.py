@@ -242,12 +242,7 @@ def test_the_parser_finds_commands_output_and_markers(tmp_path):
         "```console", "$ hil log info x.mcap   # needs: the boat's devices", "out 1", "", "out 2",
         "$ echo hi", "hi", "```", "```text", "hil sim MISSION", "```", "```sh", "# a comment",
         "hil sim \\", "  --duration 120", "```"]), encoding="utf-8")
-    global ROOT
-    saved, ROOT = ROOT, tmp_path
-    try:
-        blocks = blocks_of(page)
-    finally:
-        ROOT = saved
+    blocks = blocks_of(page)
     assert [b.tag for b in blocks] == ["sh", "console", "text", "sh"]
     assert blocks[0].not_run == "a sweep of forty whole-route cases" and runnable(blocks[0]) == []
     assert blocks[1].commands[0].needs == "the boat's devices"
