@@ -27,6 +27,7 @@ page says why); the whole module takes about a minute of CPU.
 
 from __future__ import annotations
 
+import argparse
 import os
 import re
 import subprocess
@@ -216,6 +217,66 @@ def test_every_block_with_a_hil_command_says_whether_it_is_an_example_or_a_synop
     untagged = [block.where for block in all_blocks() if block.tag == "" and mentions_hil(block)]
     assert not untagged, ("fence these as sh/console (an example, run) or text (a synopsis): "
                           + ", ".join(untagged))
+
+
+def hil_lines(block: Block) -> list[tuple[int, str]]:
+    """(line, text) of each ``hil ...`` line of a block, a synopsis's indented continuation lines
+    joined to it and a trailing ``# comment`` cut off."""
+    found: list[tuple[int, str]] = []
+    for offset, raw in enumerate(block.body):
+        line = raw[2:] if raw.startswith("$ ") else raw
+        if re.match(r"^hil\s", line):
+            found.append((block.line + 1 + offset, line))
+        elif found and raw.startswith(" ") and raw.strip().startswith("["):
+            found[-1] = (found[-1][0], found[-1][1] + " " + raw.strip())
+    return [(number, re.split(r"\s#\s|\s#$", text, maxsplit=1)[0]) for number, text in found]
+
+
+def subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    for action in parser._actions:  # argparse keeps its subcommands only here
+        if isinstance(action, argparse._SubParsersAction):
+            return dict(action.choices)
+    return {}
+
+
+def wrong_command_or_options(text: str, root: argparse.ArgumentParser) -> str | None:
+    """What a ``hil`` line names that the command line does not have: a subcommand or an option."""
+    words = text.split()[1:]
+    parsers, named = [root], ["hil"]
+    while words and subcommands(parsers[0]):
+        names = words[0].split("|")
+        choices = subcommands(parsers[0])
+        named.append(words.pop(0))
+        if not all(name in choices for name in names):
+            return f"no command {' '.join(named)}"
+        parsers = [choices[name] for name in names]
+    for parser in parsers:
+        known = {option for action in parser._actions for option in action.option_strings}
+        unknown = sorted(set(re.findall(r"(?<![\w-])--[a-z][\w-]*", text)) - known)
+        if unknown:
+            return f"{parser.prog} has no option {', '.join(unknown)}"
+    return None
+
+
+def test_every_hil_line_of_the_docs_names_commands_and_options_that_exist():
+    """Synopses are not run, so their commands and options are checked against the parser itself."""
+    from hil.cli.main import build_parser
+
+    root = build_parser()
+    wrong = [f"{block.page.relative_to(ROOT)}:{number}: {problem}: {text}"
+             for block in all_blocks() for number, text in hil_lines(block)
+             if (problem := wrong_command_or_options(text, root))]
+    assert not wrong, "\n".join(wrong)
+
+
+def test_the_command_line_check_finds_a_wrong_command_and_a_wrong_option():
+    from hil.cli.main import build_parser
+
+    root = build_parser()
+    assert wrong_command_or_options("hil log info LOG --json", root) is None
+    assert wrong_command_or_options("hil mission import|export FILE --output X", root) is None
+    assert wrong_command_or_options("hil sim --durations 120", root) == "hil sim has no option --durations"
+    assert wrong_command_or_options("hil log show LOG", root) == "no command hil log show"
 
 
 def test_no_example_has_a_placeholder():
