@@ -9,14 +9,13 @@ State space (used by ``simulate``): first order x = [r, ψ]; second order x = [z
 T1 T2 z'' + (T1 + T2) z' + z = δ and r = K (z + T3 z'), so δ' never appears.
 Sampled rudder records are simulated exactly for their piecewise-linear interpolant
 (first-order hold, ``method="foh"``) or their sample-and-hold (``"zoh"``), by the matrix exponential
-of the augmented system; ``simulate_continuous`` integrates a callable δ(t) with DOP853.
+of the augmented system.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.integrate
 import scipy.linalg
 import scipy.signal
 
@@ -238,19 +237,6 @@ def response_with_free_basis(plant: Plant, t_s: np.ndarray, delta_deg: np.ndarra
     free = [simulate(plant, t, np.zeros_like(u), x0=np.eye(n)[j]) for j in range(n)]
     return (np.column_stack([forced.r_deg_s, forced.psi_deg]),
             np.stack([np.column_stack([f.r_deg_s, f.psi_deg]) for f in free], axis=2))
-
-
-def simulate_continuous(plant: Plant, t_s: np.ndarray, delta_fn, x0: np.ndarray | None = None,
-                        rtol: float = 1e-11) -> SteeringRecord:
-    """Response to a callable δ(t) (deg), DOP853 with dense output, sampled at t_s."""
-    t = np.asarray(t_s, dtype=float)
-    a, b, c = plant.state_space()
-    x = np.zeros(len(a)) if x0 is None else np.asarray(x0, dtype=float)
-    sol = scipy.integrate.solve_ivp(lambda tt, xx: a @ xx + b * delta_fn(tt), (t[0], t[-1]), x,
-                                    method="DOP853", t_eval=t, rtol=rtol, atol=1e-12 * rtol,
-                                    max_step=float(np.min(np.diff(t))) * 10)
-    out = sol.y.T @ c.T
-    return SteeringRecord(t, np.asarray([delta_fn(tt) for tt in t], dtype=float), out[:, 0], out[:, 1])
 
 
 def zigzag(plant: Plant, amplitude_deg: float = 10.0, switch_heading_deg: float | None = None,

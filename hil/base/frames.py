@@ -87,10 +87,6 @@ class LocalFrame:
         lon = wrap_deg(self.origin_lon_deg + math.degrees(east_m / self._m_per_rad_east))
         return lat, lon
 
-    def metres_per_degree(self) -> tuple[float, float]:
-        """(north, east) metres per degree of latitude and longitude at the origin."""
-        return self._m_per_rad_north * math.pi / 180.0, self._m_per_rad_east * math.pi / 180.0
-
 
 # -- the viewers' frame (ENU) ------------------------------------------------------------------
 # Foxglove, ROS (REP 103) and the published foxglove schemas use a local east-north-up frame `map`

@@ -50,19 +50,6 @@ class Range:
             return f"{'<' if self.exclusive_maximum else '<='} {self.maximum:g}"
         if self.maximum is None:
             return f"{'>' if self.exclusive_minimum else '>='} {self.minimum:g}"
-        return f"in {'(' if self.exclusive_minimum else '['}{self.minimum:g}, {self.maximum:g}{')' if self.exclusive_maximum else ']'}"
-
-
-def positive(maximum: float, why: str = "") -> Range:
-    """0 < value ≤ maximum."""
-    return Range(0.0, maximum, why, exclusive_minimum=True)
-
-
-def non_negative(maximum: float, why: str = "") -> Range:
-    """0 ≤ value ≤ maximum."""
-    return Range(0.0, maximum, why)
-
-
-def symmetric(limit: float, why: str = "") -> Range:
-    """−limit ≤ value ≤ limit."""
-    return Range(-limit, limit, why)
+        opening = "(" if self.exclusive_minimum else "["
+        closing = ")" if self.exclusive_maximum else "]"
+        return f"in {opening}{self.minimum:g}, {self.maximum:g}{closing}"
