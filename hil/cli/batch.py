@@ -12,22 +12,12 @@ from __future__ import annotations
 
 import argparse
 import json
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
-from hil.cli.common import positive_seconds
+from hil.cli.common import positive_int, positive_seconds
 
 SCHEDULER_TIMEOUT_S = 10.0  # as hil.batch.engine's; not imported here so `hil --help` stays light
-
-
-def positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
-    return value
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
@@ -42,7 +32,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     except EngineError as exc:
         args.command_parser.error(str(exc))
     sweep = load_sweep(args.sweep)  # ConfigError: one line, exit 2 (hil.cli.main)
-    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     out_dir = Path(args.out) if args.out else Path("logs") / f"{sweep.path.stem}-{stamp}"
     logs_dir = None if args.no_logs else Path(args.logs_dir) if args.logs_dir else out_dir
     try:
@@ -74,7 +64,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     batch.add_argument("--out", metavar="DIR",
                        help="results directory (default: logs/<sweep>-<UTC time>)")
     batch.add_argument("--connect-timeout", type=positive_seconds, default=SCHEDULER_TIMEOUT_S,
-                       metavar="S", help=f"give up on --scheduler after S s (default {SCHEDULER_TIMEOUT_S:g})")
+                       metavar="S",
+                       help=f"give up on --scheduler after S s (default {SCHEDULER_TIMEOUT_S:g})")
     batch.add_argument("--json", action="store_true",
                        help="print the whole result as one JSON object (the last line)")
     batch.add_argument("--progress", action="store_true",

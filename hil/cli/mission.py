@@ -8,17 +8,7 @@ import re
 import sys
 from pathlib import Path
 
-from hil.cli.common import UsageError
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not 0 < value < float("inf"):
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
-    return value
+from hil.cli.common import UsageError, positive
 
 
 def cmd_import(args: argparse.Namespace) -> int:
@@ -69,8 +59,11 @@ def _write(output: str | None, text: str) -> None:
 def register(commands: argparse._SubParsersAction) -> None:
     """Add ``mission import`` and ``mission export`` to the `hil` command's subparsers."""
     from hil.cli.common import Parser
-    from hil.config.exchange.georoute import (DEFAULT_ACCEPTANCE_RADIUS_M, DEFAULT_SPEED_M_S,
-                                              DEFAULT_TRACK_TOLERANCE_M)
+    from hil.config.exchange.georoute import (
+        DEFAULT_ACCEPTANCE_RADIUS_M,
+        DEFAULT_SPEED_M_S,
+        DEFAULT_TRACK_TOLERANCE_M,
+    )
 
     mission = commands.add_parser("mission", help="routes to and from QGroundControl, Mission Planner, GPX")
     actions = mission.add_subparsers(dest="mission_command", required=True, parser_class=Parser)
@@ -80,12 +73,12 @@ def register(commands: argparse._SubParsersAction) -> None:
     imp.add_argument("file", help="FILE.plan, FILE.waypoints or FILE.gpx (else told by its content)")
     imp.add_argument("--output", "-o", help="mission TOML to write (default: standard output)")
     imp.add_argument("--name", help="the mission's name (default: the file's stem)")
-    imp.add_argument("--acceptance-radius", type=_positive, default=DEFAULT_ACCEPTANCE_RADIUS_M,
+    imp.add_argument("--acceptance-radius", type=positive, default=DEFAULT_ACCEPTANCE_RADIUS_M,
                      metavar="M", help="radius of waypoints the file gives none "
                                        f"(default {DEFAULT_ACCEPTANCE_RADIUS_M:g} m)")
-    imp.add_argument("--speed", type=_positive, default=DEFAULT_SPEED_M_S, metavar="M_S",
+    imp.add_argument("--speed", type=positive, default=DEFAULT_SPEED_M_S, metavar="M_S",
                      help=f"speed of legs before any speed item (default {DEFAULT_SPEED_M_S:g} m/s)")
-    imp.add_argument("--track-tolerance", type=_positive, default=DEFAULT_TRACK_TOLERANCE_M, metavar="M",
+    imp.add_argument("--track-tolerance", type=positive, default=DEFAULT_TRACK_TOLERANCE_M, metavar="M",
                      help="GPX track simplification tolerance "
                           f"(default {DEFAULT_TRACK_TOLERANCE_M:g} m)")
     imp.set_defaults(func=cmd_import)

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 from hil.cli.common import (EXIT_NO_FIX, LIVE_DEFAULT, UsageError, default_log_path, live_address,
-                            positive_factor, positive_seconds)
+                            positive, positive_seconds)
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
@@ -94,7 +94,7 @@ def register(commands: argparse._SubParsersAction) -> None:
                      metavar="[HOST:]PORT",
                      help="serve the log's channels live over the Foxglove WebSocket protocol "
                           f"(default {LIVE_DEFAULT}) and pace the run (--pace, default 1)")
-    sim.add_argument("--pace", type=positive_factor, metavar="F",
+    sim.add_argument("--pace", type=positive, metavar="F",
                      help="run at F times real time (default: as fast as possible; 1 with --live)")
     sim.set_defaults(func=cmd_sim)
 
