@@ -21,11 +21,9 @@ import argparse
 import dataclasses
 import json
 import math
-import sys
 from pathlib import Path
 
-from hil.cli.batch import positive_int
-from hil.cli.common import default_log_path
+from hil.cli.common import default_log_path, finite, positive, positive_int
 
 DEFAULT_TRIAL_MISSION = "silm-trial"
 # Each kind's own defaults when the mission's [trial] is of another kind (deg, s).
@@ -41,25 +39,9 @@ class InputError(ValueError):
 
 
 def _fail(args: argparse.Namespace, exc: Exception) -> None:
-    # the parser of the running hil.cli.main (its UsageError class, whether run as `hil` or `python -m hil.cli`)
+    # the parser of the running hil.cli.main (its UsageError class, whether run as `hil` or
+    # `python -m hil.cli`)
     args.command_parser.error(str(exc))
-
-
-def finite(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
-    return value
-
-
-def positive(text: str) -> float:
-    value = finite(text)
-    if value <= 0.0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
-    return value
 
 
 # -- identify ----------------------------------------------------------------------------------
@@ -120,9 +102,17 @@ def cmd_identify(args: argparse.Namespace) -> int:
     if args.plot is not None:
         path = Path(args.plot) if args.plot else Path(args.source).with_name(
             f"{Path(args.source).stem}-{result.model}-{result.output}.png")
-        out["plot"] = str(write_response_plot(result, segments, path))
+        out["plot"] = str(_plot(result, segments, path))
     print(json.dumps(out) if args.json else format_identification(out, result))
     return 0
+
+
+def _plot(result, segments, path: Path) -> Path:
+    """--plot: the measured output against the model's (hil.report.ident_plot)."""
+    from hil.ident.nomoto import model_response
+    from hil.report.ident_plot import write_response_plot
+
+    return write_response_plot(result, segments, [model_response(result, seg) for seg in segments], path)
 
 
 def cmd_identify_batch(args: argparse.Namespace) -> int:
@@ -157,50 +147,6 @@ def cmd_identify_batch(args: argparse.Namespace) -> int:
         out["table"] = str(write_csv(table_rows(out), Path(args.csv)))
     print(json.dumps(out) if args.json else format_batch(out))
     return 0
-
-
-def model_response(result, segment):
-    """The identified model's output (r or ψ) on a segment's measured rudder, its initial state fitted
-    by least squares: what fit_percent compares with the measurement (hil.ident.nomoto)."""
-    import numpy as np
-
-    from sim.nomoto import response_with_free_basis
-
-    column = 0 if result.output == "r" else 1
-    delta = np.asarray(segment.delta_deg, dtype=float) - (result.bias_deg or 0.0)
-    forced, free = response_with_free_basis(result.plant(), np.asarray(segment.t_s, dtype=float), delta)
-    basis = free[:, column, :]
-    y = np.asarray(segment.output, dtype=float)
-    x0 = np.linalg.lstsq(basis, y - forced[:, column], rcond=None)[0]
-    return forced[:, column] + basis @ x0
-
-
-def write_response_plot(result, segments, path: Path) -> Path:
-    """PNG of the measured output against the identified model's, each window, and the rudder."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    label = "r (deg/s)" if result.output == "r" else "ψ (deg)"
-    fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(9, 6))
-    for n, seg in enumerate(segments):
-        first = n == 0
-        top.plot(seg.t_s, seg.output, color="0.4", lw=0.8, label="measured" if first else None)
-        top.plot(seg.t_s, model_response(result, seg), color="C1", lw=1.2,
-                 label=f"{result.model}: fit {result.fit_percent:.1f} %" if first else None)
-        bottom.plot(seg.t_s, seg.delta_deg, color="C0", lw=0.9)
-    top.set_ylabel(label)
-    top.set_title(f"K = {result.K:.5g} 1/s, T = {result.T:.4g} s"
-                  + (f" (T1 {result.T1:.4g}, T2 {result.T2:.4g}, T3 {result.T3:.4g} s)"
-                     if result.model == "nomoto2" else ""))
-    top.legend()
-    bottom.set_ylabel("rudder δ (deg)")
-    bottom.set_xlabel("t (s)")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
 
 
 def format_identification(out: dict, result) -> str:
@@ -243,10 +189,10 @@ def trial_settings(mission, kind: str, amplitude_deg: float | None = None,
 
 def run_trial(mission, settings, log_path: str | Path):
     """Sail the trial in lockstep (hil.run.lockstep) and return (LockstepResult, trial report dict)."""
-    from hil.run.lockstep import run_lockstep
+    from hil.core.trials import trial_mission
     from hil.report.run_report import load_run
     from hil.report.trial_report import trial_report
-    from hil.core.trials import trial_mission
+    from hil.run.lockstep import run_lockstep
 
     trial = trial_mission(mission, settings)
     effective = ", ".join(f"{k} = {v!r}" for k, v in dataclasses.asdict(settings).items())
@@ -302,13 +248,12 @@ def nomoto_from_json(path: str) -> tuple[float, float]:
 
 def tuned_gains(K: float, T: float, bandwidth_rad_s: float, damping: float) -> dict:
     """PD heading gains by eq. 41–43 (hil.core.controllers.pd_gains_from_nomoto) and ω_n, as a dict."""
-    from hil.core.controllers import pd_gains_from_nomoto
+    from hil.core.controllers import natural_frequency_rad_s, pd_gains_from_nomoto
 
     if K == 0.0 or T <= 0.0:
         raise InputError(f"need K != 0 and T > 0 s, got K = {K:g}, T = {T:g}")
     gains = pd_gains_from_nomoto(K, T, bandwidth_rad_s=bandwidth_rad_s, damping=damping)
-    z2 = damping * damping
-    natural = bandwidth_rad_s / math.sqrt(1.0 - 2.0 * z2 + math.sqrt(4.0 * z2 * z2 - 4.0 * z2 + 2.0))
+    natural = natural_frequency_rad_s(bandwidth_rad_s, damping)
     if gains.kd <= 0.0:
         raise InputError(f"K_D = {gains.kd:.4g} <= 0: the bandwidth {bandwidth_rad_s:g} "
                          f"rad/s is too low for T = {T:g} s (need 2 ζ ω_n T > 1)")
@@ -389,7 +334,8 @@ def register(commands) -> None:
 
     trial = commands.add_parser("trial", help="sail a standard manoeuvre in the simulator and report it")
     trial.add_argument("kind", choices=("zigzag", "step", "turn"))
-    trial.add_argument("mission", nargs="?", help=f"mission TOML (default: the bundled {DEFAULT_TRIAL_MISSION})")
+    trial.add_argument("mission", nargs="?",
+                       help=f"mission TOML (default: the bundled {DEFAULT_TRIAL_MISSION})")
     trial.add_argument("--amplitude", type=positive, metavar="DEG", help="rudder amplitude (deg)")
     trial.add_argument("--speed", type=positive, metavar="M_S", help="approach speed (m/s)")
     trial.add_argument("--duration", type=positive, metavar="S", help="length after execute (s)")

@@ -15,38 +15,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from hil.cli.common import non_negative, positive
 from hil.config.strict_toml import ConfigError
 from hil.log.mcaplog import LogError
 
 MODES = ("gateway", "sim", "wire")
 LINEARIZED = "linearized"
 """--nomoto's name for the simulator's own linearized Nomoto model (hil.replay.sim.linearized_nomoto)."""
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return value
-
-
-def _non_negative(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not (value >= 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
-    return value
 
 
 def _progress(args: argparse.Namespace, label: str):
@@ -255,6 +235,11 @@ def cmd_log_recover(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add `replay` and `log` to the `hil` command line."""
+    _register_replay(subparsers)
+    _register_log(subparsers)
+
+
+def _register_replay(subparsers: argparse._SubParsersAction) -> None:
     replay = subparsers.add_parser("replay", help="replay a recorded log: through the gateway, "
                                    "the simulator, or onto the wire")
     replay.add_argument("log", help="an MCAP log of a gateway run")
@@ -269,7 +254,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     replay.add_argument("--out", help="log of the replay (default: beside LOG, "
                                       "<LOG>-replay-<mode>.mcap)")
     replay.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    sim = replay.add_argument_group("--mode sim")
+    _add_sim_options(replay.add_argument_group("--mode sim"))
+    _add_wire_options(replay.add_argument_group("--mode wire"))
+    replay.set_defaults(func=cmd_replay)
+
+
+def _add_sim_options(sim: argparse._ArgumentGroup) -> None:
     sim.add_argument("--loop", choices=("open", "closed"), default="open",
                      help="open: recorded commands drive the plant (default); closed: the "
                           "simulator with the gateway")
@@ -282,23 +272,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sim.add_argument("--order", type=int, choices=(1, 2), default=1,
                      help="order of the model of --nomoto linearized (default 1)")
     sim.add_argument("--no-plots", action="store_true", help="skip the PNG plot")
-    wire = replay.add_argument_group("--mode wire")
+
+
+def _add_wire_options(wire: argparse._ArgumentGroup) -> None:
     wire.add_argument("--dgps", default="pty", help="where the DGPS sentences go: pty, pty:LINK, a "
                       "serial device, udpout://HOST:PORT (default: a new pty)")
     wire.add_argument("--gyro", default="pty", help="where the gyro sentences go (same forms; the "
                       "same value as --dgps multiplexes both onto one stream)")
     wire.add_argument("--actuators", help="serve the recorded actuator feedback from a MAVLink "
                       "stand-in on this pymavlink URL, e.g. udpin:127.0.0.1:14551")
-    wire.add_argument("--speed", type=_positive, default=1.0, help="N times the recorded timing "
+    wire.add_argument("--speed", type=positive, default=1.0, help="N times the recorded timing "
                                                                    "(default 1)")
-    wire.add_argument("--start", type=_non_negative, default=0.0,
+    wire.add_argument("--start", type=non_negative, default=0.0,
                       help="begin S seconds after the first sentence")
-    wire.add_argument("--duration", type=_positive, help="play only S recorded seconds")
-    wire.add_argument("--start-delay", type=_non_negative, default=1.0,
+    wire.add_argument("--duration", type=positive, help="play only S recorded seconds")
+    wire.add_argument("--start-delay", type=non_negative, default=1.0,
                       help="wait S seconds after opening the outputs, for the consumer to "
                            "connect (default 1)")
-    replay.set_defaults(func=cmd_replay)
 
+
+def _register_log(subparsers: argparse._SubParsersAction) -> None:
     log = subparsers.add_parser("log", help="inspect MCAP logs")
     # type(log): the CLI's own parser class, whose errors are one line
     log_commands = log.add_subparsers(dest="log_command", required=True, parser_class=type(log))

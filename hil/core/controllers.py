@@ -29,14 +29,14 @@ same anti-windup against the propeller limits.
 from __future__ import annotations
 
 import math
-from typing import Annotated
 from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
 
+from hil.base.frames import wrap_deg
 from hil.base.ranges import Range
 from hil.core.estimator import Estimate
-from hil.base.frames import wrap_deg
 from hil.core.guidance import GuidanceOutput
 
 STATE_NAMES = ("v_m_s", "r_deg_s", "heading_error_deg", "cross_track_m", "cross_track_integral_m_s")
@@ -48,14 +48,19 @@ DEFAULT_PROPELLER_LIMITS = (0.0, 550.0)
 f(1.6 m/s) = 552 (1.6 m/s ≈ 15 kn at full scale by Froude scaling, 1:24), rounded."""
 
 
+LqgGain = Annotated[float, Range(-1000.0, 1000.0,
+                                  "Table 4 gains are 0.01 to 20: three decades either way")]
+"""A gain of Table 4, in the unit its field's docstring gives."""
+
+
 @dataclass(frozen=True)
 class LqgGains:
     """Table 4: k1 deg/(m/s), k2 deg/(deg/s), k3 deg/deg, k4 deg/m, k5 deg/(m·s)."""
-    k1: Annotated[float, Range(-1000.0, 1000.0, "Table 4 gains are 0.01 to 20: three decades either way")] = 10.67
-    k2: Annotated[float, Range(-1000.0, 1000.0, "Table 4 gains are 0.01 to 20: three decades either way")] = 19.92
-    k3: Annotated[float, Range(-1000.0, 1000.0, "Table 4 gains are 0.01 to 20: three decades either way")] = 1.60
-    k4: Annotated[float, Range(-1000.0, 1000.0, "Table 4 gains are 0.01 to 20: three decades either way")] = 2.1215
-    k5: Annotated[float, Range(-1000.0, 1000.0, "Table 4 gains are 0.01 to 20: three decades either way")] = 0.01
+    k1: LqgGain = 10.67
+    k2: LqgGain = 19.92
+    k3: LqgGain = 1.60
+    k4: LqgGain = 2.1215
+    k5: LqgGain = 0.01
 
     def feedback_vector(self) -> np.ndarray:
         """K over STATE_NAMES (δ_deg = K · x)."""
@@ -82,6 +87,13 @@ class SpeedGains:
     ki: Annotated[float, Range(0.0, 1000.0, "propeller units per m of integrated speed error")] = 0.01
 
 
+def natural_frequency_rad_s(bandwidth_rad_s: float, damping: float) -> float:
+    """ω_n (rad/s) of the second-order closed loop whose bandwidth is ω_b (rad/s) at damping ζ:
+    ω_n = ω_b / sqrt(1 − 2ζ² + sqrt(4ζ⁴ − 4ζ² + 2)) (Tomera 2016, the ω_n of eq. 41–43)."""
+    z2 = damping * damping
+    return bandwidth_rad_s / math.sqrt(1.0 - 2.0 * z2 + math.sqrt(4.0 * z2 * z2 - 4.0 * z2 + 2.0))
+
+
 def pd_gains_from_nomoto(K: float, T: float, bandwidth_rad_s: float = 0.0247, damping: float = 0.83,
                          k4: float = PdpiGains.k4, k5: float = PdpiGains.k5) -> PdpiGains:
     """PD heading gains from a first-order Nomoto model (eq. 41–43).
@@ -94,8 +106,7 @@ def pd_gains_from_nomoto(K: float, T: float, bandwidth_rad_s: float = 0.0247, da
     if K == 0.0 or T <= 0.0 or bandwidth_rad_s <= 0.0 or damping <= 0.0:
         raise ValueError(f"need K != 0, T > 0, bandwidth > 0, damping > 0; got {K}, {T}, "
                          f"{bandwidth_rad_s}, {damping}")
-    z2 = damping * damping
-    natural = bandwidth_rad_s / math.sqrt(1.0 - 2.0 * z2 + math.sqrt(4.0 * z2 * z2 - 4.0 * z2 + 2.0))
+    natural = natural_frequency_rad_s(bandwidth_rad_s, damping)
     gain = abs(K)
     return PdpiGains(kp=natural ** 2 * T / gain, kd=(2.0 * damping * natural * T - 1.0) / gain, k4=k4, k5=k5)
 
@@ -152,7 +163,8 @@ class _StateFeedbackTrackController:
 class LqgTrackController(_StateFeedbackTrackController):
     """Eq. 31, Table 4: δ = k1 v + k2 r + k3 wrap(ψ − ψ_k) + k4 y + k5 y_I (deg), saturated."""
 
-    def __init__(self, gains: LqgGains = LqgGains(), rudder_limit_deg: float = DEFAULT_RUDDER_LIMIT_DEG) -> None:
+    def __init__(self, gains: LqgGains = LqgGains(),
+                 rudder_limit_deg: float = DEFAULT_RUDDER_LIMIT_DEG) -> None:
         self.gains = gains
         super().__init__(gains.feedback_vector(), rudder_limit_deg)
 
@@ -160,7 +172,8 @@ class LqgTrackController(_StateFeedbackTrackController):
 class PdpiTrackController(_StateFeedbackTrackController):
     """Eq. 32, Table 5: δ = −K_P e_ψ − K_D r_ψ + k4 y + k5 y_I (deg; e_ψ = ψ_k − ψ, r_ψ = −r), saturated."""
 
-    def __init__(self, gains: PdpiGains = PdpiGains(), rudder_limit_deg: float = DEFAULT_RUDDER_LIMIT_DEG) -> None:
+    def __init__(self, gains: PdpiGains = PdpiGains(),
+                 rudder_limit_deg: float = DEFAULT_RUDDER_LIMIT_DEG) -> None:
         self.gains = gains
         super().__init__(gains.feedback_vector(), rudder_limit_deg)
 

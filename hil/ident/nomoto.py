@@ -25,16 +25,30 @@ linear least squares) and compared with the measured output: NRMSE fit
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import scipy.stats
 
-from hil.ident.functions import (ModulatingFunction, compact_support_family, expression_functions,
-                                 hartley_family, loeb_cahen_family)
-from hil.ident.modulating import (DEFAULT_MAX_CONDITION, IdentificationError, WeakModel, WeakSolution,
-                                  build_system, solve, stack_systems, uniform_step_s)
+from hil.ident.functions import (
+    ModulatingFunction,
+    compact_support_family,
+    expression_functions,
+    hartley_family,
+    loeb_cahen_family,
+)
+from hil.ident.modulating import (
+    DEFAULT_MAX_CONDITION,
+    IdentificationError,
+    WeakModel,
+    WeakSolution,
+    build_system,
+    solve,
+    stack_systems,
+    uniform_step_s,
+)
 from sim.nomoto import NomotoFirstOrder, NomotoSecondOrder, response_with_free_basis
 
 FAMILIES = ("compact", "loeb-cahen", "hartley")
@@ -112,8 +126,9 @@ def default_functions(window_s: tuple[float, float], degree: int, family: str = 
     within 0.11–0.18 % from r and 0.02–0.04 % from ψ, so the choice is not critical; 60 s is
     short enough for the Blue Lady (T ≈ 41 s) and keeps second-order fits unbiased under noise
     (30 s supports without the noise weighting biased T1, T3 by ~3 %). The paper's setting (a few
-    functions spanning the window) gave about 0.5 % at 5 % noise (issue 5, design note). loeb-cahen and hartley: ``count`` (default 2 (n + 2)) functions spanning
-    the whole window, the paper's setting.
+    functions spanning the window) gave about 0.5 % at 5 % noise (issue 5, design note).
+    loeb-cahen and hartley: ``count`` (default 2 (n + 2)) functions spanning the whole window, the
+    paper's setting.
     """
     if family not in FAMILIES:
         raise ValueError(f"family {family!r}: use one of {', '.join(FAMILIES)}")
@@ -264,22 +279,24 @@ def _result(solution: WeakSolution, model: WeakModel, order: int, output: str, b
     return result
 
 
+def model_response(result: NomotoResult, segment: Segment) -> np.ndarray:
+    """The identified model's output (r in deg/s or ψ in deg) on a segment's measured rudder, its
+    initial state fitted by least squares: the simulated side of fit_percent, and what a plot of
+    the fit draws beside the measurement."""
+    column = 0 if result.output == "r" else 1
+    t = np.asarray(segment.t_s, dtype=float)
+    u = np.asarray(segment.delta_deg, dtype=float) - (result.bias_deg or 0.0)
+    forced_all, free_all = response_with_free_basis(result.plant(), t, u)
+    forced, basis = forced_all[:, column], free_all[:, column, :]
+    y = np.asarray(segment.output, dtype=float)
+    x0 = np.linalg.lstsq(basis, y - forced, rcond=None)[0]
+    return forced + basis @ x0
+
+
 def fit_percent(result: NomotoResult, segments: Sequence[Segment]) -> float:
     """NRMSE fit (%) of the identified model simulated on the measured rudder, all segments pooled."""
-    plant = result.plant()
-    column = 0 if result.output == "r" else 1
-    bias = result.bias_deg or 0.0
-    measured, simulated = [], []
-    for seg in segments:
-        t = np.asarray(seg.t_s, dtype=float)
-        u = np.asarray(seg.delta_deg, dtype=float) - bias
-        forced_all, free_all = response_with_free_basis(plant, t, u)
-        forced, basis = forced_all[:, column], free_all[:, column, :]
-        y = np.asarray(seg.output, dtype=float)
-        x0 = np.linalg.lstsq(basis, y - forced, rcond=None)[0]
-        measured.append(y)
-        simulated.append(forced + basis @ x0)
-    y, y_hat = np.concatenate(measured), np.concatenate(simulated)
+    y = np.concatenate([np.asarray(seg.output, dtype=float) for seg in segments])
+    y_hat = np.concatenate([model_response(result, seg) for seg in segments])
     spread = float(np.linalg.norm(y - np.mean(y)))
     if spread == 0.0:
         return math.nan
