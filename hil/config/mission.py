@@ -8,24 +8,23 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.resources
-from typing import Annotated, TypeVar
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
+from typing import Annotated, TypeVar
 
+from hil.base.frames import LocalFrame
 from hil.base.ranges import Range
-from hil.config.strict_toml import (ConfigError, Table, dataclass_from_table, field_range,
-                                    load_toml)
+from hil.config.steering import steering_model
+from hil.config.strict_toml import Table, dataclass_from_table, field_range, load_toml
 from hil.core.alarms import FailsafeSettings  # the alarm limits live with the alarms; [failsafe]
 from hil.core.controllers import LqgGains, PdpiGains, SpeedGains
-from hil.base.frames import LocalFrame
+from hil.core.ekf import EkfSettings
 from hil.core.guidance import Route
 from hil.core.plausibility import PlausibilitySettings
-from hil.core.trials import TRIAL_KINDS, TrialSettings
-from hil.core.ekf import EkfSettings
 from hil.core.steering_model import SteeringModel
 from hil.core.track_pilot import TrackPilotSettings
-from hil.config.steering import steering_model
+from hil.core.trials import TrialSettings
 from sim.actuators import ActuatorConfig
 from sim.environment import Environment
 from sim.sensors import DgpsConfig, GyroConfig
@@ -58,7 +57,7 @@ class SimSettings:
     """Everything only the simulator needs."""
     seed: int = 1
     plant_step_s: float = 0.05  # RK4 step; the fastest plant pole is -0.2 1/s, sensors sample on a 0.1 s grid
-    start_utc: datetime = datetime(2016, 6, 1, 10, 0, 0, tzinfo=timezone.utc)
+    start_utc: datetime = datetime(2016, 6, 1, 10, 0, 0, tzinfo=UTC)
     initial: InitialState = InitialState()
     dgps: DgpsConfig = DgpsConfig()
     gyro: GyroConfig = GyroConfig()
@@ -96,7 +95,7 @@ class Mission:
     def frame(self) -> LocalFrame:
         return LocalFrame(self.origin_lat_deg, self.origin_lon_deg)
 
-    def with_controller(self, controller: str) -> "Mission":
+    def with_controller(self, controller: str) -> Mission:
         if controller not in CONTROLLERS:
             raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {controller!r}")
         return dataclasses.replace(self, controller=controller)
@@ -140,11 +139,7 @@ def parse_mission(root: Table, path: str | Path) -> Mission:
     head.refuse_unknown()
     route = _parse_route(root.table("route"), LocalFrame(lat, lon))
     sim = _parse_sim(root.table("sim"))
-    track_table = root.table("track_pilot")
-    track_pilot = dataclass_from_table(TrackPilotSettings, track_table)
-    if track_pilot.problems():
-        name, reason = track_pilot.problems()[0].split(": ", 1)
-        raise track_table.error(name, reason)
+    track_pilot = _parse_checked(TrackPilotSettings, root.table("track_pilot"))
     return Mission(
         name=name, origin_lat_deg=lat, origin_lon_deg=lon, route=route, rate_hz=rate_hz,
         controller=controller, estimator=estimator, max_duration_s=max_duration_s,
@@ -155,7 +150,7 @@ def parse_mission(root: Table, path: str | Path) -> Mission:
         speed=dataclass_from_table(SpeedGains, root.table("speed")),
         failsafe=_parse_checked(FailsafeSettings, root.table("failsafe")),
         plausibility=_parse_checked(PlausibilitySettings, root.table("plausibility")),
-        trial=_parse_trial(root) if root.has("trial") else None,
+        trial=_parse_checked(TrialSettings, root.table("trial")) if root.has("trial") else None,
         sim=sim,
         track_pilot=track_pilot,
         ekf=dataclass_from_table(EkfSettings, root.table("ekf")),
@@ -198,25 +193,14 @@ def _parse_route(table: Table, frame: LocalFrame) -> Route:
 
 
 def _parse_checked(cls: type[T], table: Table) -> T:
-    """A settings table whose fields are checked together (the class's problems())."""
+    """A settings table whose fields are checked together (the class's problems(), each
+    "field: reason"): the first problem is the file's error, at that field."""
     settings = dataclass_from_table(cls, table)
     problems = settings.problems()
     if problems:
         name, reason = problems[0].split(": ", 1)
         raise table.error(name, reason)
     return settings
-
-
-def _parse_trial(root: Table) -> TrialSettings:
-    table = root.table("trial")
-    trial = dataclass_from_table(TrialSettings, table)
-    if trial.kind not in TRIAL_KINDS:
-        raise table.error("kind", f"must be one of {', '.join(TRIAL_KINDS)}, got {trial.kind!r}")
-    problems = trial.problems()
-    if problems:
-        name, reason = problems[0].split(": ", 1)
-        raise table.error(name, reason)
-    return trial
 
 
 def _parse_sim(table: Table) -> SimSettings:
@@ -230,7 +214,7 @@ def _parse_sim(table: Table) -> SimSettings:
     if not isinstance(start, datetime):
         raise table.error("start_utc", f"must be a date-time, got {start!r}")
     if start.tzinfo is None:
-        start = start.replace(tzinfo=timezone.utc)
+        start = start.replace(tzinfo=UTC)
     settings = SimSettings(
         seed=table.integer("seed", defaults.seed, minimum=0),
         plant_step_s=table.number("plant_step_s", defaults.plant_step_s, minimum=1e-4, maximum=0.1),
