@@ -26,8 +26,8 @@ from __future__ import annotations
 import ast
 import functools
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
 
 import numpy as np
 import sympy
@@ -68,18 +68,9 @@ class _Translator:
         if isinstance(node, ast.Expression):
             return self.convert(node.body)
         if isinstance(node, ast.Constant):
-            if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
-                raise self.refuse(f"only numbers are allowed as constants, not {node.value!r}")
-            # Rational from the literal keeps end conditions such as cos(0.1*pi*20) - 1 exact.
-            return sympy.Rational(repr(node.value)) if isinstance(node.value, float) \
-                else sympy.Integer(node.value)
+            return self._constant(node)
         if isinstance(node, ast.Name):
-            if node.id == "t":
-                return T
-            if node.id in ALLOWED_CONSTANTS:
-                return ALLOWED_CONSTANTS[node.id]
-            raise self.refuse(f"unknown name {node.id!r} (only t, pi, E and "
-                              f"{', '.join(sorted(ALLOWED_FUNCTIONS))} are allowed)")
+            return self._name(node)
         if isinstance(node, ast.BinOp):
             op = self._BINARY.get(type(node.op))
             if op is None:
@@ -90,14 +81,32 @@ class _Translator:
             operand = self.convert(node.operand)
             return -operand if isinstance(node.op, ast.USub) else operand
         if isinstance(node, ast.Call):
-            if not isinstance(node.func, ast.Name) or node.func.id not in ALLOWED_FUNCTIONS:
-                name = node.func.id if isinstance(node.func, ast.Name) else ast.unparse(node.func)
-                raise self.refuse(f"function {name!r} is not allowed "
-                                  f"(allowed: {', '.join(sorted(ALLOWED_FUNCTIONS))})")
-            if node.keywords or len(node.args) != 1:
-                raise self.refuse(f"{node.func.id}() takes exactly one positional argument")
-            return ALLOWED_FUNCTIONS[node.func.id](self.convert(node.args[0]))
+            return self._call(node)
         raise self.refuse(f"{type(node).__name__} is not allowed in a modulating function")
+
+    def _constant(self, node: ast.Constant) -> sympy.Expr:
+        if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
+            raise self.refuse(f"only numbers are allowed as constants, not {node.value!r}")
+        # Rational from the literal keeps end conditions such as cos(0.1*pi*20) - 1 exact.
+        return sympy.Rational(repr(node.value)) if isinstance(node.value, float) \
+            else sympy.Integer(node.value)
+
+    def _name(self, node: ast.Name) -> sympy.Expr:
+        if node.id == "t":
+            return T
+        if node.id in ALLOWED_CONSTANTS:
+            return ALLOWED_CONSTANTS[node.id]
+        raise self.refuse(f"unknown name {node.id!r} (only t, pi, E and "
+                          f"{', '.join(sorted(ALLOWED_FUNCTIONS))} are allowed)")
+
+    def _call(self, node: ast.Call) -> sympy.Expr:
+        if not isinstance(node.func, ast.Name) or node.func.id not in ALLOWED_FUNCTIONS:
+            name = node.func.id if isinstance(node.func, ast.Name) else ast.unparse(node.func)
+            raise self.refuse(f"function {name!r} is not allowed "
+                              f"(allowed: {', '.join(sorted(ALLOWED_FUNCTIONS))})")
+        if node.keywords or len(node.args) != 1:
+            raise self.refuse(f"{node.func.id}() takes exactly one positional argument")
+        return ALLOWED_FUNCTIONS[node.func.id](self.convert(node.args[0]))
 
 
 def parse_expression(text: str) -> sympy.Expr:
@@ -214,10 +223,10 @@ def compact_support_family(window_s: tuple[float, float], degree: int, count: in
                            ) -> list[ModulatingFunction]:
     """Translated bumps (4 s (1 − s))^p on overlapping sub-windows of [t0, tk] (the robust default).
 
-    width_s: support of each bump (default: a quarter of the window); overlap: fraction of a support shared with the next bump
-    (0.75: stride = width/4, so every instant is covered by four functions); count: if given,
-    the stride is chosen to place exactly ``count`` bumps from t0 to tk; grid_step_s: if given,
-    supports are snapped to that sample grid (starting at t0).
+    width_s: support of each bump (default: a quarter of the window); overlap: fraction of a support
+    shared with the next bump (0.75: stride = width/4, so every instant is covered by four
+    functions); count: if given, the stride is chosen to place exactly ``count`` bumps from t0 to
+    tk; grid_step_s: if given, supports are snapped to that sample grid (starting at t0).
     """
     t0, tk = _check_window(window_s)
     length = tk - t0

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -96,72 +97,92 @@ def recover_log(path: str | Path, output: str | Path | None = None) -> Recovery:
 
 def _copy_whole_records(stream, out, recovery: Recovery) -> None:
     reader = StreamReader(stream, emit_chunks=True, record_size_limit=recovery.file_bytes)
-    records = reader.records
     writer = Writer(out, compression=CompressionType.ZSTD)
-    schema_ids: dict[int, int] = {}
-    channel_ids: dict[int, int] = {}
-    topics: Counter[str] = Counter()
-    channel_topics: dict[int, str] = {}
+    copier = _RecordCopier(writer, recovery)
     started = False
-    try:
-        while True:
-            try:
-                record = next(records)
-                inner = (breakup_chunk(record, validate_crc=True) if isinstance(record, Chunk)
-                         else [record])
-            except StopIteration:
-                break
-            except Exception as exc:  # noqa: BLE001 - the mcap library raises many kinds on a cut
-                recovery.stopped_because = _why(exc, stream.tell(), recovery.file_bytes)
-                break
-            if isinstance(record, Header) and not started:
-                writer.start(profile=record.profile, library=record.library)
-                started = True
-                recovery.kept_bytes = stream.tell()
-                continue
-            if not started:
-                raise LogError(f"{recovery.source}: no MCAP header; not an MCAP log")
-            for item in inner:
-                if isinstance(item, Schema):
-                    if item.id not in schema_ids:
-                        schema_ids[item.id] = writer.register_schema(item.name, item.encoding,
-                                                                     item.data)
-                elif isinstance(item, Channel):
-                    if item.id not in channel_ids:
-                        channel_ids[item.id] = writer.register_channel(
-                            item.topic, item.message_encoding, schema_ids.get(item.schema_id, 0),
-                            dict(item.metadata))
-                        channel_topics[item.id] = item.topic
-                elif isinstance(item, Message):
-                    if item.channel_id not in channel_ids:
-                        continue  # a message of a channel never defined: nothing can read it
-                    writer.add_message(channel_ids[item.channel_id], item.log_time, item.data,
-                                       item.publish_time, item.sequence)
-                    topics[channel_topics[item.channel_id]] += 1
-                    recovery.messages += 1
-                    if recovery.first_ns is None:
-                        recovery.first_ns = item.log_time
-                    recovery.last_ns = (item.log_time if recovery.last_ns is None
-                                        else max(recovery.last_ns, item.log_time))
-                elif isinstance(item, Metadata):
-                    writer.add_metadata(item.name, dict(item.metadata))
-                    recovery.metadata += 1
-            if isinstance(record, Chunk):
-                recovery.chunks += 1
-            if isinstance(record, (DataEnd, Footer)):
-                recovery.complete = True
+    for record, inner in _whole_records(reader.records, stream, recovery):
+        if isinstance(record, Header) and not started:
+            writer.start(profile=record.profile, library=record.library)
+            started = True
             recovery.kept_bytes = stream.tell()
-            if isinstance(record, DataEnd):
-                break  # the summary after it is rebuilt, not copied
-    except LogError:
-        raise
+            continue
+        if not started:
+            raise LogError(f"{recovery.source}: no MCAP header; not an MCAP log")
+        for item in inner:
+            copier.copy(item)
+        if isinstance(record, Chunk):
+            recovery.chunks += 1
+        if isinstance(record, (DataEnd, Footer)):
+            recovery.complete = True
+        recovery.kept_bytes = stream.tell()
+        if isinstance(record, DataEnd):
+            break  # the summary after it is rebuilt, not copied
     if not started:
         raise LogError(f"{recovery.source}: not an MCAP log (no header: "
                        f"{recovery.stopped_because or 'empty file'})")
     if recovery.complete:
         recovery.stopped_because = "the data section was whole (only the summary was rebuilt)"
     writer.finish()
-    recovery.topics = dict(sorted(topics.items()))
+    recovery.topics = dict(sorted(copier.topics.items()))
+
+
+def _whole_records(records: Iterator[Any], stream, recovery: Recovery) -> Iterator[tuple[Any, list]]:
+    """Each record of the file with the records it holds (a chunk's, its CRC checked; any other
+    record holds itself), up to the first that is cut off or corrupt: why it stopped goes in
+    recovery.stopped_because."""
+    while True:
+        try:
+            record = next(records)
+            inner = (breakup_chunk(record, validate_crc=True) if isinstance(record, Chunk)
+                     else [record])
+        except StopIteration:
+            return
+        except Exception as exc:  # noqa: BLE001 - the mcap library raises many kinds on a cut
+            recovery.stopped_because = _why(exc, stream.tell(), recovery.file_bytes)
+            return
+        yield record, inner
+
+
+class _RecordCopier:
+    """Writes the schemas, channels, messages and metadata of the damaged log into the new one.
+    The writer numbers schemas and channels itself, so the old ids are mapped to the new; a
+    record repeated (a schema or channel in every chunk) is registered once."""
+
+    def __init__(self, writer: Writer, recovery: Recovery) -> None:
+        self.writer = writer
+        self.recovery = recovery
+        self.schema_ids: dict[int, int] = {}
+        self.channel_ids: dict[int, int] = {}
+        self.channel_topics: dict[int, str] = {}
+        self.topics: Counter[str] = Counter()
+
+    def copy(self, item: Any) -> None:
+        if isinstance(item, Schema):
+            if item.id not in self.schema_ids:
+                self.schema_ids[item.id] = self.writer.register_schema(item.name, item.encoding, item.data)
+        elif isinstance(item, Channel):
+            if item.id not in self.channel_ids:
+                self.channel_ids[item.id] = self.writer.register_channel(
+                    item.topic, item.message_encoding, self.schema_ids.get(item.schema_id, 0),
+                    dict(item.metadata))
+                self.channel_topics[item.id] = item.topic
+        elif isinstance(item, Message):
+            self._message(item)
+        elif isinstance(item, Metadata):
+            self.writer.add_metadata(item.name, dict(item.metadata))
+            self.recovery.metadata += 1
+
+    def _message(self, item: Message) -> None:
+        if item.channel_id not in self.channel_ids:
+            return  # a message of a channel never defined: nothing can read it
+        self.writer.add_message(self.channel_ids[item.channel_id], item.log_time, item.data,
+                                item.publish_time, item.sequence)
+        self.topics[self.channel_topics[item.channel_id]] += 1
+        recovery = self.recovery
+        recovery.messages += 1
+        if recovery.first_ns is None:
+            recovery.first_ns = item.log_time
+        recovery.last_ns = item.log_time if recovery.last_ns is None else max(recovery.last_ns, item.log_time)
 
 
 def _why(exc: BaseException, position: int, size: int) -> str:

@@ -33,12 +33,13 @@ from __future__ import annotations
 
 import math
 import re
+from dataclasses import dataclass
 
 import numpy as np
 
+from hil.core.trials import TRIAL_KINDS
 from hil.log.mcaplog import LogError
 from hil.report.run_report import RunData
-from hil.core.trials import TRIAL_KINDS
 from sim.blue_lady import BLUE_LADY
 
 MODEL_SCALE = 24.0
@@ -130,65 +131,35 @@ def trial_report(run: RunData, kind: str | None = None, length_m: float = BLUE_L
     control = run.topic("/control")
     track_topic = "/sim/truth" if "/sim/truth" in run.signals else "/estimate"
     track = run.topic(track_topic)
-    t_cmd, cmd = control["t_s"], control["rudder_cmd_deg"]
-    nonzero = np.flatnonzero(np.abs(cmd) > 1e-9)
-    if nonzero.size == 0:
-        raise LogError(f"{run.path}: the rudder was never put over (no non-zero /control "
-                       "rudder_cmd_deg): not a trial log")
-    execute_s = float(t_cmd[nonzero[0]])
-    rudder_deg = float(cmd[nonzero[0]])
-    last_s = float(t_cmd[nonzero[-1]])
-    direction = -math.copysign(1.0, rudder_deg)  # starboard rudder (δ < 0) turns ψ up
-    signs = np.sign(cmd[nonzero])
-    reversal_s = [float(t_cmd[nonzero[j]]) for j in np.flatnonzero(np.diff(signs) != 0) + 1]
+    rudder = _rudder_timeline(run, control)
+    direction = -math.copysign(1.0, rudder.first_deg)  # starboard rudder (δ < 0) turns ψ up
     title = trial_title(run) or {}
     t, psi = track["t_s"], track["psi_deg"]
-    change = heading_change(t, psi, execute_s, direction)
-    during = (t >= execute_s) & (t <= last_s)
-    kind = kind or title.get("kind") or ("zigzag" if reversal_s else "turn")
+    change = heading_change(t, psi, rudder.execute_s, direction)
+    during = (t >= rudder.execute_s) & (t <= rudder.last_s)
+    kind = kind or title.get("kind") or ("zigzag" if rudder.reversal_s else "turn")
     if kind not in TRIAL_KINDS:
         raise ValueError(f"kind {kind!r}: use one of {', '.join(TRIAL_KINDS)}")
-    amplitude = abs(rudder_deg)
-    speed = float(np.interp(execute_s, t, track["u_m_s"]))
+    amplitude = abs(rudder.first_deg)
+    speed = float(np.interp(rudder.execute_s, t, track["u_m_s"]))
     l_over_v = length_m / speed if speed > 0 else math.inf
     root_scale = math.sqrt(scale)
     report = {
         "log": str(run.path), "kind": kind, "track": track_topic,
         "amplitude_deg": amplitude, "first_rudder": "starboard" if direction > 0 else "port",
-        "execute_s": execute_s, "base_course_deg": float(np.interp(execute_s, t, psi)),
+        "execute_s": rudder.execute_s, "base_course_deg": float(np.interp(rudder.execute_s, t, psi)),
         "speed_m_s": speed, "length_m": length_m, "scale": scale,
         "L_over_V_s": l_over_v, "L_over_V_full_scale_s": l_over_v * root_scale,
         "max_heading_change_deg": float(np.max(change[during])) if during.any() else 0.0,
     }
-    criteria = []
-    # initial turning (every kind): 10 deg of heading change
-    t10 = first_crossing_s(t[during], change[during], INITIAL_TURN_DEG) if during.any() else None
-    distance = None
-    if t10 is not None:
-        path = _displacement(t, track["x_m"], track["y_m"], execute_s, t10)
-        distance = path / length_m
-        report["initial_turning"] = {"time_s": t10 - execute_s,
-                                     "time_full_scale_s": (t10 - execute_s) * root_scale,
-                                     "distance_m": path, "distance_L": distance}
-    criteria.append(_criterion("initial turning: distance to 10 deg heading change (10 deg rudder)",
-                               distance, 2.5 if math.isclose(amplitude, 10.0) else None, "L"))
+    criteria = [_initial_turning(report, t, track, change, during, rudder.execute_s, length_m, root_scale)]
     if kind == "zigzag":
-        switch = title.get("switch_deg") or (float(np.interp(reversal_s[0], t, change))
-                                             if reversal_s else amplitude)
-        overshoots = zigzag_overshoots(t, change, reversal_s, switch, last_s)
-        report["zigzag"] = {"switch_deg": switch, "reversal_s": reversal_s,
-                            "overshoots_deg": overshoots,
-                            "first_overshoot_deg": overshoots[0] if overshoots else None,
-                            "second_overshoot_deg": overshoots[1] if len(overshoots) > 1 else None}
-        first_limit, second_limit = overshoot_limits_deg(l_over_v * root_scale, amplitude)
-        label = f"{amplitude:g}/{switch:g} zig-zag"
-        criteria.append(_criterion(f"{label}: first overshoot", report["zigzag"]["first_overshoot_deg"],
-                                   first_limit, "deg"))
-        criteria.append(_criterion(f"{label}: second overshoot",
-                                   report["zigzag"]["second_overshoot_deg"], second_limit, "deg"))
+        switch = title.get("switch_deg") or (float(np.interp(rudder.reversal_s[0], t, change))
+                                             if rudder.reversal_s else amplitude)
+        criteria += _zigzag(report, t, change, rudder, switch, l_over_v * root_scale)
     else:
-        turn = _turning_circle(t, track, change, execute_s, last_s, report["base_course_deg"],
-                               direction, length_m)
+        turn = _turning_circle(t, track, change, rudder.execute_s, rudder.last_s,
+                               report["base_course_deg"], direction, length_m)
         report["turn"] = turn
         full_rudder = amplitude >= 35.0 - 1e-9
         note = "" if full_rudder else f" (criterion is for full rudder; sailed {amplitude:g} deg)"
@@ -197,6 +168,62 @@ def trial_report(run: RunData, kind: str | None = None, length_m: float = BLUE_L
                                    turn.get("tactical_diameter_L"), 5.0, "L"))
     report["criteria"] = criteria
     return report
+
+
+@dataclass(frozen=True)
+class _RudderTimeline:
+    """When the trial's rudder commands (/control) began, reversed and last moved (s of log time),
+    and the first command (deg)."""
+    execute_s: float
+    first_deg: float
+    last_s: float
+    reversal_s: list[float]
+
+
+def _rudder_timeline(run: RunData, control: dict) -> _RudderTimeline:
+    t_cmd, cmd = control["t_s"], control["rudder_cmd_deg"]
+    nonzero = np.flatnonzero(np.abs(cmd) > 1e-9)
+    if nonzero.size == 0:
+        raise LogError(f"{run.path}: the rudder was never put over (no non-zero /control "
+                       "rudder_cmd_deg): not a trial log")
+    signs = np.sign(cmd[nonzero])
+    reversal_s = [float(t_cmd[nonzero[j]]) for j in np.flatnonzero(np.diff(signs) != 0) + 1]
+    return _RudderTimeline(execute_s=float(t_cmd[nonzero[0]]), first_deg=float(cmd[nonzero[0]]),
+                           last_s=float(t_cmd[nonzero[-1]]), reversal_s=reversal_s)
+
+
+def _initial_turning(report: dict, t: np.ndarray, track: dict, change: np.ndarray, during: np.ndarray,
+                     execute_s: float, length_m: float, root_scale: float) -> dict:
+    """Every kind's criterion: the distance sailed to 10 deg of heading change (in ship lengths),
+    judged for a 10 deg rudder; the times and distance go in report["initial_turning"]."""
+    t10 = first_crossing_s(t[during], change[during], INITIAL_TURN_DEG) if during.any() else None
+    distance = None
+    if t10 is not None:
+        path = _displacement(t, track["x_m"], track["y_m"], execute_s, t10)
+        distance = path / length_m
+        report["initial_turning"] = {"time_s": t10 - execute_s,
+                                     "time_full_scale_s": (t10 - execute_s) * root_scale,
+                                     "distance_m": path, "distance_L": distance}
+    amplitude = report["amplitude_deg"]
+    return _criterion("initial turning: distance to 10 deg heading change (10 deg rudder)",
+                      distance, 2.5 if math.isclose(amplitude, 10.0) else None, "L")
+
+
+def _zigzag(report: dict, t: np.ndarray, change: np.ndarray, rudder: _RudderTimeline, switch: float,
+            l_over_v_full_scale_s: float) -> list[dict]:
+    """The zig-zag's overshoots (report["zigzag"]) and the criteria on the first two."""
+    amplitude = report["amplitude_deg"]
+    overshoots = zigzag_overshoots(t, change, rudder.reversal_s, switch, rudder.last_s)
+    report["zigzag"] = {"switch_deg": switch, "reversal_s": rudder.reversal_s,
+                        "overshoots_deg": overshoots,
+                        "first_overshoot_deg": overshoots[0] if overshoots else None,
+                        "second_overshoot_deg": overshoots[1] if len(overshoots) > 1 else None}
+    first_limit, second_limit = overshoot_limits_deg(l_over_v_full_scale_s, amplitude)
+    label = f"{amplitude:g}/{switch:g} zig-zag"
+    return [_criterion(f"{label}: first overshoot", report["zigzag"]["first_overshoot_deg"],
+                       first_limit, "deg"),
+            _criterion(f"{label}: second overshoot", report["zigzag"]["second_overshoot_deg"],
+                       second_limit, "deg")]
 
 
 def _displacement(t: np.ndarray, north: np.ndarray, east: np.ndarray, t0: float, t1: float) -> float:

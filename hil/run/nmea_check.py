@@ -45,34 +45,67 @@ def check_capture(chunks: Iterable[bytes], roles: Iterable[str] = SENTENCE_TYPES
     """The report of a capture's bytes (any chunking) read as one port with these roles."""
     splitter = LineSplitter()
     intake = Intake({"dgps": tuple(roles)})
-    samples: Counter[str] = Counter({kind: 0 for _, kind in SAMPLE_KINDS})
-    not_used: Counter[str] = Counter()
-    by_type: Counter[str] = Counter()
-    lats: list[float] = []
-    lons: list[float] = []
-    headings: list[float] = []
+    tally = _SampleTally()
 
     def take(lines: list[bytes]) -> None:
         for line in lines:
-            sample, _records = intake.receive("dgps", 0.0, line)
-            if sample is None or isinstance(sample, SensorInvalid):
-                continue  # a sensor's own "no fix"/"invalid" is counted among the rejected below
-            problem = not_a_measurement(sample)
-            if problem is not None:
-                not_used[problem] += 1
-                continue
-            samples[next(kind for cls, kind in SAMPLE_KINDS if isinstance(sample, cls))] += 1
-            if isinstance(sample, PositionFix):
-                lats.append(sample.lat_deg)
-                lons.append(sample.lon_deg)
-            elif isinstance(sample, Heading):
-                headings.append(sample.heading_deg)
+            tally.take(intake.receive("dgps", 0.0, line)[0])
 
     for chunk in chunks:
         take(splitter.feed(chunk))
     take(splitter.feed(b"\n"))  # the end of the file ends its last line
-    counts = intake.counts["dgps"]
+    by_type = _count_by_type(intake.counts["dgps"], tally.not_used)
     decoder = intake.decoders["dgps"].counts
+    framing_rejected = sum(decoder[reason] for reason in FRAME_REASONS)
+    checksum_rejected = sum(decoder[reason] for reason in CHECKSUM_REASONS)
+    return {
+        "lines": splitter.counts["lines"],
+        "sentences": {"valid": splitter.counts["lines"] - framing_rejected - checksum_rejected,
+                      "bad_checksum": decoder["bad checksum"],
+                      "no_checksum": decoder["no checksum"],
+                      "non_nmea": (splitter.counts["garbage"] + splitter.counts["overlong"]
+                                   + framing_rejected)},
+        "by_type": dict(sorted(by_type.items())),
+        "samples": dict(tally.samples),
+        "not_used": dict(tally.not_used.most_common()),
+        "fix_bounds": ({"lat_min_deg": min(tally.lats), "lat_max_deg": max(tally.lats),
+                        "lon_min_deg": min(tally.lons), "lon_max_deg": max(tally.lons)}
+                       if tally.lats else None),
+        "heading_bounds": ({"min_deg": min(tally.headings), "max_deg": max(tally.headings)}
+                           if tally.headings else None),
+    }
+
+
+class _SampleTally:
+    """The samples the gateway would use, by kind; those it would not, by reason; and the
+    positions (deg) and headings (deg) of those used."""
+
+    def __init__(self) -> None:
+        self.samples: Counter[str] = Counter({kind: 0 for _, kind in SAMPLE_KINDS})
+        self.not_used: Counter[str] = Counter()
+        self.lats: list[float] = []
+        self.lons: list[float] = []
+        self.headings: list[float] = []
+
+    def take(self, sample) -> None:
+        if sample is None or isinstance(sample, SensorInvalid):
+            return  # a sensor's own "no fix"/"invalid" is counted among the rejected (_count_by_type)
+        problem = not_a_measurement(sample)
+        if problem is not None:
+            self.not_used[problem] += 1
+            return
+        self.samples[next(kind for cls, kind in SAMPLE_KINDS if isinstance(sample, cls))] += 1
+        if isinstance(sample, PositionFix):
+            self.lats.append(sample.lat_deg)
+            self.lons.append(sample.lon_deg)
+        elif isinstance(sample, Heading):
+            self.headings.append(sample.heading_deg)
+
+
+def _count_by_type(counts: dict, not_used: Counter[str]) -> Counter[str]:
+    """Valid sentences per header from the intake's counts of the port; the lines it rejected or
+    did not need are added to not_used, by reason."""
+    by_type: Counter[str] = Counter()
     for category in ("used", "unused", "wrong_port"):
         by_type.update(counts[category])
     for kind, n in counts["rejected"].items():
@@ -87,23 +120,7 @@ def check_capture(chunks: Iterable[bytes], roles: Iterable[str] = SENTENCE_TYPES
         not_used[NOT_NEEDED] += sum(counts["unused"].values())
     if counts["wrong_port"]:
         not_used[WRONG_PORT] += sum(counts["wrong_port"].values())
-    framing_rejected = sum(decoder[reason] for reason in FRAME_REASONS)
-    checksum_rejected = sum(decoder[reason] for reason in CHECKSUM_REASONS)
-    return {
-        "lines": splitter.counts["lines"],
-        "sentences": {"valid": splitter.counts["lines"] - framing_rejected - checksum_rejected,
-                      "bad_checksum": decoder["bad checksum"],
-                      "no_checksum": decoder["no checksum"],
-                      "non_nmea": (splitter.counts["garbage"] + splitter.counts["overlong"]
-                                   + framing_rejected)},
-        "by_type": dict(sorted(by_type.items())),
-        "samples": dict(samples),
-        "not_used": dict(not_used.most_common()),
-        "fix_bounds": ({"lat_min_deg": min(lats), "lat_max_deg": max(lats),
-                        "lon_min_deg": min(lons), "lon_max_deg": max(lons)} if lats else None),
-        "heading_bounds": ({"min_deg": min(headings), "max_deg": max(headings)}
-                           if headings else None),
-    }
+    return by_type
 
 
 def read_chunks(path: Path) -> Iterable[bytes]:
