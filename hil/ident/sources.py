@@ -118,11 +118,10 @@ def read_mcap(path: str | Path, heading: str = "gyro", allow_gaps: bool = False)
     if not series.get(yaw_topic, ([], []))[0]:
         raise SourceError(f"{path}: no {yaw_topic} messages (needed for the "
                           f"{'gyrocompass' if heading == 'gyro' else 'estimated'} heading)")
-    for rudder_topic, rudder_field in RUDDER_TOPICS:
-        if len(series.get(rudder_topic, ([], []))[0]) >= 2:
-            break
-    else:
+    recorded = [(topic, name) for topic, name in RUDDER_TOPICS if len(series.get(topic, ([], []))[0]) >= 2]
+    if not recorded:
         raise SourceError(f"{path}: no rudder record: neither /actuators/state nor /control has messages")
+    rudder_topic, rudder_field = recorded[0]  # the first in RUDDER_TOPICS' order of preference
     yaw_ns, yaw_msgs = series[yaw_topic]
     rudder_ns, rudder_msgs = series[rudder_topic]
     t_yaw = (np.asarray(yaw_ns, dtype=np.int64) - first_ns) * 1e-9
