@@ -140,8 +140,8 @@ BAD_CSV_ROWS = {
 
 @pytest.fixture(scope="module")
 def bad_inputs(tmp_path_factory) -> Path:
-    from hil.log.mcaplog import McapLog
     from hil.core.records import Record
+    from hil.log.mcaplog import McapLog
     folder = tmp_path_factory.mktemp("bad")
     for name, text in BAD_CSV_ROWS.items():
         (folder / f"{name}.csv").write_text(text)

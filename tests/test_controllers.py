@@ -1,4 +1,5 @@
-"""Track and speed controllers (hil/core/controllers.py): gains, signs, saturation, anti-windup, tuning rule."""
+"""Track and speed controllers (hil/core/controllers.py): gains, signs, saturation, anti-windup, the
+tuning rule."""
 from __future__ import annotations
 
 import math
@@ -6,8 +7,17 @@ import math
 import numpy as np
 import pytest
 
-from hil.core.controllers import (STATE_NAMES, LqgGains, LqgTrackController, PdpiGains, PdpiTrackController,
-                             SpeedController, SpeedGains, pd_gains_from_nomoto)
+from hil.core.controllers import (
+    STATE_NAMES,
+    LqgGains,
+    LqgTrackController,
+    PdpiGains,
+    PdpiTrackController,
+    SpeedController,
+    SpeedGains,
+    natural_frequency_rad_s,
+    pd_gains_from_nomoto,
+)
 from hil.core.estimator import Estimate
 from hil.core.guidance import GuidanceOutput
 
@@ -45,6 +55,16 @@ def test_pd_gains_from_nomoto_reproduce_the_briefs_numbers() -> None:
     natural = 0.0247 / math.sqrt(1 - 2 * 0.6889 + math.sqrt(4 * 0.6889 ** 2 - 4 * 0.6889 + 2))
     assert natural == pytest.approx(0.02971, abs=1e-5)
     assert gains.kp == pytest.approx(natural ** 2 * 41.26 / 0.02193)
+
+
+def test_natural_frequency_gives_the_closed_loop_its_bandwidth() -> None:
+    """ω_n for ω_b and ζ: the loop ω_n² / (s² + 2ζω_n s + ω_n²) is down to 1/√2 at exactly ω_b
+    (the definition eq. 41–43 invert), and at ζ = 1/√2 the two frequencies are one."""
+    for bandwidth, damping in [(0.0247, 0.83), (0.05, 0.5), (0.01, 1.2)]:
+        wn = natural_frequency_rad_s(bandwidth, damping)
+        gain = abs(wn ** 2 / complex(wn ** 2 - bandwidth ** 2, 2 * damping * wn * bandwidth))
+        assert gain == pytest.approx(1 / math.sqrt(2), rel=1e-12)
+    assert natural_frequency_rad_s(0.03, 1 / math.sqrt(2)) == pytest.approx(0.03, rel=1e-12)
 
 
 def test_pd_gains_refuse_nonsense() -> None:

@@ -5,8 +5,14 @@ import numpy as np
 import pytest
 import scipy.integrate
 
-from hil.ident.functions import (ModulatingFunctionError, compact_support_family, expression_function,
-                                 hartley_family, loeb_cahen_family, parse_expression)
+from hil.ident.functions import (
+    ModulatingFunctionError,
+    compact_support_family,
+    expression_function,
+    hartley_family,
+    loeb_cahen_family,
+    parse_expression,
+)
 from hil.ident.modulating import IdentificationError, hat_moments, moment_matrices
 
 WINDOW = (0.0, 20.0)

@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from hil.config.mission import load_mission
+from hil.core.trials import TrialSettings, trial_mission
 from hil.ident.nomoto import identify_record
 from hil.ident.sources import find_manoeuvre_windows, read_record
 from hil.run.lockstep import run_lockstep
-from hil.config.mission import load_mission
-from hil.core.trials import TrialSettings, trial_mission
 
 
 @pytest.fixture(scope="module")

@@ -6,10 +6,24 @@ import numpy as np
 import pytest
 
 from hil.ident.modulating import IdentificationError
-from hil.ident.nomoto import Segment, identify, identify_record, physical_parameters
-from sim.nomoto import (NomotoFirstOrder, NomotoSecondOrder, exponential_response,
-                        exponential_rudder_deg, ramp_step_response, ramp_step_rudder_deg, simulate,
-                        zigzag)
+from hil.ident.nomoto import (
+    Segment,
+    fit_percent,
+    identify,
+    identify_record,
+    model_response,
+    physical_parameters,
+)
+from sim.nomoto import (
+    NomotoFirstOrder,
+    NomotoSecondOrder,
+    exponential_response,
+    exponential_rudder_deg,
+    ramp_step_response,
+    ramp_step_rudder_deg,
+    simulate,
+    zigzag,
+)
 
 # Mariner-class vessel, Wysocki eq. (20) and (26).
 MARINER_1 = NomotoFirstOrder(0.1830, 105.64)
@@ -130,6 +144,23 @@ def test_fit_percent_measures_the_simulated_response(zigzag_1):
     z2 = zigzag(MARINER_2, amplitude_deg=10.0, duration_s=600.0, dt_s=0.5)
     mismatch = identify([Segment(z2.t_s, z2.delta_deg, z2.r_deg_s)], order=1)
     assert mismatch.fit_percent < 98.0  # a first-order model of a second-order ship
+
+
+def test_model_response_is_the_model_on_the_measured_rudder(zigzag_1):
+    """The identified model re-simulated on the record's rudder, its initial state fitted: on exact
+    data the measurement itself; fit_percent is the NRMSE of exactly this response."""
+    z = zigzag_1
+    segment = Segment(z.t_s, z.delta_deg, z.psi_deg)
+    result = identify([segment], output="psi")
+    response = model_response(result, segment)
+    assert response.shape == z.psi_deg.shape
+    assert np.max(np.abs(response - z.psi_deg)) < 1e-3 * np.ptp(z.psi_deg)
+    rng = np.random.default_rng(2)
+    noisy = Segment(z.t_s, z.delta_deg, z.psi_deg + 0.5 * rng.standard_normal(z.t_s.size))
+    fitted = model_response(result, noisy)
+    spread = np.linalg.norm(noisy.output - np.mean(noisy.output))
+    assert fit_percent(result, [noisy]) == pytest.approx(
+        100 * (1 - np.linalg.norm(noisy.output - fitted) / spread), rel=1e-12)
 
 
 def test_json_dict_has_the_cli_fields(zigzag_1):

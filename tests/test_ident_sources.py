@@ -6,8 +6,14 @@ import pytest
 from mcap.writer import Writer
 
 from hil.ident.nomoto import identify_record
-from hil.ident.sources import (SourceError, SteeringLog, find_manoeuvre_windows, read_csv, read_mcap,
-                               read_record)
+from hil.ident.sources import (
+    SourceError,
+    SteeringLog,
+    find_manoeuvre_windows,
+    read_csv,
+    read_mcap,
+    read_record,
+)
 from sim.nomoto import NomotoFirstOrder, zigzag
 
 MARINER_1 = NomotoFirstOrder(0.1830, 105.64)  # Wysocki eq. (20)

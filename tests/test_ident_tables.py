@@ -8,8 +8,14 @@ import numpy as np
 import pytest
 
 from hil.ident.nomoto import Segment, identify
-from sim.nomoto import (NomotoFirstOrder, NomotoSecondOrder, exponential_response,
-                        exponential_rudder_deg, ramp_step_response, ramp_step_rudder_deg)
+from sim.nomoto import (
+    NomotoFirstOrder,
+    NomotoSecondOrder,
+    exponential_response,
+    exponential_rudder_deg,
+    ramp_step_response,
+    ramp_step_rudder_deg,
+)
 
 # Eq. (20) and (26): Mariner-class vessel.
 K_TRUE, T_TRUE = 0.1830, 105.64

@@ -52,8 +52,8 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from hil.cli.main import main
 from hil.cli.ident import run_trial
+from hil.cli.main import main
 from hil.config.mission import bundled_mission_path, load_mission
 from hil.core.trials import TrialSettings
 from sim.blue_lady import BLUE_LADY, HullParameters

@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from hil.config.strict_toml import ConfigError
 from hil.config.mission import bundled_mission_path, load_mission
+from hil.config.strict_toml import ConfigError
 
 GOOD = bundled_mission_path().read_text()
 
@@ -74,3 +74,19 @@ def test_sensor_and_environment_sections_override_defaults(tmp_path):
     mission = load_mission(write(tmp_path, text))
     assert mission.sim.dgps.rate_hz == 5.0
     assert mission.sim.environment.wind_speed_m_s == 4.0
+
+
+# Tables whose fields are also checked together (each settings class's problems(), past the ranges
+# of single fields): the first problem is the file's error, at its field.
+@pytest.mark.parametrize("table, field, reason", [
+    ('[trial]\nkind = "circle"', "trial.kind", "must be one of zigzag, step, turn, got 'circle'"),
+    ("[trial]\nswitch_heading_deg = 180.0", "trial.switch_heading_deg", "must be in [0, 180)"),
+    ("[track_pilot]\nsway_max_m_s = 0.0", "track_pilot.sway_max_m_s", "must be > 0, got 0.0"),
+    ("[plausibility]\nreinit_after = 1", "plausibility.reinit_after", "must be >= 2"),
+])
+def test_a_table_checked_as_a_whole_names_its_first_problem(tmp_path, table, field, reason):
+    path = write(tmp_path, f"{GOOD}\n{table}\n")
+    with pytest.raises(ConfigError) as info:
+        load_mission(path)
+    assert (info.value.field, str(path) in str(info.value)) == (field, True)
+    assert info.value.reason.startswith(reason), info.value.reason

@@ -151,7 +151,8 @@ def test_a_recorded_gpx_track_is_simplified_to_its_corners(tmp_path):
     assert route.notes == (f"trk[0]: track of {len(noisy)} points simplified to 5 waypoints (within 5 m)",)
     mission = imported(path, tmp_path)
     # each corner becomes a recorded point near it: within a 2 m spacing plus the noise
-    np.testing.assert_allclose(mission.route.waypoints_m, ROUTE_LOCAL_M, rtol=0, atol=2.0 + 0.5 * math.sqrt(2))
+    np.testing.assert_allclose(mission.route.waypoints_m, ROUTE_LOCAL_M, rtol=0,
+                               atol=2.0 + 0.5 * math.sqrt(2))
     # a tighter tolerance than the noise keeps more points
     assert len(read_route(path, ImportDefaults(track_tolerance_m=0.2)).waypoints) > 5
 
@@ -321,7 +322,8 @@ BAD_FILES = [
     ("a.waypoints", GOOD_WPL.replace("53.5986955\t19.5637552", "0\t0"), "waypoint at (0, 0)"),
     ("a.gpx", GOOD_GPX[:-30], "not well-formed XML"),
     ("a.gpx", GOOD_GPX.replace("GPX/1/1\"", "GPX/9/9\""), "gpx: root element must be <gpx>"),
-    ("a.gpx", GOOD_GPX.replace('lat="53.5986955"', 'lat="north"'), "rte[0].rtept[1]: lat/lon must be numbers"),
+    ("a.gpx", GOOD_GPX.replace('lat="53.5986955"', 'lat="north"'),
+     "rte[0].rtept[1]: lat/lon must be numbers"),
     ("a.gpx", GOOD_GPX.replace('lat="53.5986955"', 'lat="91"'), "rte[0].rtept[1]: lat 91.0 must be in"),
     ("a.gpx", GOOD_GPX.replace(' lon="19.5637552"', ""), "rte[0].rtept[1]: attribute lon is required"),
     ("a.gpx", GOOD_GPX.split("<rte>")[0] + "</gpx>", "gpx: no <rte> with at least 2 <rtept>"),

@@ -1,5 +1,5 @@
-"""Standard manoeuvres (hil/core/trials.py) and their reports (hil/report/trial_report.py): the rudder laws on a
-synthetic heading, then zig-zag and turning circle sailed in lockstep by the simulated Blue Lady."""
+"""Standard manoeuvres (hil/core/trials.py) and their reports (hil/report/trial_report.py): the rudder
+laws on a synthetic heading, then zig-zag and turning circle sailed in lockstep by the simulated Blue Lady."""
 from __future__ import annotations
 
 import math
@@ -7,12 +7,18 @@ import math
 import numpy as np
 import pytest
 
-from hil.core.estimator import Estimate
 from hil.config.mission import bundled_mission_path, load_mission
-from hil.report.trial_report import (first_crossing_s, fit_circle, format_trial_report, overshoot_limits_deg,
-                              trial_report, zigzag_overshoots)
-from hil.report.run_report import load_run
+from hil.core.estimator import Estimate
 from hil.core.trials import TrialSettings, make_manoeuvre
+from hil.report.run_report import load_run
+from hil.report.trial_report import (
+    first_crossing_s,
+    fit_circle,
+    format_trial_report,
+    overshoot_limits_deg,
+    trial_report,
+    zigzag_overshoots,
+)
 
 DT_S = 0.1
 
