@@ -128,6 +128,28 @@ def test_recover_keeps_every_complete_chunk_of_a_cut_log(sim_log, tmp_path, frac
     assert message_order(recovery.output).ok
 
 
+def test_recover_stops_at_a_corrupt_chunk_and_keeps_the_ones_before(sim_log, tmp_path):
+    """One byte flipped inside the third chunk's compressed records: it no longer decompresses (or
+    its CRC fails), so recovery keeps the header, metadata and the two chunks before it and says
+    where it stopped."""
+    with open(sim_log, "rb") as stream:
+        chunks = sorted(make_reader(stream).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+    third = chunks[2]
+    damaged = bytearray(sim_log.read_bytes())
+    damaged[third.chunk_start_offset + third.chunk_length - 10] ^= 0xFF
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(damaged))
+    recovery = recover_log(bad)
+    assert not recovery.complete and recovery.chunks == 2
+    assert recovery.kept_bytes == third.chunk_start_offset
+    # the reader had read the chunk whole (its length was intact) when its contents failed
+    end = third.chunk_start_offset + third.chunk_length
+    assert recovery.stopped_because.startswith(f"a corrupt record near byte {end} "), recovery.stopped_because
+    back = list(read_messages(recovery.output))
+    assert back == list(read_messages(sim_log))[:len(back)] and len(back) == recovery.messages > 0
+    assert sum(recovery.topics.values()) == recovery.messages
+
+
 def test_recover_of_a_complete_log_keeps_everything_and_refuses_to_replace_it(sim_log, tmp_path):
     recovery = recover_log(sim_log, tmp_path / "again.mcap")
     assert recovery.complete and recovery.messages == sum(1 for _ in read_messages(sim_log))
