@@ -14,13 +14,14 @@ satellites/HDOP/altitude/SOG/COG/magnetic variation; all are accepted.
 
 =====  ===========================================  ==============================================
 GGA    time, lat, N/S, lon, E/W, quality (6 needed)  PositionFix (quality 0 → "no fix"; 1-8 carried
-                                                     as ``quality``, the step grades it)
+                                                     as ``quality``, the gates grade it by
+                                                     :mod:`hil.base.fix_quality`)
 RMC    time, status, lat, N/S, lon, E/W, SOG, COG    CourseSpeed (status V or mode N → "no fix";
                                                      empty SOG/COG → None)
 GST    time, rms, major, minor, orient, σlat, σlon   PositionSigma (σ in metres)
 HDT    heading, T                                    Heading (mode "": HDT has none)
 THS    heading, mode                                 Heading (mode V → "invalid"; A, E, M, S
-                                                     carried as ``mode``, the step grades it)
+                                                     carried as ``mode``, the gates grade it)
 ROT    rate deg/min (+ starboard), status            RateOfTurn deg/s (V → "invalid")
 =====  ===========================================  ==============================================
 
@@ -77,6 +78,7 @@ from pynmeagps.nmeatypes_core import CH, DE, DM, DT, HX, IN, LAD, LND, QS, ST, T
 from pynmeagps.nmeatypes_get import NMEA_PAYLOADS_GET
 
 from drivers.lines import MAX_SENTENCE_BYTES
+from hil.base.fix_quality import GGA_QUALITIES, HIGHEST_QUALITY, RMC_MODES, RMC_NO_FIX_MODES, THS_MODES
 from hil.base.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn, Sample
 
 KNOT_M_S = 1852.0 / 3600.0
@@ -103,9 +105,6 @@ SENTENCE_TYPES = ("GGA", "RMC", "GST", "HDT", "THS", "ROT")
 MIN_FIELDS = {"GGA": 6, "RMC": 6, "GST": 7, "HDT": 1, "THS": 2, "ROT": 2}
 """Fields each type needs to mean something: GGA/RMC up to quality/E-W, GST up to σlon, THS and
 ROT their validity flag; HDT only its heading (the "T" says what HDT already means)."""
-
-THS_MODES = "AEMSV"
-"""THS mode indicator: Autonomous, Estimated (dead reckoning), Manual input, Simulator, V invalid."""
 
 _HEADER = re.compile(r"[A-Z0-9]{5}")
 _CHECKSUM_VALUES = {f"{high}{low}": int(f"{high}{low}", 16)
@@ -390,8 +389,8 @@ def _position_deg(message: TypedFields, fields: list[str], lat_index: int) -> tu
 
 
 def _gga(message: TypedFields, fields: list[str], t_s: float) -> PositionFix:
-    quality = int(_number(message.quality, 0.0, 8.0))
-    if quality == 0:
+    quality = int(_number(message.quality, 0.0, float(HIGHEST_QUALITY)))
+    if not GGA_QUALITIES[quality].fix:
         raise _Rejected(NO_FIX)
     lat_deg, lon_deg = _position_deg(message, fields, 1)
     satellites = _optional(getattr(message, "numSV", ""), 0.0)
@@ -401,11 +400,6 @@ def _gga(message: TypedFields, fields: list[str], t_s: float) -> PositionFix:
                        utc_s=_utc_s(message, fields),
                        altitude_msl_m=_optional(getattr(message, "alt", ""), -1e4, 1e5),
                        geoid_separation_m=_optional(getattr(message, "sep", ""), -200.0, 200.0))
-
-
-RMC_MODES = "ADEFMNPRSV"
-"""RMC mode indicator (NMEA 2.3+): Autonomous, Differential, Estimated, Float/Fixed RTK, Manual,
-N no fix, Precise, Simulator, V invalid."""
 
 
 def _rmc_mode(message: TypedFields, fields: list[str]) -> str:
@@ -420,7 +414,7 @@ def _rmc_mode(message: TypedFields, fields: list[str]) -> str:
 
 
 def _rmc(message: TypedFields, fields: list[str], t_s: float) -> CourseSpeed:
-    if message.status == "V" or _rmc_mode(message, fields) in ("N", "V"):
+    if message.status == "V" or _rmc_mode(message, fields) in RMC_NO_FIX_MODES:
         raise _Rejected(NO_FIX)
     if message.status != "A":
         raise _Rejected("missing field" if not message.status else "bad field")
@@ -449,14 +443,15 @@ def _hdt(message: TypedFields, fields: list[str], t_s: float) -> Heading:
 
 
 def _ths(message: TypedFields, fields: list[str], t_s: float) -> Heading:
-    mode = fields[1]
-    if mode == "V":
+    mode = THS_MODES.get(fields[1])
+    if mode is not None and not mode.valid:
         raise _Rejected(INVALID)
-    if mode == "":
+    if fields[1] == "":
         raise _Rejected("missing field")
-    if len(mode) != 1 or mode not in THS_MODES:
+    if mode is None:
         raise _Rejected("bad field")
-    return Heading(t_s=t_s, heading_deg=_frames_deg(_number(message.headt, 0.0, 360.0)), mode=mode)
+    return Heading(t_s=t_s, heading_deg=_frames_deg(_number(message.headt, 0.0, 360.0)),
+                   mode=mode.letter)
 
 
 def _rot(message: TypedFields, fields: list[str], t_s: float) -> RateOfTurn:

@@ -47,9 +47,11 @@ import math
 from dataclasses import dataclass
 from typing import Annotated
 
+from hil.base.fix_quality import (DEFAULT_FIX_QUALITIES, DEFAULT_HEADING_MODES, GGA_QUALITIES,
+                                   Acceptance, acceptance_problems, quality_text)
 from hil.base.ranges import Range
-
 from hil.core.records import Record, event
+from hil.core.verdict import Reason, Verdict
 
 # The ranges a [failsafe] file may give (hil.config.strict_toml checks them when it is read)
 _TIME = Range(0.0, 3600.0, "a limit of the model's dynamics or sensors, up to an hour",
@@ -153,21 +155,17 @@ def acknowledged_by(name: str, message: str) -> str | None:
     return message.split(" acknowledged: ", 1)[0]
 
 
-GGA_QUALITY_TEXT = {0: "invalid", 1: "GPS", 2: "DGPS", 3: "PPS", 4: "RTK fixed", 5: "RTK float",
-                    6: "dead reckoning", 7: "manual input", 8: "simulation"}
-DEGRADED_QUALITIES = (1, 6)
-"""GGA qualities that are measurements, but worse than differential: GPS alone, the receiver's DR."""
-
-
 @dataclass(frozen=True)
 class FailsafeSettings:
     """Every alarm limit (the mission's ``[failsafe]``; s, m, deg, m/s). Defaults and why:
 
     - ``dgps_timeout_s`` 1.5: no fix at all for three intervals of the 2 Hz DGPS (sensor rate, not
       scaled): one or two late fixes are normal, three are an outage.
-    - ``fix_qualities`` "2345": GGA qualities used (DGPS, PPS, RTK fixed, RTK float; 3 is a
-      satellite fix, as hil.core.plausibility takes it); 1 (GPS) and 6 (DR) raise
-      ``position.degraded``, others (7 manual, 8 simulation) ``position.refused``.
+    - ``fix_qualities`` "245": GGA qualities that steer (DGPS, RTK fixed, RTK float: the defaults
+      of hil.base.fix_quality, reasons in docs/nmea.md). The gates (hil.core.plausibility) refuse
+      the others; one of the receiver's own positions (1 GPS, 3 PPS, 6 dead reckoning) raises
+      ``position.degraded``, one that is not of the boat (7 manual, 8 simulator)
+      ``position.refused``.
     - ``fix_clear_count`` 2: consecutive good fixes that clear a position alarm (1 s at 2 Hz): one
       good fix between bad ones is not a recovery.
     - ``refused_fixes_limit`` 2: consecutive refused fixes that raise ``position.refused`` (one
@@ -176,9 +174,11 @@ class FailsafeSettings:
       time; about 2.5 min full scale, ÷ √24 = 30 s (the filter's drift measured < 10 m in it).
     - ``heading_timeout_s`` 0.3: three missed samples of the 10 Hz gyro (sensor rate); with the
       0.1 s tick the alarm comes at most 0.4 s after the last heading (the issue's bound: 0.5 s).
-    - ``heading_modes`` "A": THS modes accepted (autonomous); E (estimated), M (manual), S
-      (simulator) and V (invalid) raise ``heading.invalid``. HDT carries no mode and is accepted.
-    - ``frozen_heading_s`` 1.0 and ``frozen_rate_deg_s`` 0.2: identical headings for 1 s (ten
+    - ``heading_modes`` "A": THS modes that steer (autonomous; hil.base.fix_quality, docs/nmea.md);
+      the gates refuse E (estimated), M (manual), S (simulator), which raise ``heading.invalid``
+      as V (invalid) does. HDT carries no mode and is accepted.
+    - ``frozen_heading_s`` 1.0 and ``frozen_rate_deg_s`` 0.2 (judged by the gates,
+      hil.core.plausibility.FrozenHeading): identical headings for 1 s (ten
       samples) while the rate of turn says at least 0.2 °/s, i.e. 0.2° of expected change, twenty
       steps of the 0.01° field (sensor resolution and rate: not scaled); the model's waypoint turns
       run at 0.2-0.45 °/s, its full-rudder turn at about 0.6 °/s.
@@ -206,12 +206,12 @@ class FailsafeSettings:
     - ``acknowledge`` false: when true, back to track control only after the operator acknowledges.
     """
     dgps_timeout_s: Annotated[float, _TIME] = 1.5
-    fix_qualities: str = "2345"
+    fix_qualities: str = DEFAULT_FIX_QUALITIES
     fix_clear_count: Annotated[int, _COUNT] = 2
     refused_fixes_limit: Annotated[int, _COUNT] = 2
     dead_reckoning_max_s: Annotated[float, _TIME] = 30.0
     heading_timeout_s: Annotated[float, _TIME] = 0.3
-    heading_modes: str = "A"
+    heading_modes: str = DEFAULT_HEADING_MODES
     frozen_heading_s: Annotated[float, _TIME] = 1.0
     frozen_rate_deg_s: Annotated[float, Range(0.0, 360.0, "a turn rate")] = 0.2
     actuator_timeout_s: Annotated[float, _TIME] = 0.5
@@ -243,12 +243,12 @@ class FailsafeSettings:
         for name in ("fix_clear_count", "refused_fixes_limit", "overrun_streak"):
             if getattr(self, name) < 1:
                 found.append(f"{name}: must be >= 1, got {getattr(self, name)}")
-        if not self.fix_qualities or any(c not in "12345678" for c in self.fix_qualities):
-            found.append(f"fix_qualities: must be GGA qualities 1-8 such as \"245\", "
-                         f"got {self.fix_qualities!r}")
-        if not self.heading_modes or any(c not in "AEMS" for c in self.heading_modes):
-            found.append(f"heading_modes: must be THS modes from A, E, M, S, got {self.heading_modes!r}")
-        return found
+        return found + acceptance_problems(self.fix_qualities, self.heading_modes)
+
+    def acceptance(self) -> Acceptance:
+        """The GGA qualities and THS modes that steer (checked by problems() when the mission is
+        read; ValueError here for settings that were not)."""
+        return Acceptance.of(self.fix_qualities, self.heading_modes)
 
 
 _EPSILON_S = 1e-6
@@ -291,11 +291,6 @@ class NotClosing:
         return True
 
 
-def wrap_deg(angle_deg: float) -> float:
-    """An angle in [-180, 180)."""
-    return (angle_deg + 180.0) % 360.0 - 180.0
-
-
 def bounded_rudder(previous_deg: float, target_deg: float, rate_deg_s: float, dt_s: float) -> float:
     """The rudder command one tick on: towards target_deg by at most rate_deg_s · dt_s (no step)."""
     step_deg = rate_deg_s * dt_s
@@ -305,11 +300,11 @@ def bounded_rudder(previous_deg: float, target_deg: float, rate_deg_s: float, dt
 class AlarmMatrix:
     """The alarms' conditions, fed sample by sample; :meth:`update` once per tick gives the events.
 
-    Inputs (all with their time on the run's clock, s): :meth:`fix` (a GGA's quality; returns whether
-    the fix may be used), :meth:`fix_refused` (a plausibility gate refused a fix),
-    :meth:`no_fix_reported`, :meth:`heading`, :meth:`heading_invalid`, :meth:`rate_of_turn`,
-    :meth:`actuator_feedback`, :meth:`command` (the rudder command sent), :meth:`track` (cross-track
-    and course difference), :meth:`observe` (conditions seen outside the core), :meth:`acknowledge`.
+    Inputs (all with their time on the run's clock, s): :meth:`fix` and :meth:`heading` (a sample
+    and the gates' verdict on it, hil.core.verdict: the matrix never judges a sample itself),
+    :meth:`no_fix_reported`, :meth:`heading_invalid`, :meth:`actuator_feedback`, :meth:`command`
+    (the rudder command sent), :meth:`track` (cross-track and course difference), :meth:`observe`
+    (conditions seen outside the core), :meth:`acknowledge`.
     """
 
     def __init__(self, settings: FailsafeSettings) -> None:
@@ -319,7 +314,6 @@ class AlarmMatrix:
         self.awaiting_ack = False
         self._pending: list[Record] = []
         self._unacknowledged: set[str] = set()
-        self._accepted_qualities = {int(c) for c in settings.fix_qualities}
         # position
         self._last_fix_s = -math.inf            # last fix of any quality
         self._fixes_in_row = 0                  # clear no_fix
@@ -328,9 +322,6 @@ class AlarmMatrix:
         self._refused_in_row = 0
         # heading
         self._last_heading_rx_s = -math.inf     # last heading sentence of any kind
-        self._last_heading_value: float | None = None
-        self._frozen_since_s: float | None = None
-        self._rate_deg_s: float | None = None
         # actuators
         self._last_feedback_s = -math.inf
         self._expected_rudder_deg: float | None = None
@@ -360,37 +351,41 @@ class AlarmMatrix:
                                        + (f": {cause}" if cause else "")))
 
     # -- position ------------------------------------------------------------------------------
-    def fix(self, t_s: float, quality: int) -> bool:
-        """A fix arrived with this GGA quality; True when the filter may use it (a plausibility
-        gate may still refuse it: then fix_refused, else fix_used)."""
+    def fix(self, t_s: float, quality: int, verdict: Verdict) -> None:
+        """A fix of this GGA quality arrived and the gates judged it (verdict). One of a quality
+        that does not steer still counts as a fix (the receiver is there); one refused for its
+        value, area or jump does not (it is no fix of the boat)."""
+        if not verdict.usable and verdict.reason is not Reason.QUALITY:
+            self._fix_refused(t_s, f"plausibility: {verdict.reason}")
+            return
         n = self.settings.fix_clear_count
         self._last_fix_s = t_s
         self._fixes_in_row += 1
         if self._fixes_in_row >= n and "position.no_fix" in self.active:
             self._set(t_s, "position.no_fix", False, f"{self._fixes_in_row} fixes in a row")
-        if quality in self._accepted_qualities:
+        if verdict.usable:
             self._good_quality_in_row += 1
             if self._good_quality_in_row >= n and "position.degraded" in self.active:
                 self._set(t_s, "position.degraded", False,
                           f"{self._good_quality_in_row} fixes of quality {self.settings.fix_qualities}")
-            return True
+            self._fix_used(t_s)
+            return
         self._good_quality_in_row = 0
-        text = f"quality {quality} ({GGA_QUALITY_TEXT.get(quality, 'unknown')})"
-        if quality in DEGRADED_QUALITIES:
-            self._set(t_s, "position.degraded", True, f"{text}, fixes not used")
+        known = GGA_QUALITIES.get(quality)
+        if known is not None and known.of_the_boat:
+            self._set(t_s, "position.degraded", True, f"{quality_text(quality)}, fixes not used")
         else:
-            self.fix_refused(t_s, f"{text} is not a measurement")
-        return False
+            self._fix_refused(t_s, f"{quality_text(quality)} is not a position of the boat")
 
-    def fix_refused(self, t_s: float, reason: str) -> None:
-        """A fix was refused (by a plausibility gate, or by quality): it is not used."""
+    def _fix_refused(self, t_s: float, reason: str) -> None:
+        """A fix the filter went without."""
         self._used_in_row = 0
         self._refused_in_row += 1
         if self._refused_in_row >= self.settings.refused_fixes_limit:
             self._set(t_s, "position.refused", True,
                       f"{self._refused_in_row} fixes in a row refused, last: {reason}")
 
-    def fix_used(self, t_s: float) -> None:
+    def _fix_used(self, t_s: float) -> None:
         """A fix went into the filter."""
         self._refused_in_row = 0
         self._used_in_row += 1
@@ -403,40 +398,25 @@ class AlarmMatrix:
         self._set(t_s, "position.no_fix", True, "the receiver reports no fix")
 
     # -- heading -------------------------------------------------------------------------------
-    def heading(self, t_s: float, heading_deg: float, mode: str) -> bool:
-        """A heading arrived (mode "" for HDT); True when the filter may use it."""
-        previous_s, self._last_heading_rx_s = self._last_heading_rx_s, t_s
-        if mode and mode not in self.settings.heading_modes:
-            self.heading_invalid(t_s, f"THS mode {mode}")
-            return False
-        frozen = heading_deg == self._last_heading_value
-        turning = (self._rate_deg_s is not None
-                   and abs(self._rate_deg_s) >= self.settings.frozen_rate_deg_s)
-        if frozen and (turning or "heading.frozen" in self.active):
-            if self._frozen_since_s is None:
-                self._frozen_since_s = previous_s
-            if t_s - self._frozen_since_s >= self.settings.frozen_heading_s - 1e-9:
-                self._set(t_s, "heading.frozen", True,
-                          f"{heading_deg:.2f}° unchanged for {t_s - self._frozen_since_s:.1f} s "
-                          f"while turning at {self._rate_deg_s:+.2f} °/s")
-        else:
-            self._frozen_since_s = None
-            self._set(t_s, "heading.frozen", False, "the heading changes again")
-        self._last_heading_value = heading_deg
+    def heading(self, t_s: float, verdict: Verdict) -> None:
+        """A heading arrived (HDT or THS) and the gates judged it (verdict). One refused for its
+        value or a jump is not heard at all (the heading goes missing by its timeout)."""
+        if verdict.reason in (Reason.VALUE, Reason.JUMP):
+            return
+        if verdict.reason is Reason.MODE:
+            self.heading_invalid(t_s, verdict.text)
+            return
+        self._last_heading_rx_s = t_s
+        self._set(t_s, "heading.frozen", verdict.reason is Reason.FROZEN,
+                  verdict.text if verdict.reason is Reason.FROZEN else "the heading changes again")
         self._set(t_s, "heading.missing", False, "headings again")
-        if "heading.frozen" in self.active:
-            return False
-        self._set(t_s, "heading.invalid", False, "valid headings again")
-        return True
+        if verdict.usable:
+            self._set(t_s, "heading.invalid", False, "valid headings again")
 
     def heading_invalid(self, t_s: float, cause: str = "THS mode V") -> None:
         """The gyro itself says its heading is not valid."""
         self._last_heading_rx_s = t_s
         self._set(t_s, "heading.invalid", True, cause)
-
-    def rate_of_turn(self, rate_deg_s: float | None) -> None:
-        """The gyro's rate of turn (°/s, + to starboard); None when it reports it invalid."""
-        self._rate_deg_s = rate_deg_s
 
     # -- actuators -----------------------------------------------------------------------------
     def actuator_feedback(self, t_s: float, rudder_deg: float) -> None:

@@ -2,7 +2,8 @@
 
 Tomera 2016, §4.4, eq. 48–49: each of x, y, ψ has its own discrete filter on a [position, rate]
 pair; the earth-fixed rates are turned into body velocities by eq. 48,
-[u, v, r] = R(ψ)ᵀ [ẋ, ẏ, ψ̇]. Two estimators share one interface (``Estimator``):
+[u, v, r] = R(ψ)ᵀ [ẋ, ẏ, ψ̇]. Two estimators share one interface (and hil.core.ekf.SteeringEkf
+the same):
 
 - ``PaperKalman``: the paper's stationary filter, fixed gain L per axis;
 - ``FilterpyKalman``: a time-varying Kalman filter (filterpy) whose R follows the DGPS's GST sigmas.
@@ -27,7 +28,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Protocol
 
 import numpy as np
 from filterpy.common import Q_continuous_white_noise
@@ -63,21 +63,6 @@ class Estimate:
     u_m_s: float
     v_m_s: float
     r_deg_s: float
-
-
-class Estimator(Protocol):
-    """What the gateway needs from an estimator (see the module docstring)."""
-
-    def predict(self, t_s: float) -> None: ...
-
-    def update_position(self, t_s: float, north_m: float, east_m: float,
-                        sigma_north_m: float | None = None, sigma_east_m: float | None = None) -> None: ...
-
-    def update_heading(self, t_s: float, psi_deg: float) -> None: ...
-
-    def estimate(self) -> Estimate | None: ...
-
-    def reset(self) -> None: ...
 
 
 def body_estimate(north_m: float, east_m: float, psi_deg: float, north_rate_m_s: float,

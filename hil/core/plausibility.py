@@ -2,18 +2,23 @@
 
 A decoded sample is a well-formed sentence, not yet a true one. Before the step feeds it to the
 Kalman filter, :class:`Plausibility` judges it by what it says about itself and by what a 1:24 model
-on Lake Silm can do, and returns one of three verdicts: ``USE``, ``REFUSE`` or ``REINITIALISE``
-(use it, after the step has reset the filter onto it). Every refusal is counted per reason and
-logged as an event named ``<sensor>.refused.<reason>``; the first of each name is logged at once,
-later ones at most every :data:`EVENT_INTERVAL_S` per name, with the count since the last.
+on Lake Silm can do, and returns its one :class:`hil.core.verdict.Verdict`: usable or not, why (a
+:class:`~hil.core.verdict.Reason` and a text), and whether the filter is to be reset onto it. The
+step, the filter, the alarm matrix and the counts act on that verdict alone: a sample is counted
+``used`` exactly when the filter takes it, and the gates' own clocks (the last fix and heading used,
+from which the jump gates' Δt runs) follow the samples the filter took. Every refusal is counted
+per reason and logged as an event named ``<sensor>.refused.<reason>``; the first of each name is
+logged at once, later ones at most every :data:`EVENT_INTERVAL_S` per name, with the count since
+the last.
 
 DGPS fix (GGA), in order:
 
 - ``value``: a coordinate that is not finite, or a local position that is not (error);
-- ``quality``: GGA quality not a position measurement. 1 GPS, 2 DGPS, 4 RTK fixed, 5 RTK float are;
-  3 (PPS, a precise-code fix) is taken as one too (our choice: it is a satellite measurement, not a
-  model); 6 dead reckoning, 7 manual input, 8 simulator are not. The first fix of each refused
-  quality gives its own message ("DGPS reports simulator mode (GGA quality 8)"), as an error;
+- ``quality``: a GGA quality the mission does not steer on (``[failsafe] fix_qualities``; by
+  default 2 DGPS, 4 RTK fixed, 5 RTK float: :mod:`hil.base.fix_quality`, reasons in docs/nmea.md).
+  The first fix of each refused quality gives its own message ("DGPS reports simulator (GGA
+  quality 8)"): an error for a position that is not of the boat (7 manual, 8 simulator), a warning
+  for a receiver's degraded one (1 GPS, 3 PPS, 6 dead reckoning);
 - ``area``: outside the operating area, the route's bounding box grown by
   ``operating_margin_m`` (default 2 km) on every side (error). Refused however many arrive: no
   boat on the lake is there, so the run never starts steering on such a fix;
@@ -33,21 +38,22 @@ DGPS fix (GGA), in order:
   ``consistency_m``. If so, the receiver has moved on (a datum change, a bad first fix) and the
   verdict is ``REINITIALISE`` with a ``dgps.reinitialised`` warning; if not, refusals go on.
 
-Heading (HDT, THS): ``value`` (not finite, error), ``mode`` (THS mode M manual or S simulator;
-A autonomous and HDT are headings; E estimated, the gyro's own dead reckoning, is taken as one: our
-choice, since a heading sensor coasting on its rate gyro drifts by tenths of a degree per minute,
-unlike a position), ``jump``: a change from the last heading used larger than the boat can turn,
+Heading (HDT, THS): ``value`` (not finite, error), ``mode`` (a THS mode the mission does not
+steer on, ``[failsafe] heading_modes``, by default A only; HDT has no mode and is a heading),
+``jump``: a change from the last heading used larger than the boat can turn,
 |wrap(ψ − ψ_last)| > ``heading_noise_deg`` + ``max_yaw_rate_deg_s`` · Δt (warning), with the same
 re-initialisation after ``reinit_after`` consecutive self-consistent refusals (successive refused
-headings within that same bound of each other).
+headings within that same bound of each other); ``frozen``: the same value for
+``[failsafe] frozen_heading_s`` while the last rate of turn used is at least ``frozen_rate_deg_s``
+(:class:`FrozenHeading`; the alarm matrix raises ``heading.frozen`` on it).
 
 Rate of turn (ROT): ``value`` (not finite), ``rate`` (|r| > ``max_yaw_rate_deg_s``).
 Position sigma (GST): ``value`` (not finite or negative).
 
-State for other consumers (an alarm matrix, diagnostics): ``gate.dgps`` and ``gate.gyro`` are
-:class:`GateState` objects with ``used``, ``refused`` (a Counter by reason), ``consecutive`` (refusals
-since the last sample used) and ``refusing`` (the last sample judged was refused); ``counts()`` is
-all of it as plain dicts.
+State for the counts (/diagnostics, the run summary): ``gate.dgps`` and ``gate.gyro`` are
+:class:`GateState` objects with ``used`` (fixes, headings the filter took), ``refused`` (a Counter
+by reason), ``consecutive`` (refusals since the last sample used) and ``refusing`` (the last sample
+judged was refused); ``counts()`` is all of it as plain dicts.
 """
 from __future__ import annotations
 
@@ -55,33 +61,25 @@ import math
 from collections import Counter
 from dataclasses import dataclass, field
 
+from hil.base.fix_quality import GGA_QUALITIES, THS_MODES, Acceptance, mode_text, quality_text
 from hil.base.frames import LocalFrame, wrap_deg
 from hil.base.samples import Heading, PositionFix, PositionSigma, RateOfTurn, Sample
+from hil.core.alarms import FailsafeSettings
 from hil.core.records import Record, event
-
-USE, REFUSE, REINITIALISE = "use", "refuse", "reinitialise"
+from hil.core.verdict import USABLE, Reason, Verdict
 
 EVENT_INTERVAL_S = 10.0
 """After the first event of a name, at most one per this many seconds (of sample time) per name."""
 
-POSITION_QUALITIES = (1, 2, 3, 4, 5)
-"""GGA qualities that are position measurements (3, PPS, is our documented choice)."""
-QUALITY_NAMES = {0: "no fix", 1: "GPS", 2: "DGPS", 3: "PPS", 4: "RTK fixed", 5: "RTK float",
-                 6: "dead reckoning", 7: "manual input", 8: "simulator"}
-HEADING_MODES = ("", "A", "E")
-"""THS modes that are headings ("" is HDT, which has none; E is our documented choice)."""
-MODE_NAMES = {"A": "autonomous", "E": "estimated", "M": "manual input", "S": "simulator",
-              "V": "invalid"}
 
-
-def not_a_measurement(sample: Sample) -> str | None:
-    """Why a sample is, by its own quality or mode, not a measurement ("quality 8 (simulator)",
-    "mode S (simulator)"), or None. The grading of the first gates, without route or history:
-    what ``hil nmea check`` applies to a capture."""
-    if isinstance(sample, PositionFix) and sample.quality not in POSITION_QUALITIES:
-        return f"quality {sample.quality} ({QUALITY_NAMES.get(sample.quality, 'unknown')})"
-    if isinstance(sample, Heading) and sample.mode not in HEADING_MODES:
-        return f"mode {sample.mode} ({MODE_NAMES.get(sample.mode, 'unknown')})"
+def not_usable(sample: Sample, acceptance: Acceptance) -> str | None:
+    """Why a sample is, by its own quality or mode, not usable for steering ("quality 8
+    (simulator)", "mode E (estimated)"), or None. The grading of the first gates, without route or
+    history: what ``hil nmea check`` applies to a capture."""
+    if isinstance(sample, PositionFix) and not acceptance.fix_usable(sample.quality):
+        return quality_text(sample.quality)
+    if isinstance(sample, Heading) and not acceptance.heading_usable(sample.mode):
+        return mode_text(sample.mode)
     return None
 
 
@@ -114,14 +112,14 @@ class PlausibilitySettings:
 
 @dataclass
 class GateState:
-    """One sensor's gate: samples used, refusals by reason (``detail``: quality and mode
-    refusals by value, e.g. "quality 8 (simulator)"), the current run of refusals."""
+    """One sensor's gate: samples the filter took (``used``), refusals by reason (``detail``:
+    quality and mode refusals by value, e.g. "quality 8 (simulator)"), the current run of
+    refusals."""
     used: int = 0
     refused: Counter = field(default_factory=Counter)
     detail: Counter = field(default_factory=Counter)
     consecutive: int = 0
     reinitialised: int = 0
-    last_reason: str = ""  # of the last refusal ("area", "jump", "quality", "mode", ...)
 
     @property
     def refusing(self) -> bool:
@@ -177,16 +175,53 @@ class EventLimiter:
                                                if held else ""))
 
 
+class FrozenHeading:
+    """A gyro whose heading stopped changing while its rate of turn says the boat turns: the same
+    value for hold_s while |rate| ≥ min_rate_deg_s (once frozen, until the value changes, whatever
+    the rate). ``[failsafe] frozen_heading_s`` and ``frozen_rate_deg_s`` (hil.core.alarms)."""
+
+    def __init__(self, hold_s: float, min_rate_deg_s: float) -> None:
+        self.hold_s, self.min_rate_deg_s = hold_s, min_rate_deg_s
+        self.rate_deg_s: float | None = None   # the last rate of turn used (None: none, or invalid)
+        self.frozen = False
+        self._last_deg: float | None = None
+        self._last_t_s = -math.inf
+        self._since_s: float | None = None
+
+    def judge(self, t_s: float, heading_deg: float) -> str | None:
+        """Why this heading is frozen (the text of the alarm), or None."""
+        previous_s, self._last_t_s = self._last_t_s, t_s
+        same = heading_deg == self._last_deg
+        self._last_deg = heading_deg
+        turning = self.rate_deg_s is not None and abs(self.rate_deg_s) >= self.min_rate_deg_s
+        if not (same and (turning or self.frozen)):
+            self._since_s, self.frozen = None, False
+            return None
+        if self._since_s is None:
+            self._since_s = previous_s
+        if t_s - self._since_s >= self.hold_s - 1e-9:
+            self.frozen = True
+        if not self.frozen:
+            return None
+        rate = "" if self.rate_deg_s is None else f" while turning at {self.rate_deg_s:+.2f} °/s"
+        return f"{heading_deg:.2f}° unchanged for {t_s - self._since_s:.1f} s{rate}"
+
+
 class Plausibility:
-    """The gates between the decoded samples and the estimator (see the module docstring)."""
+    """The gates between the decoded samples and the estimator (see the module docstring).
+    failsafe: the mission's ``[failsafe]``, for the usable qualities and modes and the frozen
+    heading's limits."""
 
     def __init__(self, settings: PlausibilitySettings, frame: LocalFrame,
-                 waypoints_m: tuple[tuple[float, float], ...]) -> None:
+                 waypoints_m: tuple[tuple[float, float], ...],
+                 failsafe: FailsafeSettings = FailsafeSettings()) -> None:
         self.settings = settings
         self.frame = frame
+        self.acceptance = failsafe.acceptance()
         self.area = OperatingArea.around(waypoints_m, settings.operating_margin_m)
         self.dgps = GateState()
         self.gyro = GateState()
+        self.frozen = FrozenHeading(failsafe.frozen_heading_s, failsafe.frozen_rate_deg_s)
         self._limiter = EventLimiter()
         self._last_fix: tuple[float, float, float] | None = None    # t_s, north, east used
         self._refused_fixes: list[tuple[float, float, float]] = []  # consecutive jump refusals
@@ -200,10 +235,15 @@ class Plausibility:
         """Both sensors' gate state as plain dicts (for /diagnostics and the run summary)."""
         return {"dgps": self.dgps.as_dict(), "gyro": self.gyro.as_dict()}
 
+    def rate_of_turn_lost(self) -> None:
+        """The gyro reports its rate of turn invalid: no rate to judge a frozen heading by."""
+        self.frozen.rate_deg_s = None
+
     # -- the verdicts ----------------------------------------------------------------------------
-    def check(self, sample: Sample, predicted_north_east: tuple[float, float] | None,
-              records: list[Record]) -> str:
-        """USE, REFUSE or REINITIALISE for one sample; events appended to records.
+    def judge(self, sample: Sample, predicted_north_east: tuple[float, float] | None,
+              records: list[Record]) -> Verdict:
+        """The verdict on one sample; events appended to records. A usable fix or heading is
+        counted used and moves the gate's clock: the caller gives it to the filter.
 
         predicted_north_east: the filter's position predicted to the sample's time (m), or None
         while the filter has none.
@@ -213,47 +253,46 @@ class Plausibility:
         if isinstance(sample, Heading):
             return self._heading(sample, records)
         if isinstance(sample, RateOfTurn):
-            rate = sample.rate_of_turn_deg_s
-            if not math.isfinite(rate):
-                return self._refuse(self.gyro, "gyro", "value", sample.t_s, "error",
-                                    f"rate of turn not finite ({rate})", records)
-            if abs(rate) > self.settings.max_yaw_rate_deg_s:
-                return self._refuse(self.gyro, "gyro", "rate", sample.t_s, "warning",
-                                    f"rate of turn {rate:.2f} deg/s beyond the boat's "
-                                    f"{self.settings.max_yaw_rate_deg_s:g} deg/s", records)
-            return USE  # the rate is logged beside the heading; it is not a filter input
+            return self._rate_of_turn(sample, records)
         if isinstance(sample, PositionSigma):
             sigmas = (sample.sigma_lat_m, sample.sigma_lon_m)
             if not all(math.isfinite(s) and s >= 0.0 for s in sigmas):
-                return self._refuse(self.dgps, "dgps", "value", sample.t_s, "error",
+                return self._refuse(self.dgps, "dgps", Reason.VALUE, sample.t_s, "error",
                                     f"position sigma not a finite non-negative number {sigmas}",
                                     records)
             self._sigma_m = max(sigmas)
-            return USE
-        return USE
+        return USABLE
+
+    def _rate_of_turn(self, sample: RateOfTurn, records: list[Record]) -> Verdict:
+        """The rate is logged beside the heading and judges a frozen one; it is not a filter input."""
+        rate = sample.rate_of_turn_deg_s
+        if not math.isfinite(rate):
+            return self._refuse(self.gyro, "gyro", Reason.VALUE, sample.t_s, "error",
+                                f"rate of turn not finite ({rate})", records)
+        if abs(rate) > self.settings.max_yaw_rate_deg_s:
+            return self._refuse(self.gyro, "gyro", Reason.RATE, sample.t_s, "warning",
+                                f"rate of turn {rate:.2f} deg/s beyond the boat's "
+                                f"{self.settings.max_yaw_rate_deg_s:g} deg/s", records)
+        self.frozen.rate_deg_s = rate
+        return USABLE
 
     def _fix(self, fix: PositionFix, predicted: tuple[float, float] | None,
-             records: list[Record]) -> str:
+             records: list[Record]) -> Verdict:
         settings, t_s = self.settings, fix.t_s
         if not (math.isfinite(fix.lat_deg) and math.isfinite(fix.lon_deg)):
-            return self._refuse(self.dgps, "dgps", "value", t_s, "error",
+            return self._refuse(self.dgps, "dgps", Reason.VALUE, t_s, "error",
                                 f"fix not finite ({fix.lat_deg}, {fix.lon_deg})", records)
-        if fix.quality not in POSITION_QUALITIES:
-            name = QUALITY_NAMES.get(fix.quality, "unknown")
-            return self._not_a_measurement(
-                self.dgps, "dgps", "quality", fix, fix.quality, self._qualities_seen, records,
-                f"DGPS reports {name} mode (GGA quality {fix.quality}): its fixes are not position "
-                "measurements",
-                f"GGA quality {fix.quality} ({name}) is not a position measurement")
+        if not self.acceptance.fix_usable(fix.quality):
+            return self._unusable_quality(fix, records)
         north_m, east_m = self.frame.to_local(fix.lat_deg, fix.lon_deg)
         if not (math.isfinite(north_m) and math.isfinite(east_m)):
-            return self._refuse(self.dgps, "dgps", "value", t_s, "error",
+            return self._refuse(self.dgps, "dgps", Reason.VALUE, t_s, "error",
                                 f"fix ({fix.lat_deg}, {fix.lon_deg}) has no local position",
                                 records)
         if not self.area.contains(north_m, east_m):
             self._refused_fixes.clear()
             distance_km = math.hypot(north_m, east_m) / 1000.0
-            return self._refuse(self.dgps, "dgps", "area", t_s, "error",
+            return self._refuse(self.dgps, "dgps", Reason.AREA, t_s, "error",
                                 f"fix ({fix.lat_deg:.6f}, {fix.lon_deg:.6f}) is {distance_km:.1f} km "
                                 f"from the origin, outside the operating area (route + "
                                 f"{settings.operating_margin_m:g} m)", records)
@@ -266,16 +305,29 @@ class Plausibility:
                                               f"{settings.reinit_after} consecutive fixes agree "
                                               f"with each other {distance_m:.1f} m from the "
                                               "estimate", records)
-                return self._refuse(self.dgps, "dgps", "jump", t_s, "warning",
+                return self._refuse(self.dgps, "dgps", Reason.JUMP, t_s, "warning",
                                     f"fix {distance_m:.1f} m from the predicted position, beyond "
                                     f"the gate of {gate_m:.1f} m", records)
         self._refused_fixes.clear()
         self._last_fix = (t_s, north_m, east_m)
-        return self._use(self.dgps)
+        return self._use(self.dgps, (north_m, east_m))
+
+    def _unusable_quality(self, fix: PositionFix, records: list[Record]) -> Verdict:
+        quality = GGA_QUALITIES.get(fix.quality)
+        of_the_boat = quality is not None and quality.of_the_boat
+        name = quality.name if quality is not None else "unknown"
+        steers = self.acceptance.usable_text()
+        return self._not_usable(
+            self.dgps, "dgps", Reason.QUALITY, fix, fix.quality, self._qualities_seen, records,
+            "warning" if of_the_boat else "error",
+            f"DGPS reports {name} (GGA quality {fix.quality}): its fixes are not used for "
+            f"steering (the mission steers on {steers})",
+            f"GGA {quality_text(fix.quality)} is not used for steering ({steers})")
 
     def _innovation(self, t_s: float, north_m: float, east_m: float,
                     predicted: tuple[float, float]) -> tuple[float, float, float]:
-        """(d², gate radius m, |ν| m) of a fix against the prediction (chi-square, 2 dof)."""
+        """(d², gate radius m, |ν| m) of a fix against the prediction (chi-square, 2 dof); Δt runs
+        from the last fix the filter took."""
         settings = self.settings
         dt_s = max(0.0, t_s - self._last_fix[0])
         sigma_fix = self._sigma_m if self._sigma_m is not None else settings.position_sigma_m
@@ -295,18 +347,19 @@ class Plausibility:
                    <= self.settings.max_speed_m_s * (b[0] - a[0]) + self.settings.consistency_m
                    for a, b in zip(recent, recent[1:]))
 
-    def _heading(self, heading: Heading, records: list[Record]) -> str:
+    def _heading(self, heading: Heading, records: list[Record]) -> Verdict:
         settings, t_s, psi = self.settings, heading.t_s, heading.heading_deg
         if not math.isfinite(psi):
-            return self._refuse(self.gyro, "gyro", "value", t_s, "error",
+            return self._refuse(self.gyro, "gyro", Reason.VALUE, t_s, "error",
                                 f"heading not finite ({psi})", records)
-        if heading.mode not in HEADING_MODES:
-            name = MODE_NAMES.get(heading.mode, "unknown")
-            return self._not_a_measurement(
-                self.gyro, "gyro", "mode", heading, heading.mode, self._modes_seen, records,
-                f"gyro reports {name} mode (THS mode {heading.mode}): its headings are not "
-                "measurements",
-                f"THS mode {heading.mode} ({name}) is not a heading")
+        if not self.acceptance.heading_usable(heading.mode):
+            mode = THS_MODES.get(heading.mode)
+            name = mode_text(heading.mode)
+            return self._not_usable(
+                self.gyro, "gyro", Reason.MODE, heading, heading.mode, self._modes_seen, records,
+                "warning" if mode is not None and mode.of_the_boat else "error",
+                f"gyro reports THS {name}: its headings are not used for steering",
+                f"THS {name} is not used for steering")
         if self._last_heading is not None:
             allowed_deg = self._turn_allowed_deg(t_s - self._last_heading[0])
             change_deg = wrap_deg(psi - self._last_heading[1])
@@ -319,10 +372,13 @@ class Plausibility:
                                               f"{settings.reinit_after} consecutive headings "
                                               f"agree with each other {change_deg:+.1f} deg from "
                                               "the last one used", records)
-                return self._refuse(self.gyro, "gyro", "jump", t_s, "warning",
+                return self._refuse(self.gyro, "gyro", Reason.JUMP, t_s, "warning",
                                     f"heading {psi:.1f} deg is {change_deg:+.1f} deg from the last "
                                     f"one used, more than the boat can turn ({allowed_deg:.1f} deg)",
                                     records)
+        frozen = self.frozen.judge(t_s, psi)
+        if frozen is not None:
+            return self._refuse(self.gyro, "gyro", Reason.FROZEN, t_s, "warning", frozen, records)
         self._refused_headings.clear()
         self._last_heading = (t_s, psi)
         return self._use(self.gyro)
@@ -339,45 +395,43 @@ class Plausibility:
                    for a, b in zip(recent, recent[1:]))
 
     # -- bookkeeping -----------------------------------------------------------------------------
-    def _use(self, state: GateState) -> str:
+    def _use(self, state: GateState, local_m: tuple[float, float] | None = None,
+             reinitialise: bool = False) -> Verdict:
         state.used += 1
         state.consecutive = 0
-        return USE
+        return Verdict(True, reinitialise=reinitialise, local_m=local_m)
 
-    def _count_refusal(self, state: GateState, reason: str) -> None:
-        state.refused[reason] += 1
-        state.consecutive += 1
-        state.last_reason = reason
-
-    def _not_a_measurement(self, state: GateState, sensor: str, reason: str, sample: Sample,
-                           value: object, seen: set, records: list[Record], first_text: str,
-                           later_text: str) -> str:
-        """Refuse a sample whose own quality or mode (value) says it is no measurement: an error
-        with first_text the first time the sensor reports that value, warnings after."""
-        state.detail[not_a_measurement(sample)] += 1
+    def _not_usable(self, state: GateState, sensor: str, reason: Reason, sample: Sample,
+                    value: object, seen: set, records: list[Record], first_level: str,
+                    first_text: str, later_text: str) -> Verdict:
+        """Refuse a sample whose own quality or mode (value) the mission does not steer on: at
+        first_level with first_text the first time the sensor reports that value, warnings after."""
+        state.detail[not_usable(sample, self.acceptance)] += 1
         if value not in seen:
             seen.add(value)
-            return self._refuse(state, sensor, reason, sample.t_s, "error", first_text, records,
-                                force=True)
+            return self._refuse(state, sensor, reason, sample.t_s, first_level, first_text,
+                                records, force=True)
         return self._refuse(state, sensor, reason, sample.t_s, "warning", later_text, records)
 
-    def _refuse(self, state: GateState, sensor: str, reason: str, t_s: float, level: str,
-                text: str, records: list[Record], force: bool = False) -> str:
-        self._count_refusal(state, reason)
-        record = self._limiter.event(t_s, level, f"{sensor}.refused.{reason}",
-                                     f"{sensor} refused ({reason}): {text}; "
-                                     f"{state.refused[reason]} so far", force)
+    def _refuse(self, state: GateState, sensor: str, reason: Reason, t_s: float, level: str,
+                text: str, records: list[Record], force: bool = False) -> Verdict:
+        state.refused[reason.value] += 1
+        state.consecutive += 1
+        record = self._limiter.event(t_s, level, f"{sensor}.refused.{reason.value}",
+                                     f"{sensor} refused ({reason.value}): {text}; "
+                                     f"{state.refused[reason.value]} so far", force)
         if record is not None:
             records.append(record)
-        return REFUSE
+        return Verdict(False, reason, text)
 
     def _reinitialise(self, state: GateState, sensor: str, t_s: float, value: object, text: str,
-                      records: list[Record]) -> str:
+                      records: list[Record]) -> Verdict:
         state.reinitialised += 1
+        local_m = None
         if sensor == "dgps":
             self._refused_fixes.clear()
             self._last_fix = (t_s, *value)
+            local_m = value
         records.append(event(t_s, "warning", f"{sensor}.reinitialised",
                              f"{sensor}: estimate re-initialised on the new measurements ({text})"))
-        self._use(state)
-        return REINITIALISE
+        return self._use(state, local_m, reinitialise=True)

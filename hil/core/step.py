@@ -13,14 +13,15 @@ from dataclasses import dataclass
 from operator import attrgetter
 from typing import TYPE_CHECKING
 
+from hil.base.frames import wrap_deg
 from hil.core.alarms import (DEAD_RECKONING, HOLD_HEADING, MIDSHIPS, NORMAL, STOP, AlarmMatrix,
-                             bounded_rudder, wrap_deg)
+                             bounded_rudder)
 from hil.core.controllers import LqgTrackController, PdpiTrackController, SpeedController
 from hil.core.ekf import SteeringEkf
-from hil.core.estimator import FilterpyKalman, PaperKalman
+from hil.core.estimator import Estimate, FilterpyKalman, PaperKalman
 from hil.core.guidance import GuidanceOutput, WaypointGuidance
 from hil.core.map_messages import BODY_FRAME, ellipsoidal_altitude_m, estimate_fix, frame_transform, location_fix
-from hil.core.plausibility import REFUSE, REINITIALISE, Plausibility
+from hil.core.plausibility import Plausibility
 from hil.core.records import Record, event
 from hil.core.route_map import route_geojson
 from hil.base.samples import (ActuatorCommand, ActuatorState, CourseSpeed, Heading, PositionFix,
@@ -51,11 +52,6 @@ class StepResult:
     guidance: GuidanceOutput | None
     finished: bool
     mode: str
-
-
-# The actions of the alarm matrix (hil.core.alarms), least to most conservative; NO_HEADING is the
-# former name of midships.
-NO_HEADING = MIDSHIPS
 
 
 def make_estimator(mission: Mission) -> PaperKalman | FilterpyKalman | SteeringEkf:
@@ -93,7 +89,8 @@ class Gateway:
         self.track = make_track_controller(mission, self.estimator)
         self.speed = SpeedController(mission.speed)
         self.manoeuvre = make_manoeuvre(mission.trial) if mission.trial is not None else None
-        self.plausibility = Plausibility(mission.plausibility, self.frame, mission.route.waypoints_m)
+        self.plausibility = Plausibility(mission.plausibility, self.frame, mission.route.waypoints_m,
+                                         mission.failsafe)
         self.tick = 0
         self.finished = False
         self.legs_completed = 0
@@ -114,39 +111,77 @@ class Gateway:
         self._altitude_m = 0.0  # of the last fix, for the estimate's LocationFix
 
     # -- samples -------------------------------------------------------------------------------
-    def _plausible(self, sample: Sample, records: list[Record]) -> bool:
-        """hil.core.plausibility's verdict on a sensor sample (a refused one never reaches the
-        filter); on REINITIALISE the filter restarts, keeping the other sensor's estimate."""
-        if not isinstance(sample, (PositionFix, Heading, RateOfTurn, PositionSigma)):
-            return True
-        estimate = None
-        if isinstance(sample, PositionFix):  # the gate compares it with the prediction
-            self.estimator.predict(sample.t_s)
-            estimate = self.estimator.estimate()
-        predicted = None if estimate is None else (estimate.north_m, estimate.east_m)
-        verdict = self.plausibility.check(sample, predicted, records)
-        if verdict == REINITIALISE and estimate is None:
-            estimate = self.estimator.estimate()
-        if verdict == REINITIALISE and estimate is not None:
-            self.estimator.reset()
-            if isinstance(sample, PositionFix):
-                self.estimator.update_heading(sample.t_s, estimate.psi_deg)
-            else:
-                self.estimator.update_position(sample.t_s, estimate.north_m, estimate.east_m)
-        return verdict != REFUSE
-
-    def _tell_alarms_refused(self, sample: Sample) -> None:
-        """A sample the gates refused, as the alarm matrix must hear of it: a fix by its own quality
-        (degraded or not a measurement) or as refused; a heading of a mode that is no heading as
-        invalid (a refused jump counts only as a missing heading, by its timeout)."""
+    # Each fix and heading gets one verdict from the gates (hil.core.verdict); the alarm matrix
+    # hears that verdict, and the filter takes the sample exactly when it is usable.
+    def _take(self, sample: Sample, records: list[Record]) -> None:
         if isinstance(sample, PositionFix):
-            reason = self.plausibility.dgps.last_reason
-            if reason == "quality":
-                self.alarms.fix(sample.t_s, sample.quality)
-            else:
-                self.alarms.fix_refused(sample.t_s, f"plausibility: {reason}")
-        elif isinstance(sample, Heading) and self.plausibility.gyro.last_reason == "mode":
-            self.alarms.heading_invalid(sample.t_s, f"THS mode {sample.mode}: not a heading")
+            self._take_fix(sample, records)
+        elif isinstance(sample, Heading):
+            if not self._same_gyro_sample(sample):
+                self._take_heading(sample, records)
+        elif isinstance(sample, RateOfTurn):
+            if self.plausibility.judge(sample, None, records).usable:
+                self._rate_of_turn_deg_s = sample.rate_of_turn_deg_s
+        elif isinstance(sample, PositionSigma):
+            if self.plausibility.judge(sample, None, records).usable:
+                self._sigma = sample
+        elif isinstance(sample, SensorInvalid):
+            self._sensor_invalid(sample)
+        elif isinstance(sample, ActuatorState):
+            records.append(Record("/actuators/state", sample.t_s,
+                                  {"rudder_deg": sample.rudder_deg, "propeller": sample.propeller}))
+            self.alarms.actuator_feedback(sample.t_s, sample.rudder_deg)
+        elif isinstance(sample, CourseSpeed):
+            pass  # validity already judged by the decoder; SOG/COG are logged raw on /dgps/nmea
+
+    def _take_fix(self, fix: PositionFix, records: list[Record]) -> None:
+        """The gate compares the fix with the filter predicted to its time (the one prediction)."""
+        self.estimator.predict(fix.t_s)
+        estimate = self.estimator.estimate()
+        predicted = None if estimate is None else (estimate.north_m, estimate.east_m)
+        verdict = self.plausibility.judge(fix, predicted, records)
+        self.alarms.fix(fix.t_s, fix.quality, verdict)
+        if not verdict.usable:
+            return  # the filter dead-reckons without it
+        if verdict.reinitialise and estimate is not None:
+            self.estimator.reset()  # onto the new position, keeping the heading
+            self.estimator.update_heading(fix.t_s, estimate.psi_deg)
+        north_m, east_m = verdict.local_m
+        sigma = self._sigma if (self._sigma is not None
+                                and fix.t_s - self._sigma.t_s <= SIGMA_MAX_AGE_S) else None
+        records.append(Record("/dgps/fix", fix.t_s, location_fix(fix, sigma)))
+        self._altitude_m = ellipsoidal_altitude_m(fix)
+        self.estimator.update_position(fix.t_s, north_m, east_m,
+                                       sigma.sigma_lat_m if sigma else None,
+                                       sigma.sigma_lon_m if sigma else None)
+        self._last_fix_s = fix.t_s
+
+    def _take_heading(self, heading: Heading, records: list[Record]) -> None:
+        verdict = self.plausibility.judge(heading, None, records)
+        self.alarms.heading(heading.t_s, verdict)
+        if not verdict.usable:
+            return  # frozen, a jump, or of a mode that does not steer: no measurement of ψ
+        if verdict.reinitialise:
+            estimate = self.estimator.estimate()
+            if estimate is not None:  # onto the new heading, keeping the position
+                self.estimator.reset()
+                self.estimator.update_position(heading.t_s, estimate.north_m, estimate.east_m)
+        message = {"heading_deg": heading.heading_deg}
+        if self._rate_of_turn_deg_s is not None:  # omitted until a first ROT (no null in the log)
+            message["rate_of_turn_deg_s"] = self._rate_of_turn_deg_s
+        records.append(Record("/gyro/heading", heading.t_s, message))
+        self.estimator.update_heading(heading.t_s, heading.heading_deg)
+        self._last_heading_s = heading.t_s
+
+    def _sensor_invalid(self, sample: SensorInvalid) -> None:
+        """A sensor's own report that it has no valid value: the alarms hear it at once."""
+        if sample.source == "dgps" and sample.sentence == "GGA":
+            self.alarms.no_fix_reported(sample.t_s)
+        elif sample.source == "gyro" and sample.sentence == "THS":
+            self.alarms.heading_invalid(sample.t_s, "THS mode V: the gyro reports its heading invalid")
+        elif sample.source == "gyro" and sample.sentence == "ROT":
+            self._rate_of_turn_deg_s = None
+            self.plausibility.rate_of_turn_lost()
 
     def _same_gyro_sample(self, sample: Heading) -> bool:
         if sample.t_s == self._last_heading_s:
@@ -156,56 +191,6 @@ class Gateway:
         elif self._last_ths_s is not None and sample.t_s - self._last_ths_s <= THS_PREFERRED_S:
             return True  # the same gyro sample already came as THS, which carries its validity
         return False
-
-    def _take(self, sample: Sample, records: list[Record]) -> None:
-        if isinstance(sample, Heading) and self._same_gyro_sample(sample):
-            return
-        if not self._plausible(sample, records):
-            self._tell_alarms_refused(sample)
-            return
-        if isinstance(sample, PositionFix):
-            north, east = self.frame.to_local(sample.lat_deg, sample.lon_deg)
-            sigma = self._sigma if (self._sigma is not None
-                                    and sample.t_s - self._sigma.t_s <= SIGMA_MAX_AGE_S) else None
-            records.append(Record("/dgps/fix", sample.t_s, location_fix(sample, sigma)))
-            self._altitude_m = ellipsoidal_altitude_m(sample)
-            if not self.alarms.fix(sample.t_s, sample.quality):
-                return  # degraded or refused: the filter dead-reckons without it
-            self.estimator.predict(sample.t_s)
-            self.estimator.update_position(sample.t_s, north, east,
-                                           sigma.sigma_lat_m if sigma else None,
-                                           sigma.sigma_lon_m if sigma else None)
-            self._last_fix_s = sample.t_s
-            self.alarms.fix_used(sample.t_s)
-        elif isinstance(sample, Heading):
-            heading = {"heading_deg": sample.heading_deg}
-            if self._rate_of_turn_deg_s is not None:  # omitted until a first ROT (no null in the log)
-                heading["rate_of_turn_deg_s"] = self._rate_of_turn_deg_s
-            records.append(Record("/gyro/heading", sample.t_s, heading))
-            if not self.alarms.heading(sample.t_s, sample.heading_deg, sample.mode):
-                return  # frozen or of a mode not accepted: not a measurement of the heading
-            self.estimator.predict(sample.t_s)
-            self.estimator.update_heading(sample.t_s, sample.heading_deg)
-            self._last_heading_s = sample.t_s
-        elif isinstance(sample, RateOfTurn):
-            self._rate_of_turn_deg_s = sample.rate_of_turn_deg_s
-            self.alarms.rate_of_turn(sample.rate_of_turn_deg_s)
-        elif isinstance(sample, SensorInvalid):
-            if sample.source == "dgps" and sample.sentence == "GGA":
-                self.alarms.no_fix_reported(sample.t_s)
-            elif sample.source == "gyro" and sample.sentence == "THS":
-                self.alarms.heading_invalid(sample.t_s, "THS mode V: the gyro reports its heading invalid")
-            elif sample.source == "gyro" and sample.sentence == "ROT":
-                self._rate_of_turn_deg_s = None
-                self.alarms.rate_of_turn(None)
-        elif isinstance(sample, PositionSigma):
-            self._sigma = sample
-        elif isinstance(sample, ActuatorState):
-            records.append(Record("/actuators/state", sample.t_s,
-                                  {"rudder_deg": sample.rudder_deg, "propeller": sample.propeller}))
-            self.alarms.actuator_feedback(sample.t_s, sample.rudder_deg)
-        elif isinstance(sample, CourseSpeed):
-            pass  # validity already judged by the decoder; SOG/COG are logged raw on /dgps/nmea
 
     # -- the tick ------------------------------------------------------------------------------
     def step(self, t_s: float, samples: Iterable[Sample]) -> StepResult:
@@ -227,9 +212,17 @@ class Gateway:
                 self._waiting_reported = True
             return StepResult(SAFE_COMMAND, records + self._control_records(t_s, SAFE_COMMAND),
                               None, False, self.mode)
-
         self.estimator.predict(t_s)
         estimate = self.estimator.estimate()
+        mode = self._action(t_s, estimate, records)
+        guidance = self._guide(t_s, mode, estimate, records)
+        command = self._command(t_s, mode, estimate, guidance, records)
+        records += self._estimate_records(t_s, estimate, guidance)
+        records += self._control_records(t_s, command)
+        return StepResult(command, records, guidance, self.finished, mode)
+
+    def _action(self, t_s: float, estimate: Estimate, records: list[Record]) -> str:
+        """The alarm matrix's action at t_s; a change of it starts a slew of the rudder."""
         mode, alarm_records = self.alarms.update(t_s)
         records += alarm_records
         if mode != self.mode:
@@ -237,6 +230,11 @@ class Gateway:
                 self._hold_heading_deg = estimate.psi_deg
             self.mode = mode
             self._slewing = True
+        return mode
+
+    def _guide(self, t_s: float, mode: str, estimate: Estimate, records: list[Record]
+               ) -> GuidanceOutput:
+        """Guidance on the estimate (or the held heading), the map's active leg, leg events."""
         if mode == HOLD_HEADING and self._last_guidance is not None:
             # the position is no longer trusted: steer the held heading, no cross-track feedback
             guidance = dataclasses.replace(self._last_guidance, psi_k_deg=self._hold_heading_deg,
@@ -255,6 +253,11 @@ class Gateway:
                                  if guidance.finished else
                                  f"leg {guidance.leg + 1} of {guidance.legs_total} "
                                  f"(course {guidance.psi_k_deg:.1f} deg)"))
+        return guidance
+
+    def _command(self, t_s: float, mode: str, estimate: Estimate, guidance: GuidanceOutput,
+                 records: list[Record]) -> ActuatorCommand:
+        """The action's command, slewed after a change; the track alarms while on the route."""
         if guidance.finished:
             self.finished = True
             records.append(event(t_s, "info", "mission.finished", "last waypoint reached"))
@@ -280,22 +283,27 @@ class Gateway:
         self.alarms.command(command.rudder_cmd_deg)
         if isinstance(self.track, TrackPilot):
             self.track.commanded(command.rudder_cmd_deg)
-        records.append(Record("/estimate", t_s, {
-            "x_m": estimate.north_m, "y_m": estimate.east_m, "psi_deg": estimate.psi_deg,
-            "u_m_s": estimate.u_m_s, "v_m_s": estimate.v_m_s, "r_deg_s": estimate.r_deg_s}))
+        return command
+
+    def _estimate_records(self, t_s: float, estimate: Estimate, guidance: GuidanceOutput
+                          ) -> list[Record]:
+        """/estimate, /estimate/fix, /estimate/pose and /guidance of the tick."""
         lat_deg, lon_deg = self.frame.to_geodetic(estimate.north_m, estimate.east_m)
-        records.append(Record("/estimate/fix", t_s,
-                              estimate_fix(lat_deg, lon_deg, self._altitude_m, estimate.psi_deg)))
-        records.append(Record("/estimate/pose", t_s, frame_transform(
-            BODY_FRAME, estimate.north_m, estimate.east_m, estimate.psi_deg)))
-        records.append(Record("/guidance", t_s, {
-            "leg": guidance.leg, "psi_k_deg": guidance.psi_k_deg,
-            "cross_track_m": guidance.cross_track_m,
-            "cross_track_integral_m_s": self.track.cross_track_integral_m_s,
-            "speed_set_m_s": guidance.speed_set_m_s,
-            "distance_to_waypoint_m": guidance.distance_to_waypoint_m}))
-        records += self._control_records(t_s, command)
-        return StepResult(command, records, guidance, self.finished, mode)
+        return [
+            Record("/estimate", t_s, {
+                "x_m": estimate.north_m, "y_m": estimate.east_m, "psi_deg": estimate.psi_deg,
+                "u_m_s": estimate.u_m_s, "v_m_s": estimate.v_m_s, "r_deg_s": estimate.r_deg_s}),
+            Record("/estimate/fix", t_s,
+                   estimate_fix(lat_deg, lon_deg, self._altitude_m, estimate.psi_deg)),
+            Record("/estimate/pose", t_s, frame_transform(
+                BODY_FRAME, estimate.north_m, estimate.east_m, estimate.psi_deg)),
+            Record("/guidance", t_s, {
+                "leg": guidance.leg, "psi_k_deg": guidance.psi_k_deg,
+                "cross_track_m": guidance.cross_track_m,
+                "cross_track_integral_m_s": self.track.cross_track_integral_m_s,
+                "speed_set_m_s": guidance.speed_set_m_s,
+                "distance_to_waypoint_m": guidance.distance_to_waypoint_m}),
+        ]
 
     def _manoeuvre_command(self, t_s: float, estimate, records: list[Record]) -> ActuatorCommand:
         """A trial's tick: rudder from the manoeuvre, propeller held at f(approach speed)."""

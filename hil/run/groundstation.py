@@ -29,12 +29,12 @@ from collections.abc import Iterable
 
 from drivers.mavlink_link import MavlinkActuatorLink
 from hil.core.records import LOG_LEVEL, Record
-from hil.core.step import DEAD_RECKONING, HOLD_HEADING, NO_HEADING, NORMAL
+from hil.core.step import DEAD_RECKONING, HOLD_HEADING, MIDSHIPS, NORMAL
 
 TRACK_PERIOD_S = 1.0
 ALARM_NAMESPACES = ("failsafe.", "alarm.")
 ALARM_MIN_LEVEL = LOG_LEVEL["warning"]
-MODE_CODES = {NORMAL: 0, DEAD_RECKONING: 1, HOLD_HEADING: 2, NO_HEADING: 3}
+MODE_CODES = {NORMAL: 0, DEAD_RECKONING: 1, HOLD_HEADING: 2, MIDSHIPS: 3}
 """fs_mode values of the step's failsafe modes; a mode not listed is sent as -1."""
 LEVEL_NAMES = {number: name for name, number in LOG_LEVEL.items()}
 

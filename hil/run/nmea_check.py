@@ -3,8 +3,8 @@
 A capture is the bytes a receiver sends (``cat /dev/ttyUSB0 > capture.nmea``): any line ends,
 binary mixed in. It goes through the gateway's own line splitter (:class:`drivers.lines.LineSplitter`,
 the framing of the line reader), intake (:class:`hil.run.intake.Intake`: decoder and port roles)
-and the plausibility grading that needs no route (:func:`hil.core.plausibility.not_a_measurement`:
-GGA quality, THS mode). The operating area and the innovation gates need a mission and the boat's
+and the plausibility grading that needs no route (:func:`hil.core.plausibility.not_usable`:
+GGA quality, THS mode, by the defaults of :mod:`hil.base.fix_quality`). The operating area and the innovation gates need a mission and the boat's
 history, so they are not applied.
 
 The report (:func:`check_capture`), also the JSON object of ``hil nmea check --json``:
@@ -18,7 +18,8 @@ The report (:func:`check_capture`), also the JSON object of ``hil nmea check --j
   ``heading`` (HDT, THS; the step drops an HDT that repeats a THS of the same instant),
   ``rate_of_turn`` (ROT);
 - ``not_used``: every other framed line, by reason (the decoder's, "not needed by the gateway",
-  "wrong port", a quality or mode that is no measurement); samples + not_used add up to lines;
+  "wrong port", a quality or mode that does not steer: "quality 1 (GPS)"); samples + not_used
+  add up to lines;
 - ``fix_bounds`` (lat/lon min/max, degrees) of the fixes used, ``heading_bounds`` (min/max, degrees
   in (−180, 180]) of the headings used, or null.
 """
@@ -31,7 +32,8 @@ from pathlib import Path
 from drivers.lines import LineSplitter
 from drivers.nmea import CHECKSUM_REASONS, FRAME_REASONS, SENTENCE_TYPES
 from hil.base.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn, SensorInvalid
-from hil.core.plausibility import not_a_measurement
+from hil.base.fix_quality import DEFAULT_ACCEPTANCE
+from hil.core.plausibility import not_usable
 from hil.run.intake import Intake
 
 CHUNK_BYTES = 4096
@@ -57,7 +59,7 @@ def check_capture(chunks: Iterable[bytes], roles: Iterable[str] = SENTENCE_TYPES
             sample, _records = intake.receive("dgps", 0.0, line)
             if sample is None or isinstance(sample, SensorInvalid):
                 continue  # a sensor's own "no fix"/"invalid" is counted among the rejected below
-            problem = not_a_measurement(sample)
+            problem = not_usable(sample, DEFAULT_ACCEPTANCE)
             if problem is not None:
                 not_used[problem] += 1
                 continue
