@@ -1,19 +1,26 @@
-"""The alarm matrix alone (hil/core/alarms.py): fed samples by hand, each alarm raised and cleared by
-its own condition, several at once, the most conservative action, acknowledgement, the inputs from
-outside the core, and the [failsafe] settings' checks."""
+"""The alarm matrix (hil/core/alarms.py): fed samples by hand with the gates' verdicts on them (the
+real hil.core.plausibility gate, as the step does), each alarm raised and cleared by its own
+condition, several at once, the most conservative action, acknowledgement, the inputs from outside
+the core, and the [failsafe] settings' checks."""
 from __future__ import annotations
 
 import dataclasses
 
 import pytest
 
+from hil.base.frames import LocalFrame
+from hil.base.samples import Heading, PositionFix, RateOfTurn
 from hil.config.mission import load_mission
 from hil.config.strict_toml import ConfigError
 from hil.core.alarms import (ALARMS, DEAD_RECKONING, HOLD_HEADING, MIDSHIPS, NORMAL, STOP,
                              AlarmMatrix, FailsafeSettings, NotClosing, acknowledged_by,
                              bounded_rudder, observation_of)
+from hil.core.plausibility import Plausibility, PlausibilitySettings
+from hil.core.verdict import Reason, Verdict
 
 DT = 0.1
+FRAME = LocalFrame(53.596, 19.563)
+ROUTE = ((0.0, 0.0), (400.0, 0.0))
 
 
 class Feed:
@@ -21,6 +28,7 @@ class Feed:
 
     def __init__(self, settings: FailsafeSettings = FailsafeSettings()) -> None:
         self.matrix = AlarmMatrix(settings)
+        self.gate = Plausibility(PlausibilitySettings(), FRAME, ROUTE, settings)
         self.t = 0.0
         self.k = 0
         self.events: list[tuple[float, str]] = []
@@ -34,11 +42,10 @@ class Feed:
             self.k += 1
             self.t = round(self.k * DT, 9)
             if self.fix_quality is not None and self.k % 5 == 0:
-                if self.matrix.fix(self.t, self.fix_quality):
-                    self.matrix.fix_used(self.t)
+                self.fix(self.fix_quality)
             if self.heading is not None:
                 self.heading += self.heading_step
-                self.matrix.heading(self.t, round(self.heading, 2), "A")
+                self.judged_heading(round(self.heading, 2), "A")
             if self.rudder is not None:
                 self.matrix.actuator_feedback(self.t, self.rudder)
             self.matrix.command(0.0)
@@ -49,6 +56,17 @@ class Feed:
 
     def names(self) -> list[str]:
         return [name for _, name in self.events]
+
+    def fix(self, quality: int) -> None:
+        lat_deg, lon_deg = FRAME.to_geodetic(0.0, 0.0)
+        fix = PositionFix(self.t, lat_deg, lon_deg, quality, 9, 0.9, None)
+        self.matrix.fix(self.t, quality, self.gate.judge(fix, None, []))
+
+    def judged_heading(self, heading_deg: float, mode: str) -> None:
+        self.matrix.heading(self.t, self.gate.judge(Heading(self.t, heading_deg, mode), None, []))
+
+    def rate_of_turn(self, rate_deg_s: float) -> None:
+        assert self.gate.judge(RateOfTurn(self.t, rate_deg_s), None, []).usable
 
 
 def test_healthy_sensors_raise_nothing():
@@ -94,12 +112,12 @@ def test_dead_reckoning_turns_into_heading_hold_after_its_limit():
 
 def test_frozen_heading_only_while_the_rate_says_turning():
     feed = Feed()
-    feed.matrix.rate_of_turn(0.0)
+    feed.rate_of_turn(0.0)
     feed.tick(10)
     feed.heading_step = 0.0  # identical values
     feed.tick(30)
     assert "alarm.heading.frozen" not in feed.names()  # going straight: a steady gyro is no fault
-    feed.matrix.rate_of_turn(0.5)
+    feed.rate_of_turn(0.5)
     feed.tick(9)
     assert "alarm.heading.frozen" not in feed.names()
     assert feed.tick(2) == MIDSHIPS
@@ -112,7 +130,7 @@ def test_frozen_heading_only_while_the_rate_says_turning():
 def test_invalid_mode_and_degraded_and_refused_fixes():
     feed = Feed()
     feed.tick(10)
-    feed.matrix.heading(feed.t, 11.0, "E")
+    feed.judged_heading(11.0, "E")  # estimated: not a heading that steers (hil.base.fix_quality)
     assert feed.tick() == MIDSHIPS or "alarm.heading.invalid" in feed.names()
     feed.tick(3)
     assert "alarm.heading.invalid.cleared" in feed.names()
@@ -123,8 +141,9 @@ def test_invalid_mode_and_degraded_and_refused_fixes():
     feed.tick(10)
     assert feed.matrix.action == NORMAL
     # the plausibility gates' input: two refusals in a row raise, two used fixes clear
-    feed.matrix.fix_refused(feed.t, "jump of 40 m in 0.5 s")
-    feed.matrix.fix_refused(feed.t + 0.5, "jump of 40 m in 0.5 s")
+    jump = Verdict(False, Reason.JUMP, "fix 40.0 m from the predicted position")
+    feed.matrix.fix(feed.t, 2, jump)
+    feed.matrix.fix(feed.t + 0.5, 2, jump)
     feed.tick()
     assert "alarm.position.refused" in feed.names() and feed.matrix.action == DEAD_RECKONING
     feed.tick(10)

@@ -48,7 +48,8 @@ def _meaning(header: str, f: list[str]) -> str | None:
     kind = header[2:]
     position = lambda i: all(f[i:i + 4]) and f[i + 1] in "NS" and f[i + 3] in "EW"  # noqa: E731
     if kind == "GGA" and len(f) >= 6:
-        return "fix" if f[5] in ("1", "2", "3", "4", "5") and position(1) else None
+        # the qualities that steer by default (docs/nmea.md): DGPS, RTK fixed, RTK float
+        return "fix" if f[5] in ("2", "4", "5") and position(1) else None
     if kind == "RMC" and len(f) >= 6:
         mode = f[11] if len(f) > 11 and f[11] else (
             f[10] if len(f) == 11 and not f[9] and f[10] in "ADEFMNPRSV" else "")
@@ -58,7 +59,7 @@ def _meaning(header: str, f: list[str]) -> str | None:
     if kind == "HDT" and len(f) >= 1:
         return "heading" if f[0] else None
     if kind == "THS" and len(f) >= 2:
-        return "heading" if f[0] and f[1] in ("A", "E") else None
+        return "heading" if f[0] and f[1] == "A" else None
     if kind == "ROT" and len(f) >= 2:
         return "rate_of_turn" if f[0] and f[1] == "A" else None
     return None

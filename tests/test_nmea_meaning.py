@@ -7,7 +7,8 @@ import pytest
 
 from drivers.nmea import NmeaDecoder
 from hil.base.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn
-from hil.core.plausibility import not_a_measurement
+from hil.base.fix_quality import DEFAULT_ACCEPTANCE
+from hil.core.plausibility import not_usable
 from tests.test_nmea import with_checksum
 
 
@@ -78,27 +79,28 @@ def test_any_talker(talker):
     assert isinstance(decode(f"{talker}ROT,12.5,A").sample, RateOfTurn)
 
 
-@pytest.mark.parametrize("quality, measurement", [
-    (1, True), (2, True), (3, True), (4, True), (5, True),
+@pytest.mark.parametrize("quality, usable", [
+    (1, False), (2, True), (3, False), (4, True), (5, True),
     (6, False), (7, False), (8, False)])
-def test_gga_quality_is_carried_and_graded(quality, measurement):
+def test_gga_quality_is_carried_and_graded(quality, usable):
     fix = decode(f"GPGGA,100000,{POSITION},{quality},09,0.9,,,,,,").sample
     assert fix.quality == quality
-    assert (not_a_measurement(fix) is None) == measurement
-    if not measurement:
-        assert not_a_measurement(fix) == {6: "quality 6 (dead reckoning)", 7: "quality 7 (manual input)",
-                                          8: "quality 8 (simulator)"}[quality]
+    assert (not_usable(fix, DEFAULT_ACCEPTANCE) is None) == usable
+    if not usable:
+        assert not_usable(fix, DEFAULT_ACCEPTANCE) == {
+            1: "quality 1 (GPS)", 3: "quality 3 (PPS)", 6: "quality 6 (dead reckoning)",
+            7: "quality 7 (manual input)", 8: "quality 8 (simulator)"}[quality]
 
 
 def test_gga_quality_0_is_no_fix_even_with_a_position():
     assert decode(f"GPGGA,100000,{POSITION},0,09,0.9,,,,,,").error == "no fix"
 
 
-@pytest.mark.parametrize("mode, measurement", [("A", True), ("E", True), ("M", False), ("S", False)])
-def test_ths_mode_is_carried_and_graded(mode, measurement):
+@pytest.mark.parametrize("mode, usable", [("A", True), ("E", False), ("M", False), ("S", False)])
+def test_ths_mode_is_carried_and_graded(mode, usable):
     heading = decode(f"HETHS,274.07,{mode}").sample
     assert heading.mode == mode and heading.heading_deg == pytest.approx(-85.93)
-    assert (not_a_measurement(heading) is None) == measurement
+    assert (not_usable(heading, DEFAULT_ACCEPTANCE) is None) == usable
 
 
 def test_ths_mode_v_and_rot_status_v_are_invalid():

@@ -5,7 +5,9 @@ so only the transport that delivers the bytes differs between them.
 Every sentence is logged raw on ``/<source>/nmea`` and counted, per source, in one of five
 categories (``counts``, the ``/diagnostics`` topic, the run summary):
 
-- ``used``: a sample handed to the step, by sentence (e.g. "GPGGA");
+- ``used``: a sample handed to the step, by sentence (e.g. "GPGGA"); the step's gates then give
+  their one verdict on it, and the plausibility counts' ``used`` (also on ``/diagnostics``) are the
+  samples the filter took;
 - ``unused``: valid NMEA of a type the gateway does not need (GSV, GSA, VTG, ZDA, AIS, ``$P...``),
   by sentence;
 - ``wrong_port``: a type the gateway uses, arriving on a port whose devices-file ``sentences`` do
@@ -156,8 +158,10 @@ class Intake:
         if refused:
             kinds = Counter({reason: n for reason, n in refused.items() if reason != "quality"})
             kinds.update(plausibility.dgps.detail)
+            steers = (f" (the mission steers on {plausibility.acceptance.usable_text()}: "
+                      "[failsafe] fix_qualities)" if "quality" in refused else "")
             parts.append(f"{sum(refused.values())} GGA refused by plausibility: "
-                         + ", ".join(f"{n} {kind}" for kind, n in kinds.most_common()))
+                         + ", ".join(f"{n} {kind}" for kind, n in kinds.most_common()) + steers)
         for source in SOURCES:
             counts = self.counts[source]
             gga = {kind: n for kind, n in counts["rejected"].items() if kind[2:5] == "GGA"}
