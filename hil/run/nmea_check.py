@@ -4,8 +4,8 @@ A capture is the bytes a receiver sends (``cat /dev/ttyUSB0 > capture.nmea``): a
 binary mixed in. It goes through the gateway's own line splitter (:class:`drivers.lines.LineSplitter`,
 the framing of the line reader), intake (:class:`hil.run.intake.Intake`: decoder and port roles)
 and the plausibility grading that needs no route (:func:`hil.core.plausibility.not_usable`:
-GGA quality, THS mode, by the defaults of :mod:`hil.base.fix_quality`). The operating area and the innovation gates need a mission and the boat's
-history, so they are not applied.
+GGA quality, THS mode, by the defaults of :mod:`hil.base.fix_quality`). The operating area and
+the innovation gates need a mission and the boat's history, so they are not applied.
 
 The report (:func:`check_capture`), also the JSON object of ``hil nmea check --json``:
 
