@@ -36,10 +36,12 @@ DGPS fix (GGA), in order:
   After ``reinit_after`` consecutive jump refusals the gate asks whether the refused fixes are
   self-consistent: every step between successive ones no longer than ``max_speed_m_s`` · Δt +
   ``consistency_m``. If so, the receiver has moved on (a datum change, a bad first fix) and the
-  verdict is ``REINITIALISE`` with a ``dgps.reinitialised`` warning; if not, refusals go on.
+  verdict is usable with ``reinitialise`` set (the step resets the filter onto the fix) and a
+  ``dgps.reinitialised`` warning; if not, refusals go on.
 
 Heading (HDT, THS): ``value`` (not finite, error), ``mode`` (a THS mode the mission does not
-steer on, ``[failsafe] heading_modes``, by default A only; HDT has no mode and is a heading),
+steer on, ``[failsafe] heading_modes``, by default A only; HDT has no mode and is a heading; the
+first of each mode an error for M, S, a warning for E),
 ``jump``: a change from the last heading used larger than the boat can turn,
 |wrap(ψ − ψ_last)| > ``heading_noise_deg`` + ``max_yaw_rate_deg_s`` · Δt (warning), with the same
 re-initialisation after ``reinit_after`` consecutive self-consistent refusals (successive refused
