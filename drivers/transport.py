@@ -53,6 +53,7 @@ from typing import Protocol
 
 import serial
 
+from drivers.backoff import backoff_delays
 from drivers.endpoint import Endpoint, parse_endpoint
 from drivers.lines import LineSplitter
 
@@ -68,19 +69,6 @@ MAX_CHUNK_BYTES = 65536
 
 LineCallback = Callable[[float, bytes], None]
 EventCallback = Callable[[str, str, str], None]
-
-
-def backoff_delays(initial_s: float, max_s: float) -> Iterator[float]:
-    """Waits before successive reopen attempts: initial_s * 2**k, capped at max_s, forever."""
-    if not 0.0 < initial_s <= max_s:
-        raise ValueError(f"back-off needs 0 < initial ({initial_s} s) <= max ({max_s} s)")
-    return _doubling(initial_s, max_s)
-
-
-def _doubling(delay_s: float, max_s: float) -> Iterator[float]:
-    while True:
-        yield delay_s
-        delay_s = min(2.0 * delay_s, max_s)
 
 
 @dataclass(frozen=True)
