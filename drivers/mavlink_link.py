@@ -8,6 +8,7 @@ Usage::
     link.send_command(rudder_cmd_deg=5.0, propeller_cmd=318.0)   # every tick of the loop
     state = link.latest_state()       # hil.base.samples.ActuatorState | None (None: none, or stale)
     health = link.health()            # LinkHealth: link up, vehicle, armed, mode, feedback age, alarms
+    alarms = link.active_alarms()     # {Alarm.ACTUATOR_DISARMED: LinkAlarm(cause, raised_s)}
     link.stop()                       # midships/stop until confirmed or 1 s, release, close
 
 Transports, URLs and binding: :mod:`drivers.mavlink_transport` (MAVLink 2, ardupilotmega dialect; no
@@ -24,9 +25,9 @@ MAV_COMP_ID_ONBOARD_COMPUTER (191).
 when given, else the first heartbeat of a vehicle (not a GCS, companion, gimbal or ADS-B) whose
 autopilot is the profile's kind. Its address is pinned with it (UDP): messages from the pinned ids at
 another address, and heartbeats of any other vehicle, are not believed: counted (``wrong_address``,
-``second_vehicle``) and the alarm ``second_vehicle`` raised. Only the pinned vehicle's heartbeats keep
-the link up, only its SERVO_OUTPUT_RAW / ACTUATOR_OUTPUT_STATUS become the state, only its
-COMMAND_ACKs count. No command is sent before a vehicle is pinned (``unsent_no_vehicle``).
+``second_vehicle``) and the alarm ``actuator.second_vehicle`` raised. Only the pinned vehicle's
+heartbeats keep the link up, only its SERVO_OUTPUT_RAW / ACTUATOR_OUTPUT_STATUS become the state,
+only its COMMAND_ACKs count. No command is sent before a vehicle is pinned (``unsent_no_vehicle``).
 
 **Once pinned**: MAV_CMD_SET_MESSAGE_INTERVAL asks for the profile's feedback message at
 ``feedback_rate_hz`` (Rover streams SERVO_OUTPUT_RAW at 1 Hz otherwise), repeated every
@@ -37,27 +38,31 @@ PARAM_REQUEST_READ and compared with ours (event ``mavlink.parameter_mismatch`` 
 needs is asked for (MAV_CMD_DO_SET_MODE) and arming (MAV_CMD_COMPONENT_ARM_DISARM), at most every
 :data:`REQUEST_PERIOD_S`; otherwise the gateway never changes the board's mode or arms it.
 
-**Alarms** (``health().alarms``; events ``actuators.<alarm>`` when raised and
-``actuators.<alarm>.cleared`` when cleared, which hil.run.boat turns into the run's alarms):
+**Alarms** (:data:`ALARMS`), each by its one name (hil.base.alarm_names.Alarm) with its cause, held
+as values: ``active_alarms()`` (what the run polls each tick and hands to the alarm matrix,
+hil/run/link_alarms.py, which raises them on /events as ``alarm.<name>``) and ``health().alarms``.
+The link emits no event of its own for them, so each has the one name from here to the report:
 
-- ``feedback_missing``: ``FEEDBACK_CHECK_S`` after the first request the feedback rate is below half
-  the rate asked for (cleared at 80 %);
-- ``feedback_stale``: the newest feedback is older than ``feedback_timeout_s``; ``latest_state()``
-  then returns None (cleared by the next feedback);
-- ``disarmed`` / ``wrong_mode``: the pinned vehicle's heartbeat says disarmed (base_mode bit 128) or
-  not in the mode the method needs (Rover: MANUAL for RC overrides), while control is expected
-  (from start to stop); commands sent meanwhile are counted ``commands_not_applied``, not
-  ``commands_applied``;
-- ``command_refused``: a COMMAND_ACK other than ACCEPTED / IN_PROGRESS (cleared when that command is
-  accepted later);
-- ``second_vehicle``: see above (stays raised for the run).
+- ``actuator.link_lost``: see *Link lost* below;
+- ``actuator.feedback_missing``: ``FEEDBACK_CHECK_S`` after the first request the feedback rate is
+  below half the rate asked for (cleared at 80 %);
+- ``actuator.feedback_stale``: the newest feedback is older than ``feedback_timeout_s``;
+  ``latest_state()`` then returns None (cleared by the next feedback);
+- ``actuator.disarmed`` / ``actuator.wrong_mode``: the pinned vehicle's heartbeat says disarmed
+  (base_mode bit 128) or not in the mode the method needs (Rover: MANUAL for RC overrides), while
+  control is expected (from start to stop); commands sent meanwhile are counted
+  ``commands_not_applied``, not ``commands_applied``;
+- ``actuator.command_refused``: a COMMAND_ACK other than ACCEPTED / IN_PROGRESS (cleared when that
+  command is accepted later);
+- ``actuator.second_vehicle``: see above (stays raised for the run).
 
 **Link lost**: no heartbeat of the pinned vehicle for ``link_timeout_s`` (default 2.0 s). A timer
 thread of its own checks it and the feedback age at their exact deadlines, so neither waits for a
 reconnect, a blocked open or a busy read (within the timeout plus the timer's wake-up latency). The
-link then emits ``mavlink.link_lost`` and keeps going: heartbeats and commands are still sent, a
-stream transport that failed is reopened with back-off 0.25 s doubling to 2 s, and the first
-heartbeat after that emits ``mavlink.link_regained``.
+link then raises ``actuator.link_lost``, emits ``mavlink.link_lost`` and keeps going: heartbeats and
+commands are still sent, a stream transport that failed is reopened with back-off 0.25 s doubling
+to 2 s (drivers.backoff, as the line readers'), and the first heartbeat after that clears the alarm
+and emits ``mavlink.link_regained``.
 
 **Commands**: ``send_command`` only stores the command and wakes the I/O thread. The I/O thread sends
 each new command at once, and resends the last one every :data:`RESEND_PERIOD_S` = 0.2 s. Methods
@@ -98,17 +103,20 @@ from collections import Counter, deque
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
+from drivers.backoff import backoff_delays
 from drivers.calibration import ActuatorCalibration, PwmChannel
 from drivers.mavlink_gcs import GroundStationOutbox
 from drivers.mavlink_signing import enable_signing, is_signature_refusal, refusal_kind
 from drivers.mavlink_transport import (DIALECT, UdpConnection, mavlink2, mavutil, open_mavlink,
                                        parse_url, read_available)
 from drivers.vehicle_profile import DEFAULT_PROFILE, VehicleProfile, profile
+from hil.base.alarm_names import LINK_ALARMS, Alarm
 from hil.base.samples import ActuatorState
 
-__all__ = ["DIALECT", "HEARTBEAT_PERIOD_S", "RESEND_PERIOD_S", "UINT16_MAX", "LinkHealth",
-           "MavlinkActuatorLink", "command_messages", "feedback_pwm", "is_vehicle_heartbeat",
-           "json_safe", "mavlink2", "message_fields", "open_mavlink", "parse_url", "release_message"]
+__all__ = ["ALARMS", "DIALECT", "HEARTBEAT_PERIOD_S", "RESEND_PERIOD_S", "UINT16_MAX", "LinkAlarm",
+           "LinkHealth", "MavlinkActuatorLink", "command_messages", "feedback_pwm",
+           "is_vehicle_heartbeat", "json_safe", "mavlink2", "message_fields", "open_mavlink",
+           "parse_url", "release_message"]
 
 HEARTBEAT_PERIOD_S = 1.0
 RESEND_PERIOD_S = 0.2
@@ -245,10 +253,33 @@ def expected_parameters(calibration: ActuatorCalibration, prefixes: tuple[str, s
     return expected
 
 
+def checked_profile(url: str, calibration: ActuatorCalibration, vehicle: str, link_timeout_s: float,
+                    feedback_rate_hz: float, feedback_timeout_s: float) -> VehicleProfile:
+    """The vehicle's profile once the link's options are known usable; ValueError (a configuration
+    error, raised at construction and not later in the I/O thread) otherwise."""
+    parse_url(url)
+    if not link_timeout_s > HEARTBEAT_PERIOD_S:
+        raise ValueError(f"link timeout {link_timeout_s} s must exceed the heartbeat period")
+    found = profile(vehicle)
+    if calibration.method not in found.methods:
+        raise ValueError(f"vehicle {vehicle!r} does not implement {calibration.method!r} "
+                         f"(it offers {', '.join(found.methods)})")
+    if not feedback_rate_hz > 0.0 or not feedback_timeout_s > 0.0:
+        raise ValueError("feedback rate and timeout must be positive")
+    return found
+
+
 # --- health -----------------------------------------------------------------------------------------
 
-ALARMS = ("link_lost", "feedback_missing", "feedback_stale", "disarmed", "wrong_mode",
-          "command_refused", "second_vehicle")
+ALARMS = LINK_ALARMS
+"""The alarms the link raises, by their one name (hil.base.alarm_names)."""
+
+
+@dataclass(frozen=True)
+class LinkAlarm:
+    """One of the link's alarms while it is raised: why, and since when (s, the link's clock)."""
+    cause: str
+    raised_s: float
 
 
 @dataclass(frozen=True)
@@ -266,7 +297,7 @@ class LinkHealth:
     feedback_age_s: float | None
     feedback_stale: bool
     feedback_rate_hz: float
-    alarms: tuple[str, ...]
+    alarms: tuple[Alarm, ...]
     counts: dict[str, int] = field(default_factory=dict)
 
 
@@ -291,15 +322,8 @@ class MavlinkActuatorLink:
                  request_arm: bool = False, check_parameters: bool = False,
                  signing_key: bytes | None = None, signing_link_id: int = 0,
                  local_address: str | None = None) -> None:
-        parse_url(url)  # a bad URL is a configuration error: fail now, not in the thread
-        if not link_timeout_s > HEARTBEAT_PERIOD_S:
-            raise ValueError(f"link timeout {link_timeout_s} s must exceed the heartbeat period")
-        self.profile: VehicleProfile = profile(vehicle)
-        if calibration.method not in self.profile.methods:
-            raise ValueError(f"vehicle {vehicle!r} does not implement {calibration.method!r} "
-                             f"(it offers {', '.join(self.profile.methods)})")
-        if not feedback_rate_hz > 0.0 or not feedback_timeout_s > 0.0:
-            raise ValueError("feedback rate and timeout must be positive")
+        self.profile: VehicleProfile = checked_profile(url, calibration, vehicle, link_timeout_s,
+                                                       feedback_rate_hz, feedback_timeout_s)
         if signing_key is not None:
             enable_signing(mavlink2.MAVLink(None), signing_key, signing_link_id)  # validates now
         self.url = url
@@ -315,14 +339,22 @@ class MavlinkActuatorLink:
         self.local_address = local_address
         self.counts: Counter[str] = Counter()
         self.parameters: dict[str, float] = {}
+        self.alarm_raises: Counter[Alarm] = Counter()  # how often each alarm was raised
+        self.expect_control = True
+        self.ground_station = GroundStationOutbox()  # texts and values for the GCS (mavlink_gcs.py)
         self._signing = (signing_key, signing_link_id)
         self._on_message = on_message
         self._on_event = on_event
         self._clock = clock
         self._fixed = (target_system, target_component)
+        self._lock = threading.RLock()
+        self._init_vehicle_state()
+        self._init_io_state()
+
+    def _init_vehicle_state(self) -> None:
+        """What the link knows of its vehicle: none pinned, nothing heard, no alarm."""
         self._vehicle: tuple[int, int] | None = None
         self._vehicle_address: Any = None
-        self._lock = threading.RLock()
         self._command: tuple[float, float] | None = None
         self._command_new = False
         self._state: ActuatorState | None = None
@@ -333,10 +365,12 @@ class MavlinkActuatorLink:
         self._custom_mode: int | None = None
         self._link_up = False
         self._lost_reported = False
-        self._alarms: dict[str, str] = {}
+        self._alarms: dict[Alarm, LinkAlarm] = {}
         self._refused: dict[int, str] = {}
         self._second_vehicles: set[tuple[int, int]] = set()
-        self.expect_control = True
+
+    def _init_io_state(self) -> None:
+        """The threads, the wake-up socket pair, the connection and the times of what is sent."""
         self._stopping = threading.Event()
         self._wake_r, self._wake_w = socket.socketpair()
         self._wake_r.setblocking(False)
@@ -348,7 +382,6 @@ class MavlinkActuatorLink:
         self._next_heartbeat_s = 0.0
         self._last_command_out_s = -math.inf
         self._last_bad_event_s = -math.inf
-        self.ground_station = GroundStationOutbox()  # texts and values for the GCS (mavlink_gcs.py)
         self._last_refusal_event_s = -math.inf
         self._first_request_s: float | None = None
         self._next_request_s = 0.0
@@ -409,6 +442,12 @@ class MavlinkActuatorLink:
                 feedback_rate_hz=self._feedback_rate(now), alarms=tuple(sorted(self._alarms)),
                 counts=dict(self.counts))
 
+    def active_alarms(self) -> dict[Alarm, LinkAlarm]:
+        """The link's raised alarms (of :data:`ALARMS`), each with its cause and time: a snapshot the
+        run polls each tick (hil/run/link_alarms.py) and hands to the alarm matrix."""
+        with self._lock:
+            return dict(self._alarms)
+
     def send_statustext(self, level: str, text: str) -> None:
         """Queue a text for the ground station: STATUSTEXT, severity from the event level, chunked
         when longer than 50 bytes (drivers/mavlink_gcs.py). Never blocks or raises."""
@@ -457,20 +496,16 @@ class MavlinkActuatorLink:
 
     # --- alarms -----------------------------------------------------------------------------------
 
-    def _set_alarm(self, name: str, active: bool, message: str) -> None:
+    def _raise_alarm(self, alarm: Alarm, cause: str) -> None:
+        """Raise the alarm with its cause, now; one already raised keeps its first cause and time."""
         with self._lock:
-            if active == (name in self._alarms):
-                return
-            if active:
-                self._alarms[name] = message
-            else:
-                self._alarms.pop(name)
-        if name == "link_lost":
-            return  # reported as mavlink.link_lost / link_regained, as before
-        if active:
-            self._event("error", f"actuators.{name}", message)
-        else:
-            self._event("info", f"actuators.{name}.cleared", message)
+            if alarm not in self._alarms:
+                self._alarms[alarm] = LinkAlarm(cause, self._clock())
+                self.alarm_raises[alarm] += 1
+
+    def _clear_alarm(self, alarm: Alarm) -> None:
+        with self._lock:
+            self._alarms.pop(alarm, None)
 
     # --- the timer thread -------------------------------------------------------------------------
 
@@ -480,7 +515,7 @@ class MavlinkActuatorLink:
             self._check_timers(now)
             with self._lock:
                 deadlines = [self._link_deadline_s()]
-                if self._state is not None and "feedback_stale" not in self._alarms:
+                if self._state is not None and Alarm.ACTUATOR_FEEDBACK_STALE not in self._alarms:
                     deadlines.append(self._state.t_s + self.feedback_timeout_s)
             wait_s = min(min(deadlines) - now, WATCH_MAX_SLEEP_S)
             self._stopping.wait(max(wait_s, 0.0) + 1e-4)
@@ -492,15 +527,15 @@ class MavlinkActuatorLink:
             rate = self._feedback_rate(now)
             first = self._first_request_s
         if state is not None and now - state.t_s > self.feedback_timeout_s:
-            self._set_alarm("feedback_stale", True,
-                            f"actuator feedback {now - state.t_s:.2f} s old "
-                            f"(limit {self.feedback_timeout_s:g} s)")
+            self._raise_alarm(Alarm.ACTUATOR_FEEDBACK_STALE,
+                              f"actuator feedback {now - state.t_s:.2f} s old "
+                              f"(limit {self.feedback_timeout_s:g} s)")
         if expect and first is not None and now - first >= FEEDBACK_CHECK_S:
             if rate < 0.5 * self.feedback_rate_hz:
-                self._set_alarm("feedback_missing", True,
-                                f"feedback at {rate:.1f} Hz, asked for {self.feedback_rate_hz:g} Hz")
+                self._raise_alarm(Alarm.ACTUATOR_FEEDBACK_MISSING,
+                                  f"feedback at {rate:.1f} Hz, asked for {self.feedback_rate_hz:g} Hz")
             elif rate >= 0.8 * self.feedback_rate_hz:
-                self._set_alarm("feedback_missing", False, f"feedback at {rate:.1f} Hz again")
+                self._clear_alarm(Alarm.ACTUATOR_FEEDBACK_MISSING)
 
     def _feedback_rate(self, now: float) -> float:
         times = self._feedback_times
@@ -522,29 +557,27 @@ class MavlinkActuatorLink:
             self._lost_reported = True
             last = self._last_heartbeat_in_s
         since = "since start" if last is None else f"for {now - last:.2f} s"
-        self._set_alarm("link_lost", True, since)
+        self._raise_alarm(Alarm.ACTUATOR_LINK_LOST, f"no vehicle heartbeat {since}")
         self._event("warning", "mavlink.link_lost",
                     f"no vehicle heartbeat on {self.url} {since} (timeout {self.link_timeout_s} s)")
 
     # --- the I/O thread ---------------------------------------------------------------------------
 
     def _run(self) -> None:
-        backoff_s = BACKOFF_MIN_S
-        failing = False
+        delays = None   # the back-off of the current outage (None: the connection is fine)
         while not self._stopping.is_set():
             if self._conn is None:
                 try:
                     self._conn = self._open()
                 except Exception as exc:  # noqa: BLE001 - any open failure is retried
-                    if not failing:
+                    if delays is None:
                         self._event("warning", "mavlink.open_failed", f"{self.url}: {exc}; retrying")
-                    failing = True
-                    self._stopping.wait(backoff_s)
-                    backoff_s = min(2.0 * backoff_s, BACKOFF_MAX_S)
+                        delays = backoff_delays(BACKOFF_MIN_S, BACKOFF_MAX_S)
+                    self._stopping.wait(next(delays))
                     continue
-                if failing:
+                if delays is not None:
                     self._event("info", "mavlink.opened", f"{self.url} open again")
-                failing, backoff_s = False, BACKOFF_MIN_S
+                delays = None
                 self._next_heartbeat_s = self._clock()
                 self._last_command_out_s = -math.inf
             try:
@@ -763,7 +796,7 @@ class MavlinkActuatorLink:
                 name = "mavlink.link_regained" if self._lost_reported else "mavlink.link_up"
                 self._lost_reported = False
         if regained:
-            self._set_alarm("link_lost", False, "heartbeat")
+            self._clear_alarm(Alarm.ACTUATOR_LINK_LOST)
             self._event("info", name, f"vehicle {source[0]}:{source[1]} heard on {self.url}")
         self._check_vehicle_state()
 
@@ -771,17 +804,17 @@ class MavlinkActuatorLink:
         expect = self.expect_control
         mode_needed = self.profile.mode_for_method.get(self.calibration.method)
         mode_name = self.profile.mode_name(self._custom_mode)
-        disarmed = expect and self._armed is False
-        self._set_alarm("disarmed", disarmed,
-                        f"vehicle disarmed in {mode_name}; commands are not applied" if disarmed
-                        else f"vehicle {'armed' if self._armed else 'disarmed'} in {mode_name}"
-                        + ("" if expect else " (control no longer expected)"))
-        wrong = expect and mode_needed is not None and self._custom_mode != mode_needed
-        self._set_alarm("wrong_mode", wrong,
-                        f"vehicle in {mode_name}, {self.calibration.method} needs "
-                        f"{self.profile.mode_name(mode_needed)}" if wrong
-                        else f"vehicle in {mode_name}" + ("" if expect else
-                                                          " (control no longer expected)"))
+        if expect and self._armed is False:
+            self._raise_alarm(Alarm.ACTUATOR_DISARMED,
+                              f"vehicle disarmed in {mode_name}; commands are not applied")
+        else:
+            self._clear_alarm(Alarm.ACTUATOR_DISARMED)
+        if expect and mode_needed is not None and self._custom_mode != mode_needed:
+            self._raise_alarm(Alarm.ACTUATOR_WRONG_MODE,
+                              f"vehicle in {mode_name}, {self.calibration.method} needs "
+                              f"{self.profile.mode_name(mode_needed)}")
+        else:
+            self._clear_alarm(Alarm.ACTUATOR_WRONG_MODE)
 
     def _second_vehicle(self, source: tuple[int, int], sender: Any) -> None:
         self.counts["second_vehicle"] += 1
@@ -791,20 +824,20 @@ class MavlinkActuatorLink:
             self._event("warning", "mavlink.second_vehicle",
                         f"heartbeat of vehicle {source[0]}:{source[1]}{where}; still commanding "
                         f"{self._vehicle[0]}:{self._vehicle[1]} only")
-        self._set_alarm("second_vehicle", True,
-                        f"another vehicle {source[0]}:{source[1]} on the link; not believed")
+        self._raise_alarm(Alarm.ACTUATOR_SECOND_VEHICLE,
+                          f"another vehicle {source[0]}:{source[1]} on the link; not believed")
 
     def _wrong_address(self, source: tuple[int, int], sender: Any) -> None:
         self.counts["wrong_address"] += 1
-        self._set_alarm("second_vehicle", True,
-                        f"messages as vehicle {source[0]}:{source[1]} from {sender[0]}:{sender[1]}, "
-                        f"not its address {self._vehicle_address[0]}:{self._vehicle_address[1]}")
+        self._raise_alarm(Alarm.ACTUATOR_SECOND_VEHICLE,
+                          f"messages as vehicle {source[0]}:{source[1]} from {sender[0]}:{sender[1]}, "
+                          f"not its address {self._vehicle_address[0]}:{self._vehicle_address[1]}")
 
     def _ack_in(self, msg: Any) -> None:
         name = _COMMAND_NAMES.get(msg.command, str(msg.command))
         if msg.result in _ACK_OK:
             if self._refused.pop(msg.command, None) is not None and not self._refused:
-                self._set_alarm("command_refused", False, f"{name} accepted")
+                self._clear_alarm(Alarm.ACTUATOR_COMMAND_REFUSED)
             return
         self.counts["command_refused"] += 1
         result = _RESULT_NAMES.get(msg.result, str(msg.result))
@@ -812,7 +845,7 @@ class MavlinkActuatorLink:
         self._refused[msg.command] = result
         if first:
             self._event("warning", "mavlink.command_refused", f"{name} answered {result}")
-        self._set_alarm("command_refused", True, f"{name} answered {result}")
+        self._raise_alarm(Alarm.ACTUATOR_COMMAND_REFUSED, f"{name} answered {result}")
 
     def _feedback_in(self, msg: Any, t_s: float) -> None:
         cal = self.calibration
@@ -827,7 +860,7 @@ class MavlinkActuatorLink:
             self._feedback_pwm = (rudder_pwm, throttle_pwm)
             self._feedback_times.append(t_s)
             self.counts["feedback_in"] += 1
-        self._set_alarm("feedback_stale", False, "feedback again")
+        self._clear_alarm(Alarm.ACTUATOR_FEEDBACK_STALE)
 
     # --- shutdown ---------------------------------------------------------------------------------
 

@@ -27,25 +27,34 @@ def first(events: list[tuple[int, dict]], name: str, after_ns: int = 0) -> int:
     return times[0]
 
 
-def alarm_events(events: list[tuple[int, dict]]) -> list[tuple[int, str]]:
-    """(log time, name) of every alarm, action and observation event."""
-    return [(t, m["name"]) for t, m in events
-            if m["name"].startswith(("alarm.", "failsafe.", "observed."))]
+def observed(events: list[tuple[int, dict]], name: str, present: bool, after_ns: int = 0) -> int:
+    """The log time (ns) of the first observation of the alarm name appearing (present) or going,
+    at or after after_ns: an /events record under the alarm's name with its field ``observed``."""
+    times = [t for t, m in events
+             if m["name"] == name and m.get("observed") is present and t >= after_ns]
+    assert times, f"no observation of {name} {'appearing' if present else 'going'} after {after_ns}"
+    return times[0]
 
 
-def check_stop_episode(topics: dict, name: str, link_alarm: str, start_ns: int = 0,
+def alarm_events(events: list[tuple[int, dict]]) -> list[tuple[int, str, bool | None]]:
+    """(log time, name, observed) of every alarm, action and observation event (observed: None
+    for the first two)."""
+    return [(t, m["name"], m.get("observed")) for t, m in events
+            if m["name"].startswith(("alarm.", "failsafe.")) or "observed" in m]
+
+
+def check_stop_episode(topics: dict, name: str, start_ns: int = 0,
                        acknowledge: bool = False) -> tuple[int, int, int]:
-    """The link's alarm link_alarm raised after start_ns must raise the matrix's alarm name and stop
-    at the same tick (propeller 0 at once, the rudder command back to midships at the gear's rate,
-    both RC overrides at trim on the wire), clear when the link's clears (held for the operator
+    """The link's alarm name observed after start_ns must raise the matrix's alarm of that name and
+    stop at the same tick (propeller 0 at once, the rudder command back to midships at the gear's
+    rate, both RC overrides at trim on the wire), clear when the link's clears (held for the operator
     when acknowledge) and resume track control. Returns (raised, cleared, resumed), ns."""
     events = topics["/events"]
-    link_raised = first(events, link_alarm, start_ns)
     raised = first(events, f"alarm.{name}", start_ns)
-    assert raised >= link_raised
+    assert observed(events, name, True, start_ns) == raised         # the tick it was observed
     assert first(events, "failsafe.stop", start_ns) == raised        # the same tick
     cleared = first(events, f"alarm.{name}.cleared", raised)
-    assert cleared >= first(events, f"{link_alarm}.cleared", raised)
+    assert observed(events, name, False, raised) == cleared
     resumed = first(events, "failsafe.normal", cleared)
     if acknowledge:
         acknowledged = first(events, "failsafe.acknowledged", cleared)

@@ -19,7 +19,8 @@ import pytest
 from alarm_log import alarm_events, check_stop_episode, first, read_log
 from hil.config.devices import devices_toml, load_devices
 from hil.config.mission import load_mission
-from hil.replay.gateway import load_recorded, replay_gateway
+from hil.base.alarm_names import Alarm
+from hil.replay.gateway import Observed, load_recorded, replay_gateway
 from hil.run.boat import BoatRun
 from hil.run.standins import plan_from_devices
 from support import SHORT_LEG_MISSION, free_port, run_beside, standins_running, wait_until
@@ -76,15 +77,14 @@ def disarmed_run(tmp_path_factory):
     return result.log_path
 
 
-@pytest.mark.parametrize("name, link_alarm", [("actuator.disarmed", "actuators.disarmed"),
-                                              ("actuator.wrong_mode", "actuators.wrong_mode")])
-def test_the_vehicle_refusing_commands_stops_the_boat_until_it_takes_them_again(disarmed_run, name,
-                                                                               link_alarm):
+@pytest.mark.parametrize("name", ["actuator.disarmed", "actuator.wrong_mode"])
+def test_the_vehicle_refusing_commands_stops_the_boat_until_it_takes_them_again(disarmed_run, name):
     topics = read_log(disarmed_run)
     events = topics["/events"]
     start = 0 if name == "actuator.disarmed" else first(events, "alarm.actuator.disarmed.cleared")
-    raised, _, resumed = check_stop_episode(topics, name, link_alarm, start, acknowledge=True)
+    raised, _, resumed = check_stop_episode(topics, name, start, acknowledge=True)
     message = next(m["message"] for t, m in events if t == raised and m["name"] == f"alarm.{name}")
+    assert not [m["name"] for _, m in events if m["name"].startswith(("actuators.", "observed."))]
     assert ("disarmed" if name == "actuator.disarmed" else "needs MANUAL") in message
     after = [m for t, m in topics["/control"] if t > resumed + 1e9]
     assert after and after[-1]["propeller_cmd"] > 0.0              # sailing again
@@ -92,11 +92,12 @@ def test_the_vehicle_refusing_commands_stops_the_boat_until_it_takes_them_again(
 
 def test_replay_gives_the_runs_alarms_at_the_runs_ticks(disarmed_run, tmp_path):
     recorded = load_recorded(disarmed_run)
-    assert any(name == "observed.actuator.disarmed" for _, name, _ in recorded.observations)
+    assert any(isinstance(logged, Observed) and logged.alarm == Alarm.ACTUATOR_DISARMED
+               for logged in recorded.observations)
     result = replay_gateway(recorded, tmp_path / "replayed.mcap")
     assert result.identical, (result.max_rudder_difference_deg, result.max_propeller_difference)
     run_alarms = alarm_events(read_log(disarmed_run)["/events"])
     replayed_alarms = alarm_events(read_log(result.log_path)["/events"])
     assert replayed_alarms == run_alarms
-    assert ("alarm.actuator.wrong_mode" in [n for _, n in run_alarms]
-            and "failsafe.acknowledged" in [n for _, n in run_alarms])
+    assert ("alarm.actuator.wrong_mode" in [n for _, n, _ in run_alarms]
+            and "failsafe.acknowledged" in [n for _, n, _ in run_alarms])

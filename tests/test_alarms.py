@@ -59,7 +59,7 @@ def test_healthy_sensors_raise_nothing():
 
 def test_each_alarm_has_an_action_or_is_an_alarm_only():
     assert {kind.action for kind in ALARMS.values()} == {None, DEAD_RECKONING, MIDSHIPS, STOP}
-    assert len(ALARMS) == 17
+    assert len(ALARMS) == 19
 
 
 def test_heading_loss_within_the_timeout_and_position_loss_at_once_both_raised_worse_wins():
@@ -168,8 +168,9 @@ def test_the_vehicle_refusing_to_be_commanded_stops_and_clears_with_the_link():
     feed.tick(5)
     feed.matrix.observe("actuator.disarmed", "vehicle disarmed in MANUAL; commands are not applied")
     assert feed.tick() == STOP
-    assert feed.names()[-3:] == ["observed.actuator.disarmed", "alarm.actuator.disarmed",
-                                 "failsafe.stop"]
+    assert feed.names()[-3:] == ["actuator.disarmed", "alarm.actuator.disarmed", "failsafe.stop"]
+    observed = feed.last_records[0].message
+    assert observed["observed"] is True and observed["level"] == 1  # debug: the alarm says it
     assert feed.matrix.active["actuator.disarmed"][1] == ("vehicle disarmed in MANUAL; "
                                                           "commands are not applied")
     assert ALARMS["actuator.disarmed"].level == ALARMS["actuator.wrong_mode"].level == "error"
@@ -181,8 +182,9 @@ def test_the_vehicle_refusing_to_be_commanded_stops_and_clears_with_the_link():
     assert feed.matrix.names == ("actuator.wrong_mode",)
     feed.matrix.observe("actuator.wrong_mode", None)
     assert feed.tick() == NORMAL
-    assert feed.names()[-3:] == ["observed.actuator.wrong_mode.gone",
-                                 "alarm.actuator.wrong_mode.cleared", "failsafe.normal"]
+    assert feed.names()[-3:] == ["actuator.wrong_mode", "alarm.actuator.wrong_mode.cleared",
+                                 "failsafe.normal"]
+    assert feed.last_records[0].message["observed"] is False
 
 
 def test_a_refused_command_and_a_second_vehicle_are_alarms_only():
@@ -221,13 +223,16 @@ def test_a_disarmed_vehicle_is_held_stopped_until_acknowledged_after_it_is_armed
     assert feed.tick() == NORMAL
 
 
-def test_the_link_feedback_alarms_are_not_observed_twice():
-    """feedback_stale and feedback_missing are the step's own judgement (feedback timeout,
-    not_following): the matrix takes no observation of them."""
-    matrix = AlarmMatrix(FailsafeSettings())
+def test_the_link_feedback_alarms_are_alarms_only():
+    """feedback_stale and feedback_missing, the link's, are told: the step's own judgement of the
+    feedback (its timeout: link_lost; not_following) is what stops the boat."""
+    feed = Feed()
+    feed.tick(5)
     for name in ("actuator.feedback_stale", "actuator.feedback_missing"):
-        with pytest.raises(ValueError):
-            matrix.observe(name, "stale")
+        feed.matrix.observe(name, "feedback 0.61 s old (limit 0.5 s)")
+    assert feed.tick(10) == NORMAL
+    assert feed.matrix.names == ("actuator.feedback_missing", "actuator.feedback_stale")
+    assert {"alarm.actuator.feedback_stale", "alarm.actuator.feedback_missing"} <= set(feed.names())
 
 
 def test_the_logged_observations_fed_back_give_the_same_alarms_at_the_same_ticks():
@@ -248,7 +253,7 @@ def test_the_logged_observations_fed_back_give_the_same_alarms_at_the_same_ticks
     no_feedback = range(30, 50)  # the feedback times out first, the heartbeat goes and comes back,
                                  # then the feedback: one link_lost from tick 35 to 50
 
-    def run(feed_back: list[tuple[float, str, str]] | None) -> tuple[list, list]:
+    def run(feed_back: list[tuple[float, str, dict]] | None) -> tuple[list, list]:
         feed, actions, logged = Feed(FailsafeSettings(acknowledge=True)), [], []
         for k in range(1, 80):
             t = round(k * DT, 9)
@@ -259,22 +264,24 @@ def test_the_logged_observations_fed_back_give_the_same_alarms_at_the_same_ticks
                     else:
                         feed.matrix.observe(*item)
             for t_logged, name, message in feed_back or ():  # replay: what the run logged
-                if t_logged == t and observation_of(name, message) is not None:
-                    feed.matrix.observe(*observation_of(name, message))
-                elif t_logged == t and acknowledged_by(name, message) is not None:
-                    feed.matrix.acknowledge(t, acknowledged_by(name, message))
+                if t_logged == t and observation_of(message) is not None:
+                    feed.matrix.observe(*observation_of(message))
+                elif t_logged == t and acknowledged_by(name, message["message"]) is not None:
+                    feed.matrix.acknowledge(t, acknowledged_by(name, message["message"]))
             feed.rudder = None if k in no_feedback else 0.0
             actions.append(feed.tick())
-            logged += [(r.t_s, r.message["name"], r.message["message"]) for r in feed.last_records]
+            logged += [(r.t_s, r.message["name"], r.message) for r in feed.last_records]
         return actions, logged
 
     actions, events = run(None)
-    replayed_actions, replayed_events = run([(t, n, m) for t, n, m in events])
+    replayed_actions, replayed_events = run(events)
     assert replayed_events == events and replayed_actions == actions
     names = [n for _, n, _ in events]
     assert {"alarm.actuator.disarmed", "alarm.actuator.link_lost", "failsafe.acknowledged",
             "alarm.actuator.second_vehicle", "alarm.loop.overrun_streak.cleared"} <= set(names)
-    assert names.count("observed.loop.overrun_streak") == 1  # the appearing, not each new text
+    observed = [m for _, _, m in events if m.get("observed") is not None]
+    assert [m["name"] for m in observed if m["observed"]].count("loop.overrun_streak") == 1  # the
+    # appearing, not each new text
     link_lost = [t for t, n, _ in events if n.startswith("alarm.actuator.link_lost")]
     assert link_lost == [3.5, 5.0]  # raised by the feedback timeout, the heartbeat loss inside it
 

@@ -22,6 +22,7 @@ from drivers.mavlink_link import MavlinkActuatorLink, command_messages, mavlink2
 from drivers.mavlink_signing import enable_signing, key_from_bytes
 from drivers.mavlink_transport import open_mavlink
 from drivers.transport import LineReader
+from hil.base.alarm_names import Alarm
 from sim.standins.vehicle import StandinVehicle
 from support import LinkRecorder, free_port, wait_until
 
@@ -70,17 +71,19 @@ def test_feedback_is_asked_for_and_then_arrives_at_the_devices_file_rate(rig):
     assert request["command"] == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL
     assert (request["param1"], request["param2"]) == (36.0, 100000.0)
     wait_until(lambda: link.health().feedback_rate_hz >= 5.0, "feedback at >= 5 Hz")
-    assert "actuators.feedback_missing" not in link_side.event_names()
+    assert link.alarm_raises[Alarm.ACTUATOR_FEEDBACK_MISSING] == 0
 
 
 def test_a_board_that_ignores_the_request_raises_feedback_missing_and_command_refused(rig):
     cal = ActuatorCalibration()
     _, link, _, link_side = pair(rig, cal=cal, link_kwargs=dict(vehicle="generic"),
                                  vehicle_kwargs=dict(behaviour="generic", feedback_rate_hz=1.0))
-    wait_until(lambda: "actuators.command_refused" in link_side.event_names(), "the refused request")
+    wait_until(lambda: Alarm.ACTUATOR_COMMAND_REFUSED in link.active_alarms(), "the refused request")
     assert "UNSUPPORTED" in link_side.event_text("mavlink.command_refused")
-    wait_until(lambda: "actuators.feedback_missing" in link_side.event_names(), "feedback missing", 10.0)
-    assert "feedback_missing" in link.health().alarms and link.counts["command_refused"] >= 1
+    assert "UNSUPPORTED" in link.active_alarms()[Alarm.ACTUATOR_COMMAND_REFUSED].cause
+    wait_until(lambda: Alarm.ACTUATOR_FEEDBACK_MISSING in link.active_alarms(), "feedback missing",
+               10.0)
+    assert "actuator.feedback_missing" in link.health().alarms and link.counts["command_refused"] >= 1
 
 
 def test_rover_answers_the_other_methods_as_the_firmware_does(rig):
@@ -113,30 +116,29 @@ def test_disarm_mid_run_alarms_within_2_s_and_commands_are_not_applied(rig):
     assert link.counts["commands_applied"] >= 1
     vehicle.disarm()
     disarmed_s = time.monotonic()
-    wait_until(lambda: link_side.first("actuators.disarmed") is not None, "the disarm alarm")
-    assert link_side.first("actuators.disarmed") - disarmed_s < 2.0
+    wait_until(lambda: Alarm.ACTUATOR_DISARMED in link.active_alarms(), "the disarm alarm")
+    assert link.active_alarms()[Alarm.ACTUATOR_DISARMED].raised_s - disarmed_s < 2.0
     assert vehicle_side.last_command()[1] == 0.0          # disarmed: throttle output at trim
     before = link.counts["commands_not_applied"]
     wait_until(lambda: link.counts["commands_not_applied"] > before + 2, "commands while disarmed")
-    assert link.health().armed is False and "disarmed" in link.health().alarms
+    assert link.health().armed is False and Alarm.ACTUATOR_DISARMED in link.health().alarms
     vehicle.arm()
-    wait_until(lambda: "actuators.disarmed.cleared" in link_side.event_names(), "the alarm cleared")
+    wait_until(lambda: Alarm.ACTUATOR_DISARMED not in link.active_alarms(), "the alarm cleared")
+    assert link.alarm_raises[Alarm.ACTUATOR_DISARMED] == 1
 
 
 def test_wrong_mode_alarms_and_is_asked_back_only_when_the_devices_file_says_so(rig):
     vehicle, link, _, link_side = pair(rig)
     wait_until(lambda: link.link_up, "link up")
     vehicle.set_mode(4)                                     # HOLD
-    wait_until(lambda: "actuators.wrong_mode" in link_side.event_names(), "the mode alarm")
-    assert "HOLD" in link_side.event_text("actuators.wrong_mode")
+    wait_until(lambda: Alarm.ACTUATOR_WRONG_MODE in link.active_alarms(), "the mode alarm")
+    assert "HOLD" in link.active_alarms()[Alarm.ACTUATOR_WRONG_MODE].cause
     assert not [f for f in link_side.out("COMMAND_LONG")
                 if f["command"] == mavlink2.MAV_CMD_DO_SET_MODE]
     vehicle2, link2, _, side2 = pair(rig, armed=False, link_kwargs=dict(request_mode=True,
                                                                           request_arm=True))
     vehicle2.set_mode(4)
     wait_until(lambda: vehicle2.mode == 0 and vehicle2.armed, "MANUAL and armed on request")
-    wait_until(lambda: "actuators.wrong_mode.cleared" in side2.event_names()
-               or "actuators.wrong_mode" not in side2.event_names(), "no mode alarm left")
     wait_until(lambda: not link2.health().alarms, "no alarm left")
 
 
@@ -237,7 +239,8 @@ def test_link_lost_on_its_own_timer_within_timeout_plus_a_tick_while_reconnectin
     delay = link_side.first("mavlink.link_lost") - last
     assert 1.5 <= delay <= 1.5 + 0.3
     assert link.latest_state() is None           # the feedback is stale by now, not kept
-    assert link.health().feedback_stale and "actuators.feedback_stale" in link_side.event_names()
+    assert link.health().feedback_stale and Alarm.ACTUATOR_FEEDBACK_STALE in link.active_alarms()
+    assert "no vehicle heartbeat" in link.active_alarms()[Alarm.ACTUATOR_LINK_LOST].cause
 
 
 def test_stale_feedback_is_marked_alarmed_and_never_handed_out(rig):
@@ -245,11 +248,11 @@ def test_stale_feedback_is_marked_alarmed_and_never_handed_out(rig):
     wait_until(lambda: link.health().feedback_rate_hz >= 5.0, "feedback")
     vehicle.feedback_period_s = None             # the board stops streaming, heartbeats go on
     stopped_s = time.monotonic()
-    wait_until(lambda: link_side.first("actuators.feedback_stale") is not None, "stale alarm")
-    assert link_side.first("actuators.feedback_stale") - stopped_s <= 0.4 + 0.3
+    wait_until(lambda: Alarm.ACTUATOR_FEEDBACK_STALE in link.active_alarms(), "stale alarm")
+    assert link.active_alarms()[Alarm.ACTUATOR_FEEDBACK_STALE].raised_s - stopped_s <= 0.4 + 0.3
     assert link.latest_state() is None and link.link_up
     vehicle.feedback_period_s = 0.1
-    wait_until(lambda: "actuators.feedback_stale.cleared" in link_side.event_names(), "fresh again")
+    wait_until(lambda: Alarm.ACTUATOR_FEEDBACK_STALE not in link.active_alarms(), "fresh again")
     assert link.latest_state() is not None
 
 
@@ -358,7 +361,7 @@ def test_a_forged_second_vehicle_raises_an_alarm_and_takes_nothing(rig):
                                   Plant((-30.0, 700.0)).feedback, armed=True, system_id=1,
                                   feedback_rate_hz=50.0))      # the real ids from another port
     link.send_command(-15.0, 400.0)
-    wait_until(lambda: "actuators.second_vehicle" in link_side.event_names(), "the alarm")
+    wait_until(lambda: Alarm.ACTUATOR_SECOND_VEHICLE in link.active_alarms(), "the alarm")
     wait_until(lambda: link.counts["second_vehicle"] >= 1 and link.counts["wrong_address"] >= 5,
                "both forgers counted")
     wait_until(lambda: real_side.last_command()[1] > 350.0, "the real vehicle commanded")
@@ -419,7 +422,7 @@ def test_a_noise_burst_never_makes_the_feedback_older_than_its_limit(rig):
     assert sent > 200 and link.counts["bad_data"] > 100   # (the kernel may drop some of a flood)
     assert worst[0] <= 0.5
     assert "mavlink.link_lost" not in link_side.event_names()
-    assert "actuators.feedback_stale" not in link_side.event_names()
+    assert link.alarm_raises[Alarm.ACTUATOR_FEEDBACK_STALE] == 0
 
 
 def test_every_socket_binds_the_loopback_address_unless_asked(rig, tmp_path):

@@ -51,7 +51,7 @@ def test_sitl_disarmed_mid_run_stops_the_gateway_until_armed_again(sitl_run):
     changes = [armed for _, armed in observer["arming_changes"]]
     changes = changes[changes.index(True):]                   # SITL boots disarmed: armed first
     assert changes[:3] == [True, False, True]
-    raised, cleared, _ = check_stop_episode(topics, "actuator.disarmed", "actuators.disarmed")
+    raised, cleared, _ = check_stop_episode(topics, "actuator.disarmed")
     assert raised / 1e9 >= observer["disarm_sent"] - 0.5      # epoch s: the log's clock and ours
     assert cleared / 1e9 >= observer["armed_again"] - 1.5     # the re-arm was asked until seen
     assert first(topics["/events"], "gateway.stop") > cleared

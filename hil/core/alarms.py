@@ -29,17 +29,21 @@ dynamics are divided by √24 ≈ 4.90 (Froude scaling of the 1:24 model), lengt
 about sensor rates are kept.
 
 No I/O and no clock: every input carries its time on the run's clock, so lockstep, the real-time
-loop and replay raise the same alarms at the same ticks. Conditions observed outside the core
-(:data:`EXTERNAL_ALARMS`: loop overruns, the log writer, the disk, and the actuator link's own
-alarms: heartbeat lost, vehicle disarmed, in the wrong mode, a command refused, a second vehicle)
-come in through :meth:`AlarmMatrix.observe`. Each observation's appearing and going is logged at
-the tick it takes effect, as ``/events`` ``observed.<alarm>`` (the cause) and
-``observed.<alarm>.gone`` (level debug): replay (hil.replay.gateway) feeds them back at those ticks,
-so a replayed run raises and clears the observed alarms at the run's ticks.
+loop and replay raise the same alarms at the same ticks. Every alarm and action has one name
+(hil.base.alarm_names: ``Alarm``, ``Action``, string enums), the same from the actuator link to
+``/events``, the status line, the ground station and the report. Conditions observed outside the
+core (:data:`EXTERNAL_ALARMS`: loop overruns, the log writer, the disk, and the actuator link's own
+alarms, hil.base.alarm_names.LINK_ALARMS: heartbeat lost, feedback missing or stale, vehicle
+disarmed, in the wrong mode, a command refused, a second vehicle) come in through
+:meth:`AlarmMatrix.observe`. Each observation's appearing and going is logged at the tick it takes
+effect as an ``/events`` record at level debug under the alarm's own name with the field
+``observed`` (:func:`observation_event`: true and the cause as message, then false): replay
+(hil.replay.gateway) feeds them back at those ticks, so a replayed run raises and clears the
+observed alarms at the run's ticks.
 
-The actuator link's ``feedback_stale`` and ``feedback_missing`` are not observed: the step judges
+The actuator link's ``feedback_stale`` and ``feedback_missing`` are alarms only: the step judges
 the feedback itself from the ActuatorState sample times (no feedback for ``actuator_timeout_s``:
-``actuator.link_lost``) and values (``actuator.not_following``).
+``actuator.link_lost``) and values (``actuator.not_following``), and those stop the boat.
 """
 from __future__ import annotations
 
@@ -47,6 +51,7 @@ import math
 from dataclasses import dataclass
 from typing import Annotated
 
+from hil.base.alarm_names import LINK_ALARMS, Action, Alarm
 from hil.base.ranges import Range
 
 from hil.core.records import Record, event
@@ -59,10 +64,9 @@ _RATE = Range(0.0, 360.0, "a turn rate", exclusive_minimum=True)
 _DISTANCE = Range(0.0, 10_000.0, "a distance off the track on a lake", exclusive_minimum=True)
 _COUNT = Range(1, 1000, "a count of samples or ticks")
 
-NORMAL, DEAD_RECKONING, HOLD_HEADING, MIDSHIPS, STOP = (
-    "normal", "dead_reckoning", "hold_heading", "midships", "stop")
-ACTIONS = (NORMAL, DEAD_RECKONING, HOLD_HEADING, MIDSHIPS, STOP)
-"""The actions, least to most conservative."""
+NORMAL, DEAD_RECKONING, HOLD_HEADING, MIDSHIPS, STOP = Action
+ACTIONS = tuple(Action)
+"""The actions, least to most conservative (hil.base.alarm_names.Action)."""
 
 ACTION_TEXT = {
     NORMAL: "track control",
@@ -76,21 +80,21 @@ ACTION_TEXT = {
 @dataclass(frozen=True)
 class AlarmKind:
     """An alarm's identity: its action (None: alarm only) and its /events level when raised."""
-    name: str
-    action: str | None
+    name: Alarm
+    action: Action | None
     level: str
     text: str
 
 
 ALARMS = {kind.name: kind for kind in (
-    AlarmKind("position.no_fix", DEAD_RECKONING, "warning", "no position fix"),
-    AlarmKind("position.degraded", DEAD_RECKONING, "warning", "fix quality below DGPS"),
-    AlarmKind("position.refused", DEAD_RECKONING, "warning", "fixes refused"),
-    AlarmKind("heading.missing", MIDSHIPS, "error", "no heading"),
-    AlarmKind("heading.frozen", MIDSHIPS, "error", "heading frozen while turning"),
-    AlarmKind("heading.invalid", MIDSHIPS, "error", "heading reported invalid"),
-    AlarmKind("actuator.link_lost", STOP, "error", "actuator link lost"),
-    AlarmKind("actuator.not_following", STOP, "error", "rudder not following its command"),
+    AlarmKind(Alarm.POSITION_NO_FIX, DEAD_RECKONING, "warning", "no position fix"),
+    AlarmKind(Alarm.POSITION_DEGRADED, DEAD_RECKONING, "warning", "fix quality below DGPS"),
+    AlarmKind(Alarm.POSITION_REFUSED, DEAD_RECKONING, "warning", "fixes refused"),
+    AlarmKind(Alarm.HEADING_MISSING, MIDSHIPS, "error", "no heading"),
+    AlarmKind(Alarm.HEADING_FROZEN, MIDSHIPS, "error", "heading frozen while turning"),
+    AlarmKind(Alarm.HEADING_INVALID, MIDSHIPS, "error", "heading reported invalid"),
+    AlarmKind(Alarm.ACTUATOR_LINK_LOST, STOP, "error", "actuator link lost"),
+    AlarmKind(Alarm.ACTUATOR_NOT_FOLLOWING, STOP, "error", "rudder not following its command"),
     # The vehicle will not take the commands: a disarmed Rover holds its throttle output at trim
     # whatever it is sent, and in a mode other than the one the command method needs (MANUAL for RC
     # overrides) it ignores them or steers itself. Stop, not alarm only: the gateway's commands
@@ -98,52 +102,72 @@ ALARMS = {kind.name: kind for kind in (
     # propeller, no not_following hidden behind it), the operator or the autopilot who disarmed
     # or switched mode is not fought, and when the vehicle takes commands again its outputs leave
     # midships/stop at the steering gear's rate, not jump to a stale track command.
-    AlarmKind("actuator.disarmed", STOP, "error", "vehicle disarmed"),
-    AlarmKind("actuator.wrong_mode", STOP, "error", "vehicle in a mode that ignores the commands"),
+    AlarmKind(Alarm.ACTUATOR_DISARMED, STOP, "error", "vehicle disarmed"),
+    AlarmKind(Alarm.ACTUATOR_WRONG_MODE, STOP, "error", "vehicle in a mode that ignores the commands"),
     # A refused COMMAND_LONG (a set-mode or arm request, the feedback-rate request, a
     # DO_SET_ACTUATOR) is a warning: each of its consequences has its own alarm with an action
     # (wrong_mode, disarmed, link_lost on missing feedback, not_following on a refused actuator
     # command), so stopping on the refusal itself would double them.
-    AlarmKind("actuator.command_refused", None, "warning", "a command refused by the vehicle"),
+    AlarmKind(Alarm.ACTUATOR_COMMAND_REFUSED, None, "warning", "a command refused by the vehicle"),
     # Another vehicle's heartbeats, or our vehicle's ids from another address: the link has pinned
     # its vehicle and believes only it (its heartbeats, feedback and acks), and commands go to its
     # ids (on UDP its address) only, so the step's own checks still judge the vehicle that is
     # controlled. Alarm only: stopping would let any stray heartbeat on a shared radio or network
     # (another boat, a forgotten SITL) halt the trial for the rest of the run (the link holds the
     # alarm for the run); the operator is told, at level error, and decides.
-    AlarmKind("actuator.second_vehicle", None, "error", "a second vehicle on the actuator link"),
-    AlarmKind("track.cross_track", None, "warning", "cross-track limit exceeded"),
-    AlarmKind("track.course_difference", None, "warning", "course difference limit exceeded"),
-    AlarmKind("loop.overrun_streak", None, "warning", "control loop overrunning"),
-    AlarmKind("log.writer", None, "warning", "log writer stalled or dropping"),
-    AlarmKind("disk.nearly_full", None, "warning", "disk nearly full"),
+    AlarmKind(Alarm.ACTUATOR_SECOND_VEHICLE, None, "error", "a second vehicle on the actuator link"),
+    # The link's feedback slower than half the rate asked for, or older than its feedback_timeout_s:
+    # warnings, as command_refused, for their consequence has its own alarm with an action (no
+    # feedback for actuator_timeout_s: link_lost, stop).
+    AlarmKind(Alarm.ACTUATOR_FEEDBACK_MISSING, None, "warning", "actuator feedback below half its rate"),
+    AlarmKind(Alarm.ACTUATOR_FEEDBACK_STALE, None, "warning", "actuator feedback stale"),
+    AlarmKind(Alarm.TRACK_CROSS_TRACK, None, "warning", "cross-track limit exceeded"),
+    AlarmKind(Alarm.TRACK_COURSE_DIFFERENCE, None, "warning", "course difference limit exceeded"),
+    AlarmKind(Alarm.LOOP_OVERRUN_STREAK, None, "warning", "control loop overrunning"),
+    AlarmKind(Alarm.LOG_WRITER, None, "warning", "log writer stalled or dropping"),
+    AlarmKind(Alarm.DISK_NEARLY_FULL, None, "warning", "disk nearly full"),
 )}
 """Every alarm the gateway raises, by name."""
 
-POSITION_ALARMS = ("position.no_fix", "position.degraded", "position.refused")
-EXTERNAL_ALARMS = ("loop.overrun_streak", "log.writer", "disk.nearly_full", "actuator.link_lost",
-                   "actuator.disarmed", "actuator.wrong_mode", "actuator.command_refused",
-                   "actuator.second_vehicle")
-"""Alarms whose condition is observed outside the core (hil/run) and fed by observe()."""
-OBSERVED_ONLY = tuple(name for name in EXTERNAL_ALARMS if name != "actuator.link_lost")
+# Module-level names of the alarms update(), actuator_feedback() and track() test every tick: a
+# global is read in a third of the time of an enum member
+NO_FIX, MISSING = Alarm.POSITION_NO_FIX, Alarm.HEADING_MISSING
+LINK_LOST, NOT_FOLLOWING = Alarm.ACTUATOR_LINK_LOST, Alarm.ACTUATOR_NOT_FOLLOWING
+CROSS_TRACK, COURSE_DIFFERENCE = Alarm.TRACK_CROSS_TRACK, Alarm.TRACK_COURSE_DIFFERENCE
+
+POSITION_ALARMS = (Alarm.POSITION_NO_FIX, Alarm.POSITION_DEGRADED, Alarm.POSITION_REFUSED)
+EXTERNAL_ALARMS = (Alarm.LOOP_OVERRUN_STREAK, Alarm.LOG_WRITER, Alarm.DISK_NEARLY_FULL) + LINK_ALARMS
+"""Alarms whose condition is observed outside the core (hil/run) and fed by observe(): the run's
+(loop, log writer, disk) and the actuator link's own (hil.base.alarm_names.LINK_ALARMS)."""
+OBSERVED_ONLY = tuple(name for name in EXTERNAL_ALARMS if name != LINK_LOST)
 """External alarms raised and cleared by their observation alone (link_lost also by the feedback
 timeout)."""
-OBSERVED_EVENT = "observed."
-"""Prefix of the /events that log an observation appearing (``observed.<alarm>``, the cause) and
-going (``observed.<alarm>.gone``) at the tick it takes effect."""
+OBSERVED_FIELD = "observed"
+"""The field that makes an /events record an observation (:func:`observation_event`): true when the
+condition named by the record's ``name`` appeared (``message``: its cause), false when it went."""
 
 ACKNOWLEDGED_EVENT = "failsafe.acknowledged"
+EVENT_NAMESPACES = ("alarm.", "failsafe.")
+"""Prefixes of the matrix's /events names: ``alarm.<name>`` and ``alarm.<name>.cleared`` for each
+alarm, ``failsafe.<action>`` (and ``failsafe.awaiting_ack``, ``failsafe.acknowledged``) for the
+actions; what the ground station and the run report read as alarm events."""
 
 
-def observation_of(name: str, message: str) -> tuple[str, str | None] | None:
-    """An /events record's (name, message) read back as the observation it logged: (alarm, cause),
-    cause None when it went; None for any other event."""
-    if not name.startswith(OBSERVED_EVENT):
+def observation_event(t_s: float, alarm: Alarm, cause: str | None) -> Record:
+    """The /events record (level debug) of an observation appearing (cause its text) or going (None),
+    under the alarm's one name, marked by :data:`OBSERVED_FIELD`."""
+    record = event(t_s, "debug", str(alarm), "gone" if cause is None else cause)
+    record.message[OBSERVED_FIELD] = cause is not None
+    return record
+
+
+def observation_of(message: dict) -> tuple[Alarm, str | None] | None:
+    """An /events record's message read back as the observation it logged: (alarm, cause), cause
+    None when it went; None for any other record (a foreign or damaged one included)."""
+    observed = message.get(OBSERVED_FIELD)
+    if not isinstance(observed, bool) or message.get("name") not in EXTERNAL_ALARMS:
         return None
-    alarm = name[len(OBSERVED_EVENT):]
-    if alarm.endswith(".gone") and alarm[:-len(".gone")] in EXTERNAL_ALARMS:
-        return alarm[:-len(".gone")], None
-    return (alarm, message) if alarm in EXTERNAL_ALARMS else None
+    return Alarm(message["name"]), (str(message.get("message", "")) if observed else None)
 
 
 def acknowledged_by(name: str, message: str) -> str | None:
@@ -314,7 +338,8 @@ class AlarmMatrix:
 
     def __init__(self, settings: FailsafeSettings) -> None:
         self.settings = settings
-        self.active: dict[str, tuple[float, str]] = {}   # name -> (raised at, cause)
+        # name -> (raised at, cause); an Alarm and its string are the same key
+        self.active: dict[str, tuple[float, str]] = {}
         self.action = NORMAL
         self.awaiting_ack = False
         self._pending: list[Record] = []
@@ -341,7 +366,7 @@ class AlarmMatrix:
                                        CROSS_TRACK_CLOSING_M_S)
         self._course = NotClosing(settings.course_difference_limit_deg, settings.course_difference_s,
                                   COURSE_CLOSING_DEG_S)
-        self._external: dict[str, str | None] = {}
+        self._external: dict[Alarm, str | None] = {}
         self._observed: set[str] = set()   # the observations present at the last update
 
     # -- raising and clearing ------------------------------------------------------------------
@@ -455,12 +480,12 @@ class AlarmMatrix:
             if self._mismatch_since_s is None:
                 self._mismatch_since_s = t_s
             if t_s - self._mismatch_since_s >= s.rudder_mismatch_s - 1e-9:
-                self._set(t_s, "actuator.not_following", True,
+                self._set(t_s, NOT_FOLLOWING, True,
                           f"rudder {rudder_deg:+.1f}° where {self._expected_rudder_deg:+.1f}° was "
                           f"expected for {t_s - self._mismatch_since_s:.1f} s")
         else:
             self._mismatch_since_s = None
-            self._set(t_s, "actuator.not_following", False, "the rudder follows again")
+            self._set(t_s, NOT_FOLLOWING, False, "the rudder follows again")
 
     def command(self, rudder_cmd_deg: float) -> None:
         """The rudder command sent this tick (what the gear should now follow)."""
@@ -471,28 +496,28 @@ class AlarmMatrix:
         """Cross-track error (m) and track course minus heading (deg), once per tick."""
         s = self.settings
         if self._cross_track.exceeded(t_s, abs(cross_track_m)):
-            self._set(t_s, "track.cross_track", True,
+            self._set(t_s, CROSS_TRACK, True,
                       f"{cross_track_m:+.1f} m off track (limit {s.cross_track_limit_m:g} m), "
                       f"not closing for {s.cross_track_s:g} s")
-        elif abs(cross_track_m) < 0.8 * s.cross_track_limit_m and "track.cross_track" in self.active:
-            self._set(t_s, "track.cross_track", False, f"{cross_track_m:+.1f} m off track")
+        elif abs(cross_track_m) < 0.8 * s.cross_track_limit_m and CROSS_TRACK in self.active:
+            self._set(t_s, CROSS_TRACK, False, f"{cross_track_m:+.1f} m off track")
         if self._course.exceeded(t_s, abs(course_difference_deg)):
-            self._set(t_s, "track.course_difference", True,
+            self._set(t_s, COURSE_DIFFERENCE, True,
                       f"heading {course_difference_deg:+.1f}° off the track course (limit "
                       f"{s.course_difference_limit_deg:g}°), not closing for {s.course_difference_s:g} s")
         elif (abs(course_difference_deg) < 0.8 * s.course_difference_limit_deg
-              and "track.course_difference" in self.active):
-            self._set(t_s, "track.course_difference", False,
+              and COURSE_DIFFERENCE in self.active):
+            self._set(t_s, COURSE_DIFFERENCE, False,
                       f"{course_difference_deg:+.1f}° off the track course")
 
     # -- from outside the core -----------------------------------------------------------------
-    def observe(self, name: str, cause: str | None) -> None:
+    def observe(self, name: Alarm | str, cause: str | None) -> None:
         """A condition seen outside the core: cause text while it holds, None when it is gone.
         Takes effect at the next update(), which logs its appearing and going
-        (``observed.<name>``, ``observed.<name>.gone``) so replay can feed it back."""
+        (:func:`observation_event`) so replay can feed it back."""
         if name not in EXTERNAL_ALARMS:
             raise ValueError(f"{name!r} is not an alarm observed outside the core")
-        self._external[name] = cause
+        self._external[Alarm(name)] = cause
 
     def acknowledge(self, t_s: float, who: str = "operator") -> None:
         """The operator has seen the alarms: allows the return to track control once all clear."""
@@ -502,7 +527,7 @@ class AlarmMatrix:
                                    f"{who} acknowledged: {', '.join(names) if names else 'no alarms'}"))
 
     # -- the tick ------------------------------------------------------------------------------
-    def update(self, t_s: float) -> tuple[str, list[Record]]:
+    def update(self, t_s: float) -> tuple[Action, list[Record]]:
         """Evaluate the timeouts at tick t_s; return the action and the events since the last tick."""
         s = self.settings
         self._log_observations(t_s)
@@ -512,19 +537,19 @@ class AlarmMatrix:
             self._last_heading_rx_s = t_s
         if t_s - self._last_fix_s > s.dgps_timeout_s + _EPSILON_S:
             self._fixes_in_row = 0
-            self._set(t_s, "position.no_fix", True, f"no fix for {t_s - self._last_fix_s:.2f} s")
+            self._set(t_s, NO_FIX, True, f"no fix for {t_s - self._last_fix_s:.2f} s")
         if t_s - self._last_heading_rx_s > s.heading_timeout_s + _EPSILON_S:
-            self._set(t_s, "heading.missing", True,
+            self._set(t_s, MISSING, True,
                       f"no heading for {t_s - self._last_heading_rx_s:.2f} s")
         stale = (self._last_feedback_s > -math.inf
                  and t_s - self._last_feedback_s > s.actuator_timeout_s + _EPSILON_S)
-        link_cause = self._external.get("actuator.link_lost")
+        link_cause = self._external.get(LINK_LOST)
         if stale or link_cause is not None:
-            self._set(t_s, "actuator.link_lost", True,
+            self._set(t_s, LINK_LOST, True,
                       link_cause if link_cause is not None else
                       f"no actuator feedback for {t_s - self._last_feedback_s:.2f} s")
-        elif "actuator.link_lost" in self.active:
-            self._set(t_s, "actuator.link_lost", False, "feedback again")
+        elif LINK_LOST in self.active:
+            self._set(t_s, LINK_LOST, False, "feedback again")
         for name in OBSERVED_ONLY:
             cause = self._external.get(name)
             if (cause is not None) != (name in self.active):
@@ -543,12 +568,11 @@ class AlarmMatrix:
                 continue
             if cause is not None:
                 self._observed.add(name)
-                self._pending.append(event(t_s, "debug", f"{OBSERVED_EVENT}{name}", cause))
             else:
                 self._observed.discard(name)
-                self._pending.append(event(t_s, "debug", f"{OBSERVED_EVENT}{name}.gone", "gone"))
+            self._pending.append(observation_event(t_s, name, cause))
 
-    def _called_for(self, t_s: float) -> tuple[str, str]:
+    def _called_for(self, t_s: float) -> tuple[Action, str]:
         """The most conservative action the active alarms call for, and the alarm that calls for it."""
         wanted, because = NORMAL, ""
         for name, (raised_s, cause) in self.active.items():

@@ -3,6 +3,8 @@
 Message encoding ``json``, schema encoding ``jsonschema``. ``log_time`` is when the value was produced,
 in nanoseconds since the Unix epoch. Angles in degrees, everything else SI; field names carry units.
 Replay, identification and outside viewers (Foxglove) rely on these names: add topics, never rename.
+Alarms and actions on /events are named by hil.base.alarm_names; an observation that replay feeds
+back is an /events record with the boolean field ``observed`` (hil.core.alarms.OBSERVED_FIELD).
 docs/log-contract.md is the human-readable copy of this table.
 """
 from __future__ import annotations
@@ -55,6 +57,9 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     "/actuators/state": _object("hil.ActuatorState", rudder_deg=NUMBER, propeller=NUMBER),
     "/sim/truth": _object("hil.Truth", **_STATE),
     "/loop": _object("hil.LoopTick", tick=INTEGER, latency_s=NUMBER, exec_s=NUMBER, overrun=BOOLEAN),
+    # foxglove.Log; an observation made outside the step (hil.core.alarms.observation_event) is a
+    # record named by its alarm with the field "observed" (true: appeared, message its cause; false:
+    # gone; docs/log-contract.md)
     "/events": LOG,
     # counts, not floods (hil.run.intake): per source and category, and the step's plausibility
     "/diagnostics": _object("hil.Diagnostics", sentences={"type": "object"},

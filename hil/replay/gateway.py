@@ -9,11 +9,16 @@ configuration it reproduces the recorded commands bit for bit.
 
 What the run observed outside the step (hil.core.alarms.EXTERNAL_ALARMS: the actuator link's alarms,
 loop overruns, the log writer, the disk) and the operator's acknowledgements are not in those
-inputs: the step logged each at the tick it took effect (``/events`` ``observed.<alarm>``,
-``observed.<alarm>.gone``, ``failsafe.acknowledged``), and replay hands them to the fresh gateway
+inputs: the step logged each at the tick it took effect (an ``/events`` record under the alarm's
+own name with the field ``observed``, true with the cause or false when it went,
+docs/log-contract.md; ``failsafe.acknowledged``), and replay hands them to the fresh gateway
 (``Gateway.observe``, ``Gateway.acknowledge``) before the step of that tick, so the observed alarms
 and the actions they call for come at the run's ticks. With a changed configuration they are fed
 all the same: they are the world's (a disarmed vehicle was disarmed whatever the mission says).
+
+Logs written before the alarms had one name logged an observation as ``observed.<alarm>`` /
+``observed.<alarm>.gone``: those are still read (:func:`legacy_observation`, a few lines), so old
+logs replay as they did.
 """
 from __future__ import annotations
 
@@ -31,7 +36,8 @@ from hil.log.loginfo import check_complete
 from hil.log.logprocess import LogProcess
 from hil.log.mcaplog import LogError, iter_log, read_metadata
 from hil.config.mission import Mission, parse_mission
-from hil.core.alarms import acknowledged_by, observation_of
+from hil.base.alarm_names import Alarm
+from hil.core.alarms import EXTERNAL_ALARMS, acknowledged_by, observation_of
 from hil.core.records import Record
 from hil.log.runmeta import run_metadata
 from hil.base.samples import ActuatorState
@@ -52,8 +58,50 @@ class RecordedRun:
     inputs: list[tuple[int, int, str, dict]]
     # the ports' sentence roles of the recorded devices file (None: a simulated run, the defaults)
     roles: dict[str, tuple[str, ...]] | None = None
-    # (log_time_ns, event name, message) of the observations and acknowledgements the step logged
-    observations: tuple[tuple[int, str, str], ...] = ()
+    # the observations and acknowledgements the step logged, in log order
+    observations: tuple[Observed | Acknowledged, ...] = ()
+
+
+@dataclass(frozen=True)
+class Observed:
+    """An observation the run handed to the step: the alarm's condition appeared (cause) or went
+    (None) at this log time (ns)."""
+    log_time_ns: int
+    alarm: Alarm
+    cause: str | None
+
+
+@dataclass(frozen=True)
+class Acknowledged:
+    """The operator's acknowledgement, by who, at this log time (ns)."""
+    log_time_ns: int
+    who: str
+
+
+LEGACY_OBSERVED_PREFIX = "observed."
+"""How logs before the one alarm name logged an observation: ``observed.<alarm>`` (the cause as
+message) and ``observed.<alarm>.gone``."""
+
+
+def legacy_observation(name: str, message: str) -> tuple[Alarm, str | None] | None:
+    """An old log's ``observed.<alarm>[.gone]`` event as (alarm, cause or None); None otherwise."""
+    if not name.startswith(LEGACY_OBSERVED_PREFIX):
+        return None
+    alarm = name[len(LEGACY_OBSERVED_PREFIX):]
+    if alarm.endswith(".gone") and alarm[:-len(".gone")] in EXTERNAL_ALARMS:
+        return Alarm(alarm[:-len(".gone")]), None
+    return (Alarm(alarm), message) if alarm in EXTERNAL_ALARMS else None
+
+
+def logged_input(log_time_ns: int, message: dict) -> Observed | Acknowledged | None:
+    """An /events record read back as what the run handed the step (None for any other event, a
+    foreign or damaged one included: skipped, never a crash)."""
+    name, text = str(message.get("name", "")), str(message.get("message", ""))
+    observation = observation_of(message) or legacy_observation(name, text)
+    if observation is not None:
+        return Observed(log_time_ns, *observation)
+    who = acknowledged_by(name, text)
+    return None if who is None else Acknowledged(log_time_ns, who)
 
 
 def recorded_mission(path: Path, metadata: dict[str, dict[str, str]]) -> Mission:
@@ -95,10 +143,8 @@ def load_recorded(path: str | Path) -> RecordedRun:
     for row in iter_log(path, INPUT_TOPICS + ("/events",)):
         if row[0] != "/events":
             rows.append(row)
-        else:  # a foreign or damaged event is not one of these: skipped, never a crash
-            name, message = str(row[3].get("name", "")), str(row[3].get("message", ""))
-            if observation_of(name, message) is not None or acknowledged_by(name, message) is not None:
-                observations.append((row[1], name, message))
+        elif isinstance(row[3], dict) and (logged := logged_input(row[1], row[3])) is not None:
+            observations.append(logged)
     rows.sort(key=lambda row: (row[1], row[2]))
     controls = [row for row in rows if row[0] == "/control"]
     if not controls:
@@ -114,16 +160,12 @@ def load_recorded(path: str | Path) -> RecordedRun:
                        roles=recorded_roles(path, metadata), observations=tuple(observations))
 
 
-def feed_back(gateway: Gateway, logged: tuple[int, str, str], epoch_ns: int) -> None:
+def feed_back(gateway: Gateway, logged: Observed | Acknowledged, epoch_ns: int) -> None:
     """One logged observation or acknowledgement handed to the gateway as the run handed it."""
-    log_time_ns, name, message = logged
-    observation = observation_of(name, message)
-    if observation is not None:
-        gateway.observe(*observation)
-        return
-    who = acknowledged_by(name, message)
-    if who is not None:
-        gateway.acknowledge((log_time_ns - epoch_ns) / 1e9, who)
+    if isinstance(logged, Observed):
+        gateway.observe(logged.alarm, logged.cause)
+    else:
+        gateway.acknowledge((logged.log_time_ns - epoch_ns) / 1e9, logged.who)
 
 
 @dataclass(frozen=True)
@@ -166,7 +208,7 @@ def replay_gateway(recorded: RecordedRun, out_path: str | Path, mission: Mission
                 if sample is not None:
                     samples.append(sample)
             while (next_observation < len(observations)
-                   and observations[next_observation][0] <= tick_ns):
+                   and observations[next_observation].log_time_ns <= tick_ns):
                 feed_back(gateway, observations[next_observation], epoch_ns)
                 next_observation += 1
             result = gateway.step((tick_ns - epoch_ns) / 1e9, samples)

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hil.core.alarms import EVENT_NAMESPACES
 from hil.log.mcaplog import LogError, read_messages, read_metadata
 
 INDEX_TOPICS = ("/estimate", "/guidance", "/control", "/actuators/state", "/sim/truth", "/events")
@@ -87,7 +88,7 @@ def load_run(path: str | Path) -> RunData:
 def alarm_events(run: RunData) -> list[dict]:
     """The run's alarm and failsafe events (raise, clear, change of action), in time order."""
     return [{"t_s": round(t_s, 3), "name": name, "message": text} for t_s, name, text in run.events
-            if name.startswith(("alarm.", "failsafe."))]
+            if name.startswith(EVENT_NAMESPACES)]
 
 
 def _wrap_deg(angle: np.ndarray) -> np.ndarray:

@@ -36,14 +36,11 @@ the first failsafes beyond the step's (which handles DGPS and heading loss from 
 - ``failsafe.transport_lost`` / ``failsafe.transport_reopened``: a sensor's port, pty or socket
   failed; its reader reopens it with back-off while the loop goes on (the step's timeouts then
   decide between dead reckoning, holding heading and midships);
-- ``actuators.<alarm>`` / ``actuators.<alarm>.cleared``: the link's own alarms (drivers.mavlink_link:
-  feedback_missing, feedback_stale, disarmed, wrong_mode, command_refused, second_vehicle), each an
-  alarm of its own (``alarms`` lists ``actuators.disarmed`` ...). Those of :data:`LINK_ALARMS` are
-  also handed to the step's alarm matrix with the link's message as their cause, so they change what
-  the gateway does: ``actuator.disarmed`` and ``actuator.wrong_mode`` stop (rudder midships,
-  propeller stop), ``actuator.command_refused`` and ``actuator.second_vehicle`` are alarms only
-  (hil.core.alarms says why); each clears when the link's clears. feedback_missing and
-  feedback_stale are not: the step judges the feedback it is given itself;
+- the link's own alarms (drivers.mavlink_link: ``actuator.link_lost``, ``actuator.disarmed``,
+  ``actuator.wrong_mode``, ``actuator.feedback_missing`` ...) are values the link holds; each tick
+  hil.run.link_alarms hands them to the step's alarm matrix, which raises them under the same
+  names (``alarm.actuator.disarmed``: stop; hil.core.alarms says which stop) and clears each when
+  the link's clears;
 - stop (SIGINT, SIGTERM, the duration, the last waypoint): rudder midships and propeller stop are
   commanded, the link repeats them until its feedback confirms them (at most 1 s), releases the
   RC overrides and closes, then the readers and the log are closed, so the log holds it all.
@@ -81,6 +78,7 @@ from drivers.transport import LineReader
 from hil.config.devices import Devices
 from hil.run.groundstation import GroundStationFeed
 from hil.run.intake import Intake
+from hil.run.link_alarms import observe_link_alarms
 from hil.log.contract import DEVICE_RUN_TOPICS, MAVLINK_PREFIXES
 from hil.log.live import LiveError, Tee
 from hil.log.liveprocess import LiveProcess
@@ -101,12 +99,6 @@ ACKNOWLEDGE_KEY = "a"
 """The key on the status line's terminal that acknowledges the alarms (SIGUSR1 on a headless run)."""
 
 _ONE_NS = 1e-9
-
-LINK_ALARMS = {"disarmed": "actuator.disarmed", "wrong_mode": "actuator.wrong_mode",
-               "command_refused": "actuator.command_refused",
-               "second_vehicle": "actuator.second_vehicle"}
-"""The actuator link's alarms (drivers.mavlink_link.ALARMS) that the step's alarm matrix observes, by
-the matrix's name (link_lost comes from mavlink.link_lost; the feedback alarms are the step's own)."""
 
 
 LIVE_MAVLINK_TYPES = ("HEARTBEAT", "RC_CHANNELS_OVERRIDE", "COMMAND_LONG", "SET_ACTUATOR_CONTROL_TARGET",
@@ -318,7 +310,6 @@ class BoatRun:
         self._loop: RealtimeLoop | None = None
         self._stop_reason: str | None = None
         self._alarms: dict[str, str] = {}
-        self._link_causes: dict[str, str] = {}  # the link's active alarms: their messages
         self._alarm_lock = threading.Lock()
         self._status = Status(legs_total=mission.route.legs_total)
         self._writer: AsyncLogWriter | None = None
@@ -348,18 +339,6 @@ class BoatRun:
 
     def _on_driver_event(self, level: str, name: str, message: str) -> None:
         device, _, kind = name.partition(".")
-        if device == "actuators":  # the link's alarms: actuators.<alarm>, actuators.<alarm>.cleared
-            alarm, _, cleared = kind.partition(".")
-            with self._alarm_lock:
-                if cleared:
-                    self._link_causes.pop(alarm, None)
-                else:
-                    self._link_causes[alarm] = message
-            if cleared:
-                self._clear_alarm(f"actuators.{alarm}", name, message)
-            else:
-                self._raise_alarm(f"actuators.{alarm}", name, message)
-            return
         self._log_event(level, name, message)
         if device == "mavlink":
             if kind == "link_lost":
@@ -426,13 +405,7 @@ class BoatRun:
         if self._health is not None:
             for name, cause in self._health.causes.items():
                 gateway.observe(name, cause)
-        with self._alarm_lock:
-            link = self._alarms.get("actuators")
-            causes = {name: self._link_causes.get(alarm) for alarm, name in LINK_ALARMS.items()}
-        gateway.observe("actuator.link_lost",
-                        None if link is None else "no vehicle heartbeat (the MAVLink link is lost)")
-        for name, cause in causes.items():
-            gateway.observe(name, cause)
+        observe_link_alarms(gateway.observe, self._link.active_alarms())
 
     # -- driver callbacks (their threads: quick, thread-safe) ----------------------------------
     def _line_sink(self, source: str) -> Callable[[float, bytes], None]:
@@ -521,15 +494,9 @@ class BoatRun:
                       rudder_cmd_deg=result.command.rudder_cmd_deg,
                       rudder_deg=None if state is None else state.rudder_deg,
                       speed_m_s=speed, mode=result.mode,
-                      alarms=self._device_alarms_not_in(self._gateway.alarms.names)
-                      + self._gateway.alarms.names,
+                      alarms=self.alarms + self._gateway.alarms.names,
                       awaiting_ack=self._gateway.alarms.awaiting_ack,
                       last_transition=self._last_transition)
-
-    def _device_alarms_not_in(self, matrix: tuple[str, ...]) -> tuple[str, ...]:
-        """The devices' alarms but those of the link the matrix shows under its own name."""
-        shown = {f"actuators.{alarm}" for alarm, name in LINK_ALARMS.items() if name in matrix}
-        return tuple(name for name in self.alarms if name not in shown)
 
     def _on_tick_stats(self, k: int, _deadline_s: float, latency_s: float, exec_s: float,
                        overrun: bool) -> None:

@@ -16,7 +16,7 @@ with ``hil devices --only dgps,gyro`` and runs ``hil run`` against SITL's serial
    observer (SERVO_OUTPUT_RAW asked at 20 Hz on its own link) sees servo1 and servo3 at trim
    (1500 ± 3 µs);
 2. disarm: the observer disarms SITL 2 s after the gateway's commands reach the outputs; the delay
-   to the ``actuators.disarmed`` event;
+   to the ``alarm.actuator.disarmed`` event (raised at the tick the link's alarm is observed);
 3. link lost: a fresh SITL killed 2 s after the gateway's commands reach its outputs; the delay from
    the last heartbeat in /mavlink/in to ``mavlink.link_lost``.
 
@@ -312,10 +312,10 @@ def inside(args: argparse.Namespace) -> dict:
         run.send_signal(signal.SIGINT)
         run.communicate(timeout=240)
         topics = read_log(log)
-        alarm = [t for t in events(topics, "actuators.disarmed") if t >= disarmed_at - 0.5]
+        alarm = [t for t in events(topics, "alarm.actuator.disarmed") if t >= disarmed_at - 0.5]
         result["disarm_alarm_s"] = round(alarm[0] - disarmed_at, 3) if alarm else None
         result["disarm_alarm_message"] = next((m["message"] for _, m in topics["/events"]
-                                               if m["name"] == "actuators.disarmed"), None)
+                                               if m["name"] == "alarm.actuator.disarmed"), None)
         result["disarm_throttle_after_us"] = [s3 for t, _, s3 in observer.servo
                                               if disarmed_at + 1.0 <= t <= disarmed_at + 3.0][-1:]
         result["arming_changes"] = observer.arming_changes()
@@ -369,7 +369,7 @@ def markdown(result: dict, propeller_range: float = 700.0) -> str:
               f"| `/actuators/state` rate (Hz), per run | {min(rates):.1f} … {max(rates):.1f} | ≥ 5 |",
               f"| servo1/servo3 at trim after the run's end (s) | {min(trims):.2f} … "
               f"{max(trims):.2f} ({len(trims)}/{len(result['back_at_trim_s'])} runs) | ≤ 1 |",
-              f"| `actuators.disarmed` after the disarm (s) | {result['disarm_alarm_s']} | ≤ 2 |",
+              f"| `alarm.actuator.disarmed` after the disarm (s) | {result['disarm_alarm_s']} | ≤ 2 |",
               f"| `mavlink.link_lost` after the last heartbeat (s) | "
               f"{result['link_lost_after_last_heartbeat_s']} (timeout {result['link_timeout_s']}) | "
               f"≤ {result['link_timeout_s'] + 0.3:g} |",
