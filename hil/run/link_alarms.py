@@ -1,7 +1,7 @@
 """The actuator link's alarms handed to the step as observations: values, not event strings.
 
-The link (drivers/mavlink_link.py) holds each of its raised alarms (hil.base.alarm_names
-.LINK_ALARMS) by its one name, as a ``LinkAlarm`` (cause, time raised). Once a tick, before the step,
+The link (drivers/mavlink_link.py) holds each of its raised alarms (``LINK_ALARMS`` of
+hil.base.alarm_names) by its one name, as a ``LinkAlarm`` (cause, time raised). Once a tick, before the step,
 :func:`observe_link_alarms` hands every one of the link's alarms to the step's alarm matrix
 (``Gateway.observe``): the cause while the link holds it, None while it does not. The matrix
 raises and clears them at that tick under the same names (``/events`` ``alarm.actuator.disarmed``
