@@ -57,6 +57,8 @@ def disarmed_run(tmp_path_factory):
                                               lambda: vehicle.set_mode(MANUAL))):
                     refuse()
                     wait_until(lambda: boat.status().mode == "stop", f"{name}: stop")
+                    shown = boat.status().alarms   # the status line: the one name, once
+                    assert shown.count(name) == 1 and not [a for a in shown if a.startswith("actuators.")]
                     time.sleep(3.5)  # the rudder command back at midships at the gear's rate
                     accept()
                     wait_until(lambda: name not in boat.status().alarms, f"{name} cleared")
