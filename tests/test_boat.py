@@ -240,7 +240,7 @@ def test_sim_run_logs_raw_nmea_mavlink_both_ways_and_every_tick(sail):
     assert counts["/estimate"] > 0.8 * ticks and counts["/guidance"] == counts["/estimate"]
     names = [name for _, name, _ in events(sail.log)]
     assert "mavlink.link_up" in names and "gateway.scheduling" in names
-    assert "failsafe.actuator_link_lost" not in names and "failsafe.transport_lost" not in names
+    assert "alarm.actuator.link_lost" not in names and "failsafe.transport_lost" not in names
 
 
 def fix_delays(path: Path, latency_s: float) -> tuple[np.ndarray, np.ndarray]:

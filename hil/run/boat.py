@@ -31,16 +31,15 @@ drivers' events (``dgps.lost``, ``dgps.reopened``, ``mavlink.link_lost`` ...), t
 (``gateway.start``, ``gateway.live``, ``gateway.scheduling``, ``gateway.stop``) and the alarms of
 the first failsafes beyond the step's (which handles DGPS and heading loss from the sample times):
 
-- ``failsafe.actuator_link_lost`` / ``failsafe.actuator_link_regained``: no vehicle heartbeat for the
-  devices file's link_timeout_s; the link keeps sending and reopens its transport by itself;
 - ``failsafe.transport_lost`` / ``failsafe.transport_reopened``: a sensor's port, pty or socket
   failed; its reader reopens it with back-off while the loop goes on (the step's timeouts then
   decide between dead reckoning, holding heading and midships);
-- the link's own alarms (drivers.mavlink_link: ``actuator.link_lost``, ``actuator.disarmed``,
-  ``actuator.wrong_mode``, ``actuator.feedback_missing`` ...) are values the link holds; each tick
-  hil.run.link_alarms hands them to the step's alarm matrix, which raises them under the same
-  names (``alarm.actuator.disarmed``: stop; hil.core.alarms says which stop) and clears each when
-  the link's clears;
+- the link's own alarms (drivers.mavlink_link: ``actuator.link_lost`` when no vehicle heartbeat
+  came for the devices file's link_timeout_s, ``actuator.disarmed``, ``actuator.wrong_mode``,
+  ``actuator.feedback_missing`` ...) are values the link holds; each tick hil.run.link_alarms hands
+  them to the step's alarm matrix, which raises them under the same names
+  (``alarm.actuator.disarmed``: stop; hil.core.alarms says which stop) and clears each when the
+  link's clears. The link keeps sending and reopens its transport by itself;
 - stop (SIGINT, SIGTERM, the duration, the last waypoint): rudder midships and propeller stop are
   commanded, the link repeats them until its feedback confirms them (at most 1 s), releases the
   RC overrides and closes, then the readers and the log are closed, so the log holds it all.
@@ -341,14 +340,8 @@ class BoatRun:
         device, _, kind = name.partition(".")
         self._log_event(level, name, message)
         if device == "mavlink":
-            if kind == "link_lost":
-                self._raise_alarm("actuators", "failsafe.actuator_link_lost",
-                                  f"actuator link lost ({message}); commands still sent, "
-                                  "transport reopened as needed")
-            elif kind in ("link_up", "link_regained"):
-                self._clear_alarm("actuators", "failsafe.actuator_link_regained",
-                                  f"actuator link up: {message}")
-        elif kind == "lost":
+            return  # the link's alarms, its loss included, are values (hil.run.link_alarms)
+        if kind == "lost":
             self._raise_alarm(device, "failsafe.transport_lost",
                               f"{device} transport lost, reopening: {message}")
         elif kind == "reopened":
@@ -379,7 +372,8 @@ class BoatRun:
 
     @property
     def alarms(self) -> tuple[str, ...]:
-        """Devices in alarm now (their transport or link lost)."""
+        """Devices whose transport is lost now (dgps, gyro: failsafe.transport_lost); the actuator
+        link's alarms, its loss included, are the step's (hil.run.link_alarms)."""
         with self._alarm_lock:
             return tuple(sorted(self._alarms))
 
