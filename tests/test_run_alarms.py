@@ -14,7 +14,8 @@ import sys
 from hil.core.alarms import FailsafeSettings
 from hil.log.mcaplog import McapLog
 from hil.report.run_report import load_run
-from hil.run.boat import StatusLine, Status, acknowledge_on_signal, format_status
+from hil.run.console import StatusLine, Status, format_status
+from hil.run.signals import acknowledge_on_signal
 from hil.run.health import OverrunStreak, RunHealth, WriterWatch, disk_cause
 from hil.run.realtime import AsyncLogWriter
 from hil.core.records import Record

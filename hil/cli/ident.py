@@ -242,7 +242,7 @@ def trial_settings(mission, kind: str, amplitude_deg: float | None = None,
 
 
 def run_trial(mission, settings, log_path: str | Path):
-    """Sail the trial in lockstep (hil.run.lockstep) and return (LockstepResult, trial report dict)."""
+    """Sail the trial in lockstep (hil.run.lockstep) and return (RunResult, trial report dict)."""
     from hil.run.lockstep import run_lockstep
     from hil.report.run_report import load_run
     from hil.report.trial_report import trial_report
@@ -270,13 +270,13 @@ def cmd_trial(args: argparse.Namespace) -> int:
     log_path = Path(args.log) if args.log else default_log_path(name, Path(args.logs_dir))
     log_path.parent.mkdir(parents=True, exist_ok=True)
     result, report = run_trial(mission, settings, log_path)
-    report.update(finished=result.finished, sim_seconds=result.sim_seconds,
+    report.update(finished=result.finished, sim_seconds=result.run_seconds,
                   wall_seconds=result.wall_seconds)
     if args.json:
         print(json.dumps(report))
     else:
         print(format_trial_report(report))
-        print(f"\nsimulated {result.sim_seconds:.0f} s in {result.wall_seconds:.1f} s wall"
+        print(f"\nsimulated {result.run_seconds:.0f} s in {result.wall_seconds:.1f} s wall"
               + ("" if result.finished else " (the trial did not finish)"))
     return 0
 

@@ -30,12 +30,15 @@ import tempfile
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from hil.cli.common import EXIT_NO_FIX
 from hil.config.devices import DEVICE_NAMES
+
+if TYPE_CHECKING:
+    from hil.run.result import RunResult
 
 STANDIN_READY_TIMEOUT_S = 30.0
 """Longest wait for the stand-in subprocess to open its endpoints (interpreter start included)."""
@@ -93,7 +96,8 @@ def _device_names(text: str) -> tuple[str, ...]:
 # --- hil run -----------------------------------------------------------------------------------
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from hil.run.boat import BoatRun, acknowledge_on_signal, stop_on_signals
+    from hil.run.boat import BoatRun
+    from hil.run.signals import acknowledge_on_signal, stop_on_signals
     from hil.cli.common import UsageError, default_log_path
     from hil.log.live import LiveError
     from hil.config.devices import load_devices
@@ -152,7 +156,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     return EXIT_NO_FIX if result.no_fix_reason else 0
 
 
-def run_summary(result: Any, truth_log: Path | None, no_plots: bool) -> dict[str, Any]:
+def run_summary(result: RunResult, truth_log: Path | None, no_plots: bool) -> dict[str, Any]:
     """hil sim's summary object of the written log, plus the loop's statistics."""
     from hil.log.mcaplog import LogError
     from hil.report.plots import write_plots
@@ -295,7 +299,7 @@ def _free_udp_port() -> int:
 # --- hil devices -------------------------------------------------------------------------------
 
 def cmd_devices(args: argparse.Namespace) -> int:
-    from hil.run.boat import stop_on_signals
+    from hil.run.signals import stop_on_signals
     from hil.config.devices import load_devices
     from hil.config.mission import load_mission
     from hil.run.standins import StandinDevices, default_plan, plan_from_devices

@@ -41,7 +41,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
         summary["faults"] = [fault.describe() for fault in injector.plan.faults]
     summary["alarms"] = alarm_events(run)
     summary["wall_seconds"] = result.wall_seconds
-    summary["speedup"] = result.sim_seconds / result.wall_seconds if result.wall_seconds else None
+    summary["speedup"] = result.run_seconds / result.wall_seconds if result.wall_seconds else None
     summary["rejected_sentences"] = result.rejected
     summary["sentences"] = result.sentences
     summary["plausibility"] = result.plausibility
@@ -56,7 +56,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
             print("\nalarms and failsafe actions:")
             for entry in summary["alarms"]:
                 print(f"  {entry['t_s']:9.2f} s  {entry['name']}: {entry['message']}")
-        print(f"\nsimulated {result.sim_seconds:.0f} s in {result.wall_seconds:.1f} s wall "
+        print(f"\nsimulated {result.run_seconds:.0f} s in {result.wall_seconds:.1f} s wall "
               f"({summary['speedup']:.0f}x real time); plots: {', '.join(summary['plots']) or 'none'}")
         if result.no_fix_reason:
             print(result.no_fix_reason)

@@ -138,6 +138,11 @@ class Tee:
         for record in records:
             self.write_record(record)
 
+    def flush(self) -> None:
+        """Put what the file log holds onto the file (the idle log writer's flush,
+        hil/run/realtime.py); the live view holds nothing back."""
+        self.log.flush()
+
     def close(self) -> None:
         try:
             self.log.close()

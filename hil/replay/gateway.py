@@ -5,7 +5,9 @@ Ticks are the recorded /control times; a sentence is delivered at the first tick
 log time, as the loop that recorded it did. Inputs with equal log times keep their recorded order
 (the MCAP sequence number). Because every time on the run clock is quantized to whole nanoseconds
 (hil.core.records.quantize_s), the replayed step sees bit-identical inputs: with the recorded
-configuration it reproduces the recorded commands bit for bit.
+configuration it reproduces the recorded commands bit for bit. Each tick is hil.run.tick.run_tick,
+the one lockstep and the real-time run call; the intake's /diagnostics are not made again (the
+recorded log holds the run's own).
 
 What the run observed outside the step (hil.core.alarms.EXTERNAL_ALARMS: the actuator link's alarms,
 loop overruns, the log writer, the disk) and the operator's acknowledgements are not in those
@@ -20,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 import time
 import tomllib
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,6 +38,7 @@ from hil.core.records import Record
 from hil.log.runmeta import run_metadata
 from hil.base.samples import ActuatorState
 from hil.core.step import Gateway
+from hil.run.tick import Sentence, run_tick
 
 INPUT_TOPICS = ("/dgps/nmea", "/gyro/nmea", "/actuators/state", "/control")
 
@@ -126,6 +129,25 @@ def feed_back(gateway: Gateway, logged: tuple[int, str, str], epoch_ns: int) -> 
         gateway.acknowledge((log_time_ns - epoch_ns) / 1e9, who)
 
 
+def recorded_arrivals(recorded: RecordedRun) -> Iterator[list[Sentence | ActuatorState]]:
+    """The arrivals of each recorded tick, in recorded order: an input is the first tick's at or
+    after its log time (the tick rule of the run that recorded it, hil.run.arrivals)."""
+    inputs, n_inputs, next_input = recorded.inputs, len(recorded.inputs), 0
+    epoch_ns = recorded.epoch_ns
+    for tick_ns in recorded.tick_ns:
+        arrivals: list[Sentence | ActuatorState] = []
+        while next_input < n_inputs and inputs[next_input][0] <= tick_ns:
+            log_time_ns, _, topic, message = inputs[next_input]
+            next_input += 1
+            t_s = (log_time_ns - epoch_ns) / 1e9
+            if topic == "/actuators/state":
+                arrivals.append(ActuatorState(t_s, message["rudder_deg"], message["propeller"]))
+            else:
+                arrivals.append((t_s, topic.split("/")[1],
+                                 message["sentence"].encode("ascii", "replace")))
+        yield arrivals
+
+
 @dataclass(frozen=True)
 class ReplayResult:
     log_path: Path
@@ -145,32 +167,19 @@ def replay_gateway(recorded: RecordedRun, out_path: str | Path, mission: Mission
     epoch_ns = recorded.epoch_ns
     wall_start = time.perf_counter()
     replayed: list[tuple[float, float]] = []
-    inputs, n_inputs, next_input = recorded.inputs, len(recorded.inputs), 0
     observations, next_observation = recorded.observations, 0
     with LogProcess(out_path, run_metadata(mission, "replay-gateway", epoch_ns),
                     epoch_ns=epoch_ns) as log:
         # first: the log is written in log-time order (hil/log/mcaplog.py), and this is at t = 0
         log.write_record(Record("/replay/source", 0.0, {"log": str(recorded.path)}))
-        for k, tick_ns in enumerate(recorded.tick_ns):
-            samples = []
-            while next_input < n_inputs and inputs[next_input][0] <= tick_ns:
-                log_time_ns, _, topic, message = inputs[next_input]
-                next_input += 1
-                t_s = (log_time_ns - epoch_ns) / 1e9
-                if topic == "/actuators/state":
-                    samples.append(ActuatorState(t_s, message["rudder_deg"], message["propeller"]))
-                    continue
-                sample, records = intake.receive(topic.split("/")[1], t_s,
-                                                 message["sentence"].encode("ascii", "replace"))
-                log.write_records(records)
-                if sample is not None:
-                    samples.append(sample)
+        for k, (tick_ns, arrivals) in enumerate(zip(recorded.tick_ns, recorded_arrivals(recorded))):
             while (next_observation < len(observations)
                    and observations[next_observation][0] <= tick_ns):
                 feed_back(gateway, observations[next_observation], epoch_ns)
                 next_observation += 1
-            result = gateway.step((tick_ns - epoch_ns) / 1e9, samples)
-            log.write_records(result.records)
+            result, records = run_tick(gateway, intake, (tick_ns - epoch_ns) / 1e9, arrivals,
+                                       diagnostics=False)
+            log.write_records(records)
             replayed.append((result.command.rudder_cmd_deg, result.command.propeller_cmd))
             if progress is not None and k % 1000 == 0:
                 progress(k, len(recorded.tick_ns))

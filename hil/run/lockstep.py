@@ -17,9 +17,8 @@ from __future__ import annotations
 
 import gc
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -36,34 +35,12 @@ from hil.core.records import Record, quantize_s
 from hil.log.runmeta import run_metadata
 from hil.base.samples import ActuatorCommand, ActuatorState
 from hil.core.step import Gateway
+from hil.run.result import RunResult
+from hil.run.tick import Sentence, run_tick
 from sim.actuators import steady_state_propeller
 from sim.plant import BlueLadyPlant, PlantState
 from sim.sensors import DgpsSim, GyroSim
 from sim.truth import Truth
-
-
-@contextmanager
-def _closing(server: LiveProcess | None) -> Iterator[None]:
-    try:
-        yield
-    finally:
-        if server is not None:
-            server.close()
-
-
-@dataclass(frozen=True)
-class LockstepResult:
-    log_path: Path
-    sim_seconds: float
-    wall_seconds: float
-    ticks: int
-    finished: bool
-    legs_completed: int
-    legs_total: int
-    rejected: dict[str, int]
-    sentences: dict = field(default_factory=dict)      # hil.run.intake.Intake.summary()
-    plausibility: dict = field(default_factory=dict)   # hil.core.plausibility.Plausibility.counts()
-    no_fix_reason: str | None = None                   # set when the DGPS never gave a usable fix
 
 
 def truth_record(truth: Truth, t_s: float | None = None) -> Record:
@@ -81,9 +58,6 @@ def truth_pose_record(truth: Truth, t_s: float | None = None) -> Record:
     return Record("/sim/truth/pose", quantize_s(truth.t_s if t_s is None else t_s),
                   frame_transform(TRUTH_BODY_FRAME, truth.north_m, truth.east_m, truth.psi_deg))
 
-
-Sentence = tuple[float, str, bytes]
-"""A sentence on its way to the gateway: (arrival time on the run clock, s; source port; bytes)."""
 
 SentenceFilter = Callable[[Sentence], list[Sentence]]
 """What the wire does to one emitted sentence before the gateway hears it: [] drops it, one item
@@ -136,7 +110,7 @@ def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | Non
                  metadata: dict[str, dict[str, str]] | None = None,
                  log_writer: LogWriter = LogProcess,
                  actuator_wire: ActuatorWire | None = None,
-                 live: tuple[str, int] | None = None, pace: float | None = None) -> LockstepResult:
+                 live: tuple[str, int] | None = None, pace: float | None = None) -> RunResult:
     """Sail the mission in simulated time until it finishes or duration_s (default: the mission's
     max_duration_s) has passed; every signal goes to the MCAP log at log_path. sentence_filter, if
     given, stands between the sensors and the gateway (see SentenceFilter); actuator_wire between
@@ -157,84 +131,113 @@ def run_lockstep(mission: Mission, log_path: str | Path, duration_s: float | Non
         gc.unfreeze()
 
 
+class _SimulatedWorld:
+    """The plant, its sensors, and the sentences on their way to the gateway (delayed ones wait)."""
+
+    def __init__(self, mission: Mission, sentence_filter: SentenceFilter | None) -> None:
+        seed = mission.sim.seed
+        self.plant = build_plant(mission)
+        self._sensors = (
+            ("dgps", DgpsSim(mission.sim.dgps, mission.frame, np.random.default_rng([seed, 1]),
+                             mission.sim.start_utc)),
+            ("gyro", GyroSim(mission.sim.gyro, np.random.default_rng([seed, 2]),
+                             mission.sim.start_utc)))
+        self._filter = sentence_filter
+        self._plant_step_s = mission.sim.plant_step_s
+        self.truth = self.plant.truth()
+        self._in_flight: list[Sentence] = poll_sensors(self._sensors, self.truth, sentence_filter)
+
+    def arrivals(self, t_tick: float) -> list[Sentence]:
+        """The sentences arrived by t_tick (s), in arrival order; a sentence delayed past this tick
+        (by the filter) waits for the tick it arrives in."""
+        in_flight = self._in_flight
+        due = [s for s in in_flight if s[0] <= t_tick + 1e-9]
+        self._in_flight = [s for s in in_flight if s[0] > t_tick + 1e-9]
+        return sorted(due, key=lambda s: s[0]) if self._filter else due
+
+    def advance_to(self, t_s: float) -> None:
+        """Integrate the plant up to t_s (s), polling the sensors after each plant step."""
+        plant = self.plant
+        while plant.t_s < t_s - 1e-9:
+            plant.advance(min(self._plant_step_s, t_s - plant.t_s))
+            self.truth = plant.truth()
+            self._in_flight.extend(poll_sensors(self._sensors, self.truth, self._filter))
+
+
+def _open_log(stack: ExitStack, log_writer: LogWriter, log_path: Path,
+              metadata: dict[str, dict[str, str]], epoch_ns: int,
+              live: tuple[str, int] | None) -> Any:
+    """The run's log (and the live view beside it), each closed by the stack on every way out."""
+    server = None
+    if live is not None:
+        server = LiveProcess(*live, epoch_ns=epoch_ns, topics=LOCKSTEP_TOPICS)
+        stack.callback(server.close)
+    file_log = stack.enter_context(log_writer(log_path, metadata, epoch_ns))
+    return Tee(file_log, server) if server is not None else file_log
+
+
 def _sail(mission: Mission, log_path: str | Path, duration_s: float,
           progress: Callable[[float], None] | None,
           sentence_filter: SentenceFilter | None, metadata: dict[str, dict[str, str]] | None,
           log_writer: LogWriter, actuator_wire: ActuatorWire | None,
-          live: tuple[str, int] | None, pace: float | None) -> LockstepResult:
-    seed = mission.sim.seed
-    plant = build_plant(mission)
-    sensors = (("dgps", DgpsSim(mission.sim.dgps, mission.frame, np.random.default_rng([seed, 1]),
-                                mission.sim.start_utc)),
-               ("gyro", GyroSim(mission.sim.gyro, np.random.default_rng([seed, 2]),
-                                mission.sim.start_utc)))
-    gateway = Gateway(mission)
-    intake = Intake()
-    dt_s = 1.0 / mission.rate_hz
+          live: tuple[str, int] | None, pace: float | None) -> RunResult:
+    world = _SimulatedWorld(mission, sentence_filter)
+    gateway, intake = Gateway(mission), Intake()
     epoch_ns = round(mission.sim.start_utc.timestamp() * 1e9)
-    in_flight: list[Sentence] = []
-    wall_start = time.perf_counter()
-    tick = 0
-    finished = False
     meta = run_metadata(mission, "sim", epoch_ns, metadata)
-    meta["run"]["seed"] = str(seed)
-    server = (LiveProcess(*live, epoch_ns=epoch_ns, topics=LOCKSTEP_TOPICS) if live is not None
-              else None)
-    with log_writer(Path(log_path), meta, epoch_ns) as file_log, _closing(server):
-        log = Tee(file_log, server) if server is not None else file_log
-        truth = plant.truth()
-        in_flight.extend(poll_sensors(sensors, truth, sentence_filter))
-        while True:
-            t_tick = quantize_s(tick * dt_s)
-            samples = []
-            tick_records: list[Record] = []  # handed to the log once a tick, in the order made
-            # a sentence delayed past this tick (by the filter) waits for the tick it arrives in
-            due = [s for s in in_flight if s[0] <= t_tick + 1e-9]
-            in_flight[:] = [s for s in in_flight if s[0] > t_tick + 1e-9]
-            for t_emit, source, line in sorted(due, key=lambda s: s[0]) if sentence_filter else due:
-                sample, records = intake.receive(source, t_emit, line)
-                tick_records += records
-                if sample is not None:
-                    samples.append(sample)
-            state = ActuatorState(t_tick, truth.rudder_deg, truth.propeller)
-            if actuator_wire is not None:
-                state = actuator_wire.feedback(state)
-            if state is not None:
-                samples.append(state)
-            exec_start = time.perf_counter()
-            result = gateway.step(t_tick, samples)
-            exec_s = time.perf_counter() - exec_start
-            command = (result.command if actuator_wire is None
-                       else actuator_wire.command(t_tick, result.command))
-            if command is not None:
-                plant.set_command(command.rudder_cmd_deg, command.propeller_cmd)
-            tick_records += result.records
-            tick_records += intake.after_tick(t_tick, gateway.plausibility)
-            tick_records.append(truth_record(truth, t_tick))
-            tick_records.append(truth_pose_record(truth, t_tick))
-            tick_records.append(Record("/loop", t_tick, {"tick": tick, "latency_s": 0.0,
-                                                         "exec_s": exec_s, "overrun": False}))
-            log.write_records(tick_records)
-            if progress is not None:
-                progress(t_tick)
-            if pace is not None:  # watched live: hold each tick to pace × real time
-                wait_s = wall_start + t_tick / pace - time.perf_counter()
-                if wait_s > 0.0:
-                    time.sleep(wait_s)
-            if result.finished or t_tick >= duration_s - 1e-9:
-                finished = result.finished
-                break
-            tick += 1
-            t_next = tick * dt_s
-            while plant.t_s < t_next - 1e-9:
-                plant.advance(min(mission.sim.plant_step_s, t_next - plant.t_s))
-                truth = plant.truth()
-                in_flight.extend(poll_sensors(sensors, truth, sentence_filter))
+    meta["run"]["seed"] = str(mission.sim.seed)
+    wall_start = time.perf_counter()
+    with ExitStack() as stack:
+        log = _open_log(stack, log_writer, Path(log_path), meta, epoch_ns, live)
+        tick, t_tick, finished = _ticks(mission, duration_s, world, gateway, intake, log, progress,
+                                        actuator_wire, pace, wall_start)
         final_records, no_fix_reason = intake.finish(t_tick, gateway.plausibility)
         log.write_records(final_records)
-    return LockstepResult(log_path=Path(log_path), sim_seconds=tick * dt_s,
-                          wall_seconds=time.perf_counter() - wall_start, ticks=tick + 1,
-                          finished=finished, legs_completed=gateway.legs_completed,
-                          legs_total=mission.route.legs_total, rejected=dict(intake.rejected),
-                          sentences=intake.summary(), plausibility=gateway.plausibility.counts(),
-                          no_fix_reason=no_fix_reason)
+    return RunResult(log_path=Path(log_path), run_seconds=tick * (1.0 / mission.rate_hz),
+                     wall_seconds=time.perf_counter() - wall_start, ticks=tick + 1,
+                     finished=finished, legs_completed=gateway.legs_completed,
+                     legs_total=mission.route.legs_total,
+                     stopped_by="finished" if finished else "duration",
+                     rejected=dict(intake.rejected), sentences=intake.summary(),
+                     plausibility=gateway.plausibility.counts(), no_fix_reason=no_fix_reason)
+
+
+def _ticks(mission: Mission, duration_s: float, world: _SimulatedWorld, gateway: Gateway,
+           intake: Intake, log: Any, progress: Callable[[float], None] | None,
+           actuator_wire: ActuatorWire | None, pace: float | None,
+           wall_start: float) -> tuple[int, float, bool]:
+    """Tick until the route is finished or duration_s (s) has passed; return the last tick's
+    number and time (s) and whether the route was finished."""
+    dt_s = 1.0 / mission.rate_hz
+    tick = 0
+    while True:
+        t_tick = quantize_s(tick * dt_s)
+        truth = world.truth
+        arrivals: list[Sentence | ActuatorState] = world.arrivals(t_tick)
+        state = ActuatorState(t_tick, truth.rudder_deg, truth.propeller)
+        if actuator_wire is not None:
+            state = actuator_wire.feedback(state)
+        if state is not None:
+            arrivals.append(state)
+        exec_start = time.perf_counter()
+        result, tick_records = run_tick(gateway, intake, t_tick, arrivals)
+        exec_s = time.perf_counter() - exec_start
+        command = (result.command if actuator_wire is None
+                   else actuator_wire.command(t_tick, result.command))
+        if command is not None:
+            world.plant.set_command(command.rudder_cmd_deg, command.propeller_cmd)
+        tick_records.append(truth_record(truth, t_tick))
+        tick_records.append(truth_pose_record(truth, t_tick))
+        tick_records.append(Record("/loop", t_tick, {"tick": tick, "latency_s": 0.0,
+                                                     "exec_s": exec_s, "overrun": False}))
+        log.write_records(tick_records)  # once a tick, in the order made
+        if progress is not None:
+            progress(t_tick)
+        if pace is not None:  # watched live: hold each tick to pace × real time
+            wait_s = wall_start + t_tick / pace - time.perf_counter()
+            if wait_s > 0.0:
+                time.sleep(wait_s)
+        if result.finished or t_tick >= duration_s - 1e-9:
+            return tick, t_tick, result.finished
+        tick += 1
+        world.advance_to(tick * dt_s)

@@ -6,7 +6,7 @@ ends after the next deadline is an overrun: the missed deadlines are skipped and
 as a burst of catch-up ticks. Garbage collection: after start-up everything alive is frozen
 (gc.freeze) and automatic collection is disabled; a young-generation collection runs only in a
 tick's slack when more than half the period remains, so a collection never delays a deadline.
-SCHED_FIFO is requested when permitted (root or CAP_SYS_NICE) and reported either way.
+Scheduling (SCHED_FIFO, the GIL switch interval) is hil.run.scheduling's.
 
 Log writer: the loop hands records to a bounded queue; a writer thread drains it to the MCAP file.
 A slow disk never stalls control: when the queue is full the record is dropped and counted. When
@@ -16,7 +16,6 @@ and the open chunk onto the file), so a quiet log is never more than that behind
 from __future__ import annotations
 
 import gc
-import os
 import queue
 import threading
 import time
@@ -40,17 +39,6 @@ class LoopStats:
     skipped_deadlines: int = 0
     max_latency_s: float = 0.0
     max_exec_s: float = 0.0
-
-
-def request_realtime_priority(priority: int = 10) -> str:
-    """Ask for SCHED_FIFO; return what was obtained, as text for the events log."""
-    if not hasattr(os, "sched_setscheduler"):
-        return "SCHED_FIFO not available on this system"
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        return f"SCHED_FIFO priority {priority}"
-    except (PermissionError, OSError) as exc:
-        return f"SCHED_FIFO not permitted ({exc.strerror or exc}); running SCHED_OTHER"
 
 
 class RealtimeLoop:

@@ -117,14 +117,14 @@ def main() -> None:
                 mission = long_mission(controller, estimator)
                 log = Path(tmp, f"{controller}-{estimator}.mcap")
                 result = run_lockstep(mission, log, duration_s=duration_s)
-                speedups[controller, estimator].append(result.sim_seconds / result.wall_seconds)
+                speedups[controller, estimator].append(result.run_seconds / result.wall_seconds)
                 if repeat == 0:
                     cpu = sorted(step_cpu_times_ns(log, mission))
-                    rows.append((controller, estimator, result.sim_seconds, log.stat().st_size / 1e6,
+                    rows.append((controller, estimator, result.run_seconds, log.stat().st_size / 1e6,
                                  statistics.median(cpu) / 1e6, cpu[int(0.99 * (len(cpu) - 1))] / 1e6))
             alone = run_lockstep(long_mission("lqg", "paper"), Path(tmp, "unused.mcap"),
                                  duration_s=duration_s, log_writer=DiscardRecords)
-            alone_speedups.append(alone.sim_seconds / alone.wall_seconds)
+            alone_speedups.append(alone.run_seconds / alone.wall_seconds)
     print(f"| controller | estimator | simulated s | runs | speed-up median (sim s / wall s) "
           f"| best | log MB | step CPU median ms | step CPU p99 ms |")
     print("|---|---|---|---|---|---|---|---|---|")

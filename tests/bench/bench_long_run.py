@@ -38,7 +38,8 @@ from hil.cli.run import StandinProcess
 from hil.config.devices import load_devices
 from hil.config.mission import load_mission
 from hil.log.mcaplog import read_messages
-from hil.run.boat import BoatRun, stop_on_signals
+from hil.run.boat import BoatRun
+from hil.run.signals import stop_on_signals
 
 WARM_UP_S = 60.0
 RING_RADIUS_M = 500.0

@@ -53,7 +53,7 @@ def main() -> int:
         lockstep.LogProcess = McapLog
         result = lockstep.run_lockstep(mission, workdir / "m.mcap", args.duration, progress)
     t, mb = np.array([s for s in samples if s[0] >= 60.0]).T
-    print(json.dumps({"tree": str(Path(lockstep.__file__).parents[2]), "sim_s": result.sim_seconds,
+    print(json.dumps({"tree": str(Path(lockstep.__file__).parents[2]), "sim_s": result.run_seconds,
                       "traced_first_mb": samples[0][1], "traced_last_mb": samples[-1][1],
                       "traced_growth_mb_per_h": float(np.polyfit(t / 3600.0, mb, 1)[0]),
                       "log_mb": (workdir / "m.mcap").stat().st_size / 2**20,

@@ -69,9 +69,9 @@ def main() -> None:
                                     mission=recorded.mission.with_controller(controller))
             total_s = time.perf_counter() - start
             rows.append((controller, result.ticks, load_s, result.wall_seconds, total_s,
-                         made.sim_seconds / result.wall_seconds, made.sim_seconds / total_s,
+                         made.run_seconds / result.wall_seconds, made.run_seconds / total_s,
                          result.identical, result.max_rudder_difference_deg))
-    print(f"log: {made.sim_seconds:.0f} s simulated ({made.legs_completed}/{made.legs_total} legs, "
+    print(f"log: {made.run_seconds:.0f} s simulated ({made.legs_completed}/{made.legs_total} legs, "
           f"finished: {made.finished}), {size_mb:.1f} MB, made by lockstep in "
           f"{made.wall_seconds:.1f} s wall\n")
     print("| controller | ticks | load s | replay s | load+replay s | speed (replay) | "
