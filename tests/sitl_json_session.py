@@ -2,6 +2,7 @@
 and tests/bench/bench_sitl_json.py).
 
     ARDUPILOT_SITL=/path/to/ardurover python tests/sitl_json_session.py step OUT.json [--speedup S] [--rate HZ]
+    ARDUPILOT_SITL=/path/to/ardurover python tests/sitl_json_session.py pace OUT.json [--speedup S] [--rate HZ] [--sitl-seconds T]
     ARDUPILOT_SITL=/path/to/ardurover python tests/sitl_json_session.py orphan SCRATCH_DIR
 
 The process first moves into a network namespace of its own (sim.sitl.firmware
@@ -15,6 +16,9 @@ holds RC overrides (resent at 20 Hz of wall time, well inside RC_OVERRIDE_TIME) 
 ``STEER_US`` for ``STEP_S``. Writes OUT.json: the frames the plant received (sampled), the
 GLOBAL_POSITION_INT reports with the plant's truth when each arrived, the physics counters and the
 SITL-over-wall time of the whole run. Every wait is on a condition with a generous bound.
+
+``pace`` (for the benchmark): SITL time over wall time from the first frame on, and the wall time
+the physics spent in its answers.
 
 ``orphan``: starts ardurover (no physics needed: it waits for its MAVLink client), prints its pid
 and waits to be killed; the test kills this process with SIGKILL and checks that no process is
@@ -200,6 +204,44 @@ def run_step(out: Path, speedup: float, rate_hz: int | None) -> int:
         server.stop()
 
 
+def run_pace(out: Path, speedup: float, rate_hz: int | None, sitl_seconds: float) -> int:
+    """SITL time over wall time once the frames flow: from the first frame until ``sitl_seconds`` of
+    SITL time (disarmed, EKF starting: the firmware's full loop runs), and the wall time the
+    physics spent answering (perf_counter around each answer). Writes OUT.json."""
+    physics, server, sitl, instance = start_session(out.parent / f"{out.stem}-sitl", speedup, rate_hz)
+    answer, spent = physics.answer, [0.0]
+
+    def timed_answer(packet):
+        start = time.perf_counter()
+        try:
+            return answer(packet)
+        finally:
+            spent[0] += time.perf_counter() - start
+    physics.answer = timed_answer
+    client = None
+    try:
+        client = Client(sitl.mavlink_port, physics)
+        client.start()
+        wait_for(lambda: physics.frames > 0, "the first frame", EKF_WAIT_S, sitl, server)
+        wall_start, sitl_start, frames_start = time.monotonic(), physics.timestamp_s, physics.frames
+        spent[0] = 0.0
+        sail_for(physics, sitl_seconds, sitl, server)
+        wall_s, sitl_s = time.monotonic() - wall_start, physics.timestamp_s - sitl_start
+        frames = physics.frames - frames_start
+        out.write_text(json.dumps({"instance": instance, "speedup_asked": speedup, "rate_hz": rate_hz,
+                                   "sitl_s": sitl_s, "wall_s": wall_s, "frames": frames,
+                                   "physics_s": spent[0], "resends": physics.resends,
+                                   "stale_resends": server.stale_resends}))
+        return 0
+    finally:
+        if client is not None:
+            client.running = False
+            client.join(5.0)
+            client.conn.close()
+        sitl.stop()
+        server.stop()
+
+
 def run_orphan(scratch: Path) -> int:
     """Start ardurover, print its pid, wait to be killed (SIGKILL by the test)."""
     instance = 0 if enter_private_network() else free_instance()
@@ -213,13 +255,16 @@ def run_orphan(scratch: Path) -> int:
 
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("what", choices=("step", "orphan"))
+    parser.add_argument("what", choices=("step", "pace", "orphan"))
     parser.add_argument("path", type=Path)
     parser.add_argument("--speedup", type=float, default=10.0)
     parser.add_argument("--rate", type=int, default=400, help="SIM_RATE_HZ")
+    parser.add_argument("--sitl-seconds", type=float, default=60.0, help="pace: SITL time to run")
     args = parser.parse_args(argv)
     if args.what == "orphan":
         return run_orphan(args.path)
+    if args.what == "pace":
+        return run_pace(args.path, args.speedup, args.rate, args.sitl_seconds)
     return run_step(args.path, args.speedup, args.rate)
 
 

@@ -187,6 +187,7 @@ class SitlProcess:
 
     @property
     def pid(self) -> int | None:
+        """ardurover's process id (None before start)."""
         return self.process.pid if self.process is not None else None
 
     def start(self) -> "SitlProcess":
@@ -204,6 +205,7 @@ class SitlProcess:
         return self
 
     def running(self) -> bool:
+        """True while ardurover runs."""
         return self.process is not None and self.process.poll() is None
 
     def stop(self) -> int | None:

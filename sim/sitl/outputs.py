@@ -85,6 +85,7 @@ def read_parameter_files(paths: Iterable[Path | str]) -> dict[str, float]:
 def _channel(parameters: Mapping[str, float], prefix: str, number: int, dead_zone: bool) -> PwmChannel:
     """Channel ``number`` of ``prefix`` (RC or SERVO) with ArduPilot's defaults for missing names."""
     def value(name: str, default: float) -> int:
+        """The channel's parameter NAME in whole µs (or 0/1), else Rover's default."""
         return int(round(parameters.get(f"{prefix}{number}_{name}",
                                         ROVER_DEFAULTS.get(f"{prefix}{number}_{name}", default))))
     return PwmChannel(channel=number, min_us=value("MIN", 1100), trim_us=value("TRIM", 1500),

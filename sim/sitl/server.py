@@ -70,6 +70,7 @@ class PhysicsServer:
         self.stop()
 
     def _run(self) -> None:
+        """The thread: wait for datagrams, serve them; an error ends it and is kept in ``error``."""
         try:
             while not self._stop.is_set():
                 readable, _, _ = select.select([self._sock], [], [], POLL_S)
