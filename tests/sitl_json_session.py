@@ -8,7 +8,9 @@ and tests/bench/bench_sitl_json.py).
 The process first moves into a network namespace of its own (sim.sitl.firmware
 enter_private_network; on the host with a free instance number where that is not permitted), then
 runs the physics server (sim.sitl.server), ardurover (sim.sitl.firmware, blue-lady.parm) and a
-pymavlink client on serial0, all in that namespace.
+pymavlink client on serial0, all in that namespace. The plant starts 300 m north and 400 m east of
+SITL's home, its position told to SITL through sim.sitl.protocol.ardupilot_position_m (so that the
+firmware's latitude and longitude are LocalFrame's).
 
 ``step``: waits until the EKF uses the JSON position ("EKF3 IMU0 is using GPS"), arms in MANUAL,
 holds RC overrides (resent at 20 Hz of wall time, well inside RC_OVERRIDE_TIME) of throttle
@@ -37,14 +39,17 @@ from pathlib import Path
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 
-from sim.plant import BlueLadyPlant  # noqa: E402
+from hil.base.frames import LocalFrame  # noqa: E402
+from sim.plant import BlueLadyPlant, PlantState  # noqa: E402
 from sim.sitl.firmware import (SitlConfig, SitlProcess, enter_private_network, firmware_path,  # noqa: E402
                                free_instance)
 from sim.sitl.outputs import BLUE_LADY_PARM, ServoOutputs, read_parameter_files  # noqa: E402
 from sim.sitl.physics import FrameRecord, LockstepPhysics  # noqa: E402
+from sim.sitl.protocol import ardupilot_position_m  # noqa: E402
 from sim.sitl.server import PhysicsServer  # noqa: E402
 
 HOME = (53.5960, 19.5630, 0.0, 0.0)          # silm-lake's origin
+START_NORTH_M, START_EAST_M = 300.0, 400.0   # away from home: LocalFrame and SITL's scaling differ by 0.9 m here
 THROTTLE_US, STEER_US = 1685, 1900            # ~33 % ahead (f(0.5) = 230.8 of 700); 79 % to starboard
 APPROACH_S, STEP_S = 20.0, 40.0               # SITL (= plant) seconds
 EKF_WAIT_S, ARM_WAIT_S, PHASE_WAIT_S = 900.0, 300.0, 900.0   # wall-clock bounds, generous
@@ -136,7 +141,10 @@ def start_session(scratch: Path, speedup: float, rate_hz: int | None):
     binary = firmware_path()
     instance = 0 if enter_private_network() else free_instance()
     parameters = read_parameter_files([BLUE_LADY_PARM])
-    physics = LockstepPhysics(BlueLadyPlant, ServoOutputs.from_parameters(parameters))
+    frame = LocalFrame(HOME[0], HOME[1])
+    physics = LockstepPhysics(lambda: BlueLadyPlant(initial=PlantState(north_m=START_NORTH_M, east_m=START_EAST_M)),
+                              ServoOutputs.from_parameters(parameters),
+                              position_for_sitl=lambda north_m, east_m: ardupilot_position_m(frame, north_m, east_m))
     config = SitlConfig(binary, defaults=(BLUE_LADY_PARM,), home=HOME, instance=instance,
                         speedup=speedup, rate_hz=rate_hz)
     sitl = SitlProcess(config, scratch)

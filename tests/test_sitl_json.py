@@ -32,8 +32,9 @@ from sim.sitl.firmware import (ENVIRONMENT_VARIABLE, FirmwareNotFound, SitlConfi
 from sim.sitl.outputs import (BLUE_LADY_PARM, ParameterError, ServoOutputs, parse_parameters,
                               read_parameter_files)
 from sim.sitl.physics import NEW_FRAME, RESEND, RESTART, LockstepPhysics
-from sim.sitl.protocol import (GRAVITY_M_S2, SERVO_PACKET, PacketError, ServoPacket, instance_ports,
-                               parse_servo_packet, servo_packet, sitl_state, state_reply)
+from sim.sitl.protocol import (ARDUPILOT_M_PER_DEG, GRAVITY_M_S2, SERVO_PACKET, PacketError, ServoPacket,
+                               ardupilot_position_m, instance_ports, parse_servo_packet, servo_packet,
+                               sitl_state, state_reply)
 from sim.sitl.server import PhysicsServer
 from support import wait_until
 
@@ -212,6 +213,25 @@ def test_accel_body_is_the_derivative_of_the_ned_velocity_seen_in_the_body():
     assert abs(mid.gyro_rad_s[2]) > 1e-3 and abs(a_body[1]) > 1e-4
     assert mid.accel_body_m_s2[0] == pytest.approx(a_body[0], rel=0.02, abs=1e-5)
     assert mid.accel_body_m_s2[1] == pytest.approx(a_body[1], rel=0.02, abs=1e-5)
+
+
+def test_sitl_told_the_warped_position_reports_localframes_latitude_and_longitude():
+    frame = LocalFrame(53.5960, 19.5630)
+    for north_m, east_m in ((0.0, 0.0), (1000.0, 1000.0), (-2500.0, 300.0), (40.0, -3000.0)):
+        told_north, told_east = ardupilot_position_m(frame, north_m, east_m)
+        # ArduPilot's Location::offset: spherical metres per degree, longitude at the mid-latitude
+        lat = 53.5960 + told_north / ARDUPILOT_M_PER_DEG
+        lon = 19.5630 + told_east / (ARDUPILOT_M_PER_DEG * math.cos(math.radians(0.5 * (lat + 53.5960))))
+        assert (lat, lon) == pytest.approx(frame.to_geodetic(north_m, east_m), abs=1e-10)   # ~1 cm
+    assert ardupilot_position_m(frame, 0.0, 1000.0)[1] - 1000.0 == pytest.approx(-2.18, abs=0.01)
+
+
+def test_the_physics_tells_sitl_the_mapped_position_and_keeps_the_truth():
+    physics = LockstepPhysics(lambda: BlueLadyPlant(initial=PlantState(north_m=10.0, east_m=20.0)),
+                              blue_lady_outputs(), position_for_sitl=lambda n, e: (2 * n, 3 * e))
+    physics.answer(packet_of(1500, 1500))
+    assert physics.latest.state.position_ned_m[:2] == pytest.approx((20.0, 60.0), abs=1e-3)
+    assert (physics.latest.truth.north_m, physics.latest.truth.east_m) == pytest.approx((10.0, 20.0), abs=1e-3)
 
 
 # -- lockstep ----------------------------------------------------------------------------------

@@ -23,6 +23,10 @@ Timestamps start at 0 for every plant (the plant's t_s minus its initial t_s) be
 its first step from 0. The reply is built by sim.sitl.protocol from the plant's state and its state
 derivative at the end of the step (body accelerations u̇, v̇ for the accelerometer).
 
+``position_for_sitl(north_m, east_m)`` (optional) maps the plant's position to the NED offsets SITL is
+told (sim.sitl.protocol.ardupilot_position_m, so that SITL's latitude and longitude are the
+project's LocalFrame's); without it SITL is told the plant's metres as they are.
+
 ``on_frame(record)`` (optional) is called after every new frame's step and before its reply is sent:
 whatever it does happens inside the same SITL frame (a gateway stepping in lockstep with the
 firmware hooks here).
@@ -58,8 +62,10 @@ class LockstepPhysics:
     ``latest`` may be read from any thread (it is replaced, never changed)."""
 
     def __init__(self, make_plant: Callable[[], BlueLadyPlant], outputs: ServoOutputs,
-                 on_frame: Callable[[FrameRecord], None] | None = None) -> None:
+                 on_frame: Callable[[FrameRecord], None] | None = None,
+                 position_for_sitl: Callable[[float, float], tuple[float, float]] | None = None) -> None:
         self._make_plant = make_plant
+        self.position_for_sitl = position_for_sitl
         self.outputs = outputs
         self.on_frame = on_frame
         self.plant = make_plant()
@@ -117,9 +123,13 @@ class LockstepPhysics:
 
     def sitl_state(self) -> SitlState:
         """The plant's state now as SITL's (sim.sitl.protocol.sitl_state), with u̇, v̇ (m/s²) of the
-        plant's state derivative at the actual rudder and propeller."""
+        plant's state derivative at the actual rudder and propeller, the position mapped by
+        ``position_for_sitl`` when given."""
         s = self.plant.state
         derivative = self.plant.state_derivative(s.psi_rad, s.u_m_s, s.v_m_s, s.r_rad_s,
                                                  math.radians(s.rudder_deg), s.propeller)
-        return sitl_state(self.timestamp_s, s.north_m, s.east_m, s.psi_rad, s.u_m_s, s.v_m_s, s.r_rad_s,
+        north_m, east_m = s.north_m, s.east_m
+        if self.position_for_sitl is not None:
+            north_m, east_m = self.position_for_sitl(north_m, east_m)
+        return sitl_state(self.timestamp_s, north_m, east_m, s.psi_rad, s.u_m_s, s.v_m_s, s.r_rad_s,
                           derivative[3], derivative[4])

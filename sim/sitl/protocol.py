@@ -30,6 +30,18 @@ and body FRD (forward, right, down). So for the plant's 3-DOF state (no roll, pi
 
 u, v are the body velocities over ground, u̇, v̇ their time derivatives (the plant's state derivative);
 g = 9.80665 m/s².
+
+Geodesy: SITL turns the NED position into latitude and longitude with ArduPilot's spherical scaling
+(Location::offset: 111 318.845 m per degree of latitude, longitude scaled by the cosine of the
+mid-latitude), the project with the WGS-84 radii of LocalFrame (hil/base/frames.py); at 53.6° N they
+differ by 0.02 % north and 0.22 % east (2.3 m at 1 km east, measured). ``ardupilot_position_m``
+gives the offsets SITL must be told so that the latitude and longitude it reports are LocalFrame's
+for the plant's position:
+
+    north' = (φ − φ0) · M,   east' = (λ − λ0) · M · cos((φ + φ0)/2),   M = 111 318.845 m/deg
+
+with (φ, λ) = LocalFrame.to_geodetic(x_north, y_east). Velocity and accelerations stay in true
+metres (the 0.2 % between them and the warped position is far below the EKF's noise).
 """
 from __future__ import annotations
 
@@ -38,7 +50,7 @@ import math
 import struct
 from dataclasses import dataclass
 
-from hil.base.frames import wrap_rad
+from hil.base.frames import LocalFrame, wrap_deg, wrap_rad
 
 SERVO_MAGIC = 18458
 SERVO_PACKET = struct.Struct("<HHI16H")
@@ -50,6 +62,8 @@ MAVLINK_BASE_PORT = 5760
 """SITL's serial0 (MAVLink, TCP), + 10 per instance."""
 PORTS_PER_INSTANCE = 10
 GRAVITY_M_S2 = 9.80665
+ARDUPILOT_M_PER_DEG = 111318.84502145034
+"""ArduPilot's metres per degree of latitude (LOCATION_SCALING_FACTOR × 1e7)."""
 
 
 class PacketError(ValueError):
@@ -132,3 +146,13 @@ def instance_ports(instance: int) -> tuple[int, int]:
         raise ValueError(f"SITL instance {instance} is not in 0..200")
     shift = PORTS_PER_INSTANCE * instance
     return MAVLINK_BASE_PORT + shift, JSON_BASE_PORT + shift
+
+
+def ardupilot_position_m(frame: LocalFrame, north_m: float, east_m: float) -> tuple[float, float]:
+    """(north', east') m from home to tell SITL for the plant's (north_m, east_m) in ``frame``, so
+    that SITL's latitude and longitude are LocalFrame's (module docstring, Geodesy). SITL's home must
+    be the frame's origin."""
+    lat_deg, lon_deg = frame.to_geodetic(north_m, east_m)
+    mid_lat_rad = math.radians(0.5 * (lat_deg + frame.origin_lat_deg))
+    return ((lat_deg - frame.origin_lat_deg) * ARDUPILOT_M_PER_DEG,
+            wrap_deg(lon_deg - frame.origin_lon_deg) * ARDUPILOT_M_PER_DEG * math.cos(mid_lat_rad))
