@@ -28,7 +28,7 @@ import pytest
 from hil.base.frames import LocalFrame, rotation_body_to_ned
 from sim.plant import BlueLadyPlant, PlantState
 from sim.sitl.firmware import (ENVIRONMENT_VARIABLE, FirmwareNotFound, SitlConfig, SitlProcess,
-                               firmware_path)
+                               firmware_path, free_instance, instance_is_free)
 from sim.sitl.outputs import (BLUE_LADY_PARM, ParameterError, ServoOutputs, parse_parameters,
                               read_parameter_files)
 from sim.sitl.physics import NEW_FRAME, RESEND, RESTART, LockstepPhysics
@@ -317,6 +317,15 @@ def test_without_the_variable_the_error_names_it(tmp_path):
         firmware_path({ENVIRONMENT_VARIABLE: str(text_file)})
     text_file.chmod(0o755)
     assert firmware_path({ENVIRONMENT_VARIABLE: str(text_file)}) == text_file
+
+
+def test_an_instance_with_a_port_taken_is_not_free_and_is_skipped():
+    instance = free_instance(first=120, last=190)
+    _, json_port = instance_ports(instance)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", json_port))
+        assert not instance_is_free(instance)
+        assert free_instance(first=instance, last=190) > instance
 
 
 def test_the_command_line_asks_for_the_json_model_home_instance_speedup_and_defaults(tmp_path):

@@ -168,9 +168,12 @@ class SitlConfig:
         return values
 
 
-def _die_with_parent() -> None:
-    """In the child before exec: SIGKILL when the parent thread ends; a session of its own."""
+def _die_with_parent(parent_pid: int) -> None:
+    """In the child before exec: SIGKILL when the parent thread ends; a session of its own. A parent
+    that died before the prctl took effect is seen as a new parent pid: the child ends at once."""
     _libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != parent_pid:
+        os._exit(1)
     os.setsid()
 
 
@@ -198,10 +201,12 @@ class SitlProcess:
         if overrides:
             overrides_file = self.scratch_dir / "run-overrides.parm"
             overrides_file.write_text("".join(f"{name} {value:g}\n" for name, value in overrides.items()))
+        parent_pid = os.getpid()
         with open(self.output_path, "wb") as output:
             self.process = subprocess.Popen(self.config.command(overrides_file), cwd=self.scratch_dir,
                                             stdin=subprocess.DEVNULL, stdout=output,
-                                            stderr=subprocess.STDOUT, preexec_fn=_die_with_parent)
+                                            stderr=subprocess.STDOUT,
+                                            preexec_fn=lambda: _die_with_parent(parent_pid))
         return self
 
     def running(self) -> bool:
