@@ -6,7 +6,8 @@ and tests/bench/bench_sitl_json.py).
     ARDUPILOT_SITL=/path/to/ardurover python tests/sitl_json_session.py orphan SCRATCH_DIR
 
 The process first moves into a network namespace of its own (sim.sitl.firmware
-enter_private_network; on the host with a free instance number where that is not permitted), then
+enter_private_network; on the host with a free instance number where that is not permitted, or
+with ``--host-network``), then
 runs the physics server (sim.sitl.server), ardurover (sim.sitl.firmware, blue-lady.parm) and a
 pymavlink client on serial0, all in that namespace. The plant starts 300 m north and 400 m east of
 SITL's home, its position told to SITL through sim.sitl.protocol.ardupilot_position_m (so that the
@@ -45,8 +46,8 @@ from sim.sitl.firmware import (SitlConfig, SitlProcess, enter_private_network, f
                                free_instance)
 from sim.sitl.outputs import BLUE_LADY_PARM, ServoOutputs, read_parameter_files  # noqa: E402
 from sim.sitl.physics import FrameRecord, LockstepPhysics  # noqa: E402
-from sim.sitl.protocol import ardupilot_position_m  # noqa: E402
-from sim.sitl.server import PhysicsServer  # noqa: E402
+from sim.sitl.protocol import ardupilot_position_m, instance_ports  # noqa: E402
+from sim.sitl.server import PhysicsServer, bind_free_instance  # noqa: E402
 
 HOME = (53.5960, 19.5630, 0.0, 0.0)          # silm-lake's origin
 START_NORTH_M, START_EAST_M = 300.0, 400.0   # away from home: LocalFrame and SITL's scaling differ by 0.9 m here
@@ -136,19 +137,32 @@ class Client(threading.Thread):
         self.conn.mav.command_long_send(1, 1, command, 0, *values)
 
 
+HOST_NETWORK = "--host-network" in sys.argv
+"""Skip the namespace (the fallback where it is not permitted): a free instance number instead."""
+
+
+def session_instance() -> int:
+    """0 in a network namespace of our own, else the first SITL instance whose ports are free."""
+    return 0 if not HOST_NETWORK and enter_private_network() else free_instance()
+
+
 def start_session(scratch: Path, speedup: float, rate_hz: int | None):
-    """Namespace, physics server, ardurover: (physics, server, sitl, instance)."""
+    """Namespace (or a free instance on the host), physics server, ardurover:
+    (physics, server, sitl, instance)."""
     binary = firmware_path()
-    instance = 0 if enter_private_network() else free_instance()
     parameters = read_parameter_files([BLUE_LADY_PARM])
     frame = LocalFrame(HOME[0], HOME[1])
     physics = LockstepPhysics(lambda: BlueLadyPlant(initial=PlantState(north_m=START_NORTH_M, east_m=START_EAST_M)),
                               ServoOutputs.from_parameters(parameters),
                               position_for_sitl=lambda north_m, east_m: ardupilot_position_m(frame, north_m, east_m))
+    if not HOST_NETWORK and enter_private_network():
+        instance, server = 0, PhysicsServer(physics, port=instance_ports(0)[1])
+    else:
+        server, instance = bind_free_instance(physics)
     config = SitlConfig(binary, defaults=(BLUE_LADY_PARM,), home=HOME, instance=instance,
                         speedup=speedup, rate_hz=rate_hz)
     sitl = SitlProcess(config, scratch)
-    server = PhysicsServer(physics, port=sitl.json_port).start()
+    server.start()
     sitl.start()
     return physics, server, sitl, instance
 
@@ -252,7 +266,7 @@ def run_pace(out: Path, speedup: float, rate_hz: int | None, sitl_seconds: float
 
 def run_orphan(scratch: Path) -> int:
     """Start ardurover, print its pid, wait to be killed (SIGKILL by the test)."""
-    instance = 0 if enter_private_network() else free_instance()
+    instance = session_instance()
     config = SitlConfig(firmware_path(), defaults=(BLUE_LADY_PARM,), home=HOME, instance=instance)
     sitl = SitlProcess(config, scratch).start()
     print(sitl.pid, flush=True)
@@ -268,6 +282,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--speedup", type=float, default=10.0)
     parser.add_argument("--rate", type=int, default=400, help="SIM_RATE_HZ")
     parser.add_argument("--sitl-seconds", type=float, default=60.0, help="pace: SITL time to run")
+    parser.add_argument("--host-network", action="store_true",
+                        help="no namespace: a free instance number on the host's network")
     args = parser.parse_args(argv)
     if args.what == "orphan":
         return run_orphan(args.path)

@@ -35,7 +35,7 @@ from sim.sitl.physics import NEW_FRAME, RESEND, RESTART, LockstepPhysics
 from sim.sitl.protocol import (ARDUPILOT_M_PER_DEG, GRAVITY_M_S2, SERVO_PACKET, PacketError, ServoPacket,
                                ardupilot_position_m, instance_ports, parse_servo_packet, servo_packet,
                                sitl_state, state_reply)
-from sim.sitl.server import PhysicsServer
+from sim.sitl.server import PhysicsServer, bind_free_instance
 from support import wait_until
 
 SESSION = Path(__file__).with_name("sitl_json_session.py")
@@ -304,6 +304,18 @@ def test_the_server_answers_each_frame_once_and_drops_a_resend_queued_before_its
     finally:
         firmware.close()
         server.stop()
+
+
+def test_on_the_host_network_each_server_reserves_its_own_instance():
+    physics = LockstepPhysics(BlueLadyPlant, blue_lady_outputs())
+    first, first_instance = bind_free_instance(physics, first=120, last=190)
+    try:
+        second, second_instance = bind_free_instance(physics, first=first_instance, last=190)
+        second.stop()
+        assert second_instance > first_instance
+        assert first.address == ("127.0.0.1", instance_ports(first_instance)[1])
+    finally:
+        first.stop()
 
 
 # -- where the firmware comes from, and its process --------------------------------------------

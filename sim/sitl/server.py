@@ -17,6 +17,10 @@ socket is read without waiting: a resend of the frame just answered that is *alr
 sent before our reply arrived (we were slower than SITL's 1 s resend) and is dropped
 (``stale_resends``); a resend that arrives later means our reply was lost and is answered again.
 Datagrams that are not servo packets are counted (``bad_packets``) and ignored.
+
+On the host's network (no namespace of its own, sim.sitl.firmware) ``bind_free_instance`` picks the
+SITL instance: the first whose ports are free *and* whose JSON port this server can bind. The bound
+socket reserves the instance: another session probing it finds the port taken and moves on.
 """
 from __future__ import annotations
 
@@ -24,8 +28,9 @@ import select
 import socket
 import threading
 
+from sim.sitl.firmware import instance_is_free
 from sim.sitl.physics import RESEND, LockstepPhysics
-from sim.sitl.protocol import JSON_BASE_PORT, PacketError, parse_servo_packet
+from sim.sitl.protocol import JSON_BASE_PORT, PacketError, instance_ports, parse_servo_packet
 
 RECEIVE_BYTES = 2048
 POLL_S = 0.2
@@ -101,3 +106,16 @@ class PhysicsServer:
             self.replies += 1                   # counted before it leaves: a reader of it sees the count
             answered_count = packet.frame_count
             self._sock.sendto(reply, sender)
+
+
+def bind_free_instance(physics: LockstepPhysics, first: int = 1, last: int = 100) -> tuple[PhysicsServer, int]:
+    """A server bound on the JSON port of the first free SITL instance in first..last, and that
+    instance (module docstring); RuntimeError if none is free."""
+    for instance in range(first, last + 1):
+        if not instance_is_free(instance):
+            continue
+        try:
+            return PhysicsServer(physics, port=instance_ports(instance)[1]), instance
+        except OSError:             # taken between the probe and the bind: the next one
+            continue
+    raise RuntimeError(f"no SITL instance in {first}..{last} has its ports free")
