@@ -409,6 +409,51 @@ def test_a_parent_killed_with_sigkill_leaves_no_child(tmp_path):
     kill_parent_and_wait_for_no_child(parent, scratch, 60.0)
 
 
+CTRL_C_PARENT = """
+import sys
+from pathlib import Path
+from sim.sitl.firmware import SitlConfig, SitlProcess
+sitl = SitlProcess(SitlConfig(Path(sys.argv[1])), Path(sys.argv[2]), term_wait_s=0.5).start()
+try:
+    print(sitl.pid, flush=True)
+    sys.stdin.read()
+finally:
+    sitl.stop()
+"""
+
+
+def test_ctrl_c_reaches_the_parent_only_and_its_stop_ends_the_child(tmp_path):
+    scratch = tmp_path / "run"
+    parent = subprocess.Popen([sys.executable, "-c", CTRL_C_PARENT, str(stubborn_binary(tmp_path)), str(scratch)],
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, start_new_session=True)
+    child = int(parent.stdout.readline())
+    wait_until(lambda: b"sleep" in Path(f"/proc/{child}/cmdline").read_bytes(), "the child ignoring SIGTERM")
+    assert os.getsid(child) == child != os.getsid(parent.pid)     # a session of its own: not in the group
+    os.killpg(parent.pid, signal.SIGINT)            # what a terminal does to its foreground group
+    assert parent.wait(60) != 0                     # KeyboardInterrupt, after its finally
+    assert not processes_in(scratch)
+
+
+NAMESPACE_PROBE = """
+import socket
+from sim.sitl.firmware import enter_private_network
+if not enter_private_network():
+    print("not permitted")
+else:
+    server = socket.create_server(("127.0.0.1", 5760))
+    client = socket.create_connection(("127.0.0.1", 5760), timeout=5)
+    print(sorted(name for _, name in socket.if_nameindex()))
+"""
+
+
+def test_a_private_network_has_only_loopback_up():
+    done = subprocess.run([sys.executable, "-c", NAMESPACE_PROBE], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    if done.stdout.strip() == "not permitted":
+        pytest.skip("this system permits no network namespace (the host-network fallback is used)")
+    assert done.stdout.strip() == "['lo']"
+
+
 # -- the real firmware ---------------------------------------------------------------------------
 
 @needs_firmware
