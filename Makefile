@@ -16,9 +16,10 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	MPLBACKEND=Agg $(VENV)/bin/hil sim
 
-# two processes, the real-time test files one after another on one of them (tests/conftest.py)
+# three processes: the tests marked realtime one after another on one of them, the others shared by
+# the other two (tests/conftest.py); the realtime ones mostly wait on the wall clock
 test: $(STAMP)
-	MPLBACKEND=Agg $(PY) -m pytest -n 2 --dist loadgroup
+	MPLBACKEND=Agg $(PY) -m pytest -n 3 --dist loadgroup
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -1,13 +1,17 @@
 """Shared fixtures: a lockstep run of the bundled mission per controller, made once per session;
 the rig that starts MAVLink links and vehicles and stops them whatever a test did.
 
-Two processes (``make test`` runs ``pytest -n 2 --dist loadgroup``, pytest-xdist): every test is in
-a group (pytest_xdist_make_scheduler below), and a group runs whole on one worker, one test after
-another. The files whose
-tests run in real time (the wall clock, real ptys and sockets, MAVProxy, `hil run`) share ONE
-group, so no two of them ever run beside each other; every other file is a group of its own, so
-its module-scoped fixtures are made once. The files that share the session's ``default_runs``
-are one group for the same reason.
+Scheduling (``make test`` runs ``pytest -n 3 --dist loadgroup``, pytest-xdist): every test gets an
+``xdist_group`` mark here, and a group runs whole on one worker, one test after another.
+
+- Tests marked ``realtime`` (the wall clock, real ptys and sockets, MAVProxy, `hil run`; a module's
+  ``pytestmark`` or a test's own mark) share ONE group, so no two of them ever run beside each
+  other. They are put first, so that group starts at once on a worker of its own (it is the
+  longest) while the other workers share the rest.
+- Tests that use the session's ``default_runs`` are one group, so it is made on one worker only.
+- Every other test is in the group of its file, so module-scoped fixtures are made once.
+
+Without xdist (``-n 0``) the marks change nothing: one process runs everything in that order.
 """
 from __future__ import annotations
 
@@ -18,48 +22,24 @@ import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-
-REAL_TIME_FILES = frozenset({
-    "test_boat", "test_viewers", "test_groundstation", "test_run_alarms", "test_replay",
-    "test_devices", "test_mavlink", "test_rover_link", "test_transport", "test_bench_probe",
-    "test_logprocess", "test_actuator_alarms", "test_sitl_alarms"})
-"""Files with tests that run against the wall clock: never two of them at once (one xdist group)."""
-REAL_TIME_TESTS = frozenset({
-    "test_log_survives.py::test_run_killed_with_sigkill_loses_at_most_a_second_and_never_an_earlier_log"})
-"""Real-time tests in files whose other tests are not (file::function): in the real-time group."""
-SHARED_GROUPS = {"test_lockstep": "default-runs", "test_map_messages": "default-runs"}
-"""Files that share a session fixture: one group, so the fixture is made on one worker only."""
+REALTIME_GROUP = "realtime"
+DEFAULT_RUNS_GROUP = "default-runs"
 
 
-def xdist_group_of(name: str) -> str:
-    """The group of a test file, by its name without .py."""
-    if name in REAL_TIME_FILES:
-        return "real-time"
-    return SHARED_GROUPS.get(name, name)
+def xdist_group_of(item: pytest.Item) -> str:
+    """The group a test runs in (module docstring)."""
+    if item.get_closest_marker("realtime") is not None:
+        return REALTIME_GROUP
+    if "default_runs" in getattr(item, "fixturenames", ()):
+        return DEFAULT_RUNS_GROUP
+    return item.nodeid.split("::", 1)[0]
 
 
-def xdist_group_of_test(nodeid: str) -> str:
-    """The group of a test by its id (tests/test_x.py::test_y[param])."""
-    path, _, name = nodeid.partition("::")
-    file_name = path.rsplit("/", 1)[-1]
-    if f"{file_name}::{name.split('[', 1)[0]}" in REAL_TIME_TESTS:
-        return "real-time"
-    return xdist_group_of(file_name.removesuffix(".py"))
-
-
-def pytest_xdist_make_scheduler(config: pytest.Config, log):
-    """With --dist loadgroup: xdist's scope scheduling, a scope being the group above. (xdist 3.8
-    reads xdist_group marks by renaming the test ids, which pytest 9 no longer lets it do, so
-    the groups are given to the scheduler directly.)"""
-    if config.getvalue("dist") != "loadgroup":
-        return None
-    from xdist.scheduler import LoadScopeScheduling
-
-    class GroupScheduling(LoadScopeScheduling):
-        def _split_scope(self, nodeid: str) -> str:
-            return xdist_group_of_test(nodeid)
-
-    return GroupScheduling(config, log)
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Real-time tests first (a stable sort keeps the files' order), each test in its group."""
+    items.sort(key=lambda item: item.get_closest_marker("realtime") is None)
+    for item in items:
+        item.add_marker(pytest.mark.xdist_group(xdist_group_of(item)))
 
 
 @pytest.fixture(scope="session")
@@ -88,3 +68,14 @@ def rig():
     yield add
     for thing in reversed(started):
         thing.stop()
+
+
+@pytest.fixture(scope="session")
+def short_leg_sail(tmp_path_factory: pytest.TempPathFactory):
+    """The session's one real-time `hil run --sim --live` of the short leg (tests/shared_sail.py),
+    for the realtime tests that check that run."""
+    from shared_sail import ShortLegSail
+
+    run = ShortLegSail(tmp_path_factory.mktemp("sail"))
+    yield run
+    run.close()

@@ -1,21 +1,69 @@
-"""Helpers the end-to-end tests share: bounded waits (never fixed sleeps) and free loopback ports."""
+"""Helpers the end-to-end tests share: `hil` in a subprocess, bounded waits (never fixed sleeps) and
+free loopback ports."""
 from __future__ import annotations
 
+import os
 import socket
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+"""The source tree these tests belong to."""
+CLI_TIMEOUT_S = 600.0
+"""How long (s) one `hil` command may take before the test fails (a loaded 2-core machine)."""
 
 
-def wait_until(predicate: Callable[[], object], what: str, timeout_s: float = 20.0) -> None:
-    """Poll until predicate() is true; fail naming what was awaited after timeout_s (a bound for a
-    loaded 2-core machine, not a timing assertion)."""
+def hil_env(**extra: str) -> dict[str, str]:
+    """A clean environment for a `hil` subprocess: this tree's code first (not whichever copy the
+    venv has installed), matplotlib without a display, and nothing else of the shell that runs the
+    tests (HOME kept, for matplotlib's cache); extra adds or overrides variables."""
+    env = {"MPLBACKEND": "Agg", "PATH": "/usr/bin:/bin", "PYTHONPATH": str(ROOT)}
+    if "HOME" in os.environ:
+        env["HOME"] = os.environ["HOME"]
+    env.update(extra)
+    return env
+
+
+def hil(*args: str, cwd: Path = ROOT, timeout_s: float = CLI_TIMEOUT_S,
+        env: dict[str, str] | None = None, **kwargs) -> subprocess.CompletedProcess:
+    """`python -m hil.cli ARGS` run to its end in cwd: its exit status and its stdout and stderr as
+    text. kwargs go to subprocess.run (input=..., say)."""
+    return subprocess.run([sys.executable, "-m", "hil.cli", *args], cwd=cwd, capture_output=True,
+                          text=True, timeout=timeout_s, env=env or hil_env(), **kwargs)
+
+
+def hil_popen(*args: str, cwd: Path = ROOT, env: dict[str, str] | None = None,
+              **kwargs) -> subprocess.Popen:
+    """`python -m hil.cli ARGS` started in cwd and left running (stdout and stderr pipes of text,
+    stdin closed, unless kwargs say otherwise): for the long-running commands a test acts on."""
+    options = dict(stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                   text=True)
+    options.update(kwargs)
+    return subprocess.Popen([sys.executable, "-m", "hil.cli", *args], cwd=cwd, env=env or hil_env(),
+                            **options)
+
+
+def wait_until(predicate: Callable[[], object], what: str, timeout_s: float = 30.0,
+               poll_s: float = 0.01) -> None:
+    """Poll until predicate() is true, every poll_s; fail naming what was awaited after timeout_s
+    (a bound for a loaded 2-core machine, not a timing assertion)."""
     deadline = time.monotonic() + timeout_s
     while not predicate():
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
-        time.sleep(0.01)
+        time.sleep(poll_s)
+
+
+def wait_run_time(boat, seconds: float, what: str, timeout_s: float = 60.0) -> None:
+    """Wait until a real-time run (hil.run.boat.BoatRun) has sailed `seconds` more on its own clock
+    (its status line's t_s): progress of the run itself, however slowly a loaded machine ticks."""
+    start_s = boat.status().t_s
+    wait_until(lambda: boat.status().t_s >= start_s + seconds, what, timeout_s)
 
 
 @contextmanager

@@ -11,18 +11,20 @@ Nothing here asserts how fast anything ran; every wait has a deadline (tests/sup
 from __future__ import annotations
 
 import socket
-import time
 from pathlib import Path
 
 import pytest
 
-from alarm_log import alarm_events, check_stop_episode, first, read_log
+from alarm_log import RUDDER_SETTLED_S, alarm_events, check_stop_episode, first, read_log
 from hil.config.devices import devices_toml, load_devices
 from hil.config.mission import load_mission
 from hil.replay.gateway import load_recorded, replay_gateway
 from hil.run.boat import BoatRun
 from hil.run.standins import plan_from_devices
-from support import SHORT_LEG_MISSION, free_port, run_beside, standins_running, wait_until
+from support import (SHORT_LEG_MISSION, free_port, run_beside, standins_running, wait_run_time,
+                     wait_until)
+
+pytestmark = pytest.mark.realtime
 
 ROVER_HOLD = 4        # an ArduPilot Rover mode that ignores RC overrides
 MANUAL = 0
@@ -50,19 +52,22 @@ def disarmed_run(tmp_path_factory):
             try:
                 wait_until(lambda: boat.status().leg is not None and boat.status().mode == "normal",
                            "the gateway on track control")
-                time.sleep(2.0)
+                wait_run_time(boat, 2.0, "two seconds on track")
                 for name, refuse, accept in (("actuator.disarmed", vehicle.disarm, vehicle.arm),
                                              ("actuator.wrong_mode", lambda: vehicle.set_mode(ROVER_HOLD),
                                               lambda: vehicle.set_mode(MANUAL))):
                     refuse()
                     wait_until(lambda: boat.status().mode == "stop", f"{name}: stop")
-                    time.sleep(3.5)  # the rudder command back at midships at the gear's rate
+                    # the rudder command back at midships at the gear's rate, overrides at trim sent
+                    wait_run_time(boat, RUDDER_SETTLED_S + 0.4, f"{name}: the rudder settled")
                     accept()
                     wait_until(lambda: name not in boat.status().alarms, f"{name} cleared")
-                    time.sleep(0.5)  # awaiting the acknowledgement, still stopped
+                    wait_until(lambda: boat.status().awaiting_ack,
+                               f"{name}: awaiting the acknowledgement")
+                    wait_run_time(boat, 0.5, f"{name}: still stopped, awaiting the acknowledgement")
                     boat.acknowledge("test operator")
                     wait_until(lambda: boat.status().mode == "normal", f"{name}: track control again")
-                    time.sleep(1.5)
+                    wait_run_time(boat, 1.5, f"{name}: sailing again")
                     done.append(name)
             except BaseException as exc:  # noqa: BLE001 - reported by the fixture
                 failure.append(exc)

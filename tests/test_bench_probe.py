@@ -5,10 +5,11 @@ from __future__ import annotations
 import os
 import shutil
 import sys
-import time
 from pathlib import Path
 
 import pytest
+
+from support import wait_until
 
 sys.path.insert(0, str(Path(__file__).with_name("bench")))
 from machine_probe import ProbeRun, build_probe, probing  # noqa: E402
@@ -32,12 +33,14 @@ def test_an_overrun_is_the_machines_only_when_the_stalls_cover_its_excess():
     assert run.overruns_between(-60 * MS, 0) == 2 and run.overruns_between(0, MS) == 0
 
 
+@pytest.mark.realtime
 @pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
                     reason="the probe is C and this machine has no compiler")
 def test_the_bare_loop_runs_on_every_cpu_and_reports(tmp_path):
     binary = build_probe(tmp_path)
     with probing(binary, period_s=0.01, duration_s=0.3, priority=0) as run:
-        time.sleep(0.6)  # the probes end by themselves after 0.3 s (30 deadlines, fewer if skipped)
+        # the probes end by themselves after 0.3 s (30 deadlines, fewer if skipped)
+        wait_until(run.probes_finished, "the probes ending by themselves")
     assert set(run.ticks) == set(os.sched_getaffinity(0))
     assert all(1 <= ticks <= 30 for ticks in run.ticks.values()), run.ticks
     assert all(late > 0.001 * 1e9 for _, _, late in run.stalls)   # only stalls are reported

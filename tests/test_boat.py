@@ -1,8 +1,9 @@
 """The real-time gateway end to end: real pseudo-terminals, UDP on 127.0.0.1, the stand-in MAVLink
 vehicle as the actuator board, no mocks.
 
-One 30 s `hil run --sim` subprocess sails a 60 m leg in the background (started when the module
-starts); the unplug test (in-process) and the SIGTERM test (a second subprocess) run meanwhile, and
+One 30 s `hil run --sim` subprocess sails a 60 m leg in the background (the session's, shared with
+tests/test_viewers.py, which watches its live view: tests/shared_sail.py; started when the module
+starts, if test_viewers.py has not started it); the unplug test (in-process) and the SIGTERM test (a second subprocess) run meanwhile, and
 the tests that read the 30 s run's logs wait for it. Every wait has a deadline; nothing asserts how
 fast anything ran, only what the logs hold, so a loaded machine makes the file slower, not red.
 """
@@ -14,7 +15,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 from collections import Counter
 from pathlib import Path
 
@@ -30,22 +30,14 @@ from hil.log.mcaplog import read_messages
 from hil.config.mission import load_mission
 from hil.report.run_report import load_run, summarize
 from hil.run.standins import plan_from_devices
-from support import SHORT_LEG_MISSION, free_port, run_beside, standins_running, wait_until
+from shared_sail import SAIL_SECONDS
+from support import (SHORT_LEG_MISSION, free_port, hil_popen, run_beside, standins_running,
+                     wait_run_time, wait_until)
 
-SAIL_SECONDS = 30.0
-WAIT_S = 120.0  # deadline for a subprocess that should take about SAIL_SECONDS + 5 s
 INDEX_NAMES = ("v_E", "r_E", "psi_E", "e_yE", "delta_E")
 HARDWARE_INDICES = ("rudder_travel_deg_min", "heading_overshoot_deg", "cross_track_settled_m")
 
 MISSION = SHORT_LEG_MISSION
-
-
-def hil_popen(*args: str, cwd: Path) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "hil.cli", *args], cwd=cwd, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            # this tree's hil, not whatever the venv has installed
-                            env={"MPLBACKEND": "Agg", "PATH": "/usr/bin:/bin",
-                                 "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
 
 
 def topic_arrays(path: Path, topic: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -56,39 +48,34 @@ def topic_arrays(path: Path, topic: str) -> tuple[np.ndarray, dict[str, np.ndarr
                    if isinstance(value, (int, float))}
 
 
+def propeller_commands(truth: Path) -> int:
+    """How many commands with the propeller turning the stand-in's truth log holds so far (the
+    log is still being written: its whole chunks are read through a recovered copy)."""
+    from hil.log.recover import recover_log
+
+    try:
+        copy = recover_log(truth, truth.with_name("probe-recovered.mcap")).output
+        return sum(m["propeller_cmd"] > 0.0 for _, _, m in read_messages(copy, ["/standin/command"]))
+    except Exception:  # noqa: BLE001 - no whole chunk yet: nothing known to be sailing
+        return 0
+
+
 def events(path: Path) -> list[tuple[int, str, str]]:
     return [(t, m["name"], m["message"]) for _, t, m in read_messages(path, ["/events"])]
 
 
-class Sail:
-    """The background `hil run --sim --duration 30` of the module."""
-
-    def __init__(self, workdir: Path) -> None:
-        self.workdir = workdir
-        self.mission_path = workdir / "short.toml"
-        self.mission_path.write_text(MISSION)
-        self.log = workdir / "sail.mcap"
-        self.truth = workdir / "sail-truth.mcap"
-        self.process = hil_popen("run", str(self.mission_path), "--sim", "--duration",
-                                 str(SAIL_SECONDS), "--json", "--no-plots", "--log", str(self.log),
-                                 cwd=workdir)
-        self._summary: dict | None = None
-
-    def summary(self) -> dict:
-        if self._summary is None:
-            out, err = self.process.communicate(timeout=WAIT_S)
-            assert self.process.returncode == 0, err
-            self._summary = json.loads(out)
-        return self._summary
+@pytest.fixture(autouse=True)
+def _sail_started(request):
+    """The session's 30 s `hil run --sim` (tests/shared_sail.py) started by this file's first
+    realtime test, so that it sails while the unplug and SIGTERM tests run."""
+    if request.node.get_closest_marker("realtime") is not None:
+        request.getfixturevalue("short_leg_sail")
 
 
-@pytest.fixture(scope="module", autouse=True)
-def sail(tmp_path_factory):
-    run = Sail(tmp_path_factory.mktemp("sail"))
-    yield run
-    if run.process.poll() is None:
-        run.process.kill()
-        run.process.communicate()
+@pytest.fixture
+def sail(short_leg_sail):
+    """The session's 30 s sail; summary() waits for its end."""
+    return short_leg_sail
 
 
 # --- meanwhile: unplugging and SIGTERM ------------------------------------------------------------
@@ -100,6 +87,7 @@ def write_devices(workdir: Path, port: int) -> Path:
     return path
 
 
+@pytest.mark.realtime
 def test_unplugging_a_pty_mid_run_never_stops_the_loop(tmp_path):
     """The DGPS pty closed for 1 s and reopened behind the same symlink, at the gateway level: the
     reader reconnects, the loop ticks through the outage, and both the driver's events and the
@@ -114,7 +102,8 @@ def test_unplugging_a_pty_mid_run_never_stops_the_loop(tmp_path):
             wait_until(lambda: boat.status().leg is not None, "the gateway estimating")
             standins.unplug("dgps")
             unplugged_at.append(boat.run_clock())
-            time.sleep(1.0)
+            wait_until(lambda: "dgps" in boat.alarms, "the gateway seeing the DGPS lost")
+            wait_run_time(boat, 1.0, "a second of ticks through the outage")
             standins.replug("dgps")
 
         result = run_beside(boat, unplug_and_replug, 8.0, join_s=25.0)
@@ -135,14 +124,18 @@ def test_unplugging_a_pty_mid_run_never_stops_the_loop(tmp_path):
     assert result.ticks == loop["tick"].size and result.stopped_by == "duration"
 
 
+@pytest.mark.realtime
 def test_sigterm_mid_run_commands_midships_and_stop_and_closes_the_log(tmp_path):
     mission_path = _write(tmp_path / "short.toml", MISSION)
     log, truth = tmp_path / "term.mcap", tmp_path / "term-truth.mcap"
     process = hil_popen("run", str(mission_path), "--sim", "--duration", "60", "--json",
                         "--no-plots", "--log", str(log), cwd=tmp_path)
     try:
-        wait_until(lambda: truth.exists() and log.exists(), "both logs opened", 30.0)
-        time.sleep(4.0)   # let it sail: guidance starts after the first fix and heading
+        wait_until(lambda: truth.exists() and log.exists(), "both logs opened", 60.0)
+        # let it sail: guidance starts after the first fix and heading; the stand-in's truth log
+        # (written as it goes, recoverable) shows the propeller commands it took
+        wait_until(lambda: propeller_commands(truth) >= 20, "the stand-in boat sailing for 2 s",
+                   60.0, poll_s=0.5)
         process.send_signal(signal.SIGTERM)
         out, err = process.communicate(timeout=60.0)
     finally:
@@ -191,6 +184,7 @@ def test_bad_devices_file_gets_one_line_and_status_2(tmp_path):
         assert len(done.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.realtime
 def test_lockstep_and_real_time_indices_agree_within_the_noise(sail, tmp_path):
     """Tolerance from the noise itself: the same mission in lockstep with 8 sensor-noise seeds
     gives each index a seed-to-seed standard deviation; the real-time run (seed 7, over the wire)
@@ -213,6 +207,7 @@ def test_lockstep_and_real_time_indices_agree_within_the_noise(sail, tmp_path):
 
 # --- the 30 s sail ----------------------------------------------------------------------------------
 
+@pytest.mark.realtime
 def test_sim_run_logs_raw_nmea_mavlink_both_ways_and_every_tick(sail):
     summary = sail.summary()
     assert summary["stopped_by"] == "duration" and summary["mission"] == "short-leg"
@@ -263,6 +258,7 @@ def fix_delays(path: Path, latency_s: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array(arrivals), np.array(delays)
 
 
+@pytest.mark.realtime
 def test_estimate_follows_the_standin_truth(sail):
     """After 10 s of settling, the gateway's estimate of the stand-in's true state, both logs on one
     time axis: position within the DGPS's own 1-sigma (0.5 m per axis; the filter must beat a raw
@@ -303,6 +299,7 @@ def _write(path: Path, text: str) -> Path:
     return path
 
 
+@pytest.mark.realtime
 def test_replay_of_the_real_time_log_reproduces_its_commands_bit_for_bit(sail, tmp_path):
     """The tick rule (lines stamped in (t_{k-1}, t_k] go to tick k) is replay's rule, so the boat's
     log replays through a fresh gateway to the very same commands."""

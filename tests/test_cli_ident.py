@@ -5,7 +5,6 @@ from __future__ import annotations
 import csv
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,18 +13,13 @@ import pytest
 from hil.cli.main import main
 from hil.config.mission import load_mission
 from sim.nomoto import NomotoFirstOrder, NomotoSecondOrder, ramp_step_response, simulate, zigzag
+from support import hil
 
-ROOT = Path(__file__).resolve().parents[1]
 # The linearized Blue Lady (brief: Table 2 at u0 = 0.5 m/s has |K| = 0.02349 1/s, T = 43.97 s;
 # second order T1 = 51.02, T2 = 5.24, T3 = 12.30 s; K < 0 with our rudder sign).
 BLUE_LADY_1 = NomotoFirstOrder(-0.02349, 43.97)
 BLUE_LADY_2 = NomotoSecondOrder(-0.02349, 5.24, 51.02, 12.30)
 JSON_KEYS = {"model", "output", "K", "T", "alpha", "J_f", "condition", "ci95", "fit_percent", "window"}
-
-
-def hil(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "hil.cli", *args], cwd=cwd, capture_output=True,
-                          text=True, timeout=300)
 
 
 def run_json(capsys, *args: str) -> dict:

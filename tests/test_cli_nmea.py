@@ -3,23 +3,16 @@ on PYTHONPATH), JSON on the last line, one-line errors with status 2."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from hil.config.mission import bundled_mission_path
+from support import hil
 
 ROOT = Path(__file__).resolve().parents[1]
 CORPUS = ROOT / "tests" / "data" / "nmea-corpus"
 KEYS = {"lines", "sentences", "by_type", "samples", "not_used", "fix_bounds", "heading_bounds"}
-
-
-def hil(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "hil.cli", *args], cwd=cwd, capture_output=True,
-                          text=True, timeout=300,
-                          env={"MPLBACKEND": "Agg", "PATH": "/usr/bin:/bin", "PYTHONPATH": str(ROOT)})
 
 
 def test_check_json_has_the_keys_of_the_issue(tmp_path):

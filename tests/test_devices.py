@@ -186,6 +186,7 @@ def test_hil_devices_refuses_a_stream_over_budget_in_one_line(tmp_path):
 
 # --- the stand-ins running ----------------------------------------------------------------------
 
+@pytest.mark.realtime
 def test_hil_devices_serves_nmea_on_a_pty_and_udp_and_a_mavlink_vehicle(tmp_path):
     """`hil devices` as a user runs it: the DGPS on a pty behind a symlink, the gyro as UDP
     datagrams, the vehicle on UDP; read with the gateway's own drivers; then SIGTERM."""
@@ -251,6 +252,7 @@ def test_hil_devices_serves_nmea_on_a_pty_and_udp_and_a_mavlink_vehicle(tmp_path
     assert not (tmp_path / "dgps").exists()   # the symlink goes with the device
 
 
+@pytest.mark.realtime
 def test_measured_budget_matches_what_the_stand_ins_write(tmp_path):
     """The budget estimate is the stream itself: in-process stand-ins writing to a UDP port nobody
     reads and a pty for 4 s write bytes at the estimated rate (pty counts are exact bytes)."""

@@ -14,7 +14,6 @@ import socket
 import subprocess
 import sys
 import threading
-import time
 from collections import Counter
 from pathlib import Path
 
@@ -32,7 +31,10 @@ from hil.log.mcaplog import read_messages
 from hil.run.boat import BoatRun
 from hil.run.groundstation import GroundStationFeed, is_alarm_event, statustext_of
 from hil.run.standins import plan_from_devices
-from support import SHORT_LEG_MISSION, free_port, run_beside, standins_running, wait_until
+from support import (SHORT_LEG_MISSION, free_port, run_beside, standins_running, wait_run_time,
+                     wait_until)
+
+pytestmark = pytest.mark.realtime
 
 MAVPROXY = shutil.which("mavproxy.py", path=os.path.dirname(sys.executable)) or shutil.which("mavproxy.py")
 needs_mavproxy = pytest.mark.skipif(MAVPROXY is None, reason="MAVProxy is not installed")
@@ -149,7 +151,8 @@ class MavProxy:
         self.tlog = workdir / "gcs.tlog"
         args = [sys.executable, MAVPROXY, f"--master=udpin:127.0.0.1:{master_port}", "--daemon",
                 "--non-interactive", "--default-modules=", "--source-system=254",
-                f"--state-basedir={workdir}", f"--logfile={self.tlog.name}"]
+                f"--state-basedir={workdir}", f"--logfile={self.tlog.name}",
+                "--cmd=set flushlogs True"]   # the tlog written as it goes: waits can read it
         if out_port is not None:
             args.append(f"--out=udpout:127.0.0.1:{out_port}")
         self.lines: list[str] = []
@@ -212,7 +215,8 @@ def test_mavproxy_shows_the_texts_and_logs_the_values_of_the_link(tmp_path):
         for k in range(3):
             link.send_named_values({"xtrack_m": 1.25 * k, "leg": 2.0})
         wait_until(lambda: len(gcs.shown()) >= 3, "MAVProxy to show three texts")
-        time.sleep(0.5)   # let MAVProxy's log writer catch up with what it showed
+        wait_until(lambda: len(gcs.received()) >= 6 + 6,   # 6 STATUSTEXT chunks, 6 values
+                   "MAVProxy's log writer to catch up with what it showed")
     finally:
         link.stop()
         gcs.stop()
@@ -231,8 +235,9 @@ def test_mavproxy_shows_the_texts_and_logs_the_values_of_the_link(tmp_path):
 @needs_mavproxy
 def test_every_alarm_of_a_run_reaches_mavproxy_behind_the_autopilot_link(tmp_path):
     """A real-time run against the stand-ins with MAVProxy routing between the gateway and the
-    vehicle; the DGPS pty is unplugged for 5.5 s (longer than the 3 s DGPS timeout), so the run
-    raises and clears both the transport alarm and the step's dead-reckoning failsafe."""
+    vehicle; the DGPS pty is unplugged until the run dead-reckons (the 3 s DGPS timeout passed),
+    so the run raises and clears both the transport alarm and the step's dead-reckoning failsafe;
+    the run is stopped two seconds after it is back on track control."""
     gateway_port, vehicle_port = free_port(socket.SOCK_DGRAM), free_port(socket.SOCK_DGRAM)
     (tmp_path / "m.toml").write_text(MISSION)
     mission = load_mission(tmp_path / "m.toml")
@@ -249,12 +254,20 @@ def test_every_alarm_of_a_run_reaches_mavproxy_behind_the_autopilot_link(tmp_pat
             def unplug_and_replug() -> None:
                 wait_until(lambda: boat.status().leg is not None, "the gateway estimating",
                            timeout_s=30.0)
-                standins.unplug("dgps")
-                time.sleep(5.5)
-                standins.replug("dgps")
+                try:
+                    standins.unplug("dgps")
+                    wait_until(lambda: boat.status().mode == "dead_reckoning", "dead reckoning")
+                    standins.replug("dgps")
+                    wait_until(lambda: boat.status().mode == "normal", "track control again")
+                    wait_run_time(boat, 2.0, "two seconds of track control (fs_mode 0 sent)")
+                finally:
+                    boat.stop("test done")
 
-            result = run_beside(boat, unplug_and_replug, 16.0)
-            time.sleep(1.0)   # the last datagrams through MAVProxy into its log
+            result = run_beside(boat, unplug_and_replug, 90.0)
+        sent_values = sum(1 for _, _, m in read_messages(result.log_path, ["/mavlink/out"])
+                          if m["mavpackettype"] == "NAMED_VALUE_FLOAT")
+        wait_until(lambda: sum(m.get_type() == "NAMED_VALUE_FLOAT" for m in gcs.received())
+                   >= sent_values, "the last datagrams through MAVProxy into its log")
     finally:
         gcs.stop()
 

@@ -5,11 +5,9 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import random
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -21,15 +19,9 @@ from hil.core.records import Record
 from hil.log.mcaplog import CHUNK_S, REORDER_WINDOW_S, WRITER_LIBRARY, LogError, McapLog, read_messages
 from hil.log.order import message_order
 from hil.log.recover import recover_log
-from support import wait_until
+from support import hil, hil_popen, wait_until
 
 EPOCH_NS = 1_700_000_000_000_000_000
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def hil(*args: str, cwd: Path, **kwargs) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "hil.cli", *args], cwd=cwd, capture_output=True,
-                          text=True, timeout=300, env=dict(os.environ, MPLBACKEND="Agg"), **kwargs)
 
 
 def chunk_spans_s(path: Path) -> list[float]:
@@ -164,6 +156,7 @@ def readable(path: Path) -> bool:
         return False
 
 
+@pytest.mark.realtime
 def test_run_killed_with_sigkill_loses_at_most_a_second_and_never_an_earlier_log(tmp_path):
     """`hil run --sim` killed at random moments: every recovered log reaches to within 1 s of the
     kill, is in order with every tick, and the logs of the earlier runs stay byte for byte."""
@@ -173,10 +166,9 @@ def test_run_killed_with_sigkill_loses_at_most_a_second_and_never_an_earlier_log
     earlier: dict[Path, str] = {}
     for run in range(3):
         before = set(logs_dir.glob("*.mcap")) if logs_dir.exists() else set()
-        gateway = subprocess.Popen(
-            [sys.executable, "-m", "hil.cli", "run", "--sim", "--duration", "120", "--no-plots",
-             "--logs-dir", str(logs_dir)], cwd=tmp_path, stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL, env=dict(os.environ, MPLBACKEND="Agg"))
+        gateway = hil_popen("run", "--sim", "--duration", "120", "--no-plots", "--logs-dir",
+                            str(logs_dir), cwd=tmp_path, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
         try:
             def new_log() -> Path | None:
                 fresh = [p for p in set(logs_dir.glob("*.mcap")) - before
@@ -186,6 +178,8 @@ def test_run_killed_with_sigkill_loses_at_most_a_second_and_never_an_earlier_log
             log = new_log()
             start_size = log.stat().st_size
             wait_until(lambda: log.stat().st_size > start_size, "the first chunk", timeout_s=120)
+            # the kill's moment, at random in the chunk cycle (the test's input, not a wait:
+            # what is checked below is measured from the moment itself)
             time.sleep(rng.uniform(0.2, 6.0))
             killed_ns = time.time_ns()
             gateway.send_signal(signal.SIGKILL)

@@ -3,8 +3,6 @@ from __future__ import annotations
 
 import io
 import json
-import subprocess
-import sys
 from collections import Counter
 from pathlib import Path
 
@@ -16,6 +14,7 @@ from hil.run.lockstep import run_lockstep
 from hil.log.loginfo import ProgressBar, log_info
 from hil.log.mcaplog import LogError, read_messages
 from hil.config.mission import bundled_mission_path, load_mission
+from support import hil
 
 DURATION_S = 60.0
 OUTAGE_S = (30.0, 40.0)  # a DGPS outage [start, end) of sample time, s
@@ -28,11 +27,6 @@ def log_with_outage(tmp_path_factory) -> Path:
     mission_path.write_text(bundled_mission_path().read_text()
                             + f"\n[sim.dgps]\noutages = [[{OUTAGE_S[0]}, {OUTAGE_S[1]}]]\n")
     return run_lockstep(load_mission(mission_path), out / "outage.mcap", duration_s=DURATION_S).log_path
-
-
-def hil(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "hil.cli", *args], cwd=cwd, capture_output=True,
-                          text=True, timeout=120, env={"MPLBACKEND": "Agg", "PATH": "/usr/bin:/bin"})
 
 
 def test_counts_rates_duration_and_the_dgps_gap(log_with_outage):

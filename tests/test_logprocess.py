@@ -60,6 +60,7 @@ def test_a_log_that_cannot_be_opened_is_refused_at_once(tmp_path):
         LogProcess(tmp_path)             # a directory
 
 
+@pytest.mark.realtime
 def test_a_writer_killed_mid_run_is_reported_at_close_without_a_hang(tmp_path):
     log = LogProcess(tmp_path / "run.mcap")
     log.write_records(records(BATCH_RECORDS))
@@ -102,6 +103,7 @@ def as_from_a_shell() -> None:
     signal.pthread_sigmask(signal.SIG_SETMASK, [])
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("signal_name", ["SIGINT", "SIGKILL"])
 def test_the_file_is_finished_when_the_caller_is_interrupted_or_killed(tmp_path, signal_name):
     """Ctrl-C: the caller closes the log on its way out. SIGKILL: the child, in a session of its

@@ -9,6 +9,7 @@ import json
 import math
 import os
 import queue
+import select
 import shutil
 import socket
 import subprocess
@@ -25,7 +26,9 @@ from drivers.mavlink_link import (RESEND_PERIOD_S, UINT16_MAX, MavlinkActuatorLi
 from sim.standins.vehicle import StandinVehicle
 from support import LinkRecorder, free_port, wait_until
 
-DEADLINE_S = 8.0
+pytestmark = pytest.mark.realtime
+
+DEADLINE_S = 30.0  # a bound for a loaded 2-core machine, not a timing assertion
 HALF_PWM_STEP_DEG = 35.0 / 400 / 2      # rudder resolution of 1 µs over 1500..1100 µs, halved
 HALF_PWM_STEP_UNITS = 700.0 / 400 / 2   # propeller resolution of 1 µs over 1500..1900 µs, halved
 FLOAT32_ABS = 1e-4                      # normalized values travel as float32
@@ -275,7 +278,7 @@ def test_standin_watchdog_stops_the_boat_after_half_a_second_of_silence(rig):
         sent_s = time.monotonic()
         wait_until(lambda: vehicle_side.last_command() is not None, "the one command")
         assert vehicle_side.last_command() == (pytest.approx(17.5), pytest.approx(350.0))
-        wait_until(lambda: "standin.watchdog" in vehicle_side.event_names(), "the watchdog", 5.0)
+        wait_until(lambda: "standin.watchdog" in vehicle_side.event_names(), "the watchdog")
         assert time.monotonic() - sent_s >= 0.5                   # never early
         assert vehicle.watchdog_tripped and vehicle_side.last_command() == (0.0, 0.0)
         statustext = gcs.recv_match(type="STATUSTEXT", blocking=True, timeout=DEADLINE_S)
@@ -384,7 +387,7 @@ def test_link_over_a_serial_pty():
             try:
                 chunk = os.read(master_fd, 1024)
             except BlockingIOError:
-                time.sleep(0.01)
+                select.select([master_fd], [], [], 0.1)   # until the link writes (or 0.1 s)
                 continue
             for msg in board.parse_buffer(chunk) or []:
                 seen[msg.get_type()] += 1

@@ -7,8 +7,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import subprocess
-import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -22,21 +20,13 @@ from hil.config.exchange.formats import FORMATS, read_route
 from hil.config.exchange.georoute import ImportDefaults, mission_toml, route_of_mission, warnings_of
 from hil.config.mission import bundled_mission_path, load_mission
 from hil.log.mcaplog import read_metadata
+from support import hil
 
-ROOT = Path(__file__).resolve().parents[1]
 DATA = Path(__file__).parent / "data" / "missions"
 ROUTE_LOCAL_M = [(0.0, 0.0), (300.0, 50.0), (520.0, 220.0), (600.0, 500.0), (550.0, 800.0)]
 """The fixture route as designed (north, east) m from its first waypoint; the files hold it to 1e-7 deg."""
 FIXTURE_M = 0.02      # 1e-7 deg of latitude is 1.1 cm
 ROUND_TRIP_M = 1e-5   # local coordinates are written to the micrometre
-SAIL_TIMEOUT_S = 600.0
-
-
-def hil(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    """`hil` in a subprocess, from this source tree (not whichever copy the venv has installed)."""
-    return subprocess.run([sys.executable, "-m", "hil.cli", *args], cwd=cwd, capture_output=True,
-                          text=True, timeout=SAIL_TIMEOUT_S,
-                          env={"MPLBACKEND": "Agg", "PATH": "/usr/bin:/bin", "PYTHONPATH": str(ROOT)})
 
 
 def imported(path: Path, tmp_path: Path, defaults: ImportDefaults = ImportDefaults()):

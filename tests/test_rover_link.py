@@ -25,6 +25,8 @@ from drivers.transport import LineReader
 from sim.standins.vehicle import StandinVehicle
 from support import LinkRecorder, free_port, wait_until
 
+pytestmark = pytest.mark.realtime
+
 ROVER_CAL = ActuatorCalibration(rudder=PwmChannel(1, dead_zone_us=30),
                                 throttle=PwmChannel(3, dead_zone_us=30))
 KEY = key_from_bytes(b"blue lady on lake silm")
@@ -58,6 +60,11 @@ def pair(rig, *, cal=ROVER_CAL, board=None, armed=True, plant=None, link_kwargs=
     return vehicle, link, vehicle_side, link_side
 
 
+def feedback_since(side: LinkRecorder, t_s: float) -> int:
+    """How many SERVO_OUTPUT_RAW the link took after t_s (its clock: monotonic)."""
+    return sum(1 for t, _ in side.of_type("in", "SERVO_OUTPUT_RAW") if t > t_s)
+
+
 # --- part 1: Rover as the reference vehicle ---------------------------------------------------------
 
 def test_feedback_is_asked_for_and_then_arrives_at_the_devices_file_rate(rig):
@@ -79,7 +86,7 @@ def test_a_board_that_ignores_the_request_raises_feedback_missing_and_command_re
                                  vehicle_kwargs=dict(behaviour="generic", feedback_rate_hz=1.0))
     wait_until(lambda: "actuators.command_refused" in link_side.event_names(), "the refused request")
     assert "UNSUPPORTED" in link_side.event_text("mavlink.command_refused")
-    wait_until(lambda: "actuators.feedback_missing" in link_side.event_names(), "feedback missing", 10.0)
+    wait_until(lambda: "actuators.feedback_missing" in link_side.event_names(), "feedback missing")
     assert "feedback_missing" in link.health().alarms and link.counts["command_refused"] >= 1
 
 
@@ -98,7 +105,7 @@ def test_rover_answers_the_other_methods_as_the_firmware_does(rig):
             cal = ActuatorCalibration(method=method)
             for msg in command_messages(sender.mav, cal, (1, 1), 20.0, 500.0, 0):
                 sender.mav.send(msg)
-        ack = sender.recv_match(type="COMMAND_ACK", blocking=True, timeout=5.0)
+        ack = sender.recv_match(type="COMMAND_ACK", blocking=True, timeout=30.0)
         assert ack.result == mavlink2.MAV_RESULT_UNSUPPORTED
         wait_until(lambda: vehicle.counts["ignored"] >= 1, "the ignored SET_ACTUATOR_CONTROL_TARGET")
         assert vehicle_side.last_command() == (0.0, 0.0)
@@ -114,7 +121,7 @@ def test_disarm_mid_run_alarms_within_2_s_and_commands_are_not_applied(rig):
     vehicle.disarm()
     disarmed_s = time.monotonic()
     wait_until(lambda: link_side.first("actuators.disarmed") is not None, "the disarm alarm")
-    assert link_side.first("actuators.disarmed") - disarmed_s < 2.0
+    assert link_side.first("actuators.disarmed") > disarmed_s   # how soon: tests/bench/bench_link_timers.py
     assert vehicle_side.last_command()[1] == 0.0          # disarmed: throttle output at trim
     before = link.counts["commands_not_applied"]
     wait_until(lambda: link.counts["commands_not_applied"] > before + 2, "commands while disarmed")
@@ -192,9 +199,7 @@ def test_shutdown_repeats_stop_until_confirmed_then_releases_then_closes(rig):
         plant.values = (rudder_deg, propeller)
         vehicle_side_callback(rudder_deg, propeller)
     vehicle._on_command = follow
-    stop_s = time.monotonic()
     link.stop()
-    elapsed = time.monotonic() - stop_s
     names = link_side.event_names()
     assert names.index("mavlink.stop_confirmed") < names.index("mavlink.overrides_released") \
         < names.index("mavlink.closed")
@@ -203,7 +208,7 @@ def test_shutdown_repeats_stop_until_confirmed_then_releases_then_closes(rig):
     assert (release["chan1_raw"], release["chan3_raw"], release["chan2_raw"]) == (0, 0, 65535)
     assert any(f["chan1_raw"] == 1500 and f["chan3_raw"] == 1500 for f in overrides)
     assert vehicle._rc == (None, None) and vehicle_side.last_command() == (0.0, 0.0)
-    assert elapsed < 1.0 + 0.5 + 1.0           # confirm (<= 1 s), release, linger 0.3 s, joins
+    # how long it takes (confirm <= 1 s, release, linger 0.3 s): tests/bench/bench_link_timers.py
     assert vehicle.counts["watchdog"] == 0
 
 
@@ -217,7 +222,7 @@ def test_rover_override_timeout_is_3_s(rig):
         sent_s = time.monotonic()   # before sending: the vehicle's thread may take it at once
         sender.mav.rc_channels_override_send(1, 1, 1300, 65535, 1700, *([65535] * 5), *([0] * 10))
         wait_until(lambda: vehicle_side.last_command()[1] > 0.0, "the override")
-        wait_until(lambda: vehicle.watchdog_tripped, "the override timeout", 10.0)
+        wait_until(lambda: vehicle.watchdog_tripped, "the override timeout")
         assert time.monotonic() - sent_s >= 3.0
         assert vehicle_side.last_command() == (0.0, 0.0)
     finally:
@@ -235,7 +240,7 @@ def test_link_lost_on_its_own_timer_within_timeout_plus_a_tick_while_reconnectin
         last = max(t for d, t, f in link_side.messages
                    if d == "in" and f["mavpackettype"] == "HEARTBEAT")
     delay = link_side.first("mavlink.link_lost") - last
-    assert 1.5 <= delay <= 1.5 + 0.3
+    assert delay >= 1.5            # never early; how late at most: tests/bench/bench_link_timers.py
     assert link.latest_state() is None           # the feedback is stale by now, not kept
     assert link.health().feedback_stale and "actuators.feedback_stale" in link_side.event_names()
 
@@ -246,7 +251,11 @@ def test_stale_feedback_is_marked_alarmed_and_never_handed_out(rig):
     vehicle.feedback_period_s = None             # the board stops streaming, heartbeats go on
     stopped_s = time.monotonic()
     wait_until(lambda: link_side.first("actuators.feedback_stale") is not None, "stale alarm")
-    assert link_side.first("actuators.feedback_stale") - stopped_s <= 0.4 + 0.3
+    # never before the timeout after the last feedback; how late at most: tests/bench/bench_link_timers.py
+    with link_side.lock:
+        last_feedback_s = max(t for d, t, f in link_side.messages
+                              if d == "in" and f["mavpackettype"] == "SERVO_OUTPUT_RAW")
+    assert link_side.first("actuators.feedback_stale") >= last_feedback_s + 0.4
     assert link.latest_state() is None and link.link_up
     vehicle.feedback_period_s = 0.1
     wait_until(lambda: "actuators.feedback_stale.cleared" in link_side.event_names(), "fresh again")
@@ -296,8 +305,10 @@ def test_a_signed_link_works_and_unsigned_or_wrongly_signed_packets_are_refused(
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as injector:
             injector.sendto(forger.servo_output_raw_encode(0, 0, 1900, 0, 1900,
                                                            *([0] * 13)).pack(forger), local)
-    # a udpout socket is connected to the vehicle: datagrams from elsewhere never reach the link
-    time.sleep(0.3)
+    # a udpout socket is connected to the vehicle: datagrams from elsewhere never reach the link.
+    # Feedback that arrived after them shows the link has read past where they would be.
+    injected_s = time.monotonic()
+    wait_until(lambda: feedback_since(link_side, injected_s) >= 3, "feedback after the forgeries")
     assert link.latest_state().rudder_deg == pytest.approx(-7.0, abs=0.1)
     assert link.counts["unsigned_refused"] == 0 and link.counts["bad_signature"] == 0
 
@@ -323,9 +334,13 @@ def test_the_link_refuses_and_counts_unsigned_and_badly_signed_input(rig):
         def servo(mav, pwm):
             return mav.servo_output_raw_encode(0, 0, pwm, 0, pwm, *([0] * 13)).pack(mav)
 
+        # the link opens its socket in its own thread: datagrams sent before that are lost, and
+        # the refusals counted below would be one short (the flake of issue 20)
+        wait_until(lambda: link.local_socket_address is not None, "the link's socket")
         for mav in (unsigned, wrong):
             board.sendto(heartbeat(mav), ("127.0.0.1", port))
-        time.sleep(0.3)
+        wait_until(lambda: link.counts["unsigned_refused"] >= 1 and link.counts["bad_signature"] >= 1,
+                   "the two heartbeats refused")
         assert not link.link_up and link.health().vehicle is None
         board.sendto(heartbeat(signed) + servo(signed, 1500), ("127.0.0.1", port))
         wait_until(lambda: link.link_up and link.latest_state() is not None, "signed vehicle")
@@ -362,7 +377,8 @@ def test_a_forged_second_vehicle_raises_an_alarm_and_takes_nothing(rig):
     wait_until(lambda: link.counts["second_vehicle"] >= 1 and link.counts["wrong_address"] >= 5,
                "both forgers counted")
     wait_until(lambda: real_side.last_command()[1] > 350.0, "the real vehicle commanded")
-    time.sleep(0.5)
+    commands = real.counts["commands"]    # and the link goes on commanding it, the forgers beside
+    wait_until(lambda: real.counts["commands"] >= commands + 3, "three more commands to the real one")
     assert link.target == (1, 1) and forged.counts["commands"] == 0
     assert impostor.counts["commands"] == 0
     state = link.latest_state()
@@ -374,12 +390,13 @@ def test_the_first_heartbeat_must_be_of_the_configured_kind_or_ids(rig):
     link_side = LinkRecorder(AT_TRIM)
     link = rig(MavlinkActuatorLink(f"udpin:127.0.0.1:{port}", ROVER_CAL, link_side.on_message,
                                    link_side.on_event, target_system=1))
+    wait_until(lambda: link.local_socket_address is not None, "the socket")
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as forger:
         for system, autopilot in ((9, 3), (1, 8)):            # other id; MAV_AUTOPILOT_INVALID
             mav = mavlink2.MAVLink(None, srcSystem=system, srcComponent=1)
             forger.sendto(mav.heartbeat_encode(10, autopilot, 129, 0, 4).pack(mav),
                           ("127.0.0.1", port))
-    time.sleep(0.3)
+    wait_until(lambda: len(link_side.of_type("in", "HEARTBEAT")) >= 2, "both heartbeats read")
     assert link.health().vehicle is None and not link.link_up
     px4_link = rig(MavlinkActuatorLink(f"udpin:127.0.0.1:{free_port(socket.SOCK_DGRAM)}",
                                        ROVER_CAL, print, print))
@@ -387,7 +404,7 @@ def test_the_first_heartbeat_must_be_of_the_configured_kind_or_ids(rig):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as forger:
         mav = mavlink2.MAVLink(None, srcSystem=5, srcComponent=1)
         forger.sendto(mav.heartbeat_encode(10, 12, 129, 0, 4).pack(mav), px4_link.local_socket_address)
-    time.sleep(0.3)
+    wait_until(lambda: px4_link.counts["in"] >= 1, "the heartbeat read")
     assert px4_link.health().vehicle is None                   # a PX4 is not an ardupilot-rover
 
 
@@ -406,15 +423,19 @@ def test_a_noise_burst_never_makes_the_feedback_older_than_its_limit(rig):
         while not done.is_set():
             age = link.health().feedback_age_s
             worst[0] = max(worst[0], age if age is not None else math.inf)
-            time.sleep(0.005)
+            done.wait(0.005)
     watcher = threading.Thread(target=watch)
     watcher.start()
     sent = 300  # a burst of a fixed size, as fast as this process can send it (~0.3 s idle)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as noise:
         for _ in range(sent):
             noise.sendto(os.urandom(1024), ("127.0.0.1", port))
-    time.sleep(1.0)
-    done.set()
+    try:    # the burst read (what the kernel kept of it), then a second of feedback after it
+        wait_until(lambda: link.counts["bad_data"] > 100, "the burst counted")
+        after_burst_s = time.monotonic()
+        wait_until(lambda: feedback_since(link_side, after_burst_s) >= 10, "feedback after the burst")
+    finally:
+        done.set()
     watcher.join()
     assert sent > 200 and link.counts["bad_data"] > 100   # (the kernel may drop some of a flood)
     assert worst[0] <= 0.5

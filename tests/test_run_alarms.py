@@ -11,6 +11,8 @@ import signal
 import subprocess
 import sys
 
+import pytest
+
 from hil.core.alarms import FailsafeSettings
 from hil.log.mcaplog import McapLog
 from hil.report.run_report import load_run
@@ -19,6 +21,8 @@ from hil.run.health import OverrunStreak, RunHealth, WriterWatch, disk_cause
 from hil.run.realtime import AsyncLogWriter
 from hil.core.records import Record
 from support import wait_until
+
+pytestmark = pytest.mark.realtime
 
 
 def test_overrun_streak_counts_consecutive_overruns_only():
@@ -42,7 +46,7 @@ def test_a_full_writer_queue_is_reported_as_dropping(tmp_path):
     assert writer.dropped > 0
     cause = watch.cause(10.0)
     assert cause is not None and "dropped" in cause
-    wait_until(lambda: writer.backlog == 0, 10.0)
+    wait_until(lambda: writer.backlog == 0, "the writer's backlog drained")
     assert watch.cause(12.5) is None  # no new drops for stall_s, nothing waiting
     writer.close()
     assert writer.written + writer.dropped == 5000
@@ -52,7 +56,7 @@ def test_run_health_publishes_the_causes_from_its_thread(tmp_path):
     writer = AsyncLogWriter(McapLog(tmp_path / "h.mcap"))
     health = RunHealth(writer, tmp_path / "h.mcap", FailsafeSettings(disk_min_free_mb=1e12)).start()
     try:
-        wait_until(lambda: health.causes["disk.nearly_full"] is not None, 5.0)
+        wait_until(lambda: health.causes["disk.nearly_full"] is not None, "the disk alarm")
         assert health.causes["log.writer"] is None
     finally:
         health.stop()
@@ -70,7 +74,7 @@ def test_the_acknowledge_key_on_a_real_terminal_reaches_the_run():
     line.start()
     try:
         os.write(master, b"a")
-        wait_until(lambda: pressed == ["a"], 5.0)
+        wait_until(lambda: pressed == ["a"], "the key read")
     finally:
         line.stop()
         keys.close()
@@ -86,7 +90,7 @@ def test_sigusr1_acknowledges():
     previous = signal.getsignal(signal.SIGUSR1)
     with acknowledge_on_signal(acknowledged.append):
         os.kill(os.getpid(), signal.SIGUSR1)
-        wait_until(lambda: acknowledged == ["SIGUSR1"], 5.0)
+        wait_until(lambda: acknowledged == ["SIGUSR1"], "the signal handled")
     assert signal.getsignal(signal.SIGUSR1) is previous
 
 

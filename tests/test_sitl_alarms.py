@@ -31,8 +31,9 @@ def _namespace_ok() -> bool:
         return False
 
 
-pytestmark = pytest.mark.skipif(not (SITL and Path(SITL).is_file() and _namespace_ok()),
-                                reason="ArduPilot SITL not given ($ARDUPILOT_SITL) or no unshare -n")
+pytestmark = [pytest.mark.realtime,
+              pytest.mark.skipif(not (SITL and Path(SITL).is_file() and _namespace_ok()),
+                                 reason="ArduPilot SITL not given ($ARDUPILOT_SITL) or no unshare -n")]
 
 
 @pytest.fixture(scope="module")

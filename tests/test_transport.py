@@ -22,7 +22,9 @@ import pytest
 from drivers.endpoint import NMEA_DEFAULT_BAUD, Endpoint, parse_endpoint
 from drivers.transport import LineReader, LineWriter, backoff_delays
 
-DEADLINE_S = 5.0  # generous bound for anything to happen on a loaded machine
+pytestmark = pytest.mark.realtime
+
+DEADLINE_S = 30.0  # generous bound for anything to happen on a loaded machine
 
 
 def nmea(body: str) -> bytes:
@@ -212,7 +214,7 @@ def test_pty_lines_split_across_arbitrary_chunks_stamped_on_arrival() -> None:
         assert stats.garbage == 1 and stats.garbage_bytes == 2  # the two noise bytes
         assert fds_open_on(slave_path) == 2  # ours and the reader's
     finally:
-        assert reader.stop()
+        assert reader.stop(timeout_s=DEADLINE_S)
         os.close(master_fd)
         os.close(slave_fd)
     assert not reader.is_alive()
@@ -250,7 +252,7 @@ def test_unplugged_device_is_reopened_after_back_off_and_lines_flow_again(tmp_pa
         collector.wait_lines(4)
         assert reader.is_alive()
     finally:
-        assert reader.stop()
+        assert reader.stop(timeout_s=DEADLINE_S)
         os.close(master_fd)
         os.close(slave_fd)
 
@@ -286,16 +288,17 @@ def test_missing_device_is_opened_when_it_appears_and_stop_is_prompt_while_waiti
         collector.wait_lines(1)
         assert collector.lines[0][1] == SENTENCES[3].rstrip(b"\r\n")
     finally:
-        assert reader.stop()
+        assert reader.stop(timeout_s=DEADLINE_S)
         if writer is not None:
             writer.close()
     assert not link.exists() and not link.is_symlink()  # the writer took its device away
 
-    # stop() during a long back-off wait returns at once rather than after the wait
+    # stop() during a long back-off wait returns at once rather than after the wait (a back-off
+    # far longer than the bound stop() is given, so that waiting it out fails)
     idle = LineReader(str(tmp_path / "absent"), "gyro", collector.on_line, collector.on_event,
-                      backoff_initial_s=30.0, backoff_max_s=30.0).start()
+                      backoff_initial_s=600.0, backoff_max_s=600.0).start()
     collector.wait_event("gyro.open_failed", 2)
-    assert idle.stop()
+    assert idle.stop(timeout_s=DEADLINE_S)
 
 
 def test_reader_survives_a_failing_consumer() -> None:
@@ -316,7 +319,7 @@ def test_reader_survives_a_failing_consumer() -> None:
         collector.wait_lines(2 * (len(SENTENCES) - 1))
         assert reader.is_alive()
     finally:
-        assert reader.stop()
+        assert reader.stop(timeout_s=DEADLINE_S)
         os.close(master_fd)
         os.close(slave_fd)
     assert reader.stats.callback_errors == 2
@@ -345,7 +348,7 @@ def test_udp_datagrams_with_several_sentences_share_their_arrival_stamp() -> Non
                 poll_until(lambda: reader.stats.chunks >= n_sent, f"datagram {n_sent}")
         collector.wait_lines(6)
     finally:
-        assert reader.stop()
+        assert reader.stop(timeout_s=DEADLINE_S)
     order = [3, 4, 0, 1, 2, 5]
     assert [line for _, line in collector.lines] == [SENTENCES[i].rstrip(b"\r\n") for i in order]
     # one clock reading per datagram, taken when it arrived: 0, 1, 2
@@ -380,7 +383,7 @@ def test_tcp_eof_is_a_loss_and_the_socket_url_reconnects() -> None:
                 collector.wait_lines(3)
         finally:
             # pyserial's socket:// close() pauses 0.3 s itself, on top of the read timeout
-            assert reader.stop(timeout_s=1.0)
+            assert reader.stop(timeout_s=DEADLINE_S)
     assert [line for _, line in collector.lines] == [s.rstrip(b"\r\n") for s in SENTENCES[:3]]
     assert reader.stats.losses >= 1 and reader.stats.reconnects >= 1
 

@@ -15,7 +15,6 @@ import subprocess
 import sys
 import tomllib
 import typing
-from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -31,6 +30,7 @@ from hil.run.lockstep import run_lockstep
 from sim.actuators import ActuatorConfig
 from sim.environment import Environment
 from sim.sensors import DgpsConfig, GyroConfig
+from support import hil
 
 TABLES = {("estimator",): EstimatorSettings, ("lqg",): LqgGains, ("pdpi",): PdpiGains,
           ("speed",): SpeedGains, ("failsafe",): FailsafeSettings,
@@ -165,11 +165,6 @@ def test_beyond_a_range_one_line_and_status_2(tmp_path, capsys, data):
 
 
 # --- the cases, as the user meets them ------------------------------------------------
-
-def hil(*args: str, cwd: Path, **kwargs) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "hil.cli", *args], cwd=cwd, capture_output=True,
-                          text=True, timeout=300, env=dict(os.environ, MPLBACKEND="Agg"), **kwargs)
-
 
 def one_line_status_2(done: subprocess.CompletedProcess, fragment: str) -> None:
     assert done.returncode == 2, (done.returncode, done.stderr)

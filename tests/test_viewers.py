@@ -2,17 +2,15 @@
 take them, and the live view of a `hil run --sim` over the Foxglove WebSocket protocol, watched by a
 real protocol client (tests/live_client.py) and by one that stalls.
 
-One `hil run --sim --live PORT --duration 25` subprocess sails a short leg; the clients connect
-while it runs. Rates are compared with the run's own log (what arrived live over the time a client
-was subscribed, against what the log holds for that time), loosely: no wall-clock assertion.
+One `hil run --sim --live PORT --duration 30` subprocess sails a short leg (the session's, shared
+with tests/test_boat.py: tests/shared_sail.py); the clients connect while it runs. Rates are
+compared with the run's own log (what arrived live over the time a client was subscribed, against
+what the log holds for that time), loosely: no wall-clock assertion.
 """
 from __future__ import annotations
 
 import json
-import os
 import socket
-import subprocess
-import sys
 import time
 from collections import Counter
 from pathlib import Path
@@ -25,66 +23,17 @@ from mcap.writer import Writer
 from hil.log.contract import LOCATION_FIX
 from live_client import LiveClient
 from log_conformance import log_problems
-from support import SHORT_LEG_MISSION, free_port
-
-SAIL_SECONDS = 25.0
-WAIT_S = 150.0
-MISSION = SHORT_LEG_MISSION
-STREAMED = {"/mavlink/in/SERVO_OUTPUT_RAW", "/mavlink/out/RC_CHANNELS_OVERRIDE", "/estimate/pose",
-            "/estimate/fix"}
-"""Topics written all through the run: a message on each acknowledges the live subscriptions."""
-
-
-def hil(*args: str, cwd: Path) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "hil.cli", *args], cwd=cwd, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            env=dict(os.environ, MPLBACKEND="Agg"))
-
-
-def wait_for_server(process: subprocess.Popen, port: int, timeout_s: float) -> None:
-    """Until the live port accepts a connection; fail with the run's stderr if it exits first."""
-    deadline = time.monotonic() + timeout_s
-    while True:
-        if process.poll() is not None:
-            raise AssertionError(f"the run exited ({process.returncode}) before serving: "
-                                 f"{process.stderr.read()}")
-        try:
-            socket.create_connection(("127.0.0.1", port), timeout=1.0).close()
-            return
-        except OSError:
-            if time.monotonic() > deadline:
-                raise AssertionError(f"nothing served on port {port} within {timeout_s} s") from None
-            time.sleep(0.2)
+from shared_sail import SAIL_SECONDS, STREAMED
+from support import hil_popen, wait_until
 
 
 @pytest.fixture(scope="module")
-def live_sail(tmp_path_factory):
-    """The run, its summary, and what a reading and a stalled client received."""
-    workdir = tmp_path_factory.mktemp("live")
-    mission = workdir / "leg.toml"
-    mission.write_text(MISSION)
-    log = workdir / "live.mcap"
-    port = free_port(socket.SOCK_STREAM)
-    process = hil("run", str(mission), "--sim", "--duration", str(SAIL_SECONDS), "--json",
-                  "--no-plots", "--log", str(log), "--live", f"127.0.0.1:{port}", cwd=workdir)
-    try:
-        # the server opens when the gateway starts, after the stand-in devices are up
-        wait_for_server(process, port, WAIT_S)
-        reader = LiveClient(f"ws://127.0.0.1:{port}")
-        # the reader's subscriptions took (the first message of each is the server's only
-        # acknowledgement), including the MAVLink channels advertised once the run writes them
-        reader.wait_for_messages(STREAMED, WAIT_S)
-        # connected, subscribed, then never reads again: a viewer on a frozen laptop
-        stalled = LiveClient(f"ws://127.0.0.1:{port}", stall_after_s=3.0)
-        out, err = process.communicate(timeout=WAIT_S)
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.communicate()
-    received = reader.close()
-    stalled.close()
-    assert process.returncode == 0, err
-    return {"log": log, "summary": json.loads(out), "received": received, "port": port}
+def live_sail(short_leg_sail):
+    """The session's run (tests/shared_sail.py): its log, its summary, what the reading client
+    received, its live port."""
+    summary = short_leg_sail.summary()
+    return {"log": short_leg_sail.log, "summary": summary, "received": short_leg_sail.received(),
+            "port": short_leg_sail.port}
 
 
 def log_messages(path: Path) -> dict[str, list[tuple[int, bytes]]]:
@@ -95,6 +44,7 @@ def log_messages(path: Path) -> dict[str, list[tuple[int, bytes]]]:
     return out
 
 
+@pytest.mark.realtime
 def test_live_client_sees_every_channel_of_the_log_at_its_rate(live_sail):
     received, logged = live_sail["received"], log_messages(live_sail["log"])
     advertised = {channel.topic: channel for channel in received.channels.values()}
@@ -125,6 +75,7 @@ def test_live_client_sees_every_channel_of_the_log_at_its_rate(live_sail):
         assert len(live) >= 0.95 * in_window, (topic, len(live), in_window)
 
 
+@pytest.mark.realtime
 def test_channels_advertised_while_a_viewer_is_connected_all_reach_it(tmp_path):
     """Topics first written while a client is connected (as the run's /mavlink/<dir>/<TYPE>
     channels are): every one is advertised and its messages arrive. foxglove-sdk 0.30 sends a new
@@ -140,9 +91,8 @@ def test_channels_advertised_while_a_viewer_is_connected_all_reach_it(tmp_path):
         topics = [f"/mavlink/in/TYPE_{k}" for k in range(200)]
         for k, topic in enumerate(topics):
             server.write(topic, k, {"k": k})        # advertised now, while the client listens
-        wait_for_advertised = time.monotonic() + 60.0
-        while len(client.received.channels) < len(topics) and time.monotonic() < wait_for_advertised:
-            time.sleep(0.05)
+        wait_until(lambda: len(client.received.channels) >= len(topics), "every channel advertised",
+                   60.0)
         # the client subscribes to each as it is advertised; then every topic gets messages
         # until each has arrived (a bounded wait, not a rate)
         deadline = time.monotonic() + 60.0
@@ -162,6 +112,7 @@ def test_channels_advertised_while_a_viewer_is_connected_all_reach_it(tmp_path):
         assert status["message"].rsplit(" ", 1)[1] in advertised_ids, status
 
 
+@pytest.mark.realtime
 def test_a_stalled_viewer_never_delays_the_loop(live_sail):
     loop = live_sail["summary"]["loop"]
     assert live_sail["summary"]["live"]["port"] == live_sail["port"]
@@ -175,8 +126,8 @@ def test_live_port_taken_is_one_line_and_status_2(tmp_path):
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         port = taken.getsockname()[1]
-        process = hil("sim", "--duration", "5", "--no-plots", "--log", str(tmp_path / "x.mcap"),
-                      "--live", f"127.0.0.1:{port}", cwd=tmp_path)
+        process = hil_popen("sim", "--duration", "5", "--no-plots", "--log",
+                            str(tmp_path / "x.mcap"), "--live", f"127.0.0.1:{port}", cwd=tmp_path)
         out, err = process.communicate(timeout=120)
     assert process.returncode == 2
     assert err.count("\n") == 1 and f"127.0.0.1:{port}" in err and "Traceback" not in err
@@ -184,7 +135,7 @@ def test_live_port_taken_is_one_line_and_status_2(tmp_path):
 
 @pytest.mark.parametrize("bad", ["host:", "host:port", "99999"])
 def test_bad_live_address_is_a_usage_error(tmp_path, bad):
-    process = hil("sim", "--live", bad, cwd=tmp_path)
+    process = hil_popen("sim", "--live", bad, cwd=tmp_path)
     _out, err = process.communicate(timeout=60)
     assert process.returncode == 2 and err.count("\n") == 1 and "--live" in err
 
@@ -197,6 +148,7 @@ def assert_viewer_readable(path: Path) -> Counter:
     return counts
 
 
+@pytest.mark.realtime
 def test_hil_run_sim_log_is_viewer_readable(live_sail):
     counts = assert_viewer_readable(live_sail["log"])
     assert counts["/mavlink/in/SERVO_OUTPUT_RAW"] > 0 and counts["/estimate/pose"] > 0
@@ -206,7 +158,8 @@ def test_hil_run_sim_log_is_viewer_readable(live_sail):
 
 def test_hil_sim_log_is_viewer_readable(tmp_path):
     log = tmp_path / "sim.mcap"
-    process = hil("sim", "--duration", "150", "--no-plots", "--json", "--log", str(log), cwd=tmp_path)
+    process = hil_popen("sim", "--duration", "150", "--no-plots", "--json", "--log", str(log),
+                        cwd=tmp_path)
     _out, err = process.communicate(timeout=300)
     assert process.returncode == 0, err
     counts = assert_viewer_readable(log)
@@ -217,7 +170,8 @@ def test_hil_sim_log_is_viewer_readable(tmp_path):
 
 def test_hil_trial_log_is_viewer_readable(tmp_path):
     log = tmp_path / "trial.mcap"
-    process = hil("trial", "zigzag", "--duration", "60", "--json", "--log", str(log), cwd=tmp_path)
+    process = hil_popen("trial", "zigzag", "--duration", "60", "--json", "--log", str(log),
+                        cwd=tmp_path)
     _out, err = process.communicate(timeout=300)
     assert process.returncode == 0, err
     assert assert_viewer_readable(log)["/estimate/pose"] > 0

@@ -29,6 +29,11 @@ class ProbeRun:
     period_s: float
     stalls: list[tuple[int, int, int]] = field(default_factory=list)
     ticks: dict[int, int] = field(default_factory=dict)
+    processes: list[subprocess.Popen] = field(default_factory=list, repr=False)
+
+    def probes_finished(self) -> bool:
+        """True once every bare loop has ended by itself (its duration_s over)."""
+        return all(process.poll() is not None for process in self.processes)
 
     def overruns_between(self, start_ns: int, end_ns: int) -> int:
         """Bare-loop overruns (a wake-up after the next deadline) in [start_ns, end_ns], all CPUs."""
@@ -83,6 +88,7 @@ def probing(binary: Path | None, period_s: float, duration_s: float, priority: i
                                    str(priority), repr(STALL_THRESHOLD_S)],
                                   stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
                  for cpu in sorted(os.sched_getaffinity(0))]
+    run.processes = processes
     try:
         yield run
     finally:
