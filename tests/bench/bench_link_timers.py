@@ -12,13 +12,18 @@ Prints one line per figure (median, worst, the bound) and exits 1 when a worst e
 - link lost: the last vehicle heartbeat -> ``mavlink.link_lost``; bound link_timeout 1.5 s + 0.3 s
 - feedback stale: the board stops streaming -> ``actuators.feedback_stale``; bound 0.4 s + 0.3 s
 - shutdown: ``link.stop()`` from call to return; bound 2.5 s (confirm <= 1 s, release, linger, joins)
+- noise burst: the oldest the feedback gets while 300 datagrams of noise are read and for a second
+  after; bound feedback_timeout 0.5 s (no ``actuators.feedback_stale``)
 """
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import socket
 import statistics
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -33,7 +38,7 @@ from support import LinkRecorder, free_port, wait_until  # noqa: E402
 ROVER_CAL = ActuatorCalibration(rudder=PwmChannel(1, dead_zone_us=30),
                                 throttle=PwmChannel(3, dead_zone_us=30))
 BOUNDS_S = {"disarm alarm": 2.0, "link lost": 1.5 + 0.3, "feedback stale": 0.4 + 0.3,
-            "shutdown": 1.0 + 0.5 + 1.0}
+            "shutdown": 1.0 + 0.5 + 1.0, "noise burst": 0.5}
 
 
 def pair(transport: str = "udp", **link_kwargs):
@@ -101,8 +106,38 @@ def shutdown_s() -> float:
         vehicle.stop()
 
 
+def noise_burst_s() -> float:
+    port = free_port(socket.SOCK_DGRAM)
+    link_side = LinkRecorder((0.0, 0.0))
+    link = MavlinkActuatorLink(f"udpin:127.0.0.1:{port}", ROVER_CAL, link_side.on_message,
+                               link_side.on_event, feedback_timeout_s=0.5).start()
+    vehicle = StandinVehicle(f"udpout:127.0.0.1:{port}", ROVER_CAL, lambda *a: None,
+                             lambda: (-7.0, 250.0), armed=True).start()
+    worst, done = [0.0], threading.Event()
+
+    def watch() -> None:
+        while not done.is_set():
+            age = link.health().feedback_age_s
+            worst[0] = max(worst[0], age if age is not None else math.inf)
+            done.wait(0.005)
+    try:
+        wait_until(lambda: link.health().feedback_rate_hz >= 5.0, "feedback at 10 Hz")
+        watcher = threading.Thread(target=watch)
+        watcher.start()
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as noise:
+            for _ in range(300):
+                noise.sendto(os.urandom(1024), ("127.0.0.1", port))
+        time.sleep(1.0)   # a benchmark's fixed window: the figure is what the watcher saw in it
+        done.set()
+        watcher.join()
+        return worst[0]
+    finally:
+        link.stop()
+        vehicle.stop()
+
+
 FIGURES = {"disarm alarm": disarm_alarm_s, "link lost": link_lost_s,
-           "feedback stale": feedback_stale_s, "shutdown": shutdown_s}
+           "feedback stale": feedback_stale_s, "shutdown": shutdown_s, "noise burst": noise_burst_s}
 
 
 def main(argv: list[str] | None = None) -> int:
