@@ -26,8 +26,11 @@ from websockets.sync.client import ClientConnection, connect
 SUBPROTOCOLS = ("foxglove.websocket.v1", "foxglove.sdk.v1")
 MESSAGE_DATA = 0x01
 UNKNOWN_CHANNEL = re.compile(r"Unknown channel ID: (\d+)")
-MAX_RESUBSCRIPTIONS = 5
+MAX_RESUBSCRIPTIONS = 10
 """Times one channel is subscribed to again after refusals before the client gives up on it."""
+RESUBSCRIBE_DELAY_S = 0.05
+"""Wait before the first renewed subscription, doubled at each refusal of the same channel (up to
+1 s): a renewal sent at once can fall into the same moment again on a loaded machine."""
 _HEADER = struct.Struct("<BIQ")
 
 
@@ -80,6 +83,7 @@ class LiveClient:
         self._next_subscription = 1
         self._topic_by_subscription: dict[int, str] = {}
         self._resubscriptions: dict[int, int] = {}
+        self._due: list[tuple[float, Channel]] = []   # (monotonic s, channel): renewals to send
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="live-client", daemon=True)
         self._thread.start()
@@ -111,8 +115,9 @@ class LiveClient:
             while not self._stop.is_set():
                 if self._stall_at is not None and time.monotonic() > self._stall_at:
                     return  # stalled from here on: the socket stays open, unread
+                self._renew_due_subscriptions()
                 try:
-                    frame = self.connection.recv(timeout=0.2)
+                    frame = self.connection.recv(timeout=0.05 if self._due else 0.2)
                 except TimeoutError:
                     continue
                 if isinstance(frame, str):
@@ -133,8 +138,8 @@ class LiveClient:
             return
 
     def _on_status(self, message: dict) -> None:
-        """Keep the server's status; subscribe again to a channel it refused as unknown although
-        it had advertised it. foxglove-sdk 0.30 sends a new channel's advertisement before it adds
+        """Keep the server's status; subscribe again, a moment later, to a channel it refused as
+        unknown although it had advertised it. foxglove-sdk 0.30 sends a new channel's advertisement before it adds
         the channel to the client's table, so a subscription that comes back quickly enough is
         refused ("Unknown channel ID: N") and, without this, that topic stays empty for good."""
         self.received.statuses.append(message)
@@ -144,9 +149,18 @@ class LiveClient:
         channel = self.received.channels.get(int(refused.group(1)))
         if channel is None or self._resubscriptions.get(channel.id, 0) >= MAX_RESUBSCRIPTIONS:
             return
-        self._resubscriptions[channel.id] = self._resubscriptions.get(channel.id, 0) + 1
+        refusals = self._resubscriptions.get(channel.id, 0)
+        self._resubscriptions[channel.id] = refusals + 1
         self.received.resubscribed.append(channel.topic)
-        self._subscribe_to(channel)
+        delay_s = min(RESUBSCRIBE_DELAY_S * 2 ** refusals, 1.0)
+        self._due.append((time.monotonic() + delay_s, channel))
+
+    def _renew_due_subscriptions(self) -> None:
+        now = time.monotonic()
+        due = [channel for at, channel in self._due if at <= now]
+        self._due = [(at, channel) for at, channel in self._due if at > now]
+        for channel in due:
+            self._subscribe_to(channel)
 
     def wait_for_messages(self, topics: set[str], timeout_s: float) -> None:
         """Until a message has arrived on each of these topics: the server's acknowledgement of
