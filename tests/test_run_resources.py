@@ -20,6 +20,8 @@ from hil.run.boat import BoatRun
 from hil.run.lockstep import run_lockstep
 from support import free_port, wait_until
 
+pytestmark = pytest.mark.realtime   # the boat's real-time run, its threads and ports
+
 
 def log_children() -> list[str]:
     """The command lines of this process's children that are log or live-view processes."""

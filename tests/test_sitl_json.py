@@ -6,9 +6,8 @@ naming an ardurover binary, the real firmware sails our plant (tests/sitl_json_s
 network namespace of its own): EKF on our position, armed in MANUAL, a rudder step by RC override;
 and a killed parent leaves no ardurover behind. Without the variable those two are skipped.
 
-These real-binary tests run against the wall clock (SITL paces itself by ``--speedup``); there is no
-``realtime`` marker in the suite yet to put on them (tests/conftest.py groups real-time files by
-name in REAL_TIME_FILES).
+These real-binary tests run against the wall clock (SITL paces itself by ``--speedup``): they are
+marked ``realtime`` (tests/conftest.py), so they never run beside another real-time test.
 """
 from __future__ import annotations
 
@@ -40,8 +39,13 @@ from support import wait_until
 
 SESSION = Path(__file__).with_name("sitl_json_session.py")
 SITL = os.environ.get(ENVIRONMENT_VARIABLE)
-needs_firmware = pytest.mark.skipif(not (SITL and Path(SITL).is_file()),
-                                    reason=f"no ArduPilot SITL binary (${ENVIRONMENT_VARIABLE} not set)")
+_firmware_present = pytest.mark.skipif(not (SITL and Path(SITL).is_file()),
+                                       reason=f"no ArduPilot SITL binary (${ENVIRONMENT_VARIABLE} not set)")
+
+
+def needs_firmware(test):
+    """Skipped without the firmware; with it, a real-time test (it runs against SITL's pace)."""
+    return pytest.mark.realtime(_firmware_present(test))
 
 
 def blue_lady_outputs() -> ServoOutputs:
