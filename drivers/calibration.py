@@ -99,7 +99,7 @@ class PwmChannel:
                                                 and self.trim_us + self.dead_zone_us >= self.max_us):
             raise ValueError(f"dead zone {self.dead_zone_us} µs must be 0..199 and inside the range")
 
-    def without_dead_zone(self) -> "PwmChannel":
+    def without_dead_zone(self) -> PwmChannel:
         """The same channel read without a dead zone (a servo output)."""
         return PwmChannel(self.channel, self.min_us, self.trim_us, self.max_us, self.reversed)
 

@@ -100,15 +100,23 @@ import socket
 import threading
 import time
 from collections import Counter, deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 from drivers.backoff import backoff_delays
 from drivers.calibration import ActuatorCalibration, PwmChannel
 from drivers.mavlink_gcs import GroundStationOutbox
 from drivers.mavlink_signing import enable_signing, is_signature_refusal, refusal_kind
-from drivers.mavlink_transport import (DIALECT, UdpConnection, mavlink2, mavutil, open_mavlink,
-                                       parse_url, read_available)
+from drivers.mavlink_transport import (
+    DIALECT,
+    UdpConnection,
+    mavlink2,
+    mavutil,
+    open_mavlink,
+    parse_url,
+    read_available,
+)
 from drivers.vehicle_profile import DEFAULT_PROFILE, VehicleProfile, profile
 from hil.base.alarm_names import LINK_ALARMS, Alarm
 from hil.base.samples import ActuatorState
@@ -392,7 +400,7 @@ class MavlinkActuatorLink:
 
     # --- the loop's side: cheap, non-blocking -----------------------------------------------------
 
-    def start(self) -> "MavlinkActuatorLink":
+    def start(self) -> MavlinkActuatorLink:
         """Start the I/O thread (it opens the connection) and the timer thread; returns self."""
         if self._thread is None:
             self._started_s = self._clock()

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 import os
-from functools import lru_cache
+from functools import cache
 from typing import Any
 
 os.environ["MAVLINK20"] = "1"  # before pymavlink: it reads it at import
@@ -53,7 +53,7 @@ def _item_schema(c_type: str) -> dict[str, Any]:
     return {"type": "integer", "minimum": low, "maximum": high}
 
 
-@lru_cache(maxsize=None)
+@cache
 def message_schema(name: str) -> dict[str, Any]:
     """JSON schema of message type ``name`` (e.g. "SERVO_OUTPUT_RAW") in the ardupilotmega dialect."""
     cls = _BY_NAME.get(name)

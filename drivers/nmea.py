@@ -68,10 +68,11 @@ import datetime
 import math
 import re
 from collections import Counter
+from collections.abc import Callable
 from functools import lru_cache, partial, reduce
 from operator import xor
 from types import SimpleNamespace
-from typing import Any, Callable, NamedTuple
+from typing import Any, NamedTuple
 
 from pynmeagps import NMEAMessage
 from pynmeagps.nmeatypes_core import CH, DE, DM, DT, HX, IN, LAD, LND, QS, ST, TM

@@ -44,8 +44,8 @@ water (relative to the current).
 from __future__ import annotations
 
 import math
-from typing import Annotated
 from dataclasses import dataclass, field
+from typing import Annotated
 
 from hil.base.ranges import Range
 from sim.blue_lady import BLUE_LADY, HullParameters

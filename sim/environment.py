@@ -39,8 +39,8 @@ is 0.2 N at 0.5 m/s against 48.5 N of surge damping (< 0.5 %).
 from __future__ import annotations
 
 import math
-from typing import Annotated
 from dataclasses import dataclass
+from typing import Annotated
 
 from hil.base.ranges import Range
 

@@ -35,15 +35,15 @@ status V and no HDT (HDT has no validity field, so gyros stop sending it).
 from __future__ import annotations
 
 import math
-from typing import Annotated
 from dataclasses import dataclass
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
+from typing import Annotated
 
 import numpy as np
 
 from drivers.nmea import nmea_checksum
-from hil.base.ranges import Range
 from hil.base.frames import LocalFrame
+from hil.base.ranges import Range
 from sim.truth import Truth
 
 KNOT_M_S = 1852.0 / 3600.0
@@ -217,8 +217,8 @@ def _in_outage(t_s: float, outages: tuple[tuple[float, float], ...]) -> bool:
 def _utc(epoch_utc: datetime) -> datetime:
     """The epoch as an aware UTC datetime (a naive one is taken to be UTC already)."""
     if epoch_utc.tzinfo is None:
-        return epoch_utc.replace(tzinfo=timezone.utc)
-    return epoch_utc.astimezone(timezone.utc)
+        return epoch_utc.replace(tzinfo=UTC)
+    return epoch_utc.astimezone(UTC)
 
 
 def _nmea_time(utc: datetime) -> tuple[str, datetime]:

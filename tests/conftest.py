@@ -45,8 +45,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 @pytest.fixture(scope="session")
 def default_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """The bundled 3-leg mission sailed to the end with each controller: {controller: log path}."""
-    from hil.run.lockstep import run_lockstep
     from hil.config.mission import load_mission
+    from hil.run.lockstep import run_lockstep
 
     out = tmp_path_factory.mktemp("runs")
     logs = {}

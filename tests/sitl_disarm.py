@@ -21,8 +21,14 @@ import sys
 import time
 from pathlib import Path
 
-from bench.sitl_rover import (DEVICES, hil_run, start_sitl, start_standins,
-                               stop_standins_and_sitl, wait_for_commands)
+from bench.sitl_rover import (
+    DEVICES,
+    hil_run,
+    start_sitl,
+    start_standins,
+    stop_standins_and_sitl,
+    wait_for_commands,
+)
 from support import SHORT_LEG_MISSION
 
 MAV_CMD_COMPONENT_ARM_DISARM = 400

@@ -42,8 +42,7 @@ from pymavlink import mavutil  # noqa: E402
 
 from hil.base.frames import LocalFrame  # noqa: E402
 from sim.plant import BlueLadyPlant, PlantState  # noqa: E402
-from sim.sitl.firmware import (SitlConfig, SitlProcess, enter_private_network, firmware_path,  # noqa: E402
-                               free_instance)
+from sim.sitl.firmware import SitlConfig, SitlProcess, enter_private_network, firmware_path, free_instance  # noqa: E402
 from sim.sitl.outputs import BLUE_LADY_PARM, ServoOutputs, read_parameter_files  # noqa: E402
 from sim.sitl.physics import FrameRecord, LockstepPhysics  # noqa: E402
 from sim.sitl.protocol import ardupilot_position_m, instance_ports  # noqa: E402

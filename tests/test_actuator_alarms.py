@@ -11,19 +11,17 @@ Nothing here asserts how fast anything ran; every wait has a deadline (tests/sup
 from __future__ import annotations
 
 import socket
-from pathlib import Path
 
 import pytest
 
 from alarm_log import RUDDER_SETTLED_S, alarm_events, check_stop_episode, first, read_log
+from hil.base.alarm_names import Alarm
 from hil.config.devices import devices_toml, load_devices
 from hil.config.mission import load_mission
-from hil.base.alarm_names import Alarm
 from hil.replay.gateway import Observed, load_recorded, replay_gateway
 from hil.run.boat import BoatRun
 from hil.run.standins import plan_from_devices
-from support import (SHORT_LEG_MISSION, free_port, run_beside, standins_running, wait_run_time,
-                     wait_until)
+from support import SHORT_LEG_MISSION, free_port, run_beside, standins_running, wait_run_time, wait_until
 
 pytestmark = pytest.mark.realtime
 

@@ -18,12 +18,26 @@ from drivers.mavlink_gcs import reassemble
 from drivers.mavlink_link import LinkAlarm, MavlinkActuatorLink, mavlink2
 from hil.base.alarm_names import LINK_ALARMS, Action, Alarm
 from hil.config.mission import load_mission
-from hil.core.alarms import (ACTIONS, ALARMS, EXTERNAL_ALARMS, AlarmMatrix, FailsafeSettings,
-                             observation_event, observation_of)
+from hil.core.alarms import (
+    ACTIONS,
+    ALARMS,
+    EXTERNAL_ALARMS,
+    AlarmMatrix,
+    FailsafeSettings,
+    observation_event,
+    observation_of,
+)
 from hil.log.json_message import encode_message
 from hil.log.mcaplog import McapLog, iter_log, read_metadata
-from hil.replay.gateway import (INPUT_TOPICS, Acknowledged, Observed, legacy_observation,
-                                load_recorded, logged_input, replay_gateway)
+from hil.replay.gateway import (
+    INPUT_TOPICS,
+    Acknowledged,
+    Observed,
+    legacy_observation,
+    load_recorded,
+    logged_input,
+    replay_gateway,
+)
 from hil.run.groundstation import MODE_CODES, GroundStationFeed
 from hil.run.link_alarms import observe_link_alarms
 from hil.run.lockstep import run_lockstep

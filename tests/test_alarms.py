@@ -12,9 +12,20 @@ from hil.base.frames import LocalFrame
 from hil.base.samples import Heading, PositionFix, RateOfTurn
 from hil.config.mission import load_mission
 from hil.config.strict_toml import ConfigError
-from hil.core.alarms import (ALARMS, DEAD_RECKONING, HOLD_HEADING, MIDSHIPS, NORMAL, STOP,
-                             AlarmMatrix, FailsafeSettings, NotClosing, acknowledged_by,
-                             bounded_rudder, observation_of)
+from hil.core.alarms import (
+    ALARMS,
+    DEAD_RECKONING,
+    HOLD_HEADING,
+    MIDSHIPS,
+    NORMAL,
+    STOP,
+    AlarmMatrix,
+    FailsafeSettings,
+    NotClosing,
+    acknowledged_by,
+    bounded_rudder,
+    observation_of,
+)
 from hil.core.plausibility import Plausibility, PlausibilitySettings
 from hil.core.verdict import Reason, Verdict
 

@@ -15,7 +15,6 @@ import pytest
 
 from hil.batch.sweep import load_sweep
 from hil.cli.main import main
-from hil.config.strict_toml import ConfigError
 from hil.log.mcaplog import read_metadata
 from tests.support import free_port, wait_until
 

@@ -23,16 +23,23 @@ import pytest
 from mcap.reader import make_reader
 
 from drivers.calibration import ActuatorCalibration
-from hil.run.boat import BoatRun
 from hil.config.devices import devices_toml, load_devices
-from hil.run.lockstep import run_lockstep
-from hil.log.mcaplog import read_messages
 from hil.config.mission import load_mission
+from hil.log.mcaplog import read_messages
 from hil.report.run_report import load_run, summarize
+from hil.run.boat import BoatRun
+from hil.run.lockstep import run_lockstep
 from hil.run.standins import plan_from_devices
 from shared_sail import SAIL_SECONDS
-from support import (SHORT_LEG_MISSION, free_port, hil_popen, run_beside, standins_running,
-                     wait_run_time, wait_until)
+from support import (
+    SHORT_LEG_MISSION,
+    free_port,
+    hil_popen,
+    run_beside,
+    standins_running,
+    wait_run_time,
+    wait_until,
+)
 
 INDEX_NAMES = ("v_E", "r_E", "psi_E", "e_yE", "delta_E")
 HARDWARE_INDICES = ("rudder_travel_deg_min", "heading_overshoot_deg", "cross_track_settled_m")

@@ -19,13 +19,20 @@ from drivers.endpoint import parse_endpoint
 from drivers.mavlink_link import MavlinkActuatorLink
 from drivers.nmea import NmeaDecoder
 from drivers.transport import LineReader
-from hil.config.strict_toml import ConfigError
+from hil.base.samples import PositionFix
 from hil.config.devices import devices_toml, load_devices
 from hil.config.mission import bundled_mission_path, load_mission
-from hil.base.samples import PositionFix
-from hil.run.standins import (BITS_PER_BYTE_8N1, StandinDevices, check_budgets, default_plan,
-                                 measured_bytes_per_second, mirror_mavlink_url, mirror_nmea,
-                                 plan_from_devices)
+from hil.config.strict_toml import ConfigError
+from hil.run.standins import (
+    BITS_PER_BYTE_8N1,
+    StandinDevices,
+    check_budgets,
+    default_plan,
+    measured_bytes_per_second,
+    mirror_mavlink_url,
+    mirror_nmea,
+    plan_from_devices,
+)
 from support import free_port, wait_until
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "hil" / "config" / "missions" / "boat.devices.example.toml"

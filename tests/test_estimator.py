@@ -14,9 +14,16 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_are, solve_discrete_lyapunov
 
-from hil.core.estimator import (PAPER_GAIN, PAPER_NOISE_RATIO_PER_S3, FilterpyKalman, PaperKalman,
-                           constant_velocity_gain, noise_ratio_for_position_gain, paper_gain)
 from hil.base.frames import wrap_deg
+from hil.core.estimator import (
+    PAPER_GAIN,
+    PAPER_NOISE_RATIO_PER_S3,
+    FilterpyKalman,
+    PaperKalman,
+    constant_velocity_gain,
+    noise_ratio_for_position_gain,
+    paper_gain,
+)
 
 PRINTED_L = (0.07945, 0.36869)  # Tomera 2016, eq. 49
 H = np.array([[1.0, 0.0]])

@@ -7,9 +7,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hil.run.lockstep import run_lockstep
 from hil.config.mission import load_mission
 from hil.report.run_report import load_run
+from hil.run.lockstep import run_lockstep
 
 
 def sail_with(tmp_path, **sim_changes):

@@ -22,6 +22,7 @@ def test_nmea_path_refuses_hostile_lines_without_a_trace():
 def test_nmea_harness_sees_a_refused_line_that_leaves_state(monkeypatch):
     """A decoder that keeps something from the lines it rejects must be caught."""
     import dataclasses
+
     from drivers.nmea import NmeaDecoder
     from hil.base.samples import Heading
     real = NmeaDecoder.decode

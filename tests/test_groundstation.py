@@ -21,8 +21,16 @@ import pytest
 from pymavlink import mavutil
 
 from drivers.calibration import ActuatorCalibration
-from drivers.mavlink_gcs import (MAX_CHUNKS, TEXT_BYTES, GroundStationOutbox, named_value_message,
-                                 reassemble, severity_of_level, statustext_messages, text_chunks)
+from drivers.mavlink_gcs import (
+    MAX_CHUNKS,
+    TEXT_BYTES,
+    GroundStationOutbox,
+    named_value_message,
+    reassemble,
+    severity_of_level,
+    statustext_messages,
+    text_chunks,
+)
 from drivers.mavlink_link import MavlinkActuatorLink, mavlink2
 from hil.config.devices import devices_toml, load_devices
 from hil.config.mission import load_mission
@@ -31,8 +39,7 @@ from hil.log.mcaplog import read_messages
 from hil.run.boat import BoatRun
 from hil.run.groundstation import GroundStationFeed, is_alarm_event, statustext_of
 from hil.run.standins import plan_from_devices
-from support import (SHORT_LEG_MISSION, free_port, run_beside, standins_running, wait_run_time,
-                     wait_until)
+from support import SHORT_LEG_MISSION, free_port, run_beside, standins_running, wait_run_time, wait_until
 
 pytestmark = pytest.mark.realtime
 

@@ -9,9 +9,16 @@ from scipy import signal
 
 from sim.actuators import BLUE_LADY_PROPULSION, bilinear_thrust_coefficients, propeller_thrust
 from sim.blue_lady import BLUE_LADY, hull_terms
-from sim.linearize import (TABLE3, LinearDerivatives, derivatives_from_hull, linearize_plant,
-                           nomoto_first_order, nomoto_second_order, sway_yaw_matrices,
-                           yaw_rate_transfer_function)
+from sim.linearize import (
+    TABLE3,
+    LinearDerivatives,
+    derivatives_from_hull,
+    linearize_plant,
+    nomoto_first_order,
+    nomoto_second_order,
+    sway_yaw_matrices,
+    yaw_rate_transfer_function,
+)
 from sim.plant import BlueLadyPlant
 
 U0 = 0.5  # m/s, the design speed of Table 3

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from hil.log.contract import SCHEMAS
-from hil.run.lockstep import run_lockstep
-from hil.core.guidance import Route
 from hil.config.mission import InitialState, load_mission
+from hil.core.guidance import Route
+from hil.log.contract import SCHEMAS
 from hil.report.run_report import load_run, summarize
+from hil.run.lockstep import run_lockstep
 
 # every topic of the contract but the MAVLink traffic, which only a run over real transports has
 CONTRACT_TOPICS = set(SCHEMAS) - {"/mavlink/in", "/mavlink/out"}

@@ -10,10 +10,10 @@ import pytest
 from mcap.writer import Writer
 
 from hil import __version__
-from hil.run.lockstep import run_lockstep
+from hil.config.mission import bundled_mission_path, load_mission
 from hil.log.loginfo import ProgressBar, log_info
 from hil.log.mcaplog import LogError, read_messages
-from hil.config.mission import bundled_mission_path, load_mission
+from hil.run.lockstep import run_lockstep
 from support import hil
 
 DURATION_S = 60.0

@@ -6,13 +6,12 @@ import os
 import signal
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
+from hil.core.records import Record, event
 from hil.log.logprocess import BATCH_RECORDS, LogProcess
 from hil.log.mcaplog import LogError, McapLog, read_messages
-from hil.core.records import Record, event
 from support import wait_until
 
 METADATA = {"mission": {"name": "test", "rate_hz": "10.0"}}

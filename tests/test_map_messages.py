@@ -11,11 +11,10 @@ import numpy as np
 import pytest
 
 from drivers.mavlink_schema import _BY_NAME, message_body, message_schema
-from hil.base.frames import LocalFrame, enu_covariance, enu_position, enu_quaternion, enu_yaw_rad
+from hil.base.frames import enu_covariance, enu_position, enu_quaternion, enu_yaw_rad
 from hil.base.samples import PositionFix, PositionSigma
 from hil.config.mission import load_mission
-from hil.core.map_messages import (ellipsoidal_altitude_m, estimate_fix, frame_transform,
-                                   location_fix)
+from hil.core.map_messages import ellipsoidal_altitude_m, estimate_fix, frame_transform, location_fix
 from hil.core.route_map import route_geojson
 from hil.log.contract import FRAME_TRANSFORM, GEOJSON, LOCATION_FIX, foxglove_time
 from hil.log.mcaplog import read_messages

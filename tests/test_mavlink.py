@@ -21,8 +21,14 @@ from collections import Counter
 import pytest
 
 from drivers.calibration import ActuatorCalibration, PwmChannel, calibration_from_mapping
-from drivers.mavlink_link import (RESEND_PERIOD_S, UINT16_MAX, MavlinkActuatorLink, mavlink2,
-                                  open_mavlink, parse_url)
+from drivers.mavlink_link import (
+    RESEND_PERIOD_S,
+    UINT16_MAX,
+    MavlinkActuatorLink,
+    mavlink2,
+    open_mavlink,
+    parse_url,
+)
 from sim.standins.vehicle import StandinVehicle
 from support import LinkRecorder, free_port, wait_until
 

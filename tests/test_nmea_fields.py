@@ -83,7 +83,7 @@ def test_every_corpus_sentence_is_typed_as_pynmeagps_types_it():
 def test_generated_fields_are_typed_and_refused_as_pynmeagps_does(kind, data):
     width = len(NMEA_PAYLOADS_GET[kind])
     fields = data.draw(st.lists(FIELD, min_size=0, max_size=width + 2))
-    line = f"$GP{kind},{','.join(fields)}*00".encode("utf-8")
+    line = f"$GP{kind},{','.join(fields)}*00".encode()
     assert lean(line) == reference(line)
 
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 import pytest
 
 from drivers.nmea import NmeaDecoder
-from hil.base.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn
 from hil.base.fix_quality import DEFAULT_ACCEPTANCE
+from hil.base.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn
 from hil.core.plausibility import not_usable
 from tests.test_nmea import with_checksum
 

@@ -9,8 +9,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from sim.actuators import ActuatorConfig, propulsion_forces
-from sim.blue_lady import (BLUE_LADY, coriolis_matrix, current_in_body, damping_matrix, dynamics,
-                           hull_terms)
+from sim.blue_lady import BLUE_LADY, coriolis_matrix, current_in_body, damping_matrix, dynamics, hull_terms
 from sim.environment import Environment
 from sim.plant import BlueLadyPlant, PlantState
 

@@ -16,17 +16,23 @@ from mcap.writer import Writer
 from drivers.calibration import ActuatorCalibration
 from drivers.mavlink_link import MavlinkActuatorLink
 from drivers.transport import LineReader
+from hil.base.samples import ActuatorState
+from hil.config.mission import load_mission
+from hil.core.step import Gateway
+from hil.log.mcaplog import LogError, McapLog, read_messages, read_metadata
+from hil.log.runmeta import run_metadata
+from hil.replay.gateway import load_recorded, replay_gateway
+from hil.replay.sim import (
+    NomotoParameters,
+    compare_tracks,
+    fit_percent,
+    load_signals,
+    nomoto_from_json,
+    replay_sim,
+)
+from hil.replay.wire import WirePlayer, load_wire_recording
 from hil.run.intake import Intake
 from hil.run.lockstep import run_lockstep
-from hil.log.mcaplog import LogError, McapLog, read_messages, read_metadata
-from hil.config.mission import load_mission
-from hil.replay.gateway import load_recorded, replay_gateway
-from hil.replay.sim import (NomotoParameters, compare_tracks, fit_percent, load_signals,
-                            nomoto_from_json, replay_sim)
-from hil.replay.wire import WirePlayer, load_wire_recording
-from hil.log.runmeta import run_metadata
-from hil.base.samples import ActuatorState
-from hil.core.step import Gateway
 from sim.nomoto import NomotoFirstOrder
 from support import free_port, hil, wait_until
 

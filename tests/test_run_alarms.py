@@ -14,13 +14,13 @@ import sys
 import pytest
 
 from hil.core.alarms import FailsafeSettings
+from hil.core.records import Record
 from hil.log.mcaplog import McapLog
 from hil.report.run_report import load_run
-from hil.run.console import StatusLine, Status, format_status
-from hil.run.signals import acknowledge_on_signal
+from hil.run.console import Status, StatusLine, format_status
 from hil.run.health import OverrunStreak, RunHealth, WriterWatch, disk_cause
 from hil.run.realtime import AsyncLogWriter
-from hil.core.records import Record
+from hil.run.signals import acknowledge_on_signal
 from support import wait_until
 
 pytestmark = pytest.mark.realtime

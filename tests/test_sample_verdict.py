@@ -89,7 +89,7 @@ class Boat:
         diagnostics = self.intake.diagnostics(self.t_s, self.gateway.plausibility)
         return diagnostics.message["plausibility"][sensor]
 
-    def sailing(self) -> "Boat":
+    def sailing(self) -> Boat:
         """20 s of healthy sensors: the filter has its fixes and headings, no alarm."""
         for _ in range(200):
             self.tick()

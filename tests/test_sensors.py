@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import math
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 import numpy as np
 import pytest
@@ -14,13 +14,21 @@ from pynmeagps.nmeatypes_core import GET, VALCKSUM, VALMSGID
 from drivers.nmea import NmeaDecoder
 from hil.base.frames import LocalFrame, wrap_deg
 from hil.base.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn
-from sim.sensors import (DgpsConfig, DgpsSim, GyroConfig, GyroSim, _GaussianNoise, _on_dmm_grid, _position_fields,
-                         nmea_sentence)
+from sim.sensors import (
+    DgpsConfig,
+    DgpsSim,
+    GyroConfig,
+    GyroSim,
+    _GaussianNoise,
+    _on_dmm_grid,
+    _position_fields,
+    nmea_sentence,
+)
 from sim.truth import Truth
 
 # Lake Silm, near 53.6° N, 19.6° E (brief §1: where Blue Lady sails)
 LAKE_SILM = (53.6, 19.6)
-EPOCH = datetime(2016, 6, 1, 10, 0, 0, tzinfo=timezone.utc)
+EPOCH = datetime(2016, 6, 1, 10, 0, 0, tzinfo=UTC)
 EPOCH_UTC_S = 10 * 3600.0  # seconds since midnight of EPOCH
 TRIAL_SPEED_M_S = 0.8  # Tomera 2016, experiments at 0.8 m/s
 KNOT_M_S = 1852.0 / 3600.0

@@ -19,21 +19,42 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
 from hil.base.frames import LocalFrame, rotation_body_to_ned
 from sim.plant import BlueLadyPlant, PlantState
-from sim.sitl.firmware import (ENVIRONMENT_VARIABLE, FirmwareNotFound, SitlConfig, SitlProcess,
-                               firmware_path, free_instance, instance_is_free)
-from sim.sitl.outputs import (BLUE_LADY_PARM, ParameterError, ServoOutputs, parse_parameters,
-                              read_parameter_files)
+from sim.sitl.firmware import (
+    ENVIRONMENT_VARIABLE,
+    FirmwareNotFound,
+    SitlConfig,
+    SitlProcess,
+    firmware_path,
+    free_instance,
+    instance_is_free,
+)
+from sim.sitl.outputs import (
+    BLUE_LADY_PARM,
+    ParameterError,
+    ServoOutputs,
+    parse_parameters,
+    read_parameter_files,
+)
 from sim.sitl.physics import NEW_FRAME, RESEND, RESTART, LockstepPhysics
-from sim.sitl.protocol import (ARDUPILOT_M_PER_DEG, GRAVITY_M_S2, SERVO_PACKET, PacketError, ServoPacket,
-                               ardupilot_position_m, instance_ports, parse_servo_packet, servo_packet,
-                               sitl_state, state_reply)
+from sim.sitl.protocol import (
+    ARDUPILOT_M_PER_DEG,
+    GRAVITY_M_S2,
+    SERVO_PACKET,
+    PacketError,
+    ServoPacket,
+    ardupilot_position_m,
+    instance_ports,
+    parse_servo_packet,
+    servo_packet,
+    sitl_state,
+    state_reply,
+)
 from sim.sitl.server import PhysicsServer, bind_free_instance
 from support import wait_until
 

@@ -21,8 +21,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from hil.base.ranges import Range
-from hil.config.mission import (EstimatorSettings, FailsafeSettings, InitialState,
-                                bundled_mission_path, load_mission)
+from hil.config.mission import (
+    EstimatorSettings,
+    FailsafeSettings,
+    InitialState,
+    bundled_mission_path,
+    load_mission,
+)
 from hil.config.strict_toml import ConfigError, field_range
 from hil.core.controllers import LqgGains, PdpiGains, SpeedGains
 from hil.log.mcaplog import McapLog

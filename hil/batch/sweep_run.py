@@ -17,8 +17,14 @@ from typing import Any
 
 from hil import __version__
 from hil.batch.engine import CaseTask, run_cases, worker_count
-from hil.batch.results import (format_summary, grouped_summary, table_rows, write_box_plots,
-                               write_csv, write_parquet)
+from hil.batch.results import (
+    format_summary,
+    grouped_summary,
+    table_rows,
+    write_box_plots,
+    write_csv,
+    write_parquet,
+)
 from hil.batch.sweep import Case, Sweep
 
 

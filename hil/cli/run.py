@@ -96,12 +96,12 @@ def _device_names(text: str) -> tuple[str, ...]:
 # --- hil run -----------------------------------------------------------------------------------
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from hil.run.boat import BoatRun
-    from hil.run.signals import acknowledge_on_signal, stop_on_signals
     from hil.cli.common import UsageError, default_log_path
-    from hil.log.live import LiveError
     from hil.config.devices import load_devices
     from hil.config.mission import load_mission
+    from hil.log.live import LiveError
+    from hil.run.boat import BoatRun
+    from hil.run.signals import acknowledge_on_signal, stop_on_signals
 
     if not args.sim and not args.devices:
         args.parser.error("give --devices FILE (the boat) or --sim (the stand-in devices)")
@@ -299,9 +299,9 @@ def _free_udp_port() -> int:
 # --- hil devices -------------------------------------------------------------------------------
 
 def cmd_devices(args: argparse.Namespace) -> int:
-    from hil.run.signals import stop_on_signals
     from hil.config.devices import load_devices
     from hil.config.mission import load_mission
+    from hil.run.signals import stop_on_signals
     from hil.run.standins import StandinDevices, default_plan, plan_from_devices
 
     mission = load_mission(args.mission)

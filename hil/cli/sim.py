@@ -7,16 +7,23 @@ import json
 import time
 from pathlib import Path
 
-from hil.cli.common import (EXIT_NO_FIX, LIVE_DEFAULT, UsageError, default_log_path, live_address,
-                            positive, positive_seconds)
+from hil.cli.common import (
+    EXIT_NO_FIX,
+    LIVE_DEFAULT,
+    UsageError,
+    default_log_path,
+    live_address,
+    positive,
+    positive_seconds,
+)
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
-    from hil.log.live import LiveError
-    from hil.run.lockstep import run_lockstep
     from hil.config.mission import load_mission
+    from hil.log.live import LiveError
     from hil.report.plots import write_plots
     from hil.report.run_report import alarm_events, format_report, load_run, summarize
+    from hil.run.lockstep import run_lockstep
 
     mission = load_mission(args.mission)
     if args.controller:

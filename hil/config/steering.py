@@ -6,10 +6,10 @@ the one place above the core that may read the plant's parameters.
 """
 from __future__ import annotations
 
+from hil.core.steering_model import SteeringModel
 from sim.actuators import ActuatorConfig
 from sim.blue_lady import BLUE_LADY, HullParameters
 from sim.linearize import derivatives_from_hull, sway_yaw_matrices
-from hil.core.steering_model import SteeringModel
 
 
 def steering_model(actuators: ActuatorConfig = ActuatorConfig(), hull: HullParameters = BLUE_LADY) -> SteeringModel:

@@ -52,8 +52,14 @@ from dataclasses import dataclass
 from typing import Annotated
 
 from hil.base.alarm_names import LINK_ALARMS, Action, Alarm
-from hil.base.fix_quality import (DEFAULT_FIX_QUALITIES, DEFAULT_HEADING_MODES, GGA_QUALITIES,
-                                   Acceptance, acceptance_problems, quality_text)
+from hil.base.fix_quality import (
+    DEFAULT_FIX_QUALITIES,
+    DEFAULT_HEADING_MODES,
+    GGA_QUALITIES,
+    Acceptance,
+    acceptance_problems,
+    quality_text,
+)
 from hil.base.ranges import Range
 from hil.core.records import Record, event
 from hil.core.verdict import Reason, Verdict

@@ -143,7 +143,7 @@ class OperatingArea:
     east_max_m: float
 
     @classmethod
-    def around(cls, waypoints_m: tuple[tuple[float, float], ...], margin_m: float) -> "OperatingArea":
+    def around(cls, waypoints_m: tuple[tuple[float, float], ...], margin_m: float) -> OperatingArea:
         norths = [n for n, _ in waypoints_m]
         easts = [e for _, e in waypoints_m]
         return cls(min(norths) - margin_m, max(norths) + margin_m,

@@ -8,7 +8,6 @@ from __future__ import annotations
 from typing import Any, NamedTuple
 
 
-
 def quantize_s(t_s: float) -> float:
     """A run-clock time rounded to whole nanoseconds, the log's resolution.
 

@@ -14,20 +14,34 @@ from operator import attrgetter
 from typing import TYPE_CHECKING
 
 from hil.base.frames import wrap_deg
-from hil.core.alarms import (DEAD_RECKONING, HOLD_HEADING, MIDSHIPS, NORMAL, STOP, AlarmMatrix,
-                             bounded_rudder)
+from hil.base.samples import (
+    ActuatorCommand,
+    ActuatorState,
+    CourseSpeed,
+    Heading,
+    PositionFix,
+    PositionSigma,
+    RateOfTurn,
+    Sample,
+    SensorInvalid,
+)
+from hil.core.alarms import DEAD_RECKONING, HOLD_HEADING, MIDSHIPS, NORMAL, STOP, AlarmMatrix, bounded_rudder
 from hil.core.controllers import LqgTrackController, PdpiTrackController, SpeedController
 from hil.core.ekf import SteeringEkf
 from hil.core.estimator import Estimate, FilterpyKalman, PaperKalman
 from hil.core.guidance import GuidanceOutput, WaypointGuidance
-from hil.core.map_messages import BODY_FRAME, ellipsoidal_altitude_m, estimate_fix, frame_transform, location_fix
+from hil.core.map_messages import (
+    BODY_FRAME,
+    ellipsoidal_altitude_m,
+    estimate_fix,
+    frame_transform,
+    location_fix,
+)
 from hil.core.plausibility import Plausibility
 from hil.core.records import Record, event
 from hil.core.route_map import route_geojson
-from hil.base.samples import (ActuatorCommand, ActuatorState, CourseSpeed, Heading, PositionFix,
-                         PositionSigma, RateOfTurn, Sample, SensorInvalid)
-from hil.core.trials import make_manoeuvre
 from hil.core.track_pilot import TrackPilot
+from hil.core.trials import make_manoeuvre
 
 if TYPE_CHECKING:  # the mission is built above the core (hil.config); the step only reads it
     from hil.config.mission import Mission

@@ -30,7 +30,7 @@ import numpy as np
 from scipy.linalg import solve_continuous_are
 
 from hil.base.frames import wrap_rad
-from hil.core.ekf import CE, CN, BR, PSI, R, V, N, E, SteeringEkf
+from hil.core.ekf import BR, CE, CN, PSI, E, N, R, SteeringEkf, V
 from hil.core.estimator import Estimate
 from hil.core.guidance import GuidanceOutput, Route
 from hil.core.steering_model import SteeringModel

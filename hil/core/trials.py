@@ -27,9 +27,9 @@ import math
 from dataclasses import dataclass
 from typing import Annotated, Protocol
 
+from hil.base.frames import wrap_deg
 from hil.base.ranges import Range
 from hil.core.estimator import Estimate
-from hil.base.frames import wrap_deg
 
 TRIAL_KINDS = ("zigzag", "step", "turn")
 # First event of a trial: "trial zigzag 10/10 deg" (parsed back by hil.report.trial_report.trial_title)

@@ -22,8 +22,8 @@ import foxglove
 import foxglove.websocket
 
 from hil.core.records import Record
-from hil.log.json_message import encode_message
 from hil.log.contract import foxglove_time, schema_for, stamped
+from hil.log.json_message import encode_message
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765

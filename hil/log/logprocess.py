@@ -30,8 +30,8 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import BinaryIO
 
-from hil.log.mcaplog import LogError, McapLog
 from hil.core.records import Record
+from hil.log.mcaplog import LogError, McapLog
 
 BATCH_RECORDS = 2000   # about 0.1 MB pickled: few writes, and the child starts early
 BATCH_SPAN_S = 0.25
@@ -135,7 +135,7 @@ class LogProcess:
             raise LogError(text)
         self.messages_written = int(text)
 
-    def __enter__(self) -> "LogProcess":
+    def __enter__(self) -> LogProcess:
         return self
 
     def __exit__(self, *exc_info: object) -> None:

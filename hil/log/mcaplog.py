@@ -32,10 +32,10 @@ from typing import Any, BinaryIO
 
 from mcap.reader import make_reader
 
+from hil.core.records import Record
+from hil.log.contract import foxglove_time, schema_for, stamped
 from hil.log.json_message import decode_message, encode_message
 from hil.log.mcap_writer import ChunkedMcapWriter
-from hil.log.contract import foxglove_time, schema_for, stamped
-from hil.core.records import Record
 
 CHUNK_S = 0.5
 """Longest log-time span of one MCAP chunk (s): what a killed writer can lose besides the buffer."""
@@ -181,7 +181,7 @@ class McapLog:
         finally:
             self._stream.close()
 
-    def __enter__(self) -> "McapLog":
+    def __enter__(self) -> McapLog:
         return self
 
     def __exit__(self, *exc_info: object) -> None:

@@ -31,19 +31,19 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+from hil.base.alarm_names import Alarm
+from hil.base.samples import ActuatorState
 from hil.config.devices import parse_devices
+from hil.config.mission import Mission, parse_mission
 from hil.config.strict_toml import ConfigError, Table
-from hil.run.intake import Intake
+from hil.core.alarms import EXTERNAL_ALARMS, acknowledged_by, observation_of
+from hil.core.records import Record
+from hil.core.step import Gateway
 from hil.log.loginfo import check_complete
 from hil.log.logprocess import LogProcess
 from hil.log.mcaplog import LogError, iter_log, read_metadata
-from hil.config.mission import Mission, parse_mission
-from hil.base.alarm_names import Alarm
-from hil.core.alarms import EXTERNAL_ALARMS, acknowledged_by, observation_of
-from hil.core.records import Record
 from hil.log.runmeta import run_metadata
-from hil.base.samples import ActuatorState
-from hil.core.step import Gateway
+from hil.run.intake import Intake
 from hil.run.tick import Sentence, run_tick
 
 INPUT_TOPICS = ("/dgps/nmea", "/gyro/nmea", "/actuators/state", "/control")

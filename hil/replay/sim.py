@@ -38,15 +38,15 @@ from pathlib import Path
 
 import numpy as np
 
-from hil.config.strict_toml import ConfigError
 from hil.base.frames import wrap_deg
-from hil.run.lockstep import run_lockstep, truth_record
+from hil.config.mission import InitialState, Mission
+from hil.config.strict_toml import ConfigError
+from hil.core.records import Record
 from hil.log.loginfo import Progress, check_complete
 from hil.log.mcaplog import LogError, McapLog, iter_log, read_metadata
-from hil.config.mission import InitialState, Mission
-from hil.core.records import Record
-from hil.replay.gateway import recorded_mission
 from hil.log.runmeta import run_metadata
+from hil.replay.gateway import recorded_mission
+from hil.run.lockstep import run_lockstep, truth_record
 from sim.actuators import ActuatorConfig
 from sim.linearize import linearize_plant, nomoto_second_order
 from sim.nomoto import NomotoFirstOrder, NomotoSecondOrder

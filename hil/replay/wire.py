@@ -248,7 +248,7 @@ class WirePlayer:
             writer.close()
         self.writers = {}
 
-    def __enter__(self) -> "WirePlayer":
+    def __enter__(self) -> WirePlayer:
         return self
 
     def __exit__(self, *exc_info: object) -> None:

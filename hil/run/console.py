@@ -96,7 +96,7 @@ class StatusLine:
         self._stopping = threading.Event()
         self._thread = threading.Thread(target=self._run, name="status-line", daemon=True)
 
-    def start(self) -> "StatusLine":
+    def start(self) -> StatusLine:
         if self._keys is not None:
             self._terminal_mode = _cbreak(self._keys)
             if self._terminal_mode is None:

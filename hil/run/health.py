@@ -91,7 +91,7 @@ class RunHealth:
         self._stopping = threading.Event()
         self._thread = threading.Thread(target=self._run, name="run-health", daemon=True)
 
-    def start(self) -> "RunHealth":
+    def start(self) -> RunHealth:
         self._thread.start()
         return self
 

@@ -22,8 +22,8 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
-from hil.log.mcaplog import McapLog
 from hil.core.records import Record
+from hil.log.mcaplog import McapLog
 
 # Sleep to this long before a deadline, then spin: time.sleep overshoots by ~50–100 µs on Linux.
 SPIN_MARGIN_S = 0.0002

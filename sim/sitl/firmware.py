@@ -193,7 +193,7 @@ class SitlProcess:
         """ardurover's process id (None before start)."""
         return self.process.pid if self.process is not None else None
 
-    def start(self) -> "SitlProcess":
+    def start(self) -> SitlProcess:
         """Write the parameter overrides and start ardurover in the scratch directory."""
         self.scratch_dir.mkdir(parents=True, exist_ok=True)
         overrides = self.config.all_parameters()
@@ -230,7 +230,7 @@ class SitlProcess:
         """What ardurover printed so far."""
         return self.output_path.read_text(errors="replace") if self.output_path.exists() else ""
 
-    def __enter__(self) -> "SitlProcess":
+    def __enter__(self) -> SitlProcess:
         return self.start()
 
     def __exit__(self, *exc_info: object) -> None:

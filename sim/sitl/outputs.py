@@ -111,7 +111,7 @@ class ServoOutputs:
 
     @classmethod
     def from_parameters(cls, parameters: Mapping[str, float], rudder_limit_deg: float = 35.0,
-                        propeller_max: float = 700.0, propeller_min: float = 0.0) -> "ServoOutputs":
+                        propeller_max: float = 700.0, propeller_min: float = 0.0) -> ServoOutputs:
         """Outputs of a board with these parameters; δ_max (deg) and n_max, n_min (propeller units)
         at full servo travel (defaults: drivers.calibration's)."""
         steer_in = int(parameters.get("RCMAP_ROLL", ROVER_DEFAULTS["RCMAP_ROLL"]))

@@ -56,7 +56,7 @@ class PhysicsServer:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="sitl-physics", daemon=True)
 
-    def start(self) -> "PhysicsServer":
+    def start(self) -> PhysicsServer:
         """Serve on the server's thread until ``stop``."""
         self._thread.start()
         return self
@@ -68,7 +68,7 @@ class PhysicsServer:
             self._thread.join(timeout_s)
         self._sock.close()
 
-    def __enter__(self) -> "PhysicsServer":
+    def __enter__(self) -> PhysicsServer:
         return self.start()
 
     def __exit__(self, *exc_info: object) -> None:

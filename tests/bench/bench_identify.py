@@ -30,7 +30,7 @@ import warnings
 # One BLAS thread: comparable timings between methods, and on a machine shared with other work.
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import scipy.optimize
@@ -38,8 +38,14 @@ import scipy.signal
 
 from hil.ident.modulating import IdentificationError
 from hil.ident.nomoto import Segment, identify
-from sim.nomoto import (MARINER_FIRST_ORDER, MARINER_SECOND_ORDER, NomotoFirstOrder,
-                        NomotoSecondOrder, response_with_free_basis, zigzag)
+from sim.nomoto import (
+    MARINER_FIRST_ORDER,
+    MARINER_SECOND_ORDER,
+    NomotoFirstOrder,
+    NomotoSecondOrder,
+    response_with_free_basis,
+    zigzag,
+)
 
 DT_S = 0.1
 DURATION_S = 1200.0

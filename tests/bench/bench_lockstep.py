@@ -24,13 +24,13 @@ import tempfile
 import time
 from pathlib import Path
 
-from hil.core.guidance import Route
-from hil.run.lockstep import run_lockstep
+from hil.base.samples import ActuatorState
 from hil.config.mission import load_mission
+from hil.core.guidance import Route
+from hil.core.step import Gateway
 from hil.replay.gateway import load_recorded
 from hil.run.intake import Intake
-from hil.base.samples import ActuatorState
-from hil.core.step import Gateway
+from hil.run.lockstep import run_lockstep
 
 # The bundled route and back along a parallel line: about 1 460 m, 30 minutes at 0.8 m/s.
 LONG_ROUTE = ((0.0, 0.0), (400.0, 0.0), (600.0, 120.0), (700.0, 400.0), (500.0, 500.0), (200.0, 450.0))
@@ -83,7 +83,7 @@ class DiscardRecords:
     def __init__(self, path: Path, metadata: dict, epoch_ns: int) -> None:
         pass
 
-    def __enter__(self) -> "DiscardRecords":
+    def __enter__(self) -> DiscardRecords:
         return self
 
     def __exit__(self, *exc_info: object) -> None:
@@ -125,8 +125,8 @@ def main() -> None:
             alone = run_lockstep(long_mission("lqg", "paper"), Path(tmp, "unused.mcap"),
                                  duration_s=duration_s, log_writer=DiscardRecords)
             alone_speedups.append(alone.run_seconds / alone.wall_seconds)
-    print(f"| controller | estimator | simulated s | runs | speed-up median (sim s / wall s) "
-          f"| best | log MB | step CPU median ms | step CPU p99 ms |")
+    print("| controller | estimator | simulated s | runs | speed-up median (sim s / wall s) "
+          "| best | log MB | step CPU median ms | step CPU p99 ms |")
     print("|---|---|---|---|---|---|---|---|---|")
     for c, e, sim_s, mb, median_ms, p99_ms in rows:
         runs = speedups[c, e]

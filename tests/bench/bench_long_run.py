@@ -86,7 +86,7 @@ class Sampler:
         self._t0 = time.monotonic()
         self._thread = threading.Thread(target=self._run, name="memory-sampler", daemon=True)
 
-    def start(self) -> "Sampler":
+    def start(self) -> Sampler:
         self._thread.start()
         return self
 
@@ -132,7 +132,7 @@ def top_growth(warm, end, limit: int = 12) -> list[dict]:
 
 def loop_figures(log_path: Path) -> dict:
     """Ticks, overruns and streaks from /loop; order and completeness of the whole log."""
-    from hil.log.order import message_order   # here: bench_memory_lockstep imports this module
+    from hil.log.order import message_order  # here: bench_memory_lockstep imports this module
                                               # into older trees too
     ticks, overrun = [], []
     for _topic, _t, message in read_messages(log_path, ["/loop"]):

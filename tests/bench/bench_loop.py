@@ -42,10 +42,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/: the live client
 
-from hil.log.mcaplog import read_messages
-from hil.config.mission import bundled_mission_path
-from live_client import LiveClient  # noqa: E402
 from machine_probe import build_probe, probing
+
+from hil.config.mission import bundled_mission_path
+from hil.log.mcaplog import read_messages
+from live_client import LiveClient  # noqa: E402
 from support import free_port  # noqa: E402
 
 PROBE_PRIORITY = 11     # above the gateway's SCHED_FIFO 10: the gateway's own work never delays it

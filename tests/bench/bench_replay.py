@@ -19,9 +19,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from hil.run.lockstep import run_lockstep
 from hil.config.mission import bundled_mission_path, load_mission
 from hil.replay.gateway import load_recorded, replay_gateway
+from hil.run.lockstep import run_lockstep
 
 REQUIRED_SPEEDUP = 100.0
 SIDE_M = 250.0

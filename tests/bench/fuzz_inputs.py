@@ -44,7 +44,7 @@ import threading
 import time
 import traceback
 from collections import Counter
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 import numpy as np
 
@@ -147,7 +147,7 @@ NMEA_MUTATIONS = ("valid", "valid", "valid", "flip", "cut", "hostile_field", "ho
 def sentence_stream(seed: int):
     """(emission t_s, source, line) of the simulated DGPS and gyro, a boat going north at 0.8 m/s."""
     mission = load_mission()
-    start = datetime(2016, 6, 1, 10, 0, 0, tzinfo=timezone.utc)
+    start = datetime(2016, 6, 1, 10, 0, 0, tzinfo=UTC)
     dgps = DgpsSim(mission.sim.dgps, mission.frame, np.random.default_rng([seed, 1]), start)
     gyro = GyroSim(mission.sim.gyro, np.random.default_rng([seed, 2]), start)
     t_s = 0.0

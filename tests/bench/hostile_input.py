@@ -17,12 +17,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from hil.config.mission import load_mission  # noqa: E402
-from hil.run.lockstep import run_lockstep  # noqa: E402
 from pynmeagps import NMEAReader  # noqa: E402
 from pynmeagps.nmeatypes_core import GET  # noqa: E402
-from test_hostile_input import (FAULT_START_S, _xy, altered_gga, epoch_s, events,  # noqa: E402
-                                replace_fixes, series)
+
+from hil.config.mission import load_mission  # noqa: E402
+from hil.run.lockstep import run_lockstep  # noqa: E402
+from test_hostile_input import FAULT_START_S, _xy, altered_gga, epoch_s, events, replace_fixes, series  # noqa: E402
 
 
 def cases():

@@ -29,6 +29,7 @@ import sys
 import tarfile
 import tempfile
 import time
+from datetime import UTC
 from pathlib import Path
 from urllib.parse import quote
 
@@ -67,13 +68,13 @@ def sail(log: Path, duration_s: float) -> None:
 def seek_time(log: Path) -> str:
     """RFC 3339 time one second before the log's end: the viewer opens there, so the Map shows
     the whole track and the Log panel every event."""
-    from datetime import datetime, timezone
+    from datetime import datetime
 
     from mcap.reader import make_reader
 
     with open(log, "rb") as stream:
         end_ns = make_reader(stream).get_summary().statistics.message_end_time
-    when = datetime.fromtimestamp((end_ns - 1_000_000_000) / 1e9, tz=timezone.utc)
+    when = datetime.fromtimestamp((end_ns - 1_000_000_000) / 1e9, tz=UTC)
     return when.isoformat(timespec="milliseconds").replace("+00:00", "Z")
 
 

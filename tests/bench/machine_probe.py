@@ -14,10 +14,10 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
 
 PROBE_SOURCE = Path(__file__).with_name("clock_probe.c")
 STALL_THRESHOLD_S = 0.001

@@ -11,9 +11,9 @@ import dataclasses
 import tempfile
 from pathlib import Path
 
-from hil.run.lockstep import run_lockstep
 from hil.config.mission import load_mission
 from hil.report.run_report import load_run, summarize
+from hil.run.lockstep import run_lockstep
 
 PAPER_TABLE7 = {  # Tomera 2016, Table 7: lake, 0.8 m/s, wind <= 4 m/s
     "lqg": (0.0929, 0.3853, 13.3536, 3.7842, 11.4962),

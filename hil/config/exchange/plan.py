@@ -27,8 +27,13 @@ from pathlib import Path
 from typing import Any
 
 from hil.config.exchange.georoute import GeoRoute, ImportDefaults
-from hil.config.exchange.mission_items import (NAV_SPLINE_WAYPOINT, NAV_WAYPOINT, MissionItem,
-                                               items_of_route, route_of_items)
+from hil.config.exchange.mission_items import (
+    NAV_SPLINE_WAYPOINT,
+    NAV_WAYPOINT,
+    MissionItem,
+    items_of_route,
+    route_of_items,
+)
 from hil.config.strict_toml import ConfigError
 
 FILE_VERSION = 1

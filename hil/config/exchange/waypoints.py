@@ -17,8 +17,13 @@ import math
 from pathlib import Path
 
 from hil.config.exchange.georoute import GeoRoute, ImportDefaults
-from hil.config.exchange.mission_items import (GLOBAL_FRAME, NAV_WAYPOINT, MissionItem,
-                                               items_of_route, route_of_items)
+from hil.config.exchange.mission_items import (
+    GLOBAL_FRAME,
+    NAV_WAYPOINT,
+    MissionItem,
+    items_of_route,
+    route_of_items,
+)
 from hil.config.strict_toml import ConfigError
 
 HEADER = "QGC WPL 110"
