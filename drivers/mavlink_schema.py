@@ -86,36 +86,47 @@ def _fields(cls: Any) -> list[tuple[str, str, int]]:
     return [(name, c_type, lengths[name]) for name, c_type in zip(cls.fieldnames, cls.fieldtypes)]
 
 
+_LEFT_OUT = object()  # a field's value that is not put in the body
+
+
 def message_body(fields: dict[str, Any]) -> dict[str, Any]:
     """A message's fields (pymavlink's to_dict, bytes possibly already as hex) as its schema wants:
     non-finite floats left out, byte payloads as lists of integers (or hex for unknown ids)."""
     name = fields.get("mavpackettype", "")
     cls = _BY_NAME.get(name)
     if cls is None:
-        data = fields.get("data", "")
-        if isinstance(data, (bytes, bytearray)):
-            data = bytes(data).hex()
-        elif not isinstance(data, str):
-            data = str(data)
-        return {"mavpackettype": str(name), "data": data}
+        return _unknown_body(name, fields.get("data", ""))
     body: dict[str, Any] = {"mavpackettype": name}
     for field, c_type, length in _fields(cls):
         if field not in fields:
             continue
-        value = fields[field]
-        if c_type in _FLOATS:
-            if length:
-                value = [float(v) if v is not None and math.isfinite(v) else 0.0 for v in value]
-            elif value is None or not math.isfinite(value):  # the link writes NaN as None (null)
-                continue
-        elif length and c_type != "char":
-            if isinstance(value, str):  # bytes the link wrote as hex
-                value = list(bytes.fromhex(value))
-            elif isinstance(value, (bytes, bytearray)):
-                value = list(value)
-            else:
-                value = list(value)
-        elif c_type == "char" and isinstance(value, (bytes, bytearray)):
-            value = bytes(value).decode("latin-1")
-        body[field] = value
+        value = _field_value(fields[field], c_type, length)
+        if value is not _LEFT_OUT:
+            body[field] = value
     return body
+
+
+def _unknown_body(name: Any, data: Any) -> dict[str, Any]:
+    """The body of a message of an id the dialect does not know: its payload as hex."""
+    if isinstance(data, (bytes, bytearray)):
+        data = bytes(data).hex()
+    elif not isinstance(data, str):
+        data = str(data)
+    return {"mavpackettype": str(name), "data": data}
+
+
+def _field_value(value: Any, c_type: str, length: int) -> Any:
+    """One field's value as its schema wants, or _LEFT_OUT for a float with no value."""
+    if c_type in _FLOATS:
+        if length:
+            return [float(v) if v is not None and math.isfinite(v) else 0.0 for v in value]
+        if value is None or not math.isfinite(value):  # the link writes NaN as None (null)
+            return _LEFT_OUT
+        return value
+    if length and c_type != "char":
+        if isinstance(value, str):  # bytes the link wrote as hex
+            return list(bytes.fromhex(value))
+        return list(value)
+    if c_type == "char" and isinstance(value, (bytes, bytearray)):
+        return bytes(value).decode("latin-1")
+    return value

@@ -75,7 +75,7 @@ def log_problems(path: str | Path) -> tuple[list[str], Counter]:
             if schema.name.startswith("foxglove.") and body != PUBLISHED.get(schema.name):
                 problems.append(f"schema {schema.name}: not the published foxglove schema")
             validators[schema_id] = jsonschema.Draft202012Validator(body)
-        for schema, channel, message in reader.iter_messages():
+        for _schema, channel, message in reader.iter_messages():
             counts[channel.topic] += 1
             try:
                 body = strict_json(message.data)

@@ -87,7 +87,7 @@ def test_log_times_match_the_sentences_utc(default_runs):
     mission = load_mission()
     decoder = NmeaDecoder()
     with open(default_runs["lqg"], "rb") as stream:
-        for _, channel, message in make_reader(stream).iter_messages(topics=["/dgps/nmea"]):
+        for _, _channel, message in make_reader(stream).iter_messages(topics=["/dgps/nmea"]):
             decoded = decoder.decode(json.loads(message.data)["sentence"].encode(), 0.0)
             if decoded.talker_sentence.endswith("GGA"):
                 utc_s = (message.log_time // 1_000_000_000) % 86400 + (message.log_time % 10**9) * 1e-9

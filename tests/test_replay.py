@@ -164,17 +164,10 @@ def free_udp_port() -> int:
     return free_port(socket.SOCK_DGRAM)
 
 
-@pytest.mark.realtime
-def test_wire_replay_reproduces_the_recorded_estimates(recorded):
-    """The recorded sentences over a pty (DGPS) and UDP (gyro), 5x faster, into the gateway's own
-    LineReader + Intake + Gateway stepped at the recorded ticks (the receive path of `hil run`,
-    faster than real time); actuator feedback from the MAVLink stand-in into the actuator link.
-
-    Nothing here asserts how late the wire was: a loaded machine may stall the player for tens of
-    ms, which the speed-up stretches on the recording's clock; the checks below were shown to hold
-    for a 100 ms stall injected into the player (half a second of recording at 5x)."""
-    speed, recorded_s = 5.0, 30.0
-    recording = load_wire_recording(recorded, duration_s=recorded_s)
+def play_over_the_wire(recording, speed: float) -> tuple:
+    """Play the recording into a pty (DGPS) and UDP (gyro) read by the gateway's LineReaders, the
+    MAVLink stand-in's feedback sampled from the actuator link meanwhile: (the player's result,
+    the (monotonic t_s, source, line) that arrived, the (run time s, rudder_deg) feedback)."""
     arrived: list[tuple[float, str, bytes]] = []
     lock = threading.Lock()
     opened = set()
@@ -216,7 +209,7 @@ def test_wire_replay_reproduces_the_recorded_estimates(recorded):
         sampler.start()
         result = player.play(start_delay_s=0.3)
         # the last sentences through the pty and UDP into the readers (their content is checked
-        # below), and feedback sampled meanwhile
+        # by the test), and feedback sampled meanwhile
         wait_until(lambda: len(arrived) >= len(recording.sentences), "every sentence to arrive")
         stop.set()
         sampler.join()
@@ -225,24 +218,22 @@ def test_wire_replay_reproduces_the_recorded_estimates(recorded):
         gyro_reader.stop()
         link.stop()
         player.close()
-    assert result.dropped_bytes == 0
-    # never ahead of the recording's pace (how close to it a loaded machine keeps is not a test's)
-    assert result.wall_seconds >= recorded_s / speed - 0.5, result.max_late_s
-    # every recorded sentence arrived, byte for byte, in order per source
-    for source in ("dgps", "gyro"):
-        sent = [line[:-2] for _, s, line in recording.sentences if s == source]
-        got = [line for _, s, line in arrived if s == source]
-        assert got == sent
-    # arrival stamps back on the recording's clock; then the gateway's step at the recorded ticks
-    start, t_first = result.start_monotonic_s, recording.t_first_s
-    rows = sorted((t_first + (t - start) * speed, source, line) for t, source, line in arrived)
-    run = load_recorded(recorded)
+    return result, arrived, feedback
+
+
+def recorded_actuators(run) -> list:
+    """(log time ns, message) of each recorded /actuators/state."""
+    return [(t, m) for t, _, topic, m in run.inputs if topic == "/actuators/state"]
+
+
+def estimates_at_recorded_ticks(run, rows, actuators, until_s: float) -> dict:
+    """The gateway's (x_m, y_m, psi_deg) estimate at each recorded tick up to until_s (recording
+    clock), stepped on rows: the (t_s on the recording's clock, source, line) that arrived."""
     epoch = run.epoch_ns
-    actuators = [(t, m) for t, _, topic, m in run.inputs if topic == "/actuators/state"]
     gateway, intake, estimates, i, j = Gateway(run.mission), Intake(), {}, 0, 0
     for tick_ns in run.tick_ns:
         t_tick = (tick_ns - epoch) / 1e9
-        if t_tick > t_first + recorded_s:
+        if t_tick > until_s:
             break
         samples = []
         while i < len(rows) and rows[i][0] <= t_tick:
@@ -258,6 +249,48 @@ def test_wire_replay_reproduces_the_recorded_estimates(recorded):
             if record.topic == "/estimate":
                 m = record.message
                 estimates[tick_ns] = (m["x_m"], m["y_m"], m["psi_deg"])
+    return estimates
+
+
+def feedback_rudder_errors(feedback, actuators, epoch_ns: int) -> list[float]:
+    """Per feedback sample after the first tenth: its distance (deg) to the nearest of the recorded
+    rudder angles over the four actuator states up to its time."""
+    t_act = [(t - epoch_ns) / 1e9 for t, _ in actuators]
+    rudder = [m["rudder_deg"] for _, m in actuators]
+    errors = []
+    for t_run, value in feedback[len(feedback) // 10:]:
+        k = bisect.bisect_right(t_act, t_run) - 1
+        window = rudder[max(k - 3, 0):k + 1]
+        errors.append(min(abs(value - r) for r in window))
+    return errors
+
+
+@pytest.mark.realtime
+def test_wire_replay_reproduces_the_recorded_estimates(recorded):
+    """The recorded sentences over a pty (DGPS) and UDP (gyro), 5x faster, into the gateway's own
+    LineReader + Intake + Gateway stepped at the recorded ticks (the receive path of `hil run`,
+    faster than real time); actuator feedback from the MAVLink stand-in into the actuator link.
+
+    Nothing here asserts how late the wire was: a loaded machine may stall the player for tens of
+    ms, which the speed-up stretches on the recording's clock; the checks below were shown to hold
+    for a 100 ms stall injected into the player (half a second of recording at 5x)."""
+    speed, recorded_s = 5.0, 30.0
+    recording = load_wire_recording(recorded, duration_s=recorded_s)
+    result, arrived, feedback = play_over_the_wire(recording, speed)
+    assert result.dropped_bytes == 0
+    # never ahead of the recording's pace (how close to it a loaded machine keeps is not a test's)
+    assert result.wall_seconds >= recorded_s / speed - 0.5, result.max_late_s
+    # every recorded sentence arrived, byte for byte, in order per source
+    for source in ("dgps", "gyro"):
+        sent = [line[:-2] for _, s, line in recording.sentences if s == source]
+        got = [line for _, s, line in arrived if s == source]
+        assert got == sent
+    # arrival stamps back on the recording's clock; then the gateway's step at the recorded ticks
+    start, t_first = result.start_monotonic_s, recording.t_first_s
+    rows = sorted((t_first + (t - start) * speed, source, line) for t, source, line in arrived)
+    run = load_recorded(recorded)
+    actuators = recorded_actuators(run)
+    estimates = estimates_at_recorded_ticks(run, rows, actuators, t_first + recorded_s)
     recorded_estimates = [(t, m) for _, t, m in read_messages(recorded, ["/estimate"])
                           if t in estimates]
     assert len(recorded_estimates) > 0.8 * recorded_s * run.mission.rate_hz
@@ -275,13 +308,7 @@ def test_wire_replay_reproduces_the_recorded_estimates(recorded):
     # the stand-in served the recorded rudder: within a PWM step (0.09 deg) and the rudder's motion
     # over the feedback's delay
     assert len(feedback) > 50
-    t_act = [(t - epoch) / 1e9 for t, _ in actuators]
-    rudder = [m["rudder_deg"] for _, m in actuators]
-    errors = []
-    for t_run, value in feedback[len(feedback) // 10:]:
-        k = bisect.bisect_right(t_act, t_run) - 1
-        window = rudder[max(k - 3, 0):k + 1]
-        errors.append(min(abs(value - r) for r in window))
+    errors = feedback_rudder_errors(feedback, actuators, run.epoch_ns)
     assert np.median(errors) < 0.1 and max(errors) < 0.5
     assert result.commands_received > 0
 

@@ -251,7 +251,6 @@ def test_stale_feedback_is_marked_alarmed_and_never_handed_out(rig):
     vehicle, link, _, link_side = pair(rig, link_kwargs=dict(feedback_timeout_s=0.4))
     wait_until(lambda: link.health().feedback_rate_hz >= 5.0, "feedback")
     vehicle.feedback_period_s = None             # the board stops streaming, heartbeats go on
-    stopped_s = time.monotonic()
     wait_until(lambda: Alarm.ACTUATOR_FEEDBACK_STALE in link.active_alarms(), "stale alarm")
     # never before the timeout after the last feedback; how late at most: tests/bench/bench_link_timers.py
     with link_side.lock:

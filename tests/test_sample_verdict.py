@@ -174,7 +174,7 @@ def test_the_gates_clock_follows_the_fixes_the_filter_took():
     for k in range(100):
         refused_run.tick(gga=refused_run.gga(1) if k % 5 == 4 else b"")
     for boat in (refused_run, fresh):
-        for k in range(4):
+        for _ in range(4):
             boat.tick(gga=b"")
         boat.tick(gga=boat.gga(2, east_m=15.0))
     assert refused_run.counts("dgps")["refused"] == {"quality": 20}

@@ -561,7 +561,7 @@ class AlarmMatrix:
     def _called_for(self, t_s: float) -> tuple[Action, str]:
         """The most conservative action the active alarms call for, and the alarm that calls for it."""
         wanted, because = NORMAL, ""
-        for name, (raised_s, cause) in self.active.items():
+        for name, (_raised_s, cause) in self.active.items():
             action = ALARMS[name].action
             if action is None:
                 continue

@@ -26,19 +26,19 @@ import math
 import os
 import time
 import warnings
+from collections.abc import Callable
 
 # One BLAS thread: comparable timings between methods, and on a machine shared with other work.
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
-from collections.abc import Callable
 
-import numpy as np
-import scipy.optimize
-import scipy.signal
+import numpy as np  # noqa: E402
+import scipy.optimize  # noqa: E402
+import scipy.signal  # noqa: E402
 
-from hil.ident.modulating import IdentificationError
-from hil.ident.nomoto import Segment, identify
-from sim.nomoto import (
+from hil.ident.modulating import IdentificationError  # noqa: E402
+from hil.ident.nomoto import Segment, identify  # noqa: E402
+from sim.nomoto import (  # noqa: E402
     MARINER_FIRST_ORDER,
     MARINER_SECOND_ORDER,
     NomotoFirstOrder,

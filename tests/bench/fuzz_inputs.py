@@ -188,7 +188,7 @@ def fuzz_nmea(inputs: int, seed: int) -> dict:
     t_s, next_tick_s = 0.0, TICK_PERIOD_S
     previous = next(stream)[2]
     started = time.perf_counter()
-    for n in range(inputs):
+    for _ in range(inputs):
         t_emit, source, line = next(stream)
         if rng.random() < 0.02:
             source = "gyro" if source == "dgps" else "dgps"   # a sentence on the wrong port

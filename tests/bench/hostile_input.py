@@ -33,10 +33,11 @@ def cases():
         north, east = frame.to_local(message.lat, message.lon)
         lat, lon = frame.to_geodetic(north, east + 300.0)
         return altered_gga(line, lat=lat, lon=lon)
-    return [("fixes 9 000 km away", 20.0, lambda l: altered_gga(l, lat=53.596 - 81.0), "dgps.refused.area"),
+    return [("fixes 9 000 km away", 20.0, lambda line: altered_gga(line, lat=53.596 - 81.0),
+             "dgps.refused.area"),
             ("a 300 m jump (starboard)", 3.0, jump, "dgps.refused.jump"),
-            ("GGA quality 8", 20.0, lambda l: altered_gga(l, quality=8), "dgps.refused.quality"),
-            ("latitude 90", 20.0, lambda l: altered_gga(l, lat=90.0), "dgps.refused.area")]
+            ("GGA quality 8", 20.0, lambda line: altered_gga(line, quality=8), "dgps.refused.quality"),
+            ("latitude 90", 20.0, lambda line: altered_gga(line, lat=90.0), "dgps.refused.area")]
 
 
 def main() -> None:

@@ -181,7 +181,7 @@ def sweep_case(topics, amplitude_deg: float) -> list[dict]:
     approach_start = next(t for t, m in control if m["propeller_cmd"] > 0.0)
     end = step_start + 4.0
     rows = []
-    for rudder, (start, stop) in ((0.0, (approach_start, step_start)), (amplitude_deg,
+    for rudder, (_start, stop) in ((0.0, (approach_start, step_start)), (amplitude_deg,
                                                                       (step_start, end))):
         lo, hi = stop - 1.0, stop - 0.05
         commands = window(control, lo, hi)
