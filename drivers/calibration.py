@@ -38,8 +38,9 @@ Command calibration and feedback calibration are separate: on ArduPilot Rover RC
 passes through the RC *input* calibration (RCn_MIN/TRIM/MAX/DZ: ``rudder``, ``throttle``), the
 servo outputs read back in SERVO_OUTPUT_RAW through the *output* one (SERVOn_MIN/TRIM/MAX:
 ``rudder_output``, ``throttle_output``, channel = the servo output number). Without an output
-channel the feedback is read with the command channel's numbers and no dead zone. For the throttle, trim is "stop": a reversible
-ESC uses the ArduPilot defaults 1100/1500/1900; a one-direction ESC sets ``trim_us = min_us``.
+channel the feedback is read with the command channel's numbers and no dead zone. For the
+throttle, trim is "stop": a reversible ESC uses the ArduPilot defaults 1100/1500/1900; a
+one-direction ESC sets ``trim_us = min_us``.
 PWM is rounded to whole microseconds, so a round trip is good to half a step: 35°/400 µs / 2 ≈ 0.044°
 of rudder and 700/400 µs / 2 ≈ 0.88 propeller units with the defaults.
 

@@ -3,7 +3,8 @@
 The key is the 32-byte secret of ArduPilot's SETUP_SIGNING message (stored by the board in its
 own storage; MAVProxy's ``signing setup PASSPHRASE`` makes it as SHA-256 of the passphrase and
 sends it in SETUP_SIGNING). A key file (:func:`load_key`) holds it as 32 raw bytes, as 64 hex digits,
-or as that passphrase on one line (hashed the same way; a file of exactly 32 bytes is raw), so the file MAVProxy's user typed works.
+or as that passphrase on one line (hashed the same way; a file of exactly 32 bytes is raw), so the
+file MAVProxy's user typed works.
 
 Each signed packet carries the sender's link id (one byte: ArduPilot uses its channel number;
 ``signing_link_id`` in the devices file, default 0), a 48-bit timestamp in 10 µs units since

@@ -92,11 +92,15 @@ BLUE_LADY_PROPULSION = PropulsionModel(*bilinear_thrust_coefficients())
 @dataclass(frozen=True, slots=True)
 class ActuatorConfig:
     """Actuator limits and dynamics (choices and reasons in the module docstring)."""
-    rudder_limit_deg: Annotated[float, Range(0.0, 45.0, "the Blue Lady's rudder stops at 35 deg", exclusive_minimum=True)] = 35.0
-    rudder_rate_deg_s: Annotated[float, Range(0.0, 60.0, "steering gear: 11.4 deg/s on the Blue Lady", exclusive_minimum=True)] = 11.4
-    propeller_time_constant_s: Annotated[float, Range(0.0, 60.0, "the propeller spins up in about 1 s", exclusive_minimum=True)] = 1.0
+    rudder_limit_deg: Annotated[float, Range(0.0, 45.0, "the Blue Lady's rudder stops at 35 deg",
+                                             exclusive_minimum=True)] = 35.0
+    rudder_rate_deg_s: Annotated[float, Range(0.0, 60.0, "steering gear: 11.4 deg/s on the Blue Lady",
+                                              exclusive_minimum=True)] = 11.4
+    propeller_time_constant_s: Annotated[float, Range(0.0, 60.0, "the propeller spins up in about 1 s",
+                                                      exclusive_minimum=True)] = 1.0
     propeller_min: Annotated[float, Range(-1000.0, 0.0, "astern propeller units (0: none)")] = -150.0
-    propeller_max: Annotated[float, Range(0.0, 2000.0, "ahead propeller units: 600 is full", exclusive_minimum=True)] = 600.0
+    propeller_max: Annotated[float, Range(0.0, 2000.0, "ahead propeller units: 600 is full",
+                                          exclusive_minimum=True)] = 600.0
     propulsion: PropulsionModel = field(default=BLUE_LADY_PROPULSION)
 
 

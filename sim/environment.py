@@ -68,28 +68,38 @@ class Environment:
     """
     wind_speed_m_s: Annotated[float, Range(0.0, 30.0, "storm force; the model is not sailed in more")] = 0.0
     wind_from_deg: Annotated[float, Range(-360.0, 360.0, "a direction")] = 0.0
-    current_speed_m_s: Annotated[float, Range(0.0, 2.0, "above the model's own top speed it cannot make way")] = 0.0
+    current_speed_m_s: Annotated[float, Range(0.0, 2.0,
+                                              "above the model's own top speed it cannot make way")] = 0.0
     current_to_deg: Annotated[float, Range(-360.0, 360.0, "a direction")] = 0.0
-    frontal_area_m2: Annotated[float, Range(0.0, 50.0, "the model's 2 m² frontal windage, within 25 times")] = 2.0
-    lateral_area_m2: Annotated[float, Range(0.0, 100.0, "the model's 5.5 m² lateral windage, within 20 times")] = 5.5
-    windage_length_m: Annotated[float, Range(0.0, 50.0, "the model is 13.78 m long", exclusive_minimum=True)] = 13.78
+    frontal_area_m2: Annotated[float, Range(0.0, 50.0,
+                                            "the model's 2 m² frontal windage, within 25 times")] = 2.0
+    lateral_area_m2: Annotated[float, Range(0.0, 100.0,
+                                            "the model's 5.5 m² lateral windage, within 20 times")] = 5.5
+    windage_length_m: Annotated[float, Range(0.0, 50.0, "the model is 13.78 m long",
+                                             exclusive_minimum=True)] = 13.78
     c_x: Annotated[float, Range(-5.0, 5.0, "wind force coefficients are of order 1")] = 0.6
     c_y: Annotated[float, Range(-5.0, 5.0, "wind force coefficients are of order 1")] = 0.8
     c_n: Annotated[float, Range(-5.0, 5.0, "wind moment coefficients are of order 0.1")] = 0.1
-    air_density_kg_m3: Annotated[float, Range(0.5, 2.0, "air from hot summer to cold winter", exclusive_minimum=False)] = AIR_DENSITY_KG_M3
+    air_density_kg_m3: Annotated[float, Range(0.5, 2.0, "air from hot summer to cold winter",
+                                              exclusive_minimum=False)] = AIR_DENSITY_KG_M3
     gust_sigma_m_s: Annotated[float, Range(0.0, 50.0, "a standard deviation of a speed")] = 0.0
-    gust_time_constant_s: Annotated[float, Range(0.0, 86400.0, "a time constant", exclusive_minimum=True)] = 15.0
+    gust_time_constant_s: Annotated[float, Range(0.0, 86400.0, "a time constant",
+                                                 exclusive_minimum=True)] = 15.0
     wind_direction_sigma_deg: Annotated[float, Range(0.0, 180.0, "a standard deviation of a direction")] = 0.0
-    wind_direction_time_constant_s: Annotated[float, Range(0.0, 86400.0, "a time constant", exclusive_minimum=True)] = 60.0
+    wind_direction_time_constant_s: Annotated[float, Range(0.0, 86400.0, "a time constant",
+                                                           exclusive_minimum=True)] = 60.0
     current_sigma_m_s: Annotated[float, Range(0.0, 50.0, "a standard deviation of a speed")] = 0.0
-    current_time_constant_s: Annotated[float, Range(0.0, 86400.0, "a time constant", exclusive_minimum=True)] = 300.0
+    current_time_constant_s: Annotated[float, Range(0.0, 86400.0, "a time constant",
+                                                    exclusive_minimum=True)] = 300.0
     wave_sway_sigma_n: Annotated[float, Range(0.0, 1e6, "a standard deviation of a force or moment")] = 0.0
     wave_yaw_sigma_nm: Annotated[float, Range(0.0, 1e6, "a standard deviation of a force or moment")] = 0.0
-    wave_peak_period_s: Annotated[float, Range(0.1, 30.0, "a wave's peak period: from capillary-gravity ripples, 0.1 s, to ocean swell")] = 1.25
+    wave_peak_period_s: Annotated[float, Range(0.1, 30.0, "a wave's peak period: from capillary-gravity "
+                                                          "ripples, 0.1 s, to ocean swell")] = 1.25
     wave_damping_ratio: Annotated[float, Range(0.0, 10.0, "a damping ratio", exclusive_minimum=True)] = 0.1
     drift_sway_sigma_n: Annotated[float, Range(0.0, 1e6, "a standard deviation of a force or moment")] = 0.0
     drift_yaw_sigma_nm: Annotated[float, Range(0.0, 1e6, "a standard deviation of a force or moment")] = 0.0
-    drift_time_constant_s: Annotated[float, Range(0.0, 86400.0, "a time constant", exclusive_minimum=True)] = 60.0
+    drift_time_constant_s: Annotated[float, Range(0.0, 86400.0, "a time constant",
+                                                  exclusive_minimum=True)] = 60.0
     yaw_moment_bias_nm: float = 0.0
 
     def __post_init__(self) -> None:
@@ -105,10 +115,12 @@ class Environment:
 
     @property
     def has_weather(self) -> bool:
-        """True when any random process is on (a sigma > 0): the plant then needs a ``sim.weather.Weather``."""
+        """True when any random process is on (a sigma > 0): the plant then needs a
+        ``sim.weather.Weather``."""
         return any(value > 0.0 for value in (
             self.gust_sigma_m_s, self.wind_direction_sigma_deg, self.current_sigma_m_s,
-            self.wave_sway_sigma_n, self.wave_yaw_sigma_nm, self.drift_sway_sigma_n, self.drift_yaw_sigma_nm)) \
+            self.wave_sway_sigma_n, self.wave_yaw_sigma_nm, self.drift_sway_sigma_n,
+            self.drift_yaw_sigma_nm)) \
             or self.yaw_moment_bias_nm != 0.0
 
     def current_ned_m_s(self) -> tuple[float, float]:

@@ -77,18 +77,21 @@ class DgpsConfig:
     WGS-84 ellipsoid (about 29 m in northern Poland). diff_age_s and diff_station_id fill the GGA
     differential fields. range_rms_m is GST's RMS of the pseudorange residuals.
     """
-    rate_hz: Annotated[float, Range(0.0, 20.0, "GNSS receivers give 1 to 20 fixes/s", exclusive_minimum=True)] = 2.0
+    rate_hz: Annotated[float, Range(0.0, 20.0, "GNSS receivers give 1 to 20 fixes/s",
+                                    exclusive_minimum=True)] = 2.0
     sigma_m: Annotated[float, Range(0.0, 50.0, "DGPS noise: none to a poor GPS")] = 0.5
     latency_s: Annotated[float, Range(0.0, 5.0, "a fix older than 5 s is lost, not late")] = 0.1
     quality: Annotated[int, Range(1, 8, "GGA fix quality of a fix 1..8; outages give 0")] = 2
     num_satellites: Annotated[int, Range(0, 99, "GGA has two digits of satellites")] = 9
     hdop: Annotated[float, Range(0.0, 99.9, "GGA HDOP field")] = 0.9
     talker: str = "GP"
-    outages: Annotated[tuple[tuple[float, float], ...], Range(0.0, 86400.0, "outage start and end times in s within a day")] = ()
+    outages: Annotated[tuple[tuple[float, float], ...],
+                       Range(0.0, 86400.0, "outage start and end times in s within a day")] = ()
     sigma_velocity_m_s: Annotated[float, Range(0.0, 5.0, "velocity noise of a model boat's receiver")] = 0.05
     sigma_altitude_m: Annotated[float, Range(0.0, 100.0, "altitude noise")] = 1.0
     altitude_m: Annotated[float, Range(-500.0, 9000.0, "a lake between the Dead Sea and Everest")] = 100.0
-    geoid_separation_m: Annotated[float, Range(-120.0, 120.0, "the Earth's geoid lies within 110 m of WGS84")] = 29.0
+    geoid_separation_m: Annotated[float, Range(-120.0, 120.0,
+                                               "the Earth's geoid lies within 110 m of WGS84")] = 29.0
     diff_age_s: Annotated[float, Range(0.0, 999.0, "GGA age of differential corrections")] = 1.0
     diff_station_id: Annotated[int, Range(0, 1023, "GGA differential station ID 0000-1023")] = 0
     range_rms_m: Annotated[float, Range(0.0, 100.0, "GST RMS of the pseudorange residuals")] = 1.0
@@ -111,14 +114,16 @@ class GyroConfig:
     gyrocompass set up for a THS-aware gateway and an older chart plotter on one line would send);
     rate of turn (ROT) at rot_rate_hz with 1-σ rot_sigma_deg_s (sent in °/min, + to starboard).
     hdt_every = 1 sends HDT with every sample, 0 never."""
-    rate_hz: Annotated[float, Range(0.0, 100.0, "gyrocompasses send HDT/THS at 1 to 100 Hz", exclusive_minimum=True)] = 10.0
+    rate_hz: Annotated[float, Range(0.0, 100.0, "gyrocompasses send HDT/THS at 1 to 100 Hz",
+                                    exclusive_minimum=True)] = 10.0
     hdt_every: Annotated[int, Range(0, 1000, "one HDT per this many THS (0: none)")] = 10
     sigma_deg: Annotated[float, Range(0.0, 10.0, "heading noise of a gyrocompass")] = 0.1
     talker: str = "HE"
     rot_rate_hz: Annotated[float, Range(0.0, 100.0, "ROT sentences per second", exclusive_minimum=True)] = 5.0
     rot_sigma_deg_s: Annotated[float, Range(0.0, 10.0, "rate-of-turn noise")] = 0.02
     latency_s: Annotated[float, Range(0.0, 5.0, "a heading older than 5 s is lost, not late")] = 0.02
-    outages: Annotated[tuple[tuple[float, float], ...], Range(0.0, 86400.0, "outage start and end times in s within a day")] = ()
+    outages: Annotated[tuple[tuple[float, float], ...],
+                       Range(0.0, 86400.0, "outage start and end times in s within a day")] = ()
 
     def __post_init__(self) -> None:
         if self.rate_hz <= 0.0 or self.rot_rate_hz <= 0.0 or self.latency_s < 0.0:
@@ -307,7 +312,8 @@ class DgpsSim:
                                                    truth.east_m + east_err_m)
         lat_deg, lon_deg = _on_dmm_grid(lat_deg), _on_dmm_grid(lon_deg)
         course_rad = math.radians(truth.course_over_ground_deg)
-        north_vel_err, east_vel_err = noise.normal(cfg.sigma_velocity_m_s), noise.normal(cfg.sigma_velocity_m_s)
+        north_vel_err, east_vel_err = (noise.normal(cfg.sigma_velocity_m_s),
+                                       noise.normal(cfg.sigma_velocity_m_s))
         velocity_north_m_s = truth.speed_over_ground_m_s * math.cos(course_rad) + north_vel_err
         velocity_east_m_s = truth.speed_over_ground_m_s * math.sin(course_rad) + east_vel_err
         speed_kn = math.hypot(velocity_north_m_s, velocity_east_m_s) / KNOT_M_S

@@ -58,7 +58,8 @@ from sim.environment import Environment
 
 GRAVITY_M_S2 = 9.81
 _NOISE_BLOCK = 4096  # normal draws fetched at once (one generator call per block keeps the step cheap)
-_CHANNELS = 10       # gust, direction, current N, current E, wave sway (2), wave yaw (2), drift sway, drift yaw
+_CHANNELS = 10       # gust, direction, current N, current E, wave sway (2), wave yaw (2),
+                     # drift sway, drift yaw
 
 
 def fetch_limited_sea(wind_m_s: float, fetch_m: float) -> tuple[float, float]:
@@ -199,7 +200,8 @@ class Weather:
     def _sample(self, wave_sway_n: float, wave_yaw_nm: float) -> WeatherSample:
         env = self.environment
         return WeatherSample(
-            wind_speed_m_s=max(0.0, env.wind_speed_m_s + self._gust.value) if env.wind_speed_m_s > 0.0 else 0.0,
+            wind_speed_m_s=(max(0.0, env.wind_speed_m_s + self._gust.value) if env.wind_speed_m_s > 0.0
+                            else 0.0),
             wind_from_deg=env.wind_from_deg + self._direction.value,
             current_north_m_s=self._mean_north + self._current_north.value,
             current_east_m_s=self._mean_east + self._current_east.value,

@@ -139,9 +139,10 @@ class LiveClient:
 
     def _on_status(self, message: dict) -> None:
         """Keep the server's status; subscribe again, a moment later, to a channel it refused as
-        unknown although it had advertised it. foxglove-sdk 0.30 sends a new channel's advertisement before it adds
-        the channel to the client's table, so a subscription that comes back quickly enough is
-        refused ("Unknown channel ID: N") and, without this, that topic stays empty for good."""
+        unknown although it had advertised it. foxglove-sdk 0.30 sends a new channel's
+        advertisement before it adds the channel to the client's table, so a subscription that
+        comes back quickly enough is refused ("Unknown channel ID: N") and, without this, that
+        topic stays empty for good."""
         self.received.statuses.append(message)
         refused = UNKNOWN_CHANNEL.search(str(message.get("message", "")))
         if refused is None:

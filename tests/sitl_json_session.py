@@ -1,8 +1,10 @@
 """ArduPilot Rover SITL sailing the Blue Lady plant over the JSON backend (for tests/test_sitl_json.py
 and tests/bench/bench_sitl_json.py).
 
-    ARDUPILOT_SITL=/path/to/ardurover python tests/sitl_json_session.py step OUT.json [--speedup S] [--rate HZ]
-    ARDUPILOT_SITL=/path/to/ardurover python tests/sitl_json_session.py pace OUT.json [--speedup S] [--rate HZ] [--sitl-seconds T]
+    ARDUPILOT_SITL=/path/to/ardurover python tests/sitl_json_session.py step OUT.json
+        [--speedup S] [--rate HZ]
+    ARDUPILOT_SITL=/path/to/ardurover python tests/sitl_json_session.py pace OUT.json
+        [--speedup S] [--rate HZ] [--sitl-seconds T]
     ARDUPILOT_SITL=/path/to/ardurover python tests/sitl_json_session.py orphan SCRATCH_DIR
 
 The process first moves into a network namespace of its own (sim.sitl.firmware
@@ -49,7 +51,8 @@ from sim.sitl.protocol import ardupilot_position_m, instance_ports  # noqa: E402
 from sim.sitl.server import PhysicsServer, bind_free_instance  # noqa: E402
 
 HOME = (53.5960, 19.5630, 0.0, 0.0)          # silm-lake's origin
-START_NORTH_M, START_EAST_M = 300.0, 400.0   # away from home: LocalFrame and SITL's scaling differ by 0.9 m here
+START_NORTH_M, START_EAST_M = 300.0, 400.0   # away from home: LocalFrame and SITL's scaling
+                                             # differ by 0.9 m here
 THROTTLE_US, STEER_US = 1685, 1900            # ~33 % ahead (f(0.5) = 230.8 of 700); 79 % to starboard
 APPROACH_S, STEP_S = 20.0, 40.0               # SITL (= plant) seconds
 EKF_WAIT_S, ARM_WAIT_S, PHASE_WAIT_S = 900.0, 300.0, 900.0   # wall-clock bounds, generous
@@ -151,9 +154,11 @@ def start_session(scratch: Path, speedup: float, rate_hz: int | None):
     binary = firmware_path()
     parameters = read_parameter_files([BLUE_LADY_PARM])
     frame = LocalFrame(HOME[0], HOME[1])
-    physics = LockstepPhysics(lambda: BlueLadyPlant(initial=PlantState(north_m=START_NORTH_M, east_m=START_EAST_M)),
+    physics = LockstepPhysics(lambda: BlueLadyPlant(initial=PlantState(north_m=START_NORTH_M,
+                                                                       east_m=START_EAST_M)),
                               ServoOutputs.from_parameters(parameters),
-                              position_for_sitl=lambda north_m, east_m: ardupilot_position_m(frame, north_m, east_m))
+                              position_for_sitl=lambda north_m, east_m: ardupilot_position_m(
+                                  frame, north_m, east_m))
     if not HOST_NETWORK and enter_private_network():
         instance, server = 0, PhysicsServer(physics, port=instance_ports(0)[1])
     else:

@@ -56,7 +56,8 @@ def test_every_alarm_name_is_one_kind_of_the_matrix_and_every_link_alarm_is_obse
 
 def test_a_name_is_a_plain_string_in_text_and_in_the_log():
     assert f"alarm.{Alarm.ACTUATOR_DISARMED}" == "alarm.actuator.disarmed"
-    assert Alarm.ACTUATOR_DISARMED == "actuator.disarmed" and {"actuator.disarmed": 1}[Alarm.ACTUATOR_DISARMED]
+    assert (Alarm.ACTUATOR_DISARMED == "actuator.disarmed"
+            and {"actuator.disarmed": 1}[Alarm.ACTUATOR_DISARMED])
     record = observation_event(1.5, Alarm.ACTUATOR_DISARMED, DISARMED_CAUSE)
     assert type(record.message["name"]) is str
     assert json.loads(encode_message(record.message)) == {

@@ -372,6 +372,7 @@ def test_bad_failsafe_values_are_refused_with_their_field(tmp_path, text, field)
 
 def test_failsafe_settings_load_from_the_mission(tmp_path):
     path = tmp_path / "m.toml"
-    path.write_text(load_mission().source_text + "\n[failsafe]\nheading_timeout_s = 0.2\nacknowledge = true\n")
+    path.write_text(load_mission().source_text
+                    + "\n[failsafe]\nheading_timeout_s = 0.2\nacknowledge = true\n")
     settings = load_mission(path).failsafe
     assert settings == dataclasses.replace(FailsafeSettings(), heading_timeout_s=0.2, acknowledge=True)

@@ -90,14 +90,18 @@ set_speed_m_s = [0.6]
 
 
 @pytest.mark.parametrize("body, expected", [
-    ('[axes]\n"sim.enviroment.wind_speed_m_s" = [4.0]\n', 'axes.sim.enviroment.wind_speed_m_s: sim.enviroment is not a mission field'),
-    ('[axes]\ncontroller = ["lqg"]\n"sim.seed" = []\n', "axes.sim.seed: is empty: the product of the axes has no case"),
+    ('[axes]\n"sim.enviroment.wind_speed_m_s" = [4.0]\n',
+     'axes.sim.enviroment.wind_speed_m_s: sim.enviroment is not a mission field'),
+    ('[axes]\ncontroller = ["lqg"]\n"sim.seed" = []\n',
+     "axes.sim.seed: is empty: the product of the axes has no case"),
     ('', "axes: no cases"),
     ('[axes]\n"sim.seed" = [1, -2]\n', "axes.sim.seed: mission field sim.seed: must be >= 0, got -2"),
-    ('[axes]\ncontroller = ["lqg", "mpc"]\n', "axes.controller: mission field mission.controller: must be one of lqg, pdpi"),
+    ('[axes]\ncontroller = ["lqg", "mpc"]\n',
+     "axes.controller: mission field mission.controller: must be one of lqg, pdpi"),
     ('[axes]\nfaults = ["f.toml"]\n', "axes.faults: no fault file"),
     ('[axes]\nfaults = [3]\n', "axes.faults: must be a fault file's path"),
-    ('[axes]\n"mission.controller.x" = [1]\n', "axes.mission.controller.x: mission.controller is a value, not a table"),
+    ('[axes]\n"mission.controller.x" = [1]\n',
+     "axes.mission.controller.x: mission.controller is a value, not a table"),
     ('[[case]]\nseed = 1\n[axes]\nseed = 2\n', "axes.seed: must be an array of values"),
     ('speed = 3\n[axes]\nseed = [2]\n', "speed: unknown field"),
 ])

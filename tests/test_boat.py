@@ -3,9 +3,10 @@ vehicle as the actuator board, no mocks.
 
 One 30 s `hil run --sim` subprocess sails a 60 m leg in the background (the session's, shared with
 tests/test_viewers.py, which watches its live view: tests/shared_sail.py; started when the module
-starts, if test_viewers.py has not started it); the unplug test (in-process) and the SIGTERM test (a second subprocess) run meanwhile, and
-the tests that read the 30 s run's logs wait for it. Every wait has a deadline; nothing asserts how
-fast anything ran, only what the logs hold, so a loaded machine makes the file slower, not red.
+starts, if test_viewers.py has not started it); the unplug test (in-process) and the SIGTERM test
+(a second subprocess) run meanwhile, and the tests that read the 30 s run's logs wait for it. Every
+wait has a deadline; nothing asserts how fast anything ran, only what the logs hold, so a loaded
+machine makes the file slower, not red.
 """
 from __future__ import annotations
 

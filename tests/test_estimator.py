@@ -81,8 +81,8 @@ def sail_turn(estimator, seed: int):
         north, east, psi = turn_truth(t)
         estimator.predict(t)
         if k % per_fix == 0:
-            estimator.update_position(t, north + DGPS_SIGMA_M * rng.normal(), east + DGPS_SIGMA_M * rng.normal(),
-                                      DGPS_SIGMA_M, DGPS_SIGMA_M)
+            estimator.update_position(t, north + DGPS_SIGMA_M * rng.normal(),
+                                      east + DGPS_SIGMA_M * rng.normal(), DGPS_SIGMA_M, DGPS_SIGMA_M)
         estimator.update_heading(t, wrap_deg(psi + GYRO_SIGMA_DEG * rng.normal()))
         est = estimator.estimate()
         if t < WARM_UP_S:
@@ -104,7 +104,8 @@ def check_turn(estimator, position_gain, heading_gain, seed: int) -> None:
     v_bias_expected = bias[1]
     u_bias_expected = -bias[1] * V / U  # longitudinal acceleration −r v
     rate_sd = math.sqrt(cov[1, 1])
-    assert np.mean(uv_err[:, 1]) == pytest.approx(v_bias_expected, abs=0.25 * rate_sd + 0.1 * abs(v_bias_expected))
+    assert np.mean(uv_err[:, 1]) == pytest.approx(v_bias_expected,
+                                                  abs=0.25 * rate_sd + 0.1 * abs(v_bias_expected))
     assert np.mean(uv_err[:, 0]) == pytest.approx(u_bias_expected, abs=0.25 * rate_sd)
     for column in (0, 1):
         sd = np.std(uv_err[:, column])

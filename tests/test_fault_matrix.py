@@ -136,7 +136,8 @@ def test_dgps_dropout_dead_reckons(tmp_path):
     estimate, truth = run.topic("/estimate"), run.topic("/sim/truth")
     at = (estimate["t_s"] > alarm) & (estimate["t_s"] < 80.0)
     k = np.searchsorted(truth["t_s"], estimate["t_s"][at] - 1e-6)
-    assert np.max(np.hypot(estimate["x_m"][at] - truth["x_m"][k], estimate["y_m"][at] - truth["y_m"][k])) < 5.0
+    assert np.max(np.hypot(estimate["x_m"][at] - truth["x_m"][k],
+                           estimate["y_m"][at] - truth["y_m"][k])) < 5.0
     assert first(run, "failsafe.normal", 80.0) - 80.0 <= 1.5
 
 
@@ -261,7 +262,8 @@ def test_a_bad_fault_file_is_one_line_and_status_2(tmp_path):
     out = subprocess.run([sys.executable, "-m", "hil.cli", "sim", "--faults", str(faults)],
                          capture_output=True, text=True)
     assert out.returncode == 2
-    assert out.stderr.strip().splitlines() == [f"hil: error: {faults}: fault[0].deg: must be <= 35.0, got 40.0"]
+    assert out.stderr.strip().splitlines() == [
+        f"hil: error: {faults}: fault[0].deg: must be <= 35.0, got 40.0"]
     faults.write_text('[[fault]]\nkind = "gyro_dropout"\nstart_s = 1.0\nduration_s = 2.0\ndeg = 4.0\n')
     out = subprocess.run([sys.executable, "-m", "hil.cli", "sim", "--faults", str(faults)],
                          capture_output=True, text=True)

@@ -1,4 +1,5 @@
-"""Waypoint guidance (hil/core/guidance.py): route validation, eq. 4 course, eq. 5 switching, cross-track sign."""
+"""Waypoint guidance (hil/core/guidance.py): route validation, eq. 4 course, eq. 5 switching,
+cross-track sign."""
 from __future__ import annotations
 
 import math
@@ -19,7 +20,8 @@ SQUARE = Route(waypoints_m=((0.0, 0.0), (100.0, 0.0), (100.0, 100.0)), acceptanc
     (dict(waypoints_m=((0, 0), (10, 0)), acceptance_radii_m=(1.0, 0.0), leg_speeds_m_s=(0.8,)), "radius"),
     (dict(waypoints_m=((0, 0), (10, 0)), acceptance_radii_m=(1.0, -2.0), leg_speeds_m_s=(0.8,)), "radius"),
     (dict(waypoints_m=((0, 0), (10, 0)), acceptance_radii_m=(1.0,), leg_speeds_m_s=(0.8,)), "one acceptance"),
-    (dict(waypoints_m=((0, 0), (10, 0)), acceptance_radii_m=(1.0, 1.0), leg_speeds_m_s=(0.8, 0.8)), "one speed"),
+    (dict(waypoints_m=((0, 0), (10, 0)), acceptance_radii_m=(1.0, 1.0),
+          leg_speeds_m_s=(0.8, 0.8)), "one speed"),
     (dict(waypoints_m=((0, 0), (10, 0), (10, 0)), acceptance_radii_m=(1.0, 1.0, 1.0),
           leg_speeds_m_s=(0.8, 0.8)), "zero length"),
     (dict(waypoints_m=((0, 0), (10, 0)), acceptance_radii_m=(1.0, 1.0), leg_speeds_m_s=(-0.1,)), "speed"),
@@ -132,6 +134,7 @@ def test_cross_track_literal_cases(end, course, point, cross) -> None:
 
 
 def test_distance_to_waypoint() -> None:
-    route = Route(waypoints_m=((0.0, 0.0), (30.0, 40.0)), acceptance_radii_m=(1.0, 1.0), leg_speeds_m_s=(0.8,))
+    route = Route(waypoints_m=((0.0, 0.0), (30.0, 40.0)), acceptance_radii_m=(1.0, 1.0),
+                  leg_speeds_m_s=(0.8,))
     assert WaypointGuidance(route).update(0.0, 0.0).distance_to_waypoint_m == pytest.approx(50.0)
     assert WaypointGuidance(route).update(33.0, 44.0).distance_to_waypoint_m == pytest.approx(5.0)

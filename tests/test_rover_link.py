@@ -1,10 +1,11 @@
 """Issue 11: the actuator link against the ArduPilot-Rover-like stand-in, over real loopback sockets.
 
-What Rover 4.7.0-dev SITL showed (tabled in the README, measured by tests/bench/sitl_rover.py), checked here with the stand-in that now
-behaves the same way: feedback asked for, disarm/mode alarms, COMMAND_ACK refusals, the dead zone,
-shutdown with release, link-lost and stale feedback on their own timers, no NaN in the log, signing,
-a forged second vehicle, a noise burst, binding. Waits are bounded polls (tests/support.py); the time
-bounds asserted are the issue's, with the 1 Hz heartbeat well inside them.
+What Rover 4.7.0-dev SITL showed (tabled in the README, measured by tests/bench/sitl_rover.py),
+checked here with the stand-in that now behaves the same way: feedback asked for, disarm/mode
+alarms, COMMAND_ACK refusals, the dead zone, shutdown with release, link-lost and stale feedback on
+their own timers, no NaN in the log, signing, a forged second vehicle, a noise burst, binding. Waits
+are bounded polls (tests/support.py); the time bounds asserted are the issue's, with the 1 Hz
+heartbeat well inside them.
 """
 from __future__ import annotations
 

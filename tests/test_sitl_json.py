@@ -173,7 +173,8 @@ def test_parameters_without_a_steering_output_or_with_a_bad_line_are_refused():
 def test_the_rc_inputs_of_the_parameter_file_are_the_gateways_command_calibration():
     calibration = blue_lady_outputs().calibration
     assert (calibration.rudder.channel, calibration.rudder.dead_zone_us) == (1, 30)
-    assert (calibration.throttle.channel, calibration.throttle.min_us, calibration.throttle.max_us) == (3, 1000, 2000)
+    assert (calibration.throttle.channel, calibration.throttle.min_us,
+            calibration.throttle.max_us) == (3, 1000, 2000)
     parameters = read_parameter_files([BLUE_LADY_PARM])
     assert parameters["WP_PIVOT_ANGLE"] == 0 and parameters["FRAME_CLASS"] == 2
 
@@ -256,7 +257,8 @@ def test_the_physics_tells_sitl_the_mapped_position_and_keeps_the_truth():
                               blue_lady_outputs(), position_for_sitl=lambda n, e: (2 * n, 3 * e))
     physics.answer(packet_of(1500, 1500))
     assert physics.latest.state.position_ned_m[:2] == pytest.approx((20.0, 60.0), abs=1e-3)
-    assert (physics.latest.truth.north_m, physics.latest.truth.east_m) == pytest.approx((10.0, 20.0), abs=1e-3)
+    assert (physics.latest.truth.north_m,
+            physics.latest.truth.east_m) == pytest.approx((10.0, 20.0), abs=1e-3)
 
 
 # -- lockstep ----------------------------------------------------------------------------------
@@ -403,7 +405,8 @@ def test_stop_escalates_to_sigkill_when_sigterm_is_ignored(tmp_path):
     sitl = SitlProcess(SitlConfig(stubborn_binary(tmp_path), rate_hz=100), tmp_path / "run", term_wait_s=0.5)
     sitl.start()
     # once it runs sleep, the shell has set its trap: SIGTERM is ignored from then on
-    wait_until(lambda: b"sleep" in Path(f"/proc/{sitl.pid}/cmdline").read_bytes(), "the stand-in ignoring SIGTERM")
+    wait_until(lambda: b"sleep" in Path(f"/proc/{sitl.pid}/cmdline").read_bytes(),
+               "the stand-in ignoring SIGTERM")
     assert (tmp_path / "run" / "run-overrides.parm").read_text() == "SIM_RATE_HZ 100\n"
     assert sitl.stop() == -signal.SIGKILL
     assert not sitl.running()
@@ -429,8 +432,8 @@ def kill_parent_and_wait_for_no_child(parent: subprocess.Popen, scratch: Path, b
 
 def test_a_parent_killed_with_sigkill_leaves_no_child(tmp_path):
     scratch = tmp_path / "run"
-    parent = subprocess.Popen([sys.executable, "-c", ORPHAN_PARENT, str(stubborn_binary(tmp_path)), str(scratch)],
-                              stdout=subprocess.PIPE, text=True)
+    parent = subprocess.Popen([sys.executable, "-c", ORPHAN_PARENT, str(stubborn_binary(tmp_path)),
+                               str(scratch)], stdout=subprocess.PIPE, text=True)
     kill_parent_and_wait_for_no_child(parent, scratch, 60.0)
 
 
@@ -449,8 +452,9 @@ finally:
 
 def test_ctrl_c_reaches_the_parent_only_and_its_stop_ends_the_child(tmp_path):
     scratch = tmp_path / "run"
-    parent = subprocess.Popen([sys.executable, "-c", CTRL_C_PARENT, str(stubborn_binary(tmp_path)), str(scratch)],
-                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, start_new_session=True)
+    parent = subprocess.Popen([sys.executable, "-c", CTRL_C_PARENT, str(stubborn_binary(tmp_path)),
+                               str(scratch)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                              start_new_session=True)
     child = int(parent.stdout.readline())
     wait_until(lambda: b"sleep" in Path(f"/proc/{child}/cmdline").read_bytes(), "the child ignoring SIGTERM")
     assert os.getsid(child) == child != os.getsid(parent.pid)     # a session of its own: not in the group
@@ -487,13 +491,15 @@ def test_a_killed_session_leaves_no_ardurover(tmp_path):
     parent = subprocess.Popen([sys.executable, str(SESSION), "orphan", str(scratch)], stdout=subprocess.PIPE,
                               text=True, env=dict(os.environ, PYTHONPATH=str(SESSION.parents[1])))
     kill_parent_and_wait_for_no_child(parent, scratch, 120.0)
-    assert "ardurover" not in " ".join(Path(f"/proc/{pid}/cmdline").read_text() for pid in processes_in(scratch))
+    assert "ardurover" not in " ".join(Path(f"/proc/{pid}/cmdline").read_text()
+                                       for pid in processes_in(scratch))
 
 
 @pytest.fixture(scope="module")
 def rudder_step(tmp_path_factory) -> dict:
     out = tmp_path_factory.mktemp("sitl-json") / "step.json"
-    done = subprocess.run([sys.executable, str(SESSION), "step", str(out), "--speedup", "10", "--rate", "400"],
+    done = subprocess.run([sys.executable, str(SESSION), "step", str(out), "--speedup", "10",
+                           "--rate", "400"],
                           env=dict(os.environ, PYTHONPATH=str(SESSION.parents[1])), capture_output=True,
                           text=True, timeout=2400)
     assert done.returncode == 0, done.stderr[-3000:]

@@ -90,7 +90,8 @@ def test_estimator_converges_from_20_m_and_20_deg_on_the_simulated_boat():
     assert np.max(late[:, 0]) < 1.0, np.max(late[:, 0])
     assert np.max(late[:, 1]) < 0.5, np.max(late[:, 1])
     # velocities: the model is linear, the boat is not (speed loss in the S, |v| and |r| damping)
-    assert np.max(late[:, 2]) < 0.06 and np.max(late[:, 3]) < 0.04 and np.max(late[:, 4]) < 0.05, late.max(axis=0)
+    assert (np.max(late[:, 2]) < 0.06 and np.max(late[:, 3]) < 0.04
+            and np.max(late[:, 4]) < 0.05), late.max(axis=0)
     assert np.mean(late[:, 3]) < 0.02, np.mean(late[:, 3])
 
 
@@ -102,7 +103,8 @@ def test_path_arcs_are_tangent_and_inside_the_circles():
     assert len(lines) == mission.route.legs_total and len(arcs) == mission.route.legs_total - 1
     for k, arc in enumerate(arcs, start=1):
         for point in (arc.start, arc.end):
-            assert math.hypot(point[0] - arc.centre[0], point[1] - arc.centre[1]) == pytest.approx(arc.radius_m)
+            assert math.hypot(point[0] - arc.centre[0],
+                              point[1] - arc.centre[1]) == pytest.approx(arc.radius_m)
         waypoint = mission.route.waypoints_m[k]
         closest = abs(math.hypot(waypoint[0] - arc.centre[0], waypoint[1] - arc.centre[1]) - arc.radius_m)
         assert closest < mission.route.acceptance_radii_m[k]
@@ -111,7 +113,8 @@ def test_path_arcs_are_tangent_and_inside_the_circles():
     mid_course = math.radians(mission.route.leg_course_deg(0) + 0.5 * wrap_deg(
         mission.route.leg_course_deg(1) - mission.route.leg_course_deg(0)))
     bearing = mid_course - math.pi / 2 * arc.direction
-    point = (arc.centre[0] + arc.radius_m * math.cos(bearing), arc.centre[1] + arc.radius_m * math.sin(bearing))
+    point = (arc.centre[0] + arc.radius_m * math.cos(bearing),
+             arc.centre[1] + arc.radius_m * math.sin(bearing))
     path.index = path.segments.index(arc)
     located = path.locate(*point)
     assert located.cross_track_m == pytest.approx(0.0, abs=1e-9)

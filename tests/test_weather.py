@@ -126,7 +126,8 @@ def test_the_wave_filter_keeps_its_variance_across_its_ranges(peak_period_s, dam
     phi, factor = wave._discrete(step_s)
     assert np.all(np.isfinite(phi)) and np.all(np.isfinite(factor))
     stationary = np.diag([1.0 / wave.omega ** 2, 1.0])
-    assert phi @ stationary @ phi.T + factor @ factor.T == pytest.approx(stationary, abs=1e-12 * stationary.max())
+    assert phi @ stationary @ phi.T + factor @ factor.T == pytest.approx(stationary,
+                                                                         abs=1e-12 * stationary.max())
 
 
 @pytest.mark.parametrize("period", ["5e-324", "0.05", "31.0"])

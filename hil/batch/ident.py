@@ -163,7 +163,8 @@ def format_batch(out: dict[str, Any]) -> str:
     if pooled.get("error"):
         lines.append(f"pooled: {pooled['error']}")
     else:
-        lines.append(f"{'pooled (' + str(pooled['windows']) + ' windows, ' + str(pooled['sources']) + ' sources)':58}"
+        label = f"pooled ({pooled['windows']} windows, {pooled['sources']} sources)"
+        lines.append(f"{label:58}"
                      + "".join(f"{pooled[n]:11.5g}{interval(pooled, n):>22}" for n in names)
                      + f"{pooled['fit_percent']:8.2f}")
     return "\n".join(lines)

@@ -1,6 +1,6 @@
 """Devices files (TOML): where the boat's DGPS, gyrocompass and actuator board are, how they speak,
-and how actuator values map to PWM. docs/hil.md documents every field; hil/config/missions/boat.devices.example.toml
-is a commented example.
+and how actuator values map to PWM. docs/hil.md documents every field;
+hil/config/missions/boat.devices.example.toml is a commented example.
 
 ::
 

@@ -12,7 +12,8 @@ from sim.blue_lady import BLUE_LADY, HullParameters
 from sim.linearize import derivatives_from_hull, sway_yaw_matrices
 
 
-def steering_model(actuators: ActuatorConfig = ActuatorConfig(), hull: HullParameters = BLUE_LADY) -> SteeringModel:
+def steering_model(actuators: ActuatorConfig = ActuatorConfig(),
+                   hull: HullParameters = BLUE_LADY) -> SteeringModel:
     """The sway–yaw model of this hull and rudder, per unit speed (see SteeringModel)."""
     derivatives = derivatives_from_hull(hull, 1.0, actuators.propulsion)
     a1, b1 = sway_yaw_matrices(derivatives, hull, 1.0)

@@ -263,8 +263,8 @@ class FailsafeSettings:
         found = []
         for name in ("dgps_timeout_s", "dead_reckoning_max_s", "heading_timeout_s", "frozen_heading_s",
                      "actuator_timeout_s", "rudder_tolerance_deg", "rudder_mismatch_s",
-                     "steering_rate_deg_s", "cross_track_limit_m", "cross_track_s", "course_difference_limit_deg",
-                     "course_difference_s", "log_stall_s"):
+                     "steering_rate_deg_s", "cross_track_limit_m", "cross_track_s",
+                     "course_difference_limit_deg", "course_difference_s", "log_stall_s"):
             if not getattr(self, name) > 0.0:
                 found.append(f"{name}: must be > 0, got {getattr(self, name)}")
         for name in ("frozen_rate_deg_s", "disk_min_free_mb", "slow_speed_m_s"):

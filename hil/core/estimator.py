@@ -334,8 +334,10 @@ class FilterpyKalman:
 
     def position_noise(self, sigma_north_m: float | None, sigma_east_m: float | None) -> np.ndarray:
         """R of a fix: the GST sigmas when given (each falls back to the default on its own)."""
-        sn = sigma_north_m if sigma_north_m is not None and sigma_north_m > 0.0 else self.default_position_sigma_m
-        se = sigma_east_m if sigma_east_m is not None and sigma_east_m > 0.0 else self.default_position_sigma_m
+        sn = (sigma_north_m if sigma_north_m is not None and sigma_north_m > 0.0
+              else self.default_position_sigma_m)
+        se = (sigma_east_m if sigma_east_m is not None and sigma_east_m > 0.0
+              else self.default_position_sigma_m)
         return np.diag([sn * sn, se * se])
 
     def update_position(self, t_s: float, north_m: float, east_m: float,

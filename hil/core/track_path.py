@@ -109,7 +109,8 @@ class TrackPath:
 
     def locate(self, north_m: float, east_m: float) -> PathPoint:
         """The path at the boat's position; moves on to the next segment once this one is passed."""
-        if self.index + 1 < len(self.segments) and self._passed_end(self.segments[self.index], north_m, east_m):
+        if self.index + 1 < len(self.segments) and self._passed_end(self.segments[self.index],
+                                                                    north_m, east_m):
             self.index += 1
         seg = self.segments[self.index]
         if not seg.is_arc:

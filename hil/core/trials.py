@@ -45,14 +45,17 @@ class TrialSettings:
     duration_s; IMO's 10/10 needs 2 for both overshoots). ``turn_heading_change_deg``: heading
     change (deg) that ends a turning circle."""
     kind: str = "zigzag"
-    amplitude_deg: Annotated[float, Range(0.0, 35.0, "a rudder angle the steering gear reaches", exclusive_minimum=True)] = 10.0
+    amplitude_deg: Annotated[float, Range(0.0, 35.0, "a rudder angle the steering gear reaches",
+                                          exclusive_minimum=True)] = 10.0
     switch_heading_deg: Annotated[float, Range(0.0, 180.0, "heading change that reverses the rudder")] = 0.0
-    approach_speed_m_s: Annotated[float, Range(0.0, 2.0, "the model sails at most about 1.2 m/s", exclusive_minimum=True)] = 0.5
+    approach_speed_m_s: Annotated[float, Range(0.0, 2.0, "the model sails at most about 1.2 m/s",
+                                               exclusive_minimum=True)] = 0.5
     first_to_starboard: bool = True
     approach_s: Annotated[float, Range(0.0, 3600.0, "steady approach before the manoeuvre")] = 30.0
     duration_s: Annotated[float, Range(0.0, 86400.0, "a trial within a day", exclusive_minimum=True)] = 600.0
     reversals: Annotated[int, Range(0, 1000, "rudder reversals of a zig-zag (0: until the duration)")] = 0
-    turn_heading_change_deg: Annotated[float, Range(0.0, 3600.0, "a turning circle of up to ten turns", exclusive_minimum=True)] = 540.0
+    turn_heading_change_deg: Annotated[float, Range(0.0, 3600.0, "a turning circle of up to ten turns",
+                                                    exclusive_minimum=True)] = 540.0
 
     def problems(self) -> list[str]:
         """What is out of range, one text per field ("field: reason"); empty when the settings are

@@ -69,8 +69,9 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     "/sim/truth/pose": FRAME_TRANSFORM,
     "/route": GEOJSON,
     # every MAVLink message of the actuator link, as pymavlink's to_dict() (fields vary by type;
-    # "mavpackettype" names it): bytes as hex, NaN/inf as null: an open object schema. Kept for existing readers; the same messages
-    # are on /mavlink/in/<TYPE> and /mavlink/out/<TYPE>, with a schema per type (MAVLINK_PREFIXES)
+    # "mavpackettype" names it): bytes as hex, NaN/inf as null: an open object schema. Kept for
+    # existing readers; the same messages are on /mavlink/in/<TYPE> and /mavlink/out/<TYPE>, with a
+    # schema per type (MAVLINK_PREFIXES)
     "/mavlink/in": {"title": "hil.MavlinkMessage", "type": "object",
                     "properties": {"mavpackettype": STRING}, "required": ["mavpackettype"]},
     "/mavlink/out": {"title": "hil.MavlinkMessage", "type": "object",

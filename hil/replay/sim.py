@@ -384,8 +384,8 @@ def replay_sim(signals: RecordedSignals, out_path: str | Path, loop: str = "open
     """Re-simulate the recorded run (see the module docstring) and compare it with the recording.
 
     mission: the configuration to use (default the recorded one): its controller and gains in
-    closed loop, its [sim] plant settings (wind, current, actuators, plant step) in either loop. nomoto: the Nomoto model for plant="nomoto"
-    (default: the simulator's linearization)."""
+    closed loop, its [sim] plant settings (wind, current, actuators, plant step) in either loop.
+    nomoto: the Nomoto model for plant="nomoto" (default: the simulator's linearization)."""
     if loop not in LOOPS:
         raise ValueError(f"loop must be one of {LOOPS}, got {loop!r}")
     if plant not in PLANTS:

@@ -31,8 +31,8 @@ to spare, so a 5 Hz DGPS on a 4 800 Bd line is refused; the stand-ins' own ptys 
 
 Actuators: a ``sim.standins.vehicle.StandinVehicle`` with ArduPilot Rover's behaviour (MAVLink 2,
 MAV_TYPE_SURFACE_BOAT, 1 Hz feedback until asked, RC dead zone, 3 s override timeout), armed in
-MANUAL at start as an operator would, whose on_command sets the plant's command and whose feedback is the plant's actual rudder
-and propeller.
+MANUAL at start as an operator would, whose on_command sets the plant's command and whose feedback
+is the plant's actual rudder and propeller.
 
 Mirroring a devices file (:func:`plan_from_devices`): the stand-ins serve exactly what the gateway
 opens. A device path ``P?baud=B`` becomes a pty with a symlink at P (never over a file that is not a
@@ -44,9 +44,10 @@ Faults (optional, hil/run/faults.py): the sentences pass the injector's sentence
 writer (a delayed one leaves at the first tick at or after its new time); ``actuator_link_down``
 cuts the vehicle's cable (StandinVehicle.silent) and ``rudder_stuck`` replaces the rudder command.
 
-Truth log (optional MCAP): ``/sim/truth`` and the actual ``/actuators/state`` at every tick (50 Hz), ``/standin/command`` for each command
-the vehicle took, ``/events``; its clock is the stand-in's monotonic run clock mapped to epoch time
-like the gateway's (hil.run.boat.epoch_ns_at), so the two logs share one time axis on the same machine.
+Truth log (optional MCAP): ``/sim/truth`` and the actual ``/actuators/state`` at every tick (50 Hz),
+``/standin/command`` for each command the vehicle took, ``/events``; its clock is the stand-in's
+monotonic run clock mapped to epoch time like the gateway's (hil.run.boat.epoch_ns_at), so the two
+logs share one time axis on the same machine.
 """
 from __future__ import annotations
 

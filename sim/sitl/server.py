@@ -108,7 +108,8 @@ class PhysicsServer:
             self._sock.sendto(reply, sender)
 
 
-def bind_free_instance(physics: LockstepPhysics, first: int = 1, last: int = 100) -> tuple[PhysicsServer, int]:
+def bind_free_instance(physics: LockstepPhysics, first: int = 1,
+                       last: int = 100) -> tuple[PhysicsServer, int]:
     """A server bound on the JSON port of the first free SITL instance in first..last, and that
     instance (module docstring); RuntimeError if none is free."""
     for instance in range(first, last + 1):

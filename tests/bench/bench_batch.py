@@ -41,7 +41,8 @@ from hil.batch.sweep_run import run_sweep
 # cProfile time (own time, tottime) by where the function lives
 ROOMS = (("the step (hil/core: estimator, guidance, controller)", ("hil/core/",)),
          ("plant and sensors (sim/)", ("/sim/",)),
-         ("intake and NMEA parsing (hil/run/intake, drivers, pynmeagps)", ("hil/run/intake", "drivers/", "pynmeagps")),
+         ("intake and NMEA parsing (hil/run/intake, drivers, pynmeagps)",
+          ("hil/run/intake", "drivers/", "pynmeagps")),
          ("log writer (hil/log, mcap, json, zstd)", ("hil/log/", "mcap/", "json/", "zstandard")),
          ("summary (hil/report, hil/batch)", ("hil/report/", "hil/batch/")),
          ("lockstep loop (hil/run/lockstep)", ("hil/run/lockstep",)),
@@ -136,7 +137,8 @@ def profile_case(sweep_path: Path, directory: Path) -> tuple[float, list[tuple[s
         else:
             other += tottime
     profiled = sum(by_room.values()) + other
-    shares = [(name, t / profiled) for name, t in by_room.items()] + [("other (builtins, gc, ...)", other / profiled)]
+    shares = ([(name, t / profiled) for name, t in by_room.items()]
+              + [("other (builtins, gc, ...)", other / profiled)])
     return total, shares
 
 

@@ -216,7 +216,8 @@ def markdown(rows: list[dict]) -> str:
     lines = []
     for order in sorted({r["order"] for r in rows}):
         params = next(r["params"] for r in rows if r["order"] == order)
-        lines.append(f"\n**Order {order}** (true {', '.join(f'{k} = {v}' for k, v in truth(order).items())}); "
+        lines.append(f"\n**Order {order}** "
+                     f"(true {', '.join(f'{k} = {v}' for k, v in truth(order).items())}); "
                      "cells: bias ± spread (median |error|), % of the true value; ms: median CPU time\n")
         lines.append("| noise r | method | " + " | ".join(params) + " | failed | ms/estimate |")
         lines.append("|---|---|" + "---|" * len(params) + "---|---|")

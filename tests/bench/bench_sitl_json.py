@@ -73,7 +73,8 @@ def main(argv: list[str]) -> int:
                 row = {"rate_hz": rate_hz, "speedup": speedup, **summary(runs), "runs": runs}
                 results.append(row)
                 print(f"| {rate_hz} | {speedup:g} | {row['ratio']:.1f} | {row['frames_per_s']:.0f} | "
-                      f"{row['physics_us']:.0f} | {row['physics_share']:.0%} | {row['resends']} |", flush=True)
+                      f"{row['physics_us']:.0f} | {row['physics_share']:.0%} | {row['resends']} |",
+                      flush=True)
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
     return 0

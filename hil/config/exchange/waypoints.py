@@ -4,7 +4,7 @@ as Mission Planner and QGroundControl write them for ArduPilot.
 The first line is ``QGC WPL 110``; each further line is one mission item of 12 fields, separated by
 tabs (any whitespace is read, as some tools write spaces)::
 
-    INDEX CURRENT_WP FRAME COMMAND PARAM1 PARAM2 PARAM3 PARAM4 LAT(PARAM5) LON(PARAM6) ALT(PARAM7) AUTOCONTINUE
+  INDEX CURRENT_WP FRAME COMMAND PARAM1 PARAM2 PARAM3 PARAM4 LAT(PARAM5) LON(PARAM6) ALT(PARAM7) AUTOCONTINUE
 
 Indices run 0, 1, 2, ... Item 0 is the vehicle's home position (ArduPilot's mission item 0, which
 both planners write first): it is not a waypoint of the route (noted in the warnings). Items 1...
