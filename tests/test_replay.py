@@ -272,8 +272,10 @@ def test_wire_replay_reproduces_the_recorded_estimates(recorded):
     faster than real time); actuator feedback from the MAVLink stand-in into the actuator link.
 
     Nothing here asserts how late the wire was: a loaded machine may stall the player for tens of
-    ms, which the speed-up stretches on the recording's clock; the checks below were shown to hold
-    for a 100 ms stall injected into the player (half a second of recording at 5x)."""
+    ms, which the speed-up stretches on the recording's clock. So the step runs twice on what
+    arrived: stamped with the recorded times (what the wire delivered, in order: the recorded
+    estimates exactly), and stamped with the arrival times (the wire's timing: inside the DGPS
+    noise, however late a loaded machine made it)."""
     speed, recorded_s = 5.0, 30.0
     recording = load_wire_recording(recorded, duration_s=recorded_s)
     result, arrived, feedback = play_over_the_wire(recording, speed)
@@ -294,15 +296,23 @@ def test_wire_replay_reproduces_the_recorded_estimates(recorded):
     recorded_estimates = [(t, m) for _, t, m in read_messages(recorded, ["/estimate"])
                           if t in estimates]
     assert len(recorded_estimates) > 0.8 * recorded_s * run.mission.rate_hz
+    # what arrived, each line at its recorded time (got == sent above: the same order per source)
+    recorded_times = {source: [t for t, s, _ in recording.sentences if s == source]
+                      for source in ("dgps", "gyro")}
+    by_source = {source: iter(recorded_times[source]) for source in recorded_times}
+    on_time = sorted((next(by_source[source]), source, line)
+                     for _, source, line in sorted(arrived, key=lambda row: row[0]))
+    exact = estimates_at_recorded_ticks(run, on_time, actuators, t_first + recorded_s)
+    assert all(exact[t] == pytest.approx((m["x_m"], m["y_m"], m["psi_deg"]), abs=1e-9)
+               for t, m in recorded_estimates)
     position = np.array([np.hypot(m["x_m"] - estimates[t][0], m["y_m"] - estimates[t][1])
                          for t, m in recorded_estimates])
     heading = np.array([abs((m["psi_deg"] - estimates[t][2] + 180) % 360 - 180)
                         for t, m in recorded_estimates])
-    # The DGPS's 0.1 s latency puts its sentences exactly on the tick grid: the lockstep run took
-    # each fix at that tick, over the wire any lateness (ms of wall time, x5 on the recording's
-    # clock) moves it to the next, so every fifth estimate lacks its fix for one tick. The others
-    # agree to millimetres, and all stay inside the DGPS noise.
-    assert np.median(position) < 0.02
+    # The DGPS's 0.1 s latency puts its sentences exactly on the tick grid: over the wire any
+    # lateness (ms of wall time, x5 on the recording's clock) moves a fix to the next tick, so
+    # that estimate lacks its fix for one tick; how many did is the machine's load, not the code's
+    # (on an idle machine the median difference is millimetres). All stay inside the DGPS noise.
     assert np.sqrt(np.mean(position ** 2)) < 0.25 * DGPS_SIGMA_M
     assert position.max() < DGPS_SIGMA_M and heading.max() < 0.2
     # the stand-in served the recorded rudder: within a PWM step (0.09 deg) and the rudder's motion

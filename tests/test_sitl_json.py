@@ -438,8 +438,12 @@ def test_a_parent_killed_with_sigkill_leaves_no_child(tmp_path):
 
 
 CTRL_C_PARENT = """
+import signal
 import sys
 from pathlib import Path
+# Ctrl-C as a terminal's foreground job gets it: a job started in the background (CI's, a shell
+# script's &) inherits SIGINT ignored, and Python then installs no KeyboardInterrupt for it
+signal.signal(signal.SIGINT, signal.default_int_handler)
 from sim.sitl.firmware import SitlConfig, SitlProcess
 sitl = SitlProcess(SitlConfig(Path(sys.argv[1])), Path(sys.argv[2]), term_wait_s=0.5).start()
 try:
