@@ -8,18 +8,20 @@ and largest interval between consecutive messages (s), and its gaps: intervals l
 in seconds from the log's first message.
 
 A file that does not end with the MCAP magic was cut short (a crash, a full disk, a copy in
-progress): it is refused with one line saying so, before the mcap library is asked to seek a footer
-that is not there. A valid MCAP file that is not one of ours (no mission metadata) is still
-described; ``gateway_log`` is then false.
+progress): it is refused with one line saying so and naming `hil log recover`, before the mcap
+library is asked to seek a footer that is not there (:func:`check_complete`, the one check of
+every command that reads a log: the mcap reader's failures are put to it too, hil.log.mcaplog).
+A valid MCAP file that is not one of ours (no mission metadata) is still described; ``gateway_log`` is then false.
 """
 from __future__ import annotations
 
 import sys
 import time
 from array import array
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Callable, TextIO
+from typing import TextIO
 
 import numpy as np
 from mcap.reader import make_reader
@@ -70,7 +72,7 @@ class ProgressBar:
             self.stream.flush()
             self._drawn = False
 
-    def __enter__(self) -> "ProgressBar":
+    def __enter__(self) -> ProgressBar:
         return self
 
     def __exit__(self, *exc_info: object) -> None:
@@ -95,9 +97,16 @@ def check_complete(path: str | Path) -> Path:
     if head != MCAP_MAGIC:
         raise LogError(f"{path}: not an MCAP file (it does not start with the MCAP magic)")
     if size < 2 * len(MCAP_MAGIC) or tail != MCAP_MAGIC:
-        raise LogError(f"{path}: truncated MCAP log ({size} bytes, no footer at the end: the "
-                       "recording was cut short or is still being written)")
+        raise LogError(truncated_message(path, size))
     return path
+
+
+def truncated_message(path: Path, size_bytes: int) -> str:
+    """The one message for a log cut short, whichever command read it (`hil log info`, `log
+    events`, `report`, `identify`): what it is and the command that makes it readable again."""
+    return (f"{path}: truncated MCAP log ({size_bytes} bytes, no footer at the end: the recording "
+            f"was cut short or is still being written); `hil log recover {path}` rebuilds a "
+            "readable copy of every complete record")
 
 
 @dataclass

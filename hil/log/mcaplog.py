@@ -194,6 +194,11 @@ def _unreadable(path: Path, exc: BaseException) -> LogError:
         return LogError(f"{path}: no such file")
     if isinstance(exc, IsADirectoryError):
         return LogError(f"{path}: is a directory, not an MCAP log")
+    from hil.log.loginfo import check_complete  # here, not above: loginfo imports this module
+    try:
+        check_complete(path)  # a file cut short: the one message, naming `hil log recover`
+    except LogError as cut:
+        return cut
     return LogError(f"{path}: not a readable MCAP log ({type(exc).__name__}: {exc})")
 
 

@@ -3,7 +3,10 @@
 Indices over the N control ticks while the route is sailed (from the first /guidance record to the
 last):  v_E = mean|v| (m/s), r_E = mean|r| (deg/s), ψ_E = mean|ψ_k − ψ| (deg, wrapped),
 e_yE = mean|e_y| (m), δ_E = mean|δ_z| (deg). They use what the gateway knew (the /estimate topic),
-as on the lake; for simulated runs the same indices from /sim/truth are reported beside them.
+as on the lake; for simulated runs the same indices from /sim/truth are reported beside them. The
+estimate's e_y is the one guidance steered on (/guidance); the truth's is the true position's
+cross-track error from the leg active at that tick (:func:`state_cross_track_m`, frames.py's
+convention), so where the estimate is wrong (a DGPS bias, an outage) the two rows differ.
 
 Indices that count the hardware and the turns (not in the paper), over the same ticks:
 
@@ -35,7 +38,10 @@ from pathlib import Path
 
 import numpy as np
 
+from hil.base.frames import cross_track_m
 from hil.core.alarms import EVENT_NAMESPACES
+from hil.core.guidance import Route
+from hil.log.loginfo import check_complete
 from hil.log.mcaplog import LogError, read_messages, read_metadata
 
 INDEX_TOPICS = ("/estimate", "/guidance", "/control", "/actuators/state", "/sim/truth", "/events")
@@ -61,7 +67,7 @@ class RunData:
 
 
 def load_run(path: str | Path) -> RunData:
-    path = Path(path)
+    path = check_complete(path)
     metadata = read_metadata(path)
     rows: dict[str, list[tuple[int, dict]]] = {}
     run = RunData(path=path, metadata=metadata)
@@ -91,6 +97,35 @@ def alarm_events(run: RunData) -> list[dict]:
             if name.startswith(EVENT_NAMESPACES)]
 
 
+def route_of_run(run: RunData) -> Route | None:
+    """The route the run sailed, read from the mission text logged with it (waypoints in local
+    metres, lat/lon converted as the mission reader does); None when the log holds no readable
+    mission (a foreign log, a mission file of an older format)."""
+    import tomllib
+
+    from hil.config.mission import mission_from_toml
+    from hil.config.strict_toml import ConfigError
+
+    mission = run.metadata.get("mission", {})
+    text = mission.get("toml", "")
+    if not text:
+        return None
+    try:
+        return mission_from_toml(tomllib.loads(text), text, mission.get("source_path") or "log").route
+    except (tomllib.TOMLDecodeError, ConfigError, ValueError):
+        return None
+
+
+def state_cross_track_m(route: Route, leg: np.ndarray, north_m: np.ndarray,
+                        east_m: np.ndarray) -> np.ndarray:
+    """Per tick, the cross-track error (m, + to starboard: hil.base.frames.cross_track_m) of the
+    position (north_m, east_m) from the route's leg guidance had active at that tick (its index as
+    logged in /guidance; the leg's own course, not /guidance's ψ_k, which a held heading replaces)."""
+    courses = [route.leg_course_deg(k) for k in range(route.legs_total)]
+    return np.array([cross_track_m(n, e, *route.waypoints_m[int(k)], courses[int(k)])
+                     for n, e, k in zip(north_m, east_m, leg)])
+
+
 def _wrap_deg(angle: np.ndarray) -> np.ndarray:
     return (angle + 180.0) % 360.0 - 180.0
 
@@ -109,20 +144,32 @@ def quality_indices(run: RunData, state_topic: str = "/estimate") -> dict[str, f
     heading_error = _wrap_deg(guidance["psi_k_deg"] - state["psi_deg"][idx_state])
     rudder = control["rudder_cmd_deg"][idx_control]
     crab = crab_deg(state["psi_deg"], state["x_m"], state["y_m"])[idx_state]
+    cross_track = _cross_track(run, state_topic, state, idx_state)
     overshoot, settled = turn_indices(guidance["leg"], guidance["psi_k_deg"], state["psi_deg"][idx_state],
-                                      guidance["cross_track_m"], crab)
+                                      cross_track, crab)
     duration_min = (t[-1] - t[0]) / 60.0
     return {
         "v_E": float(np.mean(np.abs(state["v_m_s"][idx_state]))),
         "r_E": float(np.mean(np.abs(state["r_deg_s"][idx_state]))),
         "psi_E": float(np.mean(np.abs(heading_error))),
-        "e_yE": float(np.mean(np.abs(guidance["cross_track_m"]))),
+        "e_yE": float(np.mean(np.abs(cross_track))),
         "delta_E": float(np.mean(np.abs(rudder))),
         "rudder_travel_deg_min": float(np.sum(np.abs(np.diff(rudder))) / duration_min)
         if duration_min > 0.0 else 0.0,
         "heading_overshoot_deg": overshoot,
         "cross_track_settled_m": settled,
     }
+
+
+def _cross_track(run: RunData, state_topic: str, state: dict[str, np.ndarray],
+                 idx_state: np.ndarray) -> np.ndarray:
+    """The cross-track error (m) of the state topic's positions at the guidance ticks: the
+    estimate's is /guidance's own; any other state's (the truth's) its own from the active leg."""
+    guidance = run.signals["/guidance"]
+    route = route_of_run(run) if state_topic != "/estimate" else None
+    if route is None or np.any(guidance["leg"] >= route.legs_total):
+        return guidance["cross_track_m"]  # no route to measure against: guidance's is all there is
+    return state_cross_track_m(route, guidance["leg"], state["x_m"][idx_state], state["y_m"][idx_state])
 
 
 def missing(run: RunData) -> str | None:
