@@ -11,7 +11,8 @@ A file that does not end with the MCAP magic was cut short (a crash, a full disk
 progress): it is refused with one line saying so and naming `hil log recover`, before the mcap
 library is asked to seek a footer that is not there (:func:`check_complete`, the one check of
 every command that reads a log: the mcap reader's failures are put to it too, hil.log.mcaplog).
-A valid MCAP file that is not one of ours (no mission metadata) is still described; ``gateway_log`` is then false.
+A valid MCAP file that is not one of ours (no mission metadata) is still described;
+``gateway_log`` is then false.
 """
 from __future__ import annotations
 
