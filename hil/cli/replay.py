@@ -1,4 +1,5 @@
-"""`hil replay LOG --mode gateway|sim|wire` and `hil log info LOG`: the replay subcommands.
+"""`hil replay LOG --mode gateway|sim|wire`, `hil log info LOG`, `hil log events LOG` and `hil log
+recover LOG`: the replay and log subcommands.
 
 ``register(subparsers)`` adds them to the `hil` parser (hil/cli/main.py). Errors are ConfigError or
 LogError, which the CLI prints as one line with exit status 2.
@@ -225,6 +226,14 @@ def cmd_log_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_log_events(args: argparse.Namespace) -> int:
+    from hil.log.events import events_json, format_events, read_events, select
+
+    rows = select(read_events(args.log), level=args.level, pattern=args.name)
+    print(json.dumps(events_json(rows)) if args.json else format_events(rows, args.log))
+    return 0
+
+
 def cmd_log_recover(args: argparse.Namespace) -> int:
     from hil.log.recover import format_recovery, recover_log
 
@@ -291,6 +300,22 @@ def _add_wire_options(wire: argparse._ArgumentGroup) -> None:
                            "connect (default 1)")
 
 
+def _register_events(log_commands: argparse._SubParsersAction) -> None:
+    from hil.log.events import LEVELS
+
+    events = log_commands.add_parser("events", help="the events and alarms of a log as a table: "
+                                                    "time, level, name, how long each alarm held, "
+                                                    "message")
+    events.add_argument("log", help="an MCAP log")
+    events.add_argument("--level", choices=tuple(LEVELS), metavar="L",
+                        help=f"only events at level L or above ({', '.join(LEVELS)})")
+    events.add_argument("--name", metavar="PATTERN",
+                        help="only events whose name matches the shell-style PATTERN "
+                             "(e.g. 'alarm.*', '*cross_track*')")
+    events.add_argument("--json", action="store_true", help="print one JSON array of the rows")
+    events.set_defaults(func=cmd_log_events)
+
+
 def _register_log(subparsers: argparse._SubParsersAction) -> None:
     log = subparsers.add_parser("log", help="inspect MCAP logs")
     # type(log): the CLI's own parser class, whose errors are one line
@@ -301,6 +326,7 @@ def _register_log(subparsers: argparse._SubParsersAction) -> None:
     info.add_argument("--json", action="store_true", help="print one JSON object")
     info.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     info.set_defaults(func=cmd_log_info)
+    _register_events(log_commands)
     recover = log_commands.add_parser("recover", help="rebuild a readable, indexed MCAP log from "
                                                       "one cut short (a killed run): every "
                                                       "complete record kept")

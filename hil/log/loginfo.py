@@ -27,6 +27,8 @@ from typing import TextIO
 import numpy as np
 from mcap.reader import make_reader
 
+from hil.log.events import EVENTS_TOPIC, EventRow, count_events, level_name
+from hil.log.json_message import decode_message
 from hil.log.mcaplog import LogError
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -138,6 +140,7 @@ class LogInfo:
     run: dict[str, str]
     topics: list[TopicInfo]
     scan_seconds: float
+    events: dict = field(default_factory=dict)
 
     def to_json_dict(self) -> dict:
         out = asdict(self)
@@ -181,11 +184,16 @@ def log_info(path: str | Path, progress: Progress | None = None) -> LogInfo:
             metadata = {record.name: dict(record.metadata) for record in reader.iter_metadata()}
             channels: dict[int, tuple[str, str]] = {}
             done = 0
+            events: list[EventRow] = []
             for schema, channel, message in reader.iter_messages(log_time_order=False):
                 if channel.id not in channels:
                     channels[channel.id] = (channel.topic, schema.name if schema else "")
                     times[channel.id] = array("q")
                 times[channel.id].append(message.log_time)
+                if channel.topic == EVENTS_TOPIC:  # the only topic decoded: its levels and names
+                    body = decode_message(message.data)
+                    events.append(EventRow(0.0, level_name(body.get("level")),
+                                           str(body.get("name", "")), ""))
                 done += 1
                 if progress is not None and done % 20000 == 0:
                     progress(done, total)
@@ -203,7 +211,19 @@ def log_info(path: str | Path, progress: Progress | None = None) -> LogInfo:
         messages=done, start_ns=start_ns, end_ns=end_ns,
         duration_s=(end_ns - start_ns) / 1e9 if start_ns is not None else 0.0,
         software=metadata.get("software", {}), mission=metadata.get("mission", {}),
-        run=metadata.get("run", {}), topics=topics, scan_seconds=time.perf_counter() - wall_start)
+        run=metadata.get("run", {}), topics=topics, scan_seconds=time.perf_counter() - wall_start,
+        events=count_events(events))
+
+
+def events_line(info: LogInfo) -> str:
+    """The events of the log counted: by level, and the alarms raised (each name and how often)."""
+    counts = info.events
+    if not counts.get("total"):
+        return "events: none"
+    levels = ", ".join(f"{n} {level}" for level, n in counts["by_level"].items())
+    alarms = ", ".join(f"{name}{f' x{n}' if n > 1 else ''}" for name, n in counts["alarms"].items())
+    return (f"events: {counts['total']} ({levels}); alarms raised: {counts['alarms_raised']}"
+            + (f" ({alarms})" if alarms else "") + f"; the list: hil log events {info.log}")
 
 
 def format_log_info(info: LogInfo) -> str:
@@ -228,6 +248,7 @@ def format_log_info(info: LogInfo) -> str:
         longest = f"{t.max_interval_s:11.3f}" if t.max_interval_s is not None else f"{'-':>11}"
         lines.append(f"{t.topic:20}{t.count:8d}{rate}{t.first_s:9.1f}{t.last_s:9.1f}{longest}"
                      f"{t.gaps_total:6d}")
+    lines += ["", events_line(info)]
     for t in info.topics:
         for gap in t.gaps:
             lines.append(f"gap: {t.topic} silent for {gap['duration_s']:.2f} s from "
