@@ -15,7 +15,7 @@ import json
 from datetime import UTC, datetime
 from pathlib import Path
 
-from hil.cli.common import positive_int, positive_seconds
+from hil.cli.common import check_output_dir, positive_int, positive_seconds
 
 SCHEDULER_TIMEOUT_S = 10.0  # as hil.batch.engine's; not imported here so `hil --help` stays light
 
@@ -33,8 +33,10 @@ def cmd_batch(args: argparse.Namespace) -> int:
         args.command_parser.error(str(exc))
     sweep = load_sweep(args.sweep)  # ConfigError: one line, exit 2 (hil.cli.main)
     stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
-    out_dir = Path(args.out) if args.out else Path("logs") / f"{sweep.path.stem}-{stamp}"
-    logs_dir = None if args.no_logs else Path(args.logs_dir) if args.logs_dir else out_dir
+    out_dir = (check_output_dir(args.out, "--out") if args.out else
+               check_output_dir(Path("logs") / f"{sweep.path.stem}-{stamp}", parents=True))
+    logs_dir = (None if args.no_logs else
+                check_output_dir(args.logs_dir, "--logs-dir") if args.logs_dir else out_dir)
     try:
         with dask_client(args.scheduler, args.workers, args.connect_timeout) as client, \
                 ProgressBar(f"{len(sweep.cases)} cases", force=args.progress) as bar:

@@ -6,8 +6,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import tempfile
 from datetime import UTC, datetime
 from pathlib import Path
+
+from hil.base.ranges import Range
 
 EXIT_USAGE = 2
 EXIT_NO_FIX = 3
@@ -21,6 +25,36 @@ class UsageError(Exception):
 class Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, not usage + message
         raise UsageError(f"{self.prog}: {message}")
+
+
+def version_text() -> str:
+    """`hil --version`: the package's version, and `git describe` of the source tree it runs from
+    when that is a git checkout with git installed (an editable install, a development tree)."""
+    import subprocess
+
+    from hil import __version__
+
+    source = Path(__file__).resolve().parents[2]
+    try:
+        described = subprocess.run(["git", "-C", str(source), "describe", "--tags", "--always",
+                                    "--dirty"], capture_output=True, text=True, timeout=5.0)
+    except (OSError, subprocess.SubprocessError):
+        described = None
+    tail = (f" (git {described.stdout.strip()})"
+            if described is not None and described.returncode == 0 and described.stdout.strip() else "")
+    return f"hil {__version__}{tail}"
+
+
+class VersionAction(argparse.Action):
+    """--version: print :func:`version_text` and exit 0 (asked for only when the option is given)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS,
+                 help="print the version and exit"):
+        super().__init__(option_strings, dest, nargs=0, default=default, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version_text())
+        parser.exit(0)
 
 
 # -- number options --------------------------------------------------------------------------
@@ -65,6 +99,33 @@ def positive_seconds(text: str) -> float:
     return _number(text, minimum=0.0, exclusive=True, unit="seconds")
 
 
+def within(range_: Range, whole: bool = False):
+    """An option type: a finite number (an int if whole) inside range_ (hil.base.ranges.Range);
+    a value outside is argparse's one line with the range's reason."""
+    def parse(text: str) -> float:
+        value = _number(text, whole=whole)
+        problem = range_.problem(value)
+        if problem:
+            raise argparse.ArgumentTypeError(problem)
+        return value
+    parse.__name__ = f"number {range_.text()}"
+    return parse
+
+
+def field_value(module: str, cls: str, name: str, whole: bool = False):
+    """An option type checked against the Range of a settings field (module.cls.name), looked up
+    only when the option is given, so that `hil --help` imports nothing heavy: the option takes
+    what the file's field takes, from the one declaration."""
+    def parse(text: str) -> float:
+        import importlib
+
+        from hil.config.strict_toml import field_range
+
+        return within(field_range(getattr(importlib.import_module(module), cls), name), whole)(text)
+    parse.__name__ = name
+    return parse
+
+
 def positive_int(text: str) -> int:
     """A whole number >= 1 (a count of workers)."""
     return int(_number(text, whole=True, minimum=1))
@@ -93,4 +154,64 @@ def default_log_path(mission_name: str, logs_dir: Path) -> Path:
     while path.exists():
         n += 1
         path = logs_dir / f"{mission_name}-{stamp}-{n}.mcap"
+    return path
+
+
+# -- output paths ----------------------------------------------------------------------------
+# Every file or directory a command writes is checked before the command does any work (a run, an
+# identification, a batch): a path that cannot be written is one line and exit status 2, not a
+# traceback after minutes of work. A missing parent directory is refused, never created: a typo in
+# --log must not leave a new directory tree behind.
+
+def _cannot(path: Path, what: str, reason: str) -> UsageError:
+    return UsageError(f"{what} {path}: cannot be written ({reason})")
+
+
+def _probe_directory(directory: Path, path: Path, what: str) -> None:
+    """That a file can be created in directory (an existing one): by creating one and removing it,
+    the only test that holds for read-only mounts, /proc and permissions alike."""
+    try:
+        with tempfile.NamedTemporaryFile(dir=directory, prefix=".hil-write-check-"):
+            pass
+    except OSError as exc:
+        raise _cannot(path, what, f"{directory} takes no new file: {exc.strerror or exc}") from None
+
+
+def check_output_file(path: str | Path, what: str = "output") -> Path:
+    """The path, if a file can be written there: not a directory, its parent an existing directory
+    in which a file can be created, the file itself (if it exists) writable. Else UsageError, one
+    line naming ``what`` (the option, e.g. "--plot") and why."""
+    path = Path(path)
+    if path.is_dir():
+        raise _cannot(path, what, "it is a directory; give a file name")
+    parent = path.parent
+    if not parent.exists():
+        raise _cannot(path, what, f"no directory {parent}; create it first")
+    if not parent.is_dir():
+        raise _cannot(path, what, f"{parent} is not a directory")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise _cannot(path, what, "permission denied")
+    _probe_directory(parent, path, what)
+    return path
+
+
+def check_output_dir(path: str | Path, what: str = "output directory", parents: bool = False) -> Path:
+    """The path, if files can be written in it: an existing directory, or one whose parent exists
+    (it is then created, as every command that writes into it would; with ``parents`` — a default
+    path of the command's own, e.g. logs/<sweep>-<time> — its missing parents too); else
+    UsageError, one line."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise _cannot(path, what, "it is a file, not a directory")
+    if not path.exists():
+        if not parents and not path.parent.is_dir():
+            raise _cannot(path, what, f"no directory {path.parent}; create it first")
+        try:
+            path.mkdir(parents=parents)
+        except FileExistsError:
+            pass  # made meanwhile by another process: it is checked below like any other
+        except OSError as exc:
+            raise _cannot(path, what, f"it cannot be made in {path.parent}: "
+                                      f"{exc.strerror or exc}") from None
+    _probe_directory(path, path, what)
     return path

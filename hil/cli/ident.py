@@ -23,7 +23,15 @@ import json
 import math
 from pathlib import Path
 
-from hil.cli.common import default_log_path, finite, positive, positive_int
+from hil.base.ranges import Range
+from hil.cli.common import (
+    check_output_dir,
+    check_output_file,
+    default_log_path,
+    field_value,
+    positive_int,
+    within,
+)
 
 DEFAULT_TRIAL_MISSION = "silm-trial"
 # Each kind's own defaults when the mission's [trial] is of another kind (deg, s).
@@ -32,6 +40,13 @@ KIND_DEFAULTS = {"zigzag": {"amplitude_deg": 10.0, "duration_s": 600.0},
                  "turn": {"amplitude_deg": 35.0, "duration_s": 3600.0}}
 PAPER_BANDWIDTH_RAD_S = 0.0247  # Tomera 2016, the ω_b used with eq. 41–43
 PAPER_DAMPING = 0.83
+# What a ship's heading loop can be tuned for (eq. 41-43 overflow far outside: --T 1e308 gave kd = inf)
+NOMOTO_K_RANGE = Range(-10.0, 10.0, "a ship's Nomoto gain: 0.01 to 1 1/s")
+NOMOTO_T_RANGE = Range(0.0, 1000.0, "a ship's Nomoto time constant: seconds to minutes",
+                       exclusive_minimum=True)
+BANDWIDTH_RANGE = Range(0.0, 1.0, "a ship's heading loop: well below 1 rad/s", exclusive_minimum=True)
+DAMPING_RANGE = Range(0.0, 5.0, "a damping ratio: 0.5 to 1 in practice", exclusive_minimum=True)
+TRIAL_FIELD = ("hil.core.trials", "TrialSettings")  # --amplitude ... take the [trial] fields' ranges
 
 
 class InputError(ValueError):
@@ -94,15 +109,16 @@ def cmd_identify(args: argparse.Namespace) -> int:
         if getattr(args, option) is not None:
             _fail(args, InputError(f"--{option} is for --batch"))
     args.source = args.source[0]
+    plot_path = None if args.plot is None else check_output_file(  # before the work
+        args.plot or Path(args.source).with_name(
+            f"{Path(args.source).stem}-nomoto{args.order}-{args.output}.png"), "--plot")
     try:
         _, segments, result = identify_source(args)
     except ValueError as exc:  # IdentificationError, SourceError, InputError: the input's fault
         _fail(args, exc)
     out = result.to_json_dict()
-    if args.plot is not None:
-        path = Path(args.plot) if args.plot else Path(args.source).with_name(
-            f"{Path(args.source).stem}-{result.model}-{result.output}.png")
-        out["plot"] = str(_plot(result, segments, path))
+    if plot_path is not None:
+        out["plot"] = str(_plot(result, segments, plot_path))
     print(json.dumps(out) if args.json else format_identification(out, result))
     return 0
 
@@ -130,6 +146,8 @@ def cmd_identify_batch(args: argparse.Namespace) -> int:
                for match in (sorted(glob.glob(source)) if glob.has_magic(source) else [source])]
     if not sources:
         _fail(args, InputError(f"no source matches {' '.join(args.source)}"))
+    if args.csv:
+        check_output_file(args.csv, "--csv")  # before the work
     try:
         windows = parse_windows(args.window)
     except InputError as exc:
@@ -213,8 +231,8 @@ def cmd_trial(args: argparse.Namespace) -> int:
     except InputError as exc:
         _fail(args, exc)
     name = f"{mission.name}-{settings.kind}{settings.amplitude_deg:g}"
-    log_path = Path(args.log) if args.log else default_log_path(name, Path(args.logs_dir))
-    log_path.parent.mkdir(parents=True, exist_ok=True)
+    log_path = (check_output_file(args.log, "--log") if args.log else
+                default_log_path(name, check_output_dir(args.logs_dir, "--logs-dir")))
     result, report = run_trial(mission, settings, log_path)
     report.update(finished=result.finished, sim_seconds=result.run_seconds,
                   wall_seconds=result.wall_seconds)
@@ -294,6 +312,9 @@ def _tune(args: argparse.Namespace) -> dict:
         raise InputError("needs --K and --T (or --from-json FILE)")
     else:
         K, T = args.K, args.T
+    for name, value, range_ in (("K", K, NOMOTO_K_RANGE), ("T", T, NOMOTO_T_RANGE)):
+        if range_.problem(value):  # --from-json's values, as the options' own
+            raise InputError(f"{name} {range_.problem(value)}")
     tuned = tuned_gains(K, T, args.bandwidth, args.damping)
     tuned["snippet"] = mission_snippet(tuned)
     return tuned
@@ -336,10 +357,14 @@ def register(commands) -> None:
     trial.add_argument("kind", choices=("zigzag", "step", "turn"))
     trial.add_argument("mission", nargs="?",
                        help=f"mission TOML (default: the bundled {DEFAULT_TRIAL_MISSION})")
-    trial.add_argument("--amplitude", type=positive, metavar="DEG", help="rudder amplitude (deg)")
-    trial.add_argument("--speed", type=positive, metavar="M_S", help="approach speed (m/s)")
-    trial.add_argument("--duration", type=positive, metavar="S", help="length after execute (s)")
-    trial.add_argument("--reversals", type=int, metavar="N", help="zig-zag: end after N reversals")
+    trial.add_argument("--amplitude", type=field_value(*TRIAL_FIELD, "amplitude_deg"), metavar="DEG",
+                       help="rudder amplitude (deg, (0, 35])")
+    trial.add_argument("--speed", type=field_value(*TRIAL_FIELD, "approach_speed_m_s"), metavar="M_S",
+                       help="approach speed (m/s, (0, 2])")
+    trial.add_argument("--duration", type=field_value(*TRIAL_FIELD, "duration_s"), metavar="S",
+                       help="length after execute (s)")
+    trial.add_argument("--reversals", type=field_value(*TRIAL_FIELD, "reversals", whole=True), metavar="N",
+                       help="zig-zag: end after N reversals")
     trial.add_argument("--port", action="store_true", help="first rudder to port (default starboard)")
     trial.add_argument("--json", action="store_true", help="print the trial report as one JSON object")
     trial.add_argument("--log", help="log path (default: logs/<mission>-<kind><amplitude>-<UTC>.mcap)")
@@ -347,12 +372,12 @@ def register(commands) -> None:
     trial.set_defaults(func=cmd_trial, command_parser=trial)
 
     tune = commands.add_parser("tune", help="PD heading gains from a Nomoto model (eq. 41-43)")
-    tune.add_argument("--K", type=finite, help="Nomoto gain K (1/s; its sign is ignored)")
-    tune.add_argument("--T", type=finite, help="Nomoto time constant T (s)")
+    tune.add_argument("--K", type=within(NOMOTO_K_RANGE), help="Nomoto gain K (1/s; its sign is ignored)")
+    tune.add_argument("--T", type=within(NOMOTO_T_RANGE), help="Nomoto time constant T (s)")
     tune.add_argument("--from-json", metavar="FILE", help="K and T from `hil identify --json` output")
-    tune.add_argument("--bandwidth", type=positive, default=PAPER_BANDWIDTH_RAD_S, metavar="W",
+    tune.add_argument("--bandwidth", type=within(BANDWIDTH_RANGE), default=PAPER_BANDWIDTH_RAD_S, metavar="W",
                       help=f"closed-loop bandwidth omega_b (rad/s, default {PAPER_BANDWIDTH_RAD_S})")
-    tune.add_argument("--damping", type=positive, default=PAPER_DAMPING, metavar="Z",
+    tune.add_argument("--damping", type=within(DAMPING_RANGE), default=PAPER_DAMPING, metavar="Z",
                       help=f"damping ratio zeta (default {PAPER_DAMPING})")
     tune.add_argument("--json", action="store_true", help="print one JSON object")
     tune.set_defaults(func=cmd_tune, command_parser=tune)

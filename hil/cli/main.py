@@ -9,7 +9,7 @@ import signal
 import sys
 import warnings
 
-from hil.cli.common import EXIT_USAGE, Parser, UsageError
+from hil.cli.common import EXIT_USAGE, Parser, UsageError, VersionAction
 from hil.config.strict_toml import ConfigError
 from hil.log.mcaplog import LogError
 
@@ -19,6 +19,7 @@ GROUPS = ("sim", "run", "replay", "ident", "mission", "batch", "nmea")
 
 def build_parser() -> Parser:
     parser = Parser(prog="hil", description="Blue Lady hardware-in-the-loop gateway")
+    parser.add_argument("--version", action=VersionAction)
     commands = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     for group in GROUPS:
         importlib.import_module(f"hil.cli.{group}").register(commands)

@@ -1,6 +1,7 @@
 """The ``mission`` subcommands of `hil`: ``mission import`` (a route planned in QGroundControl,
-Mission Planner or a GPX tool → a mission TOML) and ``mission export`` (a mission's route → .plan,
-.waypoints or GPX, to be shown in those tools). The rules: hil/config/exchange and docs/mission.md."""
+Mission Planner or a GPX tool → a mission TOML), ``mission export`` (a mission's route → .plan,
+.waypoints or GPX, to be shown in those tools) and ``mission check`` (what of a route cannot be
+sailed as written, hil.config.mission.route_problems). The rules: hil/config/exchange and docs/mission.md."""
 from __future__ import annotations
 
 import argparse
@@ -39,6 +40,34 @@ def cmd_export(args: argparse.Namespace) -> int:
                                       (mission.origin_lat_deg, mission.origin_lon_deg))
     _write(args.output, text)
     return 0
+
+
+EXIT_PROBLEMS = 1
+"""`hil mission check`: the mission reads, but a leg of it cannot be sailed (an error line)."""
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    import json
+
+    from hil.config.mission import load_mission, route_problems
+
+    mission = load_mission(args.mission)  # a file that does not read: ConfigError, exit 2
+    problems = route_problems(mission)
+    errors = sum(1 for p in problems if p.level == "error")
+    route = mission.route
+    if args.json:
+        print(json.dumps({"mission": mission.name, "path": mission.source_path,
+                          "legs": route.legs_total, "errors": errors,
+                          "problems": [{"level": p.level, "text": p.text} for p in problems]}))
+    else:
+        length_m = sum(route.leg_length_m(leg) for leg in range(route.legs_total))
+        for problem in problems:
+            print(f"{problem.level}: {problem.text}")
+        verdict = ("ok" if not problems else f"{errors} error{'s' * (errors != 1)}, "
+                   f"{len(problems) - errors} warning{'s' * (len(problems) - errors != 1)}")
+        print(f"{mission.source_path}: mission {mission.name}, {route.legs_total} legs, "
+              f"{length_m:.0f} m, controller {mission.controller}: {verdict}")
+    return EXIT_PROBLEMS if errors else 0
 
 
 def _slug(text: str) -> str:
@@ -88,3 +117,10 @@ def register(commands: argparse._SubParsersAction) -> None:
     exp.add_argument("--format", required=True, choices=("plan", "waypoints", "gpx"))
     exp.add_argument("--output", "-o", help="file to write (default: standard output)")
     exp.set_defaults(func=cmd_export)
+
+    check = actions.add_parser("check", help="validate a mission without sailing it: legs at speed "
+                                             "0 or shorter than their circles (errors, exit 1), "
+                                             "turns the hull cannot make inside a circle (warnings)")
+    check.add_argument("mission", help="mission TOML (or a bundled mission's name)")
+    check.add_argument("--json", action="store_true", help="print one JSON object")
+    check.set_defaults(func=cmd_check)

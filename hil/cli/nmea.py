@@ -1,5 +1,7 @@
 """The ``nmea`` subcommands of `hil`: ``nmea check`` (what the gateway would make of a raw capture
-of a receiver, before it is connected for a trial). The work is in hil/run/nmea_check.py."""
+of a receiver, before it is connected for a trial). The work is in hil/run/nmea_check.py. Exit
+status 0 when the capture has a usable fix or heading, 1 when it has neither (EXIT_NOTHING_USABLE),
+2 for a file that cannot be read."""
 from __future__ import annotations
 
 import argparse
@@ -7,6 +9,10 @@ import json
 from pathlib import Path
 
 from hil.config.strict_toml import ConfigError
+
+EXIT_NOTHING_USABLE = 1
+"""`hil nmea check`: the capture reads, but holds no usable fix and no usable heading (the verdict
+"nothing here the gateway can steer on"); a script testing a receiver can stop on it."""
 
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -29,7 +35,8 @@ def cmd_check(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise ConfigError(path, "", f"cannot be read ({exc.strerror or exc})") from None
     print(json.dumps(report) if args.json else format_check(str(path), report, args.port))
-    return 0
+    usable = report["samples"]["fix"] > 0 or report["samples"]["heading"] > 0
+    return 0 if usable else EXIT_NOTHING_USABLE
 
 
 def register(commands: argparse._SubParsersAction) -> None:

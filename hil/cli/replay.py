@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hil.cli.common import non_negative, positive
+from hil.cli.common import check_output_file, non_negative, positive
 from hil.config.strict_toml import ConfigError
 from hil.log.mcaplog import LogError
 
@@ -36,10 +36,11 @@ def _progress(args: argparse.Namespace, label: str):
 
 
 def _output_path(args: argparse.Namespace, suffix: str) -> Path:
+    """The replay's log, checked writable (hil.cli.common.check_output_file)."""
     if args.out:
-        return Path(args.out)
+        return check_output_file(args.out, "--out")
     log = Path(args.log)
-    return log.with_name(f"{log.stem}-replay-{suffix}.mcap")
+    return check_output_file(log.with_name(f"{log.stem}-replay-{suffix}.mcap"), "replay log")
 
 
 def _mission(args: argparse.Namespace, recorded):
@@ -237,6 +238,8 @@ def cmd_log_events(args: argparse.Namespace) -> int:
 def cmd_log_recover(args: argparse.Namespace) -> int:
     from hil.log.recover import format_recovery, recover_log
 
+    if args.output:
+        check_output_file(args.output, "--output")
     recovery = recover_log(args.log, args.output)
     print(json.dumps(recovery.to_json_dict()) if args.json else format_recovery(recovery))
     return 0

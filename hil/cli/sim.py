@@ -4,24 +4,36 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
-from hil.cli.common import (EXIT_NO_FIX, LIVE_DEFAULT, UsageError, default_log_path, live_address,
-                            positive, positive_seconds)
+from hil.cli.common import (
+    EXIT_NO_FIX,
+    LIVE_DEFAULT,
+    UsageError,
+    check_output_dir,
+    check_output_file,
+    default_log_path,
+    live_address,
+    positive,
+    positive_seconds,
+)
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
-    from hil.log.live import LiveError
-    from hil.run.lockstep import run_lockstep
     from hil.config.mission import load_mission
+    from hil.log.live import LiveError
     from hil.report.plots import write_plots
     from hil.report.run_report import alarm_events, format_report, load_run, summarize
+    from hil.run.lockstep import run_lockstep
 
     mission = load_mission(args.mission)
     if args.controller:
         mission = mission.with_controller(args.controller)
-    log_path = Path(args.log) if args.log else default_log_path(mission.name, Path(args.logs_dir))
+    log_path = (check_output_file(args.log, "--log") if args.log else
+                default_log_path(mission.name, check_output_dir(args.logs_dir, "--logs-dir")))
+    warn_route_problems(mission)
     wires = {}
     if args.faults:
         from hil.config.faults import load_faults
@@ -63,11 +75,25 @@ def cmd_sim(args: argparse.Namespace) -> int:
     return EXIT_NO_FIX if result.no_fix_reason else 0
 
 
+def warn_route_problems(mission) -> None:
+    """What `hil mission check` would say of the mission, as warnings before it is sailed."""
+    from hil.config.mission import route_problems
+
+    for problem in route_problems(mission):
+        print(f"hil: warning: mission {mission.name}: {problem.text} ({problem.level} of "
+              "`hil mission check`)", file=sys.stderr)
+
+
 def cmd_report(args: argparse.Namespace) -> int:
-    from hil.report.plots import write_plots
+    from hil.log.loginfo import check_complete
+    from hil.report.plots import plot_paths, write_plots
     from hil.report.run_report import format_report, load_run, summarize
 
     start = time.perf_counter()
+    check_complete(args.log)
+    if not args.no_plots:
+        for path in plot_paths(Path(args.log)):
+            check_output_file(path, "plot")
     run = load_run(args.log)
     summary = summarize(run)
     summary["plots"] = ([str(p) for p in write_plots(run)]

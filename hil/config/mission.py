@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.resources
+import math
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Annotated, TypeVar
 
-from hil.base.frames import LocalFrame
+from hil.base.frames import LocalFrame, wrap_deg
 from hil.base.ranges import Range
 from hil.config.steering import steering_model
 from hil.config.strict_toml import Table, dataclass_from_table, field_range, load_toml
@@ -34,6 +35,8 @@ T = TypeVar("T")
 CONTROLLERS = ("lqg", "pdpi", "track-pilot")
 ESTIMATORS = ("paper", "filterpy")
 DEFAULT_MISSION = "silm-3leg"
+LEG_SPEED_RANGE = Range(0.0, 2.0, "a leg is sailed at a speed above 0; the model tops about 1.2 m/s",
+                        exclusive_minimum=True)
 
 
 @dataclass(frozen=True)
@@ -180,7 +183,7 @@ def _parse_route(table: Table, frame: LocalFrame) -> Route:
         point.refuse_unknown()
     if len(waypoints) < 2:
         raise table.error("waypoint", f"a route needs at least 2 waypoints, got {len(waypoints)}")
-    speeds = table.numbers("leg_speeds_m_s", minimum=0.0, maximum=2.0)  # the model tops 1.2 m/s
+    speeds = table.numbers("leg_speeds_m_s", within=LEG_SPEED_RANGE)
     if len(speeds) != len(waypoints) - 1:
         raise table.error("leg_speeds_m_s", f"needs one speed per leg ({len(waypoints) - 1}), "
                                             f"got {len(speeds)}")
@@ -227,3 +230,74 @@ def _parse_sim(table: Table) -> SimSettings:
     )
     table.refuse_unknown()
     return settings
+
+
+# -- checks that need the whole route (`hil mission check`) ----------------------------------
+@dataclass(frozen=True)
+class RouteProblem:
+    """Something in a route the boat cannot sail as written: ``level`` "error" (the leg is not
+    sailed at all) or "warning" (sailed, but not as drawn); ``text`` one line naming where."""
+    level: str
+    text: str
+
+
+TURNING_CIRCLE_S = 600.0
+"""How long the plant holds full rudder to reach its steady turn (the Blue Lady's yaw settles in a
+few T ≈ 30 s; 600 s leaves no doubt)."""
+
+
+def turning_radius_m(mission: Mission, speed_m_s: float) -> float:
+    """The steady turning radius (m) of the simulated hull (sim.plant, the mission's actuators) at
+    the mission's rudder limit, entered at speed_m_s with the propeller held at the setting that
+    keeps that speed straight ahead: the plant's own turning-circle figure, speed over yaw rate in
+    the steady turn. (The Blue Lady's is about 75 m at 35°, at any speed: its damping is quadratic.)"""
+    from sim.plant import BlueLadyPlant, PlantState  # the plant itself only for this check
+
+    step_s = 0.1
+    propeller = BlueLadyPlant(actuators=mission.sim.actuators, step_s=step_s).steady_state_propeller(
+        speed_m_s)
+    plant = BlueLadyPlant(actuators=mission.sim.actuators, step_s=step_s,
+                          initial=PlantState(u_m_s=speed_m_s, propeller=propeller))
+    plant.set_command(mission.rudder_limit_deg, propeller)
+    plant.advance(TURNING_CIRCLE_S)
+    state = plant.state
+    return math.hypot(state.u_m_s, state.v_m_s) / max(abs(state.r_rad_s), 1e-9)
+
+
+def route_problems(mission: Mission) -> list[RouteProblem]:
+    """What in the route cannot be sailed as written, in route order:
+
+    - a leg at speed 0 (error; the reader refuses it, a Route built in code may not);
+    - a leg no longer than the acceptance radius of the waypoint it leads to (error: guidance
+      switches past it the moment it begins);
+    - a turn the hull cannot make inside the circle: turning through Δψ on a circle of radius ρ
+      (:func:`turning_radius_m` at the incoming leg's speed) tangent to both legs begins
+      ρ·tan(|Δψ|/2) before the waypoint; beyond its acceptance radius the boat is still turning
+      when guidance switches, and overshoots the next leg (warning).
+    """
+    route = mission.route
+    problems, radii = [], {}
+    for leg in range(route.legs_total):
+        speed, length = route.leg_speeds_m_s[leg], route.leg_length_m(leg)
+        radius = route.acceptance_radii_m[leg + 1]
+        if speed <= 0.0:
+            problems.append(RouteProblem("error", f"leg {leg}: speed {speed:g} m/s: the boat never "
+                                                  f"reaches waypoint {leg + 1}"))
+        if length <= radius:
+            problems.append(RouteProblem("error", f"leg {leg}: {length:.1f} m long, no longer than "
+                                                  f"waypoint {leg + 1}'s acceptance radius {radius:g} "
+                                                  "m: it is switched past as soon as it begins"))
+        if leg == 0 or speed <= 0.0:
+            continue
+        turn_deg = wrap_deg(route.leg_course_deg(leg) - route.leg_course_deg(leg - 1))
+        incoming = route.leg_speeds_m_s[leg - 1] or speed
+        rho = radii.setdefault(incoming, turning_radius_m(mission, incoming))
+        needed_m = rho * math.tan(math.radians(abs(turn_deg)) / 2.0)
+        circle = route.acceptance_radii_m[leg]
+        if needed_m > circle:
+            problems.append(RouteProblem(
+                "warning", f"waypoint {leg}: a turn of {abs(turn_deg):.0f} deg at {incoming:g} m/s "
+                           f"starts {needed_m:.0f} m before the waypoint (turning radius {rho:.0f} m "
+                           f"at {mission.rudder_limit_deg:g} deg rudder), outside its {circle:g} m "
+                           f"circle: the boat overshoots leg {leg}"))
+    return problems

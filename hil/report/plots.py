@@ -84,7 +84,13 @@ def plot_signals(run: RunData, path: Path) -> Path:
     return path
 
 
+def plot_paths(log: Path) -> tuple[Path, Path]:
+    """Where write_plots puts the figures of a log: <log>-route.png and <log>-signals.png."""
+    stem = log.with_suffix("")
+    return Path(f"{stem}-route.png"), Path(f"{stem}-signals.png")
+
+
 def write_plots(run: RunData) -> list[Path]:
-    """Both figures beside the log: <log>-route.png and <log>-signals.png."""
-    stem = run.path.with_suffix("")
-    return [plot_route(run, Path(f"{stem}-route.png")), plot_signals(run, Path(f"{stem}-signals.png"))]
+    """Both figures beside the log (:func:`plot_paths`)."""
+    route_png, signals_png = plot_paths(run.path)
+    return [plot_route(run, route_png), plot_signals(run, signals_png)]
