@@ -210,6 +210,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.mode == "wire" and (args.mission or args.controller):
         raise ConfigError("replay", "--mission/--controller", "do not apply to --mode wire (the "
                           "consumer at the other end has its own configuration)")
+    if args.mode != "wire":
+        _output_path(args, args.mode)  # the new log checked writable before the log is read
     run = {"gateway": (cmd_replay_gateway, format_gateway_report),
            "sim": (cmd_replay_sim, format_sim_report),
            "wire": (cmd_replay_wire, format_wire_report)}[args.mode]
