@@ -17,7 +17,7 @@ GGA    time, lat, N/S, lon, E/W, quality (6 needed)  PositionFix (quality 0 → 
                                                      as ``quality``, the gates grade it by
                                                      :mod:`hil.base.fix_quality`)
 RMC    time, status, lat, N/S, lon, E/W, SOG, COG    CourseSpeed (status V or mode N → "no fix";
-                                                     empty SOG/COG → None)
+       (8 needed; the date is not)                   empty SOG/COG → None)
 GST    time, rms, major, minor, orient, σlat, σlon   PositionSigma (σ in metres)
 HDT    heading, T                                    Heading (mode "": HDT has none)
 THS    heading, mode                                 Heading (mode V → "invalid"; A, E, M, S
@@ -40,16 +40,19 @@ Checks, in order, each with its rejection reason (the keys of ``counts`` besides
    end, or an XOR that does not match). Hex digits of either case are accepted (Magellan writes
    lower case): the XOR is what protects the sentence, and it is checked whatever the case;
 3. "bad header" (not five letters/digits), "unsupported", "field count" (fewer fields than the
-   sentence's meaning needs: GGA 6, RMC 6, GST 7, HDT 1, THS 2, ROT 2; more are ignored);
-4. "bad field": pynmeagps could not read a field as its type, or a flag that is not one the
-   sentence defines (N/S, E/W, HDT's T, a THS mode);
+   sentence's meaning needs: GGA 6, RMC 8, GST 7, HDT 1, THS 2, ROT 2; more are ignored): a
+   sentence cut short is counted by what it lacks;
+4. "bad field": pynmeagps could not read a field the sample needs as its type, or a flag that is
+   not one the sentence defines (N/S, E/W, HDT's T, a THS mode). A field the sample does not need
+   (:data:`SAMPLE_FIELDS`: RMC's date and magnetic variation, GGA's units and correction age, GST's
+   RMS and ellipse) never refuses the sentence, however malformed;
 5. "parse error": pynmeagps refused the sentence for another reason;
 6. validity, honoured before anything else in the payload is required: "no fix", "invalid";
 7. "missing field" (a field the sample needs is empty), "out of range" (a number that is not
    finite -- pynmeagps reads "nan" and "inf" as floats --, latitude beyond ±90°, longitude beyond
    ±180°, minutes ≥ 60, a negative lat/lon magnitude, heading or course beyond [0, 360], quality
    beyond 0–8, a negative speed, σ, HDOP or satellite count, |ROT| above
-   :data:`MAX_RATE_OF_TURN_DEG_MIN`, a date that is not on the calendar).
+   :data:`MAX_RATE_OF_TURN_DEG_MIN`).
 
 Optional fields (satellites, HDOP, SOG, COG, the UTC time) that are empty become None in the
 sample; when present they are range-checked like the rest, so no non-finite number leaves here.
@@ -102,9 +105,20 @@ REASONS = (*FRAME_REASONS, *CHECKSUM_REASONS, "bad header", "unsupported", "fiel
 SENTENCE_TYPES = ("GGA", "RMC", "GST", "HDT", "THS", "ROT")
 """The sentence types the gateway decodes into samples (the header without its talker)."""
 
-MIN_FIELDS = {"GGA": 6, "RMC": 6, "GST": 7, "HDT": 1, "THS": 2, "ROT": 2}
-"""Fields each type needs to mean something: GGA/RMC up to quality/E-W, GST up to σlon, THS and
-ROT their validity flag; HDT only its heading (the "T" says what HDT already means)."""
+MIN_FIELDS = {"GGA": 6, "RMC": 8, "GST": 7, "HDT": 1, "THS": 2, "ROT": 2}
+"""Fields each type needs to mean something: GGA up to its quality, RMC up to its course over
+ground (its meaning is course and speed: a sentence cut before them lacks them, where empty ones
+are the receiver's "not known"), GST up to σlon, THS and ROT their validity flag; HDT only its
+heading (the "T" says what HDT already means)."""
+
+SAMPLE_FIELDS = {"GGA": frozenset({0, 1, 2, 3, 4, 5, 6, 7, 8, 10}),
+                 "RMC": frozenset({0, 1, 2, 3, 4, 5, 6, 7, 10, 11}),
+                 "GST": frozenset({0, 5, 6, 7}),
+                 "HDT": frozenset({0, 1}), "THS": frozenset({0, 1}), "ROT": frozenset({0, 1})}
+"""The payload fields (0-based) each sample is made of; any other field (GGA's units, age and
+station of the corrections, RMC's date and magnetic variation, GST's RMS and error ellipse) is
+never needed, so it never refuses the sentence, however it is written (RMC's field 10 is the
+variation's E/W, or the mode where a receiver writes it there: :func:`_rmc_mode`)."""
 
 _HEADER = re.compile(r"[A-Z0-9]{5}")
 _CHECKSUM_VALUES = {f"{high}{low}": int(f"{high}{low}", 16)
@@ -217,8 +231,18 @@ def _to_sample(data: bytes, header: str, payload: str, t_s: float) -> Sample:
     try:
         message = typed_fields(kind, fields)
     except _TYPE_ERRORS:
-        raise _Rejected("bad field") from None
+        message = _sample_fields_typed(kind, fields)
     return _TO_SAMPLE[kind](message, fields, t_s)
+
+
+def _sample_fields_typed(kind: str, fields: list[str]) -> TypedFields:
+    """The fields of the sample (:data:`SAMPLE_FIELDS`) typed, every other one read as empty: a
+    sentence pynmeagps could not type is refused ("bad field") only for a field the sample needs."""
+    needed = SAMPLE_FIELDS[kind]
+    try:
+        return typed_fields(kind, [text if i in needed else "" for i, text in enumerate(fields)])
+    except _TYPE_ERRORS:
+        raise _Rejected("bad field") from None
 
 
 _TYPE_ERRORS = (AttributeError, OverflowError, TypeError, ValueError)
@@ -418,8 +442,6 @@ def _rmc(message: TypedFields, fields: list[str], t_s: float) -> CourseSpeed:
         raise _Rejected(NO_FIX)
     if message.status != "A":
         raise _Rejected("missing field" if not message.status else "bad field")
-    if len(fields) > 8 and fields[8] and not _present(message.date):
-        raise _Rejected("out of range")  # ddmmyy digits that are not a calendar date
     lat_deg, lon_deg = _position_deg(message, fields, 2)
     speed_kn = _optional(message.spd, 0.0)
     course = _optional(message.cog, 0.0, 360.0)

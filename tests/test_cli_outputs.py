@@ -99,10 +99,10 @@ def test_reports_plot_paths_are_checked_before_the_report(capsys, tmp_path, smal
     (("tune", "--K", "1e308", "--T", "20"), "argument --K: must be <= 10"),
     (("tune", "--K", "0.05", "--T", "20", "--bandwidth", "1e300"), "argument --bandwidth"),
     (("tune", "--K", "0.05", "--T", "nan"), "must be a finite number"),
-    (("trial", "zigzag", "--speed", "5"), "argument --speed: must be <= 2.0"),
-    (("trial", "zigzag", "--speed", "0"), "argument --speed: must be > 0.0"),
-    (("trial", "zigzag", "--amplitude", "90"), "argument --amplitude: must be <= 35.0"),
-    (("trial", "zigzag", "--reversals", "-1"), "argument --reversals: must be >= 0"),
+    (("trial", "zigzag", "--speed", "5"), "argument --speed: approach_speed_m_s must be <= 2.0"),
+    (("trial", "zigzag", "--speed", "0"), "argument --speed: approach_speed_m_s must be > 0.0"),
+    (("trial", "zigzag", "--amplitude", "90"), "argument --amplitude: amplitude_deg must be <= 35.0"),
+    (("trial", "zigzag", "--reversals", "-1"), "argument --reversals: reversals must be >= 0"),
 ])
 def test_an_option_out_of_its_range_is_one_line_and_status_2(capsys, args, fragment):
     status, out, err = run_hil(capsys, *args)

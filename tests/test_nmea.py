@@ -252,7 +252,6 @@ def vars_of(sample) -> list:
     ("GPRMC,100000,A,5336.0,N,01936.0,E,-1.5,10.0,010616,,,D,", "out of range"),  # SOG < 0
     ("GPRMC,100000,A,5336.0,N,01936.0,E,1.5,360.5,010616,,,D,", "out of range"),  # COG
     ("GPRMC,100000,A,5336.0,N,01936.0,E,1.5,-0.5,010616,,,D,", "out of range"),
-    ("GPRMC,100000,A,5336.0,N,01936.0,E,1.5,10.0,310216,,,D,", "out of range"),  # 31 February
     ("GPGST,100000,1.0,0.5,0.5,0.0,-0.5,0.5,1.0", "out of range"),  # σ < 0
     ("GPGST,246000,1.0,0.5,0.5,0.0,0.5,0.5,1.0", "bad field"),  # 24 h: not a time pynmeagps reads
     ("GPGGA,106100,5336.0,N,01936.0,E,2,09,0.9,100.0,M,29.0,M,,", "bad field"),  # 61 min

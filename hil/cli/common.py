@@ -121,7 +121,11 @@ def field_value(module: str, cls: str, name: str, whole: bool = False):
 
         from hil.config.strict_toml import field_range
 
-        return within(field_range(getattr(importlib.import_module(module), cls), name), whole)(text)
+        range_ = field_range(getattr(importlib.import_module(module), cls), name)
+        try:
+            return within(range_, whole)(text)
+        except argparse.ArgumentTypeError as exc:  # named by the field too, as in a file
+            raise argparse.ArgumentTypeError(f"{name} {exc}") from None
     parse.__name__ = name
     return parse
 
