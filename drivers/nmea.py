@@ -8,9 +8,10 @@ the bytes; every outcome is counted in ``decoder.counts``.
 Decoding is by meaning, not by shape: pynmeagps types the payload (its payload definitions know
 every NMEA 0183 2.x-4.x layout, its converters read each field, missing trailing fields and extra
 ones are tolerated; :func:`typed_fields` reads them as ``NMEAReader.parse`` does, without building
-an NMEAMessage), and this module asks only what the sample needs. Real receivers send GGA with 13, 14 or 15 fields (Saab R4, NMEA 4.x,
-BeiDou), RMC with 11 to 14 (NMEA 2.0 to 4.11, a mode letter in place of the magnetic E/W), empty
-satellites/HDOP/altitude/SOG/COG/magnetic variation; all are accepted.
+an NMEAMessage), and this module asks only what the sample needs. Real receivers send GGA with 13,
+14 or 15 fields (Saab R4, NMEA 4.x, BeiDou), RMC with 11 to 14 (NMEA 2.0 to 4.11, a mode letter in
+place of the magnetic E/W), empty satellites/HDOP/altitude/SOG/COG/magnetic variation; all are
+accepted.
 
 =====  ===========================================  ==============================================
 GGA    time, lat, N/S, lon, E/W, quality (6 needed)  PositionFix (quality 0 → "no fix"; 1-8 carried
@@ -71,10 +72,11 @@ import datetime
 import math
 import re
 from collections import Counter
+from collections.abc import Callable
 from functools import lru_cache, partial, reduce
 from operator import xor
 from types import SimpleNamespace
-from typing import Any, Callable, NamedTuple
+from typing import Any, NamedTuple
 
 from pynmeagps import NMEAMessage
 from pynmeagps.nmeatypes_core import CH, DE, DM, DT, HX, IN, LAD, LND, QS, ST, TM
