@@ -222,6 +222,7 @@ def run_trial(mission, settings, log_path: str | Path):
 
 def cmd_trial(args: argparse.Namespace) -> int:
     from hil.config.mission import bundled_mission_path, load_mission
+    from hil.report.trial_plot import write_trial_plot
     from hil.report.trial_report import format_trial_report
 
     mission = load_mission(args.mission or bundled_mission_path(DEFAULT_TRIAL_MISSION))
@@ -235,13 +236,13 @@ def cmd_trial(args: argparse.Namespace) -> int:
                 default_log_path(name, check_output_dir(args.logs_dir, "--logs-dir")))
     result, report = run_trial(mission, settings, log_path)
     report.update(finished=result.finished, sim_seconds=result.run_seconds,
-                  wall_seconds=result.wall_seconds)
+                  wall_seconds=result.wall_seconds, plot=str(write_trial_plot(result.log_path, report)))
     if args.json:
         print(json.dumps(report))
     else:
         print(format_trial_report(report))
         print(f"\nsimulated {result.run_seconds:.0f} s in {result.wall_seconds:.1f} s wall"
-              + ("" if result.finished else " (the trial did not finish)"))
+              + ("" if result.finished else " (the trial did not finish)") + f"; plot: {report['plot']}")
     return 0
 
 
