@@ -167,9 +167,55 @@ def format_summary(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+MIN_RELATIVE_SPAN = 0.05
+"""A box plot's value axis spans at least this fraction of the panel's median: a spread of 0.03 %
+(cases that barely differ) is drawn as the near-flat line it is, not stretched to fill the panel."""
+
+
+def value_limits(values: Sequence[float]) -> tuple[float, float] | None:
+    """The value axis of a panel of these values: None (matplotlib's own, padded) when their spread
+    is at least MIN_RELATIVE_SPAN of their median, else that span centred on the median (half a
+    unit each side when the median is 0)."""
+    finite = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    if finite.size == 0:
+        return None
+    median = float(np.median(finite))
+    half = MIN_RELATIVE_SPAN * abs(median) / 2.0 if median != 0.0 else 0.5
+    if float(np.ptp(finite)) >= 2.0 * half:
+        return None
+    centre = (float(finite.min()) + float(finite.max())) / 2.0
+    return centre - half, centre + half
+
+
+def _box_panel(ax, name: str, data: list[list[float]], labels: list[str]) -> None:
+    """One index: a box per group (whiskers at the 5th and 95th percentiles), "no data" under a
+    group without values, the value axis by :func:`value_limits`."""
+    positions = [i + 1 for i, values in enumerate(data) if values]
+    if positions:
+        ax.boxplot([values for values in data if values], positions=positions, whis=(5, 95),
+                   showfliers=True)
+    for i, values in enumerate(data):
+        if not values:
+            ax.text(i + 1, 0.5, "no data", transform=ax.get_xaxis_transform(), ha="center",
+                    va="center", color="grey", fontsize=8)
+    ax.set_xlim(0.5, len(labels) + 0.5)
+    ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=7)
+    everything = [v for values in data for v in values]
+    limits = value_limits(everything)
+    if limits is not None:
+        ax.set_ylim(*limits)
+        median = float(np.median(everything))
+        spread = float(np.ptp(everything))
+        ax.text(0.02, 0.96, f"spread {100 * spread / abs(median):.2g} % of the median" if median
+                else f"spread {spread:.3g}", transform=ax.transAxes, fontsize=6.5, va="top", color="grey")
+    ax.set_title(f"{name} ({INDEX_UNITS.get(name, '')})", fontsize=9)
+    ax.tick_params(axis="y", labelsize=7)
+    ax.grid(axis="y", alpha=0.3)
+
+
 def write_box_plots(cases: Sequence[dict[str, Any]], group_by: Sequence[str], path: Path,
                     title: str = "") -> Path | None:
-    """One PNG: a panel per index, a box per group (whiskers at the 5th and 95th percentiles)."""
+    """One PNG: a panel per index (:func:`_box_panel`), a box per group; None when no case sailed."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -187,19 +233,16 @@ def write_box_plots(cases: Sequence[dict[str, Any]], group_by: Sequence[str], pa
     rows = math.ceil(len(names) / columns)
     fig, axes = plt.subplots(rows, columns, figsize=(3.4 * columns, 2.9 * rows), squeeze=False)
     for ax, name in zip(axes.flat, names):
-        data = [[c["indices"][name] for c in members if c["indices"].get(name) is not None]
-                for members in groups.values()]
-        ax.boxplot(data, whis=(5, 95), showfliers=True)
-        ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=7)
-        ax.set_title(f"{name} ({INDEX_UNITS.get(name, '')})", fontsize=9)
-        ax.tick_params(axis="y", labelsize=7)
-        ax.grid(axis="y", alpha=0.3)
+        _box_panel(ax, name, [[c["indices"][name] for c in members if c["indices"].get(name) is not None]
+                              for members in groups.values()], labels)
     for ax in list(axes.flat)[len(names):]:
         ax.set_visible(False)
     if title:
         fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    try:
+        fig.savefig(path, dpi=80)
+    finally:
+        plt.close(fig)
     return path
