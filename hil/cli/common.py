@@ -105,8 +105,8 @@ def within(range_: Range, whole: bool = False):
     def parse(text: str) -> float:
         value = _number(text, whole=whole)
         problem = range_.problem(value)
-        if problem:
-            raise argparse.ArgumentTypeError(problem)
+        if problem:  # the text as given, as the other number options quote it
+            raise argparse.ArgumentTypeError(problem.replace(f"got {value}", f"got {text!r}", 1))
         return value
     parse.__name__ = f"number {range_.text()}"
     return parse

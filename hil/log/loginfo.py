@@ -9,8 +9,8 @@ in seconds from the log's first message.
 
 A file that does not end with the MCAP magic was cut short (a crash, a full disk, a copy in
 progress): it is refused with one line saying so and naming `hil log recover`, before the mcap
-library is asked to seek a footer that is not there (:func:`check_complete`, the one check of
-every command that reads a log: the mcap reader's failures are put to it too, hil.log.mcaplog).
+library is asked to seek a footer that is not there (hil.log.mcaplog's ``check_complete``, the one check of
+every command that reads a log, re-exported here: the mcap reader's failures are put to it too).
 A valid MCAP file that is not one of ours (no mission metadata) is still described;
 ``gateway_log`` is then false.
 """
@@ -29,9 +29,8 @@ from mcap.reader import make_reader
 
 from hil.log.events import EVENTS_TOPIC, EventRow, count_events, level_name
 from hil.log.json_message import decode_message
-from hil.log.mcaplog import LogError
+from hil.log.mcaplog import MCAP_MAGIC, LogError, check_complete, truncated_message  # noqa: F401
 
-MCAP_MAGIC = b"\x89MCAP0\r\n"
 GAP_FACTOR = 5.0
 MIN_GAP_S = 0.5
 MAX_GAPS_LISTED = 10
@@ -80,36 +79,6 @@ class ProgressBar:
 
     def __exit__(self, *exc_info: object) -> None:
         self.close()
-
-
-def check_complete(path: str | Path) -> Path:
-    """The path, if it names a whole MCAP file; else a LogError saying what it is instead."""
-    path = Path(path)
-    try:
-        size = path.stat().st_size
-        with open(path, "rb") as stream:
-            head = stream.read(len(MCAP_MAGIC))
-            stream.seek(max(size - len(MCAP_MAGIC), 0))
-            tail = stream.read(len(MCAP_MAGIC))
-    except FileNotFoundError:
-        raise LogError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise LogError(f"{path}: is a directory, not an MCAP log") from None
-    except OSError as exc:
-        raise LogError(f"{path}: cannot be read ({exc.strerror or exc})") from None
-    if head != MCAP_MAGIC:
-        raise LogError(f"{path}: not an MCAP file (it does not start with the MCAP magic)")
-    if size < 2 * len(MCAP_MAGIC) or tail != MCAP_MAGIC:
-        raise LogError(truncated_message(path, size))
-    return path
-
-
-def truncated_message(path: Path, size_bytes: int) -> str:
-    """The one message for a log cut short, whichever command read it (`hil log info`, `log
-    events`, `report`, `identify`): what it is and the command that makes it readable again."""
-    return (f"{path}: truncated MCAP log ({size_bytes} bytes, no footer at the end: the recording "
-            f"was cut short or is still being written); `hil log recover {path}` rebuilds a "
-            "readable copy of every complete record")
 
 
 @dataclass

@@ -188,13 +188,45 @@ class McapLog:
         self.close()
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def check_complete(path: str | Path) -> Path:
+    """The path, if it names a whole MCAP file; else a LogError saying what it is instead."""
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+        with open(path, "rb") as stream:
+            head = stream.read(len(MCAP_MAGIC))
+            stream.seek(max(size - len(MCAP_MAGIC), 0))
+            tail = stream.read(len(MCAP_MAGIC))
+    except FileNotFoundError:
+        raise LogError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise LogError(f"{path}: is a directory, not an MCAP log") from None
+    except OSError as exc:
+        raise LogError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    if head != MCAP_MAGIC:
+        raise LogError(f"{path}: not an MCAP file (it does not start with the MCAP magic)")
+    if size < 2 * len(MCAP_MAGIC) or tail != MCAP_MAGIC:
+        raise LogError(truncated_message(path, size))
+    return path
+
+
+def truncated_message(path: Path, size_bytes: int) -> str:
+    """The one message for a log cut short, whichever command read it (`hil log info`, `log
+    events`, `report`, `identify`): what it is and the command that makes it readable again."""
+    return (f"{path}: truncated MCAP log ({size_bytes} bytes, no footer at the end: the recording "
+            f"was cut short or is still being written); `hil log recover {path}` rebuilds a "
+            "readable copy of every complete record")
+
+
 def _unreadable(path: Path, exc: BaseException) -> LogError:
     """The one message for a file the mcap library cannot read (truncated, foreign, not MCAP)."""
     if isinstance(exc, FileNotFoundError):
         return LogError(f"{path}: no such file")
     if isinstance(exc, IsADirectoryError):
         return LogError(f"{path}: is a directory, not an MCAP log")
-    from hil.log.loginfo import check_complete  # here, not above: loginfo imports this module
     try:
         check_complete(path)  # a file cut short: the one message, naming `hil log recover`
     except LogError as cut:
