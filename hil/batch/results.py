@@ -9,6 +9,10 @@ failed case whose error is the report's reason.
 Grouped summary: the cases are grouped by the values of the sweep's group_by axes (default: every
 axis but the seed); per group and index, the median and the 5th and 95th percentiles (linear
 interpolation, numpy.percentile) over the cases that did not fail.
+
+Box plots: a panel per index, a box per group; a group without values says "no data", and a panel
+whose values spread less than MIN_RELATIVE_SPAN (5 %) of their median is drawn on that span around
+them, the spread written in the panel, so that cases that barely differ look as alike as they are.
 """
 from __future__ import annotations
 

@@ -34,6 +34,7 @@ current or wind across the leg the boat must hold ψ_k + β to stay on the line,
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -101,17 +102,23 @@ def route_of_run(run: RunData) -> Route | None:
     """The route the run sailed, read from the mission text logged with it (waypoints in local
     metres, lat/lon converted as the mission reader does); None when the log holds no readable
     mission (a foreign log, a mission file of an older format)."""
+    mission = run.metadata.get("mission", {})
+    return _route_of_text(mission.get("toml", ""), mission.get("source_path") or "log")
+
+
+@lru_cache(maxsize=8)
+def _route_of_text(text: str, source_path: str) -> Route | None:
+    """route_of_run's reading, once per mission text (a report, its plots and a batch's cases ask
+    again and again; a Route is immutable)."""
     import tomllib
 
     from hil.config.mission import mission_from_toml
     from hil.config.strict_toml import ConfigError
 
-    mission = run.metadata.get("mission", {})
-    text = mission.get("toml", "")
     if not text:
         return None
     try:
-        return mission_from_toml(tomllib.loads(text), text, mission.get("source_path") or "log").route
+        return mission_from_toml(tomllib.loads(text), text, source_path).route
     except (tomllib.TOMLDecodeError, ConfigError, ValueError):
         return None
 
