@@ -22,7 +22,7 @@ from pathlib import Path
 from mcap.reader import make_reader
 
 from hil.core.alarms import OBSERVED_FIELD
-from hil.log.mcaplog import read_messages
+from hil.log.mcaplog import check_complete, read_messages
 
 EVENTS_TOPIC = "/events"
 LEVEL_NAMES = {1: "debug", 2: "info", 3: "warning", 4: "error", 5: "fatal"}
@@ -76,9 +76,8 @@ def _log_span_ns(path: Path) -> tuple[int | None, int | None]:
 
 def read_events(path: str | Path) -> list[EventRow]:
     """Every /events record of a log, in time order, with how long each alarm held; LogError when
-    the log is missing, cut short (the one message naming `hil log recover`, hil.log.loginfo's
-    check_complete, which the reader's failures are put to) or not MCAP."""
-    path = Path(path)
+    the log is missing, cut short (the one message naming `hil log recover`) or not MCAP."""
+    path = check_complete(path)
     start_ns, end_ns = _log_span_ns(path)
     raw = [(t_ns, message) for _topic, t_ns, message in read_messages(path, (EVENTS_TOPIC,))]
     if start_ns is None:
