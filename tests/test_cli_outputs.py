@@ -188,3 +188,14 @@ def test_a_truncated_log_gets_one_message_naming_recover(capsys, cut_log, comman
     line = one_line_error(status, err)
     assert f"{cut_log}: truncated MCAP log" in line and f"`hil log recover {cut_log}`" in line
     assert out == ""
+
+
+def test_hil_sim_warns_of_what_mission_check_finds_before_it_sails(capsys, tmp_path):
+    mission = _mission(tmp_path, "[0.8, 0.8, 0.8]",
+                       [(0, 0, 30), (400, 0, 10), (400, 200, 30), (400, 220, 30)])
+    status, _, err = run_hil(capsys, "sim", mission, "--duration", "1", "--no-plots",
+                             "--log", tmp_path / "run.mcap")
+    assert status == 0
+    warnings = [line for line in err.splitlines() if line.startswith("hil: warning: mission check:")]
+    assert len(warnings) == 2 and "the boat overshoots leg 1" in warnings[0]
+    assert "(error of `hil mission check`)" in warnings[1]
