@@ -164,8 +164,12 @@ def default_log_path(mission_name: str, logs_dir: Path) -> Path:
 # -- output paths ----------------------------------------------------------------------------
 # Every file or directory a command writes is checked before the command does any work (a run, an
 # identification, a batch): a path that cannot be written is one line and exit status 2, not a
-# traceback after minutes of work. A missing parent directory is refused, never created: a typo in
-# --log must not leave a new directory tree behind.
+# traceback after minutes of work. A missing parent directory is refused, never created (a typo in
+# --log must not leave a new directory tree behind), but for logs/ itself, the default logs directory.
+
+DEFAULT_LOGS_DIR = Path("logs")
+"""The default --logs-dir, relative to where `hil` runs: the one missing parent that is made."""
+
 
 def _cannot(path: Path, what: str, reason: str) -> UsageError:
     return UsageError(f"{what} {path}: cannot be written ({reason})")
@@ -189,6 +193,8 @@ def check_output_file(path: str | Path, what: str = "output") -> Path:
     if path.is_dir():
         raise _cannot(path, what, "it is a directory; give a file name")
     parent = path.parent
+    if parent == DEFAULT_LOGS_DIR and not parent.exists():
+        check_output_dir(parent, what)  # the gateway's own logs/, made as the default paths make it
     if not parent.exists():
         raise _cannot(path, what, f"no directory {parent}; create it first")
     if not parent.is_dir():
