@@ -199,3 +199,12 @@ def test_hil_sim_warns_of_what_mission_check_finds_before_it_sails(capsys, tmp_p
     warnings = [line for line in err.splitlines() if line.startswith("hil: warning: mission check:")]
     assert len(warnings) == 2 and "the boat overshoots leg 1" in warnings[0]
     assert "(error of `hil mission check`)" in warnings[1]
+
+
+def test_the_default_logs_directory_is_the_one_parent_made(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    status, _, err = run_hil(capsys, "sim", "--duration", "1", "--no-plots", "--log", "logs/tour.mcap")
+    assert status == 0 and (tmp_path / "logs" / "tour.mcap").is_file(), err
+    status, _, err = run_hil(capsys, "sim", "--duration", "1", "--log", "other/tour.mcap")
+    assert "no directory other; create it first" in one_line_error(status, err)
+    assert not (tmp_path / "other").exists()
