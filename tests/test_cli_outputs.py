@@ -85,6 +85,15 @@ def test_an_unwritable_output_is_one_line_and_status_2(capsys, tmp_path, small_l
     assert list(tmp_path.iterdir()) == []  # nothing written, no directory made
 
 
+@pytest.mark.parametrize("command, png", [(("sim", "--duration", "1"), "run-route.png"),
+                                          (("trial", "zigzag"), "run-trial.png")])
+def test_plot_paths_beside_a_new_log_are_checked_before_the_run(capsys, tmp_path, command, png):
+    (tmp_path / png).mkdir()
+    status, out, err = run_hil(capsys, *command, "--log", tmp_path / "run.mcap")
+    assert f"plot {tmp_path / png}: cannot be written" in one_line_error(status, err) and out == ""
+    assert not (tmp_path / "run.mcap").exists()
+
+
 def test_reports_plot_paths_are_checked_before_the_report(capsys, tmp_path, small_log):
     log = tmp_path / "run.mcap"
     log.write_bytes(small_log.read_bytes())

@@ -222,7 +222,7 @@ def run_trial(mission, settings, log_path: str | Path):
 
 def cmd_trial(args: argparse.Namespace) -> int:
     from hil.config.mission import bundled_mission_path, load_mission
-    from hil.report.trial_plot import write_trial_plot
+    from hil.report.trial_plot import trial_plot_path, write_trial_plot
     from hil.report.trial_report import format_trial_report
 
     mission = load_mission(args.mission or bundled_mission_path(DEFAULT_TRIAL_MISSION))
@@ -234,6 +234,7 @@ def cmd_trial(args: argparse.Namespace) -> int:
     name = f"{mission.name}-{settings.kind}{settings.amplitude_deg:g}"
     log_path = (check_output_file(args.log, "--log") if args.log else
                 default_log_path(name, check_output_dir(args.logs_dir, "--logs-dir")))
+    check_output_file(trial_plot_path(log_path), "plot")
     result, report = run_trial(mission, settings, log_path)
     report.update(finished=result.finished, sim_seconds=result.run_seconds,
                   wall_seconds=result.wall_seconds, plot=str(write_trial_plot(result.log_path, report)))

@@ -24,7 +24,7 @@ from hil.cli.common import (
 def cmd_sim(args: argparse.Namespace) -> int:
     from hil.config.mission import load_mission
     from hil.log.live import LiveError
-    from hil.report.plots import write_plots
+    from hil.report.plots import plot_paths, write_plots
     from hil.report.run_report import alarm_events, format_report, load_run, summarize
     from hil.run.lockstep import run_lockstep
 
@@ -33,6 +33,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
         mission = mission.with_controller(args.controller)
     log_path = (check_output_file(args.log, "--log") if args.log else
                 default_log_path(mission.name, check_output_dir(args.logs_dir, "--logs-dir")))
+    for path in () if args.no_plots else plot_paths(log_path):
+        check_output_file(path, "plot")
     warn_route_problems(mission)
     wires = {}
     if args.faults:
