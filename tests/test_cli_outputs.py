@@ -217,3 +217,10 @@ def test_the_default_logs_directory_is_the_one_parent_made(capsys, tmp_path, mon
     status, _, err = run_hil(capsys, "sim", "--duration", "1", "--log", "other/tour.mcap")
     assert "no directory other; create it first" in one_line_error(status, err)
     assert not (tmp_path / "other").exists()
+
+
+def test_mission_check_warns_of_a_speed_the_propeller_cannot_hold(capsys, tmp_path):
+    mission = _mission(tmp_path, "[1.9]", [(0, 0, 30), (400, 0, 30)])
+    status, out, _ = run_hil(capsys, "mission", "check", mission)
+    assert status == 0  # a warning: the leg is sailed, slower
+    assert out.startswith("warning: leg 0: 1.9 m/s needs propeller ") and "beyond full ahead 600" in out

@@ -273,7 +273,8 @@ def route_problems(mission: Mission) -> list[RouteProblem]:
     - a turn the hull cannot make inside the circle: turning through Δψ on a circle of radius ρ
       (:func:`turning_radius_m` at the incoming leg's speed) tangent to both legs begins
       ρ·tan(|Δψ|/2) before the waypoint; beyond its acceptance radius the boat is still turning
-      when guidance switches, and overshoots the next leg (warning).
+      when guidance switches, and overshoots the next leg (warning);
+    - a leg speed the propeller cannot hold at full ahead (warning: the boat sails it slower).
     """
     route = mission.route
     problems, radii = [], {}
@@ -287,6 +288,7 @@ def route_problems(mission: Mission) -> list[RouteProblem]:
             problems.append(RouteProblem("error", f"leg {leg}: {length:.1f} m long, no longer than "
                                                   f"waypoint {leg + 1}'s acceptance radius {radius:g} "
                                                   "m: it is switched past as soon as it begins"))
+        problems += _speed_problems(mission, leg, speed)
         if leg == 0 or speed <= 0.0:
             continue
         turn_deg = wrap_deg(route.leg_course_deg(leg) - route.leg_course_deg(leg - 1))
@@ -301,3 +303,15 @@ def route_problems(mission: Mission) -> list[RouteProblem]:
                            f"at {mission.rudder_limit_deg:g} deg rudder), outside its {circle:g} m "
                            f"circle: the boat overshoots leg {leg}"))
     return problems
+
+
+def _speed_problems(mission: Mission, leg: int, speed_m_s: float) -> list[RouteProblem]:
+    """A leg speed beyond what the propeller holds at full ahead (sim.plant's speed map)."""
+    from sim.plant import BlueLadyPlant
+
+    needed = BlueLadyPlant(actuators=mission.sim.actuators).steady_state_propeller(speed_m_s)
+    full = mission.sim.actuators.propeller_max
+    if needed <= full:
+        return []
+    return [RouteProblem("warning", f"leg {leg}: {speed_m_s:g} m/s needs propeller {needed:.0f}, beyond "
+                                    f"full ahead {full:g}: the boat sails it slower")]
