@@ -1,4 +1,5 @@
-"""`hil replay LOG --mode gateway|sim|wire` and `hil log info LOG`: the replay subcommands.
+"""`hil replay LOG --mode gateway|sim|wire`, `hil log info LOG`, `hil log events LOG` and `hil log
+recover LOG`: the replay and log subcommands.
 
 ``register(subparsers)`` adds them to the `hil` parser (hil/cli/main.py). Errors are ConfigError or
 LogError, which the CLI prints as one line with exit status 2.
@@ -20,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hil.cli.common import non_negative, positive
+from hil.cli.common import check_output_file, non_negative, positive
 from hil.config.strict_toml import ConfigError
 from hil.log.mcaplog import LogError
 
@@ -35,10 +36,11 @@ def _progress(args: argparse.Namespace, label: str):
 
 
 def _output_path(args: argparse.Namespace, suffix: str) -> Path:
+    """The replay's log, checked writable (hil.cli.common.check_output_file)."""
     if args.out:
-        return Path(args.out)
+        return check_output_file(args.out, "--out")
     log = Path(args.log)
-    return log.with_name(f"{log.stem}-replay-{suffix}.mcap")
+    return check_output_file(log.with_name(f"{log.stem}-replay-{suffix}.mcap"), "replay log")
 
 
 def _mission(args: argparse.Namespace, recorded):
@@ -208,6 +210,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.mode == "wire" and (args.mission or args.controller):
         raise ConfigError("replay", "--mission/--controller", "do not apply to --mode wire (the "
                           "consumer at the other end has its own configuration)")
+    if args.mode != "wire":
+        _output_path(args, args.mode)  # the new log checked writable before the log is read
     run = {"gateway": (cmd_replay_gateway, format_gateway_report),
            "sim": (cmd_replay_sim, format_sim_report),
            "wire": (cmd_replay_wire, format_wire_report)}[args.mode]
@@ -225,9 +229,19 @@ def cmd_log_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_log_events(args: argparse.Namespace) -> int:
+    from hil.log.events import events_json, format_events, read_events, select
+
+    rows = select(read_events(args.log), level=args.level, pattern=args.name)
+    print(json.dumps(events_json(rows)) if args.json else format_events(rows, args.log))
+    return 0
+
+
 def cmd_log_recover(args: argparse.Namespace) -> int:
     from hil.log.recover import format_recovery, recover_log
 
+    if args.output:
+        check_output_file(args.output, "--output")
     recovery = recover_log(args.log, args.output)
     print(json.dumps(recovery.to_json_dict()) if args.json else format_recovery(recovery))
     return 0
@@ -291,6 +305,22 @@ def _add_wire_options(wire: argparse._ArgumentGroup) -> None:
                            "connect (default 1)")
 
 
+def _register_events(log_commands: argparse._SubParsersAction) -> None:
+    from hil.log.events import LEVELS
+
+    events = log_commands.add_parser("events", help="the events and alarms of a log as a table: "
+                                                    "time, level, name, how long each alarm held, "
+                                                    "message")
+    events.add_argument("log", help="an MCAP log")
+    events.add_argument("--level", choices=tuple(LEVELS), metavar="L",
+                        help=f"only events at level L or above ({', '.join(LEVELS)})")
+    events.add_argument("--name", metavar="PATTERN",
+                        help="only events whose name matches the shell-style PATTERN "
+                             "(e.g. 'alarm.*', '*cross_track*')")
+    events.add_argument("--json", action="store_true", help="print one JSON array of the rows")
+    events.set_defaults(func=cmd_log_events)
+
+
 def _register_log(subparsers: argparse._SubParsersAction) -> None:
     log = subparsers.add_parser("log", help="inspect MCAP logs")
     # type(log): the CLI's own parser class, whose errors are one line
@@ -301,6 +331,7 @@ def _register_log(subparsers: argparse._SubParsersAction) -> None:
     info.add_argument("--json", action="store_true", help="print one JSON object")
     info.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     info.set_defaults(func=cmd_log_info)
+    _register_events(log_commands)
     recover = log_commands.add_parser("recover", help="rebuild a readable, indexed MCAP log from "
                                                       "one cut short (a killed run): every "
                                                       "complete record kept")

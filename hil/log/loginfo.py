@@ -8,9 +8,11 @@ and largest interval between consecutive messages (s), and its gaps: intervals l
 in seconds from the log's first message.
 
 A file that does not end with the MCAP magic was cut short (a crash, a full disk, a copy in
-progress): it is refused with one line saying so, before the mcap library is asked to seek a footer
-that is not there. A valid MCAP file that is not one of ours (no mission metadata) is still
-described; ``gateway_log`` is then false.
+progress): it is refused with one line saying so and naming `hil log recover`, before the mcap
+library is asked to seek a footer that is not there (hil.log.mcaplog's ``check_complete``, the one check of
+every command that reads a log, re-exported here: the mcap reader's failures are put to it too).
+A valid MCAP file that is not one of ours (no mission metadata) is still described;
+``gateway_log`` is then false.
 """
 from __future__ import annotations
 
@@ -25,9 +27,10 @@ from typing import TextIO
 import numpy as np
 from mcap.reader import make_reader
 
-from hil.log.mcaplog import LogError
+from hil.log.events import EVENTS_TOPIC, EventRow, count_events, level_name
+from hil.log.json_message import decode_message
+from hil.log.mcaplog import MCAP_MAGIC, LogError, check_complete, truncated_message  # noqa: F401
 
-MCAP_MAGIC = b"\x89MCAP0\r\n"
 GAP_FACTOR = 5.0
 MIN_GAP_S = 0.5
 MAX_GAPS_LISTED = 10
@@ -78,29 +81,6 @@ class ProgressBar:
         self.close()
 
 
-def check_complete(path: str | Path) -> Path:
-    """The path, if it names a whole MCAP file; else a LogError saying what it is instead."""
-    path = Path(path)
-    try:
-        size = path.stat().st_size
-        with open(path, "rb") as stream:
-            head = stream.read(len(MCAP_MAGIC))
-            stream.seek(max(size - len(MCAP_MAGIC), 0))
-            tail = stream.read(len(MCAP_MAGIC))
-    except FileNotFoundError:
-        raise LogError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise LogError(f"{path}: is a directory, not an MCAP log") from None
-    except OSError as exc:
-        raise LogError(f"{path}: cannot be read ({exc.strerror or exc})") from None
-    if head != MCAP_MAGIC:
-        raise LogError(f"{path}: not an MCAP file (it does not start with the MCAP magic)")
-    if size < 2 * len(MCAP_MAGIC) or tail != MCAP_MAGIC:
-        raise LogError(f"{path}: truncated MCAP log ({size} bytes, no footer at the end: the "
-                       "recording was cut short or is still being written)")
-    return path
-
-
 @dataclass
 class TopicInfo:
     topic: str
@@ -129,6 +109,7 @@ class LogInfo:
     run: dict[str, str]
     topics: list[TopicInfo]
     scan_seconds: float
+    events: dict = field(default_factory=dict)
 
     def to_json_dict(self) -> dict:
         out = asdict(self)
@@ -172,11 +153,16 @@ def log_info(path: str | Path, progress: Progress | None = None) -> LogInfo:
             metadata = {record.name: dict(record.metadata) for record in reader.iter_metadata()}
             channels: dict[int, tuple[str, str]] = {}
             done = 0
+            events: list[EventRow] = []
             for schema, channel, message in reader.iter_messages(log_time_order=False):
                 if channel.id not in channels:
                     channels[channel.id] = (channel.topic, schema.name if schema else "")
                     times[channel.id] = array("q")
                 times[channel.id].append(message.log_time)
+                if channel.topic == EVENTS_TOPIC:  # the only topic decoded: its levels and names
+                    body = decode_message(message.data)
+                    events.append(EventRow(0.0, level_name(body.get("level")),
+                                           str(body.get("name", "")), ""))
                 done += 1
                 if progress is not None and done % 20000 == 0:
                     progress(done, total)
@@ -194,7 +180,19 @@ def log_info(path: str | Path, progress: Progress | None = None) -> LogInfo:
         messages=done, start_ns=start_ns, end_ns=end_ns,
         duration_s=(end_ns - start_ns) / 1e9 if start_ns is not None else 0.0,
         software=metadata.get("software", {}), mission=metadata.get("mission", {}),
-        run=metadata.get("run", {}), topics=topics, scan_seconds=time.perf_counter() - wall_start)
+        run=metadata.get("run", {}), topics=topics, scan_seconds=time.perf_counter() - wall_start,
+        events=count_events(events))
+
+
+def events_line(info: LogInfo) -> str:
+    """The events of the log counted: by level, and the alarms raised (each name and how often)."""
+    counts = info.events
+    if not counts.get("total"):
+        return "events: none"
+    levels = ", ".join(f"{n} {level}" for level, n in counts["by_level"].items())
+    alarms = ", ".join(f"{name}{f' x{n}' if n > 1 else ''}" for name, n in counts["alarms"].items())
+    return (f"events: {counts['total']} ({levels}); alarms raised: {counts['alarms_raised']}"
+            + (f" ({alarms})" if alarms else "") + f"; the list: hil log events {info.log}")
 
 
 def format_log_info(info: LogInfo) -> str:
@@ -219,6 +217,7 @@ def format_log_info(info: LogInfo) -> str:
         longest = f"{t.max_interval_s:11.3f}" if t.max_interval_s is not None else f"{'-':>11}"
         lines.append(f"{t.topic:20}{t.count:8d}{rate}{t.first_s:9.1f}{t.last_s:9.1f}{longest}"
                      f"{t.gaps_total:6d}")
+    lines += ["", events_line(info)]
     for t in info.topics:
         for gap in t.gaps:
             lines.append(f"gap: {t.topic} silent for {gap['duration_s']:.2f} s from "
