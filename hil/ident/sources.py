@@ -1,11 +1,13 @@
 """Steering records for identification: CSV files and the gateway's MCAP logs.
 
-CSV: a header naming ``t`` (s), ``delta_deg`` and ``r_deg_s`` and/or ``psi_deg``; other columns are
-ignored. MCAP (log contract of hil/log/contract.py, message encoding ``json``, log_time in ns):
+CSV: a header naming ``t`` (s), ``delta_deg`` and ``r_deg_s`` and/or ``psi_deg``, optionally ``u_m_s``
+(the speed, for the speed-scaled parameters of issue 21); other columns are ignored.
+MCAP (log contract of hil/log/contract.py, message encoding ``json``, log_time in ns):
 - rudder: ``/actuators/state`` {rudder_deg} (the measured rudder, preferred), else ``/control``
   {rudder_cmd_deg} (the command: a rate-limited rudder lags it);
 - yaw: ``/gyro/heading`` {heading_deg, rate_of_turn_deg_s (may be null)} or ``/estimate``
-  {psi_deg, r_deg_s}, selectable.
+  {psi_deg, r_deg_s}, selectable;
+- speed: ``/estimate`` {u_m_s} (the estimator's surge speed over ground), when logged.
 The time base is the yaw topic's log times, in seconds from the first rudder or yaw message, within
 the span the rudder covers; the rudder is interpolated linearly onto it. Heading is unwrapped
 (a continuous angle, degrees), since the identification integrates it.
@@ -26,6 +28,7 @@ from hil.log.mcaplog import LogError, iter_log
 HEADING_TOPICS = {"gyro": ("/gyro/heading", "heading_deg", "rate_of_turn_deg_s"),
                   "estimate": ("/estimate", "psi_deg", "r_deg_s")}
 RUDDER_TOPICS = (("/actuators/state", "rudder_deg"), ("/control", "rudder_cmd_deg"))
+SPEED_TOPIC = ("/estimate", "u_m_s")
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 
@@ -42,6 +45,16 @@ class SteeringLog:
     psi_deg: np.ndarray | None
     source: str
     rudder_source: str = ""
+    u_m_s: np.ndarray | None = None
+
+    def mean_speed_m_s(self, t0_s: float | None = None, tk_s: float | None = None) -> float | None:
+        """The measured mean speed over [t0, tk] (default: the record), or None without a speed."""
+        if self.u_m_s is None:
+            return None
+        lo = self.t_s[0] if t0_s is None else t0_s
+        hi = self.t_s[-1] if tk_s is None else tk_s
+        inside = (self.t_s >= lo - 1e-9) & (self.t_s <= hi + 1e-9)
+        return float(np.mean(self.u_m_s[inside])) if inside.any() else None
 
     def output(self, name: str) -> np.ndarray:
         """The output 'r' or 'psi', or SourceError naming what the record lacks."""
@@ -82,7 +95,7 @@ def read_csv(path: str | Path, allow_gaps: bool = False) -> SteeringLog:
     if missing or not {"r_deg_s", "psi_deg"} & set(header):
         raise SourceError(f"{path}: header {header} must name t, delta_deg and r_deg_s and/or psi_deg"
                           + (f" (missing {', '.join(missing)})" if missing else ""))
-    columns: dict[str, list[float]] = {c: [] for c in ("t", "delta_deg", "r_deg_s", "psi_deg")
+    columns: dict[str, list[float]] = {c: [] for c in ("t", "delta_deg", "r_deg_s", "psi_deg", "u_m_s")
                                        if c in header}
     for line_no, row in enumerate(rows[1:], start=2):
         if not row or all(not cell.strip() for cell in row):
@@ -103,7 +116,8 @@ def read_csv(path: str | Path, allow_gaps: bool = False) -> SteeringLog:
     psi = np.asarray(columns["psi_deg"]) if "psi_deg" in columns else None
     return SteeringLog(t, np.asarray(columns["delta_deg"]),
                        np.asarray(columns["r_deg_s"]) if "r_deg_s" in columns else None,
-                       None if psi is None else _unwrap_deg(psi), str(path), "delta_deg")
+                       None if psi is None else _unwrap_deg(psi), str(path), "delta_deg",
+                       np.asarray(columns["u_m_s"]) if "u_m_s" in columns else None)
 
 
 def read_mcap(path: str | Path, heading: str = "gyro", allow_gaps: bool = False) -> SteeringLog:
@@ -112,9 +126,11 @@ def read_mcap(path: str | Path, heading: str = "gyro", allow_gaps: bool = False)
         raise ValueError(f"heading {heading!r}: use one of {', '.join(HEADING_TOPICS)}")
     path = Path(path)
     yaw_topic, psi_field, r_field = HEADING_TOPICS[heading]
-    topics = {yaw_topic} | {topic for topic, _ in RUDDER_TOPICS}
+    topics = {yaw_topic, SPEED_TOPIC[0]} | {topic for topic, _ in RUDDER_TOPICS}
     series = _read_topics(path, topics)
-    first_ns = min((times[0] for times, _ in series.values() if times), default=None)
+    # the time base starts at the first rudder or yaw message, as before the speed was read
+    first_ns = min((times[0] for topic, (times, _) in series.items()
+                    if times and topic in {yaw_topic} | {t for t, _ in RUDDER_TOPICS}), default=None)
     if not series.get(yaw_topic, ([], []))[0]:
         raise SourceError(f"{path}: no {yaw_topic} messages (needed for the "
                           f"{'gyrocompass' if heading == 'gyro' else 'estimated'} heading)")
@@ -149,7 +165,21 @@ def read_mcap(path: str | Path, heading: str = "gyro", allow_gaps: bool = False)
     _check_time(t, f"{path} {yaw_topic}", allow_gaps)
     r = None if np.all(np.isnan(rate)) else rate
     return SteeringLog(t, np.interp(t, t_rud, rudder), r, _unwrap_deg(psi[inside]),
-                       str(path), f"{rudder_topic}.{rudder_field}")
+                       str(path), f"{rudder_topic}.{rudder_field}", _speed(series, first_ns, t, path))
+
+
+def _speed(series: dict[str, tuple[list[int], list[dict[str, Any]]]], first_ns: int, t: np.ndarray,
+           path: Path) -> np.ndarray | None:
+    """The logged speed (m/s) interpolated onto the time base, or None when it is not logged."""
+    times, msgs = series.get(SPEED_TOPIC[0], ([], []))
+    if len(times) < 2:
+        return None
+    speed = _field(msgs, SPEED_TOPIC[1], SPEED_TOPIC[0], path, required=False)
+    good = np.isfinite(speed)
+    if good.sum() < 2:
+        return None
+    t_speed = (np.asarray(times, dtype=np.int64)[good] - first_ns) * 1e-9
+    return np.interp(t, t_speed, speed[good])
 
 
 def _read_topics(path: Path, topics: set[str]) -> dict[str, tuple[list[int], list[dict[str, Any]]]]:

@@ -104,14 +104,20 @@ def simulate(model: str, params: Params, t_s: np.ndarray, delta_deg: np.ndarray,
     """Free-run (ψ, r) on the sampled rudder, from ψ(t0) = psi0, r(t0) = r0 (and r'(t0) for nomoto2).
 
     The rudder is its linear interpolant (δ' the slope of each interval); classical RK4 with each
-    sample interval split into steps of at most MAX_STEP_S. Returns arrays the length of t_s.
+    sample interval split into steps of at most MAX_STEP_S, on plain floats (a 15-minute record at
+    10 Hz in a few tens of ms). The steps evaluate the same equations as the *_rhs functions.
+    Returns arrays the length of t_s.
     """
     _check_model(model)
-    t = np.asarray(t_s, dtype=float)
-    u = np.asarray(delta_deg, dtype=float)
-    state = np.array([psi0_deg, r0_deg_s, r_dot0_deg_s2][:state_size(model)], dtype=float)
-    out = np.empty((len(t), len(state)))
-    out[0] = state
+    t = [float(x) for x in np.asarray(t_s, dtype=float)]
+    u = [float(x) for x in np.asarray(delta_deg, dtype=float)]
+    d0 = params.get("delta0_deg", 0.0)
+    offset: Callable[[float], float] = (lambda _t: float(d0 or 0.0)) if not callable(d0) else d0
+    accel = _acceleration(model, params, offset)
+    second_order = model == "nomoto2"
+    psi_out, r_out = np.empty(len(t)), np.empty(len(t))
+    psi, r, r_dot = float(psi0_deg), float(r0_deg_s), float(r_dot0_deg_s2)
+    psi_out[0], r_out[0] = psi, r
     for j in range(len(t) - 1):
         h_total = t[j + 1] - t[j]
         steps = max(1, int(math.ceil(h_total / MAX_STEP_S - 1e-9)))
@@ -119,18 +125,51 @@ def simulate(model: str, params: Params, t_s: np.ndarray, delta_deg: np.ndarray,
         slope = (u[j + 1] - u[j]) / h_total
         for k in range(steps):
             tau = t[j] + k * h
-            state = _rk4_step(model, state, tau, h, u[j] + slope * (tau - t[j]), slope, params)
-        out[j + 1] = state
-    return out[:, 0], out[:, 1]
+            psi, r, r_dot = _rk4(accel, second_order, psi, r, r_dot, tau, h, u[j] + slope * k * h,
+                                 slope)
+        psi_out[j + 1], r_out[j + 1] = psi, r
+    if not (np.all(np.isfinite(psi_out)) and np.all(np.isfinite(r_out))):
+        raise FloatingPointError(f"{model} diverged in the simulation (parameters {dict(params)})")
+    return psi_out, r_out
 
 
-def _rk4_step(model: str, state: np.ndarray, t_s: float, h: float, delta_deg: float, slope: float,
-              params: Params) -> np.ndarray:
-    k1 = rhs(model, state, delta_deg, params, t_s, slope)
-    k2 = rhs(model, state + 0.5 * h * k1, delta_deg + 0.5 * h * slope, params, t_s + 0.5 * h, slope)
-    k3 = rhs(model, state + 0.5 * h * k2, delta_deg + 0.5 * h * slope, params, t_s + 0.5 * h, slope)
-    k4 = rhs(model, state + h * k3, delta_deg + h * slope, params, t_s + h, slope)
-    return state + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+Acceleration = Callable[[float, float, float, float, float], float]
+
+
+def _acceleration(model: str, params: Params, offset: Callable[[float], float]) -> Acceleration:
+    """The highest derivative (r' or r'') as a float function of (r, r', δ, δ', t)."""
+    k = float(params["K"])
+    if model == "nomoto2":
+        t1, t2, t3 = float(params["T1"]), float(params["T2"]), float(params["T3"])
+        return lambda r, r_dot, d, d_rate, t: (k * (d - offset(t) + t3 * d_rate) - r
+                                               - (t1 + t2) * r_dot) / (t1 * t2)
+    tc = float(params["T"])
+    n3 = float(params.get("n3", 0.0)) if model == "norrbin" else 0.0
+    return lambda r, _r_dot, d, _d_rate, t: (k * (d - offset(t)) - r - n3 * r * r * r) / tc
+
+
+def _rk4(accel: Acceleration, second_order: bool, psi: float, r: float, r_dot: float, t: float,
+         h: float, d: float, slope: float) -> tuple[float, float, float]:
+    """One RK4 step of ψ' = r and (second order) r' = r_dot, r_dot' = accel, or (first) r' = accel.
+    For first-order structures r_dot is carried as r' itself (unused by the acceleration)."""
+    half, d_half, d_end = 0.5 * h, d + 0.5 * h * slope, d + h * slope
+    if not second_order:  # state (ψ, r)
+        k1 = accel(r, 0.0, d, slope, t)
+        k2 = accel(r + half * k1, 0.0, d_half, slope, t + half)
+        k3 = accel(r + half * k2, 0.0, d_half, slope, t + half)
+        k4 = accel(r + h * k3, 0.0, d_end, slope, t + h)
+        psi_new = psi + h / 6.0 * (r + 2.0 * (r + half * k1) + 2.0 * (r + half * k2) + r + h * k3)
+        return psi_new, r + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), k4
+    a1 = accel(r, r_dot, d, slope, t)
+    r2, rd2 = r + half * r_dot, r_dot + half * a1
+    a2 = accel(r2, rd2, d_half, slope, t + half)
+    r3, rd3 = r + half * rd2, r_dot + half * a2
+    a3 = accel(r3, rd3, d_half, slope, t + half)
+    r4, rd4 = r + h * rd3, r_dot + h * a3
+    a4 = accel(r4, rd4, d_end, slope, t + h)
+    psi_new = psi + h / 6.0 * (r + 2.0 * r2 + 2.0 * r3 + r4)
+    r_new = r + h / 6.0 * (r_dot + 2.0 * rd2 + 2.0 * rd3 + rd4)
+    return psi_new, r_new, r_dot + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
 
 
 def to_nondimensional(model: str, params: Params, speed_m_s: float, length_m: float) -> dict[str, float]:
