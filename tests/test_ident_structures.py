@@ -80,3 +80,14 @@ def test_norrbin_nondimensional_equation_is_the_same_equation():
 def test_unknown_model_is_refused():
     with pytest.raises(ValueError, match="nomoto3"):
         structures.parameter_names("nomoto3")
+
+
+def test_heading_dependent_disturbance_acts_as_a_spring():
+    """δ0 + g (ψ − ψ_ref) with K g > 0 (K < 0, g < 0 here) is a weathervane that pulls ψ back:
+    an overdamped spring, slow pole K g / ... ≈ 1/500 s."""
+    t = np.arange(0.0, 600.0, 0.1)
+    params = {"K": -0.02, "T": 15.0, "delta0_deg": 0.0, "psi_gain": -0.1, "psi_ref_deg": 0.0}
+    psi, r = structures.simulate("nomoto1", params, t, np.zeros_like(t), 10.0, 0.0)
+    assert 0.0 < psi[-1] < 5.0 and np.all(np.diff(psi[10:]) < 0.0)
+    free, _ = structures.simulate("nomoto1", {**params, "psi_gain": 0.0}, t, np.zeros_like(t), 10.0, 0.0)
+    np.testing.assert_allclose(free, 10.0)

@@ -1,12 +1,13 @@
 """Does a record excite the steering dynamics, and did the heading answer every rudder (issue 21)?
 
-``rudder_periods`` cuts a rudder record into the spans where the rudder is held to one side, and asks
-of each (as IMO's zig-zag does of each rudder switch) whether the heading answered it: whether the
-yaw rate, smoothed over ``smooth_s``, turned to the side the rudder asks for before the rudder moved
-again. A zig-zag whose steady yaw moment needs more rudder than the trial's amplitude leaves never
-reverses: its heading keeps turning one way whatever the rudder does, and such a record cannot tell
-the rudder's effect from the disturbance's (K of the wrong sign). Shared by `hil identify` (refusal)
-and `hil trial` (a failed trial).
+``rudder_periods`` cuts a rudder record into the spans where the rudder is held to one side (a
+trial's rudder: constant within HOLD_TOLERANCE_DEG for most of the span, unlike a controller's), and
+asks of each (as IMO's zig-zag does of each rudder switch) whether the heading answered it: whether
+the heading, after any overshoot, moved at least REVERSAL_DEG towards the side the rudder asks for
+before the rudder moved again. A zig-zag whose steady yaw moment needs more rudder than the trial's
+amplitude leaves never reverses: its heading keeps turning one way whatever the rudder does, and
+such a record cannot tell the rudder's effect from the disturbance's (K of the wrong sign). Shared by
+`hil identify` (refusal) and `hil trial` (a failed trial).
 
 Side of the rudder: δ more than ``hold_fraction`` × the record's rudder amplitude (its 95th
 percentile of |δ|, at least ``min_amplitude_deg``) from midships; smaller rudder belongs to no side.
@@ -23,6 +24,12 @@ HOLD_FRACTION = 0.5
 SMOOTH_S = 10.0
 # A span shorter than this is a controller's rudder movement, not a manoeuvre to be answered.
 MIN_PERIOD_S = 20.0
+HOLD_TOLERANCE_DEG = 0.5
+HOLD_FRACTION_OF_SPAN = 0.8
+REVERSAL_DEG = 1.0
+# A span cut off by the record's end is judged only when it lasted this long (s): a zig-zag in a steady
+# yaw moment may take a minute to answer.
+LAST_PERIOD_S = 90.0
 
 
 @dataclass(frozen=True)
@@ -60,26 +67,36 @@ def rudder_amplitude_deg(delta_deg: np.ndarray) -> float:
 def rudder_periods(t_s: np.ndarray, delta_deg: np.ndarray, r_deg_s: np.ndarray,
                    rudder_turns_bow_to_port: bool = True, smooth_s: float = SMOOTH_S,
                    min_period_s: float = MIN_PERIOD_S) -> list[RudderPeriod]:
-    """The held-rudder spans of at least min_period_s and whether the heading answered each."""
+    """The held-rudder spans of at least min_period_s and whether the heading answered each (r is
+    integrated into the heading change, so a rate is all it needs)."""
     t = np.asarray(t_s, dtype=float)
     delta = np.asarray(delta_deg, dtype=float)
     amplitude = max(rudder_amplitude_deg(delta), MIN_AMPLITUDE_DEG)
     side = np.where(delta > HOLD_FRACTION * amplitude, 1, np.where(delta < -HOLD_FRACTION * amplitude, -1, 0))
     rate = smoothed(t, np.asarray(r_deg_s, dtype=float), smooth_s)
+    heading = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t))])
     edges = np.flatnonzero(np.diff(side)) + 1
     starts = np.concatenate([[0], edges])
     ends = np.concatenate([edges, [len(t)]]) - 1
     turn_sign = -1.0 if rudder_turns_bow_to_port else 1.0
     periods = []
     for a, b in zip(starts, ends):
-        if side[a] == 0 or t[b] - t[a] < min_period_s:
+        if side[a] == 0 or t[b] - t[a] < min_period_s or not _held(delta[a:b + 1]):
             continue
-        wanted = turn_sign * side[a] * rate[a:b + 1]
-        answered = np.flatnonzero(wanted > 0.0)
+        if b == len(t) - 1 and t[b] - t[a] < LAST_PERIOD_S:
+            continue
+        towards = turn_sign * side[a] * (heading[a:b + 1] - heading[a])
+        answered = np.flatnonzero(towards - np.minimum.accumulate(towards) >= REVERSAL_DEG)
         when = float(t[a + answered[0]]) if answered.size else None
         periods.append(RudderPeriod(float(t[a]), float(t[b]), float(np.mean(delta[a:b + 1])),
                                     bool(answered.size), when))
     return periods
+
+
+def _held(delta_deg: np.ndarray) -> bool:
+    """A trial's rudder: most of the span within HOLD_TOLERANCE_DEG of its median."""
+    near = np.abs(delta_deg - np.median(delta_deg)) <= HOLD_TOLERANCE_DEG
+    return float(np.mean(near)) >= HOLD_FRACTION_OF_SPAN
 
 
 def unanswered_rudder(periods: list[RudderPeriod]) -> str | None:

@@ -44,8 +44,12 @@ from hil.ident.modulating import (
 )
 
 DEFAULT_SUPPORT_S = 60.0
-DEFAULT_DISTURBANCE_S = 600.0
+DEFAULT_DISTURBANCE_S = 900.0
 RATE_SMOOTH_S = 2.0
+# Equivalent degrees of freedom of the Bartlett HAC variance: ν ≈ 1.5 k/L (its variance is
+# (4/3)(L/k) of S², that of a χ²_ν/ν), less the parameters.
+DOF_PER_ROW_BLOCK = 1.5
+BANDWIDTH_FACTOR = 1.5
 # A row correlation below this is taken as the end of the residual's memory (HAC bandwidth).
 CORRELATION_FLOOR = 0.2
 
@@ -78,6 +82,13 @@ class WeakRegression:
     overlap_rows: int
     knots_s: list[np.ndarray] = field(default_factory=list)
     scales: list[float] = field(default_factory=list)
+    heading_term: bool = False
+    heading_ref_deg: list[float] = field(default_factory=list)
+
+    def disturbance_columns(self, trial_index: int) -> tuple[int, int]:
+        """(first column, number of columns) of one trial's disturbance (knots, then heading)."""
+        per = [len(k) + int(self.heading_term) for k in self.knots_s]
+        return self.n_alpha + sum(per[:trial_index]), per[trial_index] if per else 0
 
 
 @dataclass
@@ -112,9 +123,13 @@ def speed_scales(trials: Sequence[Trial]) -> tuple[list[float], float | None]:
 
 
 def knots(window_s: tuple[float, float], spacing_s: float) -> np.ndarray:
-    """Knots of the disturbance's hat basis: evenly spaced, at most spacing_s apart, ends included."""
+    """Knots of the disturbance's hat basis: evenly spaced, at least spacing_s apart (so that it stays
+    slower than the manoeuvre), ends included; one knot (a constant) for a window shorter than
+    spacing_s or an infinite spacing."""
     t0, tk = window_s
-    count = max(1, int(math.ceil((tk - t0) / spacing_s - 1e-9)))
+    count = int(math.floor((tk - t0) / spacing_s + 1e-9)) if math.isfinite(spacing_s) else 0
+    if count == 0:
+        return np.array([t0])
     return np.linspace(t0, tk, count + 1)
 
 
@@ -131,9 +146,10 @@ def cubic_rate(t_s: np.ndarray, r_deg_s: np.ndarray) -> np.ndarray:
     return smoothed(t_s, r_deg_s, RATE_SMOOTH_S) ** 3
 
 
-def trial_columns(model: str, trial: Trial, scale: float, support_s: float,
-                  disturbance_s: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, int]:
-    """(physical columns k × p, rhs k, disturbance columns k × M or None, overlap rows)."""
+def trial_columns(model: str, trial: Trial, scale: float, support_s: float, disturbance_s: float | None,
+                  heading_term: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, int]:
+    """(physical columns k × p, rhs k, disturbance columns k × M or None, overlap rows); the heading
+    term's column (∫ f (ψ − ψ̄)) last among the disturbance's."""
     t = np.asarray(trial.t_s, dtype=float)
     delta, psi = np.asarray(trial.delta_deg, dtype=float), np.asarray(trial.psi_deg, dtype=float)
     signals = {"rudder": delta, "heading": psi}
@@ -157,18 +173,23 @@ def trial_columns(model: str, trial: Trial, scale: float, support_s: float,
     if disturbance_s is not None:
         basis = hat_basis(t, knots((t[0], t[-1]), disturbance_s))
         disturbance = np.column_stack([moments[0] @ basis[:, k] for k in range(basis.shape[1])])
+        if heading_term:
+            disturbance = np.column_stack([disturbance, moments[0] @ (psi - np.mean(psi))])
     stride = functions[1].support_s[0] - functions[0].support_s[0] if len(functions) > 1 else width
     overlap = max(0, int(math.ceil(width / max(stride, 1e-9) - 1e-9)) - 1)
     return np.column_stack(cols), moments[0] @ delta, disturbance, overlap
 
 
 def weak_regression(model: str, trials: Sequence[Trial], support_s: float = DEFAULT_SUPPORT_S,
-                    disturbance_s: float | None = DEFAULT_DISTURBANCE_S) -> WeakRegression:
+                    disturbance_s: float | None = DEFAULT_DISTURBANCE_S,
+                    heading_term: bool = False) -> WeakRegression:
     """The stacked rows of every trial (see the module docstring), α shared, disturbance per trial."""
     if not trials:
         raise IdentificationError("no windows to identify from")
+    heading_term = heading_term and disturbance_s is not None
     scales, _ = speed_scales(trials)
-    parts = [trial_columns(model, tr, s, support_s, disturbance_s) for tr, s in zip(trials, scales)]
+    parts = [trial_columns(model, tr, s, support_s, disturbance_s, heading_term)
+             for tr, s in zip(trials, scales)]
     physical = np.vstack([p[0] for p in parts])
     rhs = np.concatenate([p[1] for p in parts])
     row_trial = np.concatenate([np.full(len(p[1]), i) for i, p in enumerate(parts)])
@@ -186,7 +207,8 @@ def weak_regression(model: str, trials: Sequence[Trial], support_s: float = DEFA
         blocks.append(dist)
         knot_list = [knots(tr.window_s, disturbance_s) for tr in trials]
     return WeakRegression(np.hstack(blocks), rhs, row_trial, names, len(alpha_names(model)),
-                          max(p[3] for p in parts), knot_list, scales)
+                          max(p[3] for p in parts), knot_list, scales, heading_term,
+                          [float(np.mean(tr.psi_deg)) for tr in trials])
 
 
 def hac_bandwidth(residual: np.ndarray, row_trial: np.ndarray, overlap_rows: int) -> int:
@@ -204,7 +226,7 @@ def hac_bandwidth(residual: np.ndarray, row_trial: np.ndarray, overlap_rows: int
         if rho < CORRELATION_FLOOR:
             memory = lag
             break
-    return max(overlap_rows, memory) + overlap_rows
+    return int(round(BANDWIDTH_FACTOR * (max(overlap_rows, memory) + overlap_rows)))
 
 
 def newey_west(matrix: np.ndarray, residual: np.ndarray, row_trial: np.ndarray, lag_rows: int) -> np.ndarray:
@@ -248,7 +270,7 @@ def solve(regression: WeakRegression, max_condition: float = DEFAULT_MAX_CONDITI
     meat = newey_west(a, residual, regression.row_trial, lag)
     covariance = bread @ meat @ bread * k / (k - p)
     # Rows within one bandwidth are not independent: count blocks, not rows, for the t quantile.
-    dof = max(float(k) / (lag + 1.0) - p, 1.0)
+    dof = max(DOF_PER_ROW_BLOCK * float(k) / lag - p, 1.0)
     return Estimate(alpha, covariance, residual, lag, dof, condition)
 
 
@@ -289,14 +311,3 @@ def delta_method(model: str, alpha: np.ndarray, covariance: np.ndarray) -> dict[
         jac[:, j] = [(hi[n] - lo[n]) / (2 * step) for n in base]
     var = np.einsum("ij,jk,ik->i", jac, covariance, jac)
     return {n: math.sqrt(v) if v >= 0 else math.nan for n, v in zip(base, var)}
-
-
-def disturbance_series(regression: WeakRegression, alpha: np.ndarray, trial_index: int,
-                       t_s: np.ndarray) -> np.ndarray:
-    """The estimated rudder-equivalent disturbance d(t) (deg) of one trial at the times t_s."""
-    if not regression.knots_s:
-        return np.zeros_like(np.asarray(t_s, dtype=float))
-    offset = regression.n_alpha + sum(len(k) for k in regression.knots_s[:trial_index])
-    knots_s = regression.knots_s[trial_index]
-    coefficients = alpha[offset:offset + len(knots_s)]
-    return np.interp(t_s, knots_s, coefficients)

@@ -9,8 +9,10 @@ s²/deg²; the project's convention (rudder + turns the bow to port, so K < 0 fo
     nomoto2:  T1 T2 r'' + (T1 + T2) r' + r = K (δ − δ0 + T3 δ')        state (ψ, r, r')
 
 with ψ' = r in every one. δ0 is the rudder-equivalent disturbance (deg): a number, or a function
-of t for a slowly varying one. δ' is the rudder's rate (deg/s); on a sampled record it is the slope
-of the linear interpolant.
+of t for a slowly varying one. Optionally (``psi_gain``, deg of rudder per deg of heading, and
+``psi_ref_deg``) it also varies with the heading, δ0 + psi_gain (ψ − psi_ref): the wind's yaw moment
+changes with the heading through a zig-zag (hil.ident.steering estimates it per trial). δ' is the
+rudder's rate (deg/s); on a sampled record it is the slope of the linear interpolant.
 
 Non-dimensional form (time unit L/U, U the speed through the water, L the length):
     K' = K L/U,  T' = T U/L  (T1', T2', T3' alike),  n3' = n3 (U/L)²,  r' = r L/U (deg),
@@ -113,7 +115,8 @@ def simulate(model: str, params: Params, t_s: np.ndarray, delta_deg: np.ndarray,
     u = [float(x) for x in np.asarray(delta_deg, dtype=float)]
     d0 = params.get("delta0_deg", 0.0)
     offset: Callable[[float], float] = (lambda _t: float(d0 or 0.0)) if not callable(d0) else d0
-    accel = _acceleration(model, params, offset)
+    gain, ref = float(params.get("psi_gain", 0.0) or 0.0), float(params.get("psi_ref_deg", 0.0) or 0.0)
+    accel = _acceleration(model, params, offset, gain, ref)
     second_order = model == "nomoto2"
     psi_out, r_out = np.empty(len(t)), np.empty(len(t))
     psi, r, r_dot = float(psi0_deg), float(r0_deg_s), float(r_dot0_deg_s2)
@@ -133,19 +136,23 @@ def simulate(model: str, params: Params, t_s: np.ndarray, delta_deg: np.ndarray,
     return psi_out, r_out
 
 
-Acceleration = Callable[[float, float, float, float, float], float]
+Acceleration = Callable[[float, float, float, float, float, float], float]
 
 
-def _acceleration(model: str, params: Params, offset: Callable[[float], float]) -> Acceleration:
-    """The highest derivative (r' or r'') as a float function of (r, r', δ, δ', t)."""
+def _acceleration(model: str, params: Params, offset: Callable[[float], float], psi_gain: float,
+                  psi_ref: float) -> Acceleration:
+    """The highest derivative (r' or r'') as a float function of (ψ, r, r', δ, δ', t)."""
     k = float(params["K"])
+
+    def disturbance(psi: float, t: float) -> float:
+        return offset(t) + psi_gain * (psi - psi_ref)
     if model == "nomoto2":
         t1, t2, t3 = float(params["T1"]), float(params["T2"]), float(params["T3"])
-        return lambda r, r_dot, d, d_rate, t: (k * (d - offset(t) + t3 * d_rate) - r
-                                               - (t1 + t2) * r_dot) / (t1 * t2)
+        return lambda psi, r, r_dot, d, d_rate, t: (k * (d - disturbance(psi, t) + t3 * d_rate) - r
+                                                    - (t1 + t2) * r_dot) / (t1 * t2)
     tc = float(params["T"])
     n3 = float(params.get("n3", 0.0)) if model == "norrbin" else 0.0
-    return lambda r, _r_dot, d, _d_rate, t: (k * (d - offset(t)) - r - n3 * r * r * r) / tc
+    return lambda psi, r, _r_dot, d, _d_rate, t: (k * (d - disturbance(psi, t)) - r - n3 * r * r * r) / tc
 
 
 def _rk4(accel: Acceleration, second_order: bool, psi: float, r: float, r_dot: float, t: float,
@@ -154,19 +161,22 @@ def _rk4(accel: Acceleration, second_order: bool, psi: float, r: float, r_dot: f
     For first-order structures r_dot is carried as r' itself (unused by the acceleration)."""
     half, d_half, d_end = 0.5 * h, d + 0.5 * h * slope, d + h * slope
     if not second_order:  # state (ψ, r)
-        k1 = accel(r, 0.0, d, slope, t)
-        k2 = accel(r + half * k1, 0.0, d_half, slope, t + half)
-        k3 = accel(r + half * k2, 0.0, d_half, slope, t + half)
-        k4 = accel(r + h * k3, 0.0, d_end, slope, t + h)
-        psi_new = psi + h / 6.0 * (r + 2.0 * (r + half * k1) + 2.0 * (r + half * k2) + r + h * k3)
+        k1 = accel(psi, r, 0.0, d, slope, t)
+        r2 = r + half * k1
+        k2 = accel(psi + half * r, r2, 0.0, d_half, slope, t + half)
+        r3 = r + half * k2
+        k3 = accel(psi + half * r2, r3, 0.0, d_half, slope, t + half)
+        r4 = r + h * k3
+        k4 = accel(psi + h * r3, r4, 0.0, d_end, slope, t + h)
+        psi_new = psi + h / 6.0 * (r + 2.0 * r2 + 2.0 * r3 + r4)
         return psi_new, r + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), k4
-    a1 = accel(r, r_dot, d, slope, t)
+    a1 = accel(psi, r, r_dot, d, slope, t)
     r2, rd2 = r + half * r_dot, r_dot + half * a1
-    a2 = accel(r2, rd2, d_half, slope, t + half)
+    a2 = accel(psi + half * r, r2, rd2, d_half, slope, t + half)
     r3, rd3 = r + half * rd2, r_dot + half * a2
-    a3 = accel(r3, rd3, d_half, slope, t + half)
+    a3 = accel(psi + half * r2, r3, rd3, d_half, slope, t + half)
     r4, rd4 = r + h * rd3, r_dot + h * a3
-    a4 = accel(r4, rd4, d_end, slope, t + h)
+    a4 = accel(psi + h * r3, r4, rd4, d_end, slope, t + h)
     psi_new = psi + h / 6.0 * (r + 2.0 * r2 + 2.0 * r3 + r4)
     r_new = r + h / 6.0 * (r_dot + 2.0 * rd2 + 2.0 * rd3 + rd4)
     return psi_new, r_new, r_dot + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)

@@ -1,0 +1,245 @@
+"""One identification of a steering structure from trials, as `hil identify` reports it (issue 21).
+
+identify_steering: reversal check → modulating-function estimate with the slow disturbance and HAC
+intervals (hil.ident.steering) → optional output-error refinement (hil.ident.refine) → speed-scaled
+parameters → residual whiteness and fit (hil.ident.diagnostics) → verdict (hil.ident.verdict).
+The JSON keys are the issue's "Interface the checks use"; docs/identification.md has the reasoning.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.stats
+
+from hil.ident import diagnostics, steering, structures, verdict
+from hil.ident.excitation import excitation_problem, rudder_periods, unanswered_rudder
+from hil.ident.modulating import IdentificationError
+from hil.ident.steering import Trial
+
+DISTURBANCES = ("none", "constant", "slow")
+
+
+@dataclass(frozen=True)
+class Options:
+    """How to identify: structure, disturbance (kind and knot spacing, s), modulating-function support
+    (s), length L (m) for the speed scaling, output-error refinement, the rudder's sign convention,
+    and whether the disturbance has a heading-proportional part (the wind's moment through a zig-zag)."""
+    model: str = "nomoto1"
+    disturbance: str = "slow"
+    disturbance_s: float = steering.DEFAULT_DISTURBANCE_S
+    support_s: float = steering.DEFAULT_SUPPORT_S
+    length_m: float = structures.BLUE_LADY_LENGTH_M
+    refine: bool = False
+    rudder_turns_bow_to_port: bool = True
+    heading: bool = True
+
+    def knot_spacing_s(self) -> float | None:
+        if self.disturbance not in DISTURBANCES:
+            raise ValueError(f"disturbance {self.disturbance!r}: use one of {', '.join(DISTURBANCES)}")
+        return {"none": None, "constant": math.inf, "slow": self.disturbance_s}[self.disturbance]
+
+
+@dataclass
+class SteeringResult:
+    """An identified structure (or a refusal: parameters None) with everything the JSON reports."""
+    model: str
+    parameters: dict[str, float] | None
+    ci95: dict[str, list[float] | None]
+    nondimensional: dict[str, Any] | None
+    residuals: dict[str, Any]
+    verdict: dict[str, str]
+    warnings: list[str] = field(default_factory=list)
+    method: str = "modulating functions"
+    fit_percent: float | None = None
+    windows: list[list[float]] = field(default_factory=list)
+    sources: list[str] = field(default_factory=list)
+    disturbance: dict[str, Any] = field(default_factory=dict)
+    details: dict[str, Any] = field(default_factory=dict)
+    selection: list[dict[str, Any]] | None = None
+    trial_disturbances: list[dict[str, Any]] = field(default_factory=list, repr=False)
+
+    def params_at(self, speed_m_s: float | None, disturbance: dict[str, Any] | None = None) -> dict:
+        """Dimensional parameters for a record at speed_m_s (the non-dimensional model rescaled; the
+        identified ones when either speed is unknown), with a trial's disturbance terms when given
+        ({delta0_deg: number or d(t), psi_gain, psi_ref_deg}), else the mean δ0."""
+        assert self.parameters is not None
+        params = dict(self.parameters)
+        nd = self.nondimensional
+        if speed_m_s and nd and nd.get("speed_m_s"):
+            params.update(structures.from_nondimensional(self.model, nd, speed_m_s, nd["length_m"]))
+        params["delta0_deg"] = self.parameters.get("delta0_deg", 0.0)
+        params.update(disturbance or {})
+        return params
+
+    def to_json_dict(self) -> dict[str, Any]:
+        """The interface keys, and the older flat ones (K, T, …) that `hil tune --from-json` reads."""
+        out: dict[str, Any] = {"model": self.model, "parameters": self.parameters, "ci95": self.ci95,
+                               "nondimensional": self.nondimensional, "residuals": self.residuals,
+                               "validation": [], "verdict": self.verdict, "warnings": self.warnings,
+                               "method": self.method, "fit_percent": self.fit_percent,
+                               "windows": self.windows, "sources": self.sources,
+                               "disturbance": self.disturbance, **self.details}
+        if self.selection is not None:
+            out["selection"] = self.selection
+        if self.parameters:
+            for name in ("K", "T", "T1", "T2", "T3", "n3"):
+                if name in self.parameters:
+                    out[name] = self.parameters[name]
+        if self.windows:
+            out["window"] = [min(w[0] for w in self.windows), max(w[1] for w in self.windows)]
+        return json_clean(out)
+
+
+def refused(model: str, reason: str, trials: Sequence[Trial], status: str = "refused") -> SteeringResult:
+    """A result that carries no parameters, only why."""
+    return SteeringResult(model, None, {}, None, diagnostics.residual_summary([]),
+                          {"status": status, "reason": reason},
+                          windows=[list(tr.window_s) for tr in trials], sources=[tr.source for tr in trials])
+
+
+def reversal_problem(trials: Sequence[Trial], options: Options) -> str | None:
+    """The first trial whose heading never answered a held rudder (hil.ident.excitation), or None."""
+    for tr in trials:
+        rate = diagnostics.start_rate(tr.t_s, tr.psi_deg, tr.r_deg_s)
+        why = unanswered_rudder(rudder_periods(tr.t_s, tr.delta_deg, rate, options.rudder_turns_bow_to_port))
+        if why:
+            return f"{tr.source or 'record'}: {why}" if len(trials) > 1 else why
+    return None
+
+
+def identify_steering(trials: Sequence[Trial], options: Options = Options()) -> SteeringResult:
+    """The whole identification of one structure from pooled trials (module docstring)."""
+    if not trials:
+        raise IdentificationError("no windows to identify from")
+    why = reversal_problem(trials, options)
+    if why:
+        return refused(options.model, why, trials)
+    poor = [p for p in (excitation_problem(tr.t_s, tr.delta_deg, tr.psi_deg) for tr in trials) if p]
+    try:
+        regression = steering.weak_regression(options.model, trials, options.support_s,
+                                              options.knot_spacing_s(), options.heading)
+        estimate = steering.solve(regression)
+        physical = steering.physical_from_alpha(options.model, estimate.alpha)
+    except IdentificationError as exc:
+        if poor:  # a straight line: no estimate, and that is the finding, not an input error
+            return refused(options.model, f"{poor[0]} ({exc})", trials, status="poorly excited")
+        raise
+    result = _mf_result(options, trials, regression, estimate, physical)
+    if options.refine:
+        from hil.ident.refine import refine_output_error
+        result = refine_output_error(result, trials, options)
+    finish(result, trials, options, poor)
+    return result
+
+
+def _mf_result(options: Options, trials: Sequence[Trial], regression: steering.WeakRegression,
+               estimate: steering.Estimate, physical: dict[str, float]) -> SteeringResult:
+    n = regression.n_alpha
+    errors = steering.delta_method(options.model, estimate.alpha[:n], estimate.covariance[:n, :n])
+    quantile = float(scipy.stats.t.ppf(0.975, estimate.dof))
+    disturbances = [_trial_disturbance(regression, estimate.alpha, i) for i in range(len(trials))]
+    means = [float(np.mean([d["delta0_deg"](float(x)) for x in tr.t_s[::10]]))
+             for d, tr in zip(disturbances, trials)]
+    parameters = {**physical, "delta0_deg": float(np.average(means, weights=[len(tr.t_s) for tr in trials]))}
+    ci95 = {name: ([value - quantile * errors[name], value + quantile * errors[name]]
+                   if math.isfinite(errors.get(name, math.nan)) else None)
+            for name, value in physical.items()}
+    ci95["delta0_deg"] = _disturbance_interval(regression, estimate, quantile)
+    result = SteeringResult(options.model, parameters, ci95, None, {}, {},
+                            windows=[list(tr.window_s) for tr in trials],
+                            sources=[tr.source for tr in trials], trial_disturbances=disturbances)
+    result.disturbance = {"kind": options.disturbance, "heading_term": regression.heading_term,
+                          "knot_spacing_s": options.disturbance_s if options.disturbance == "slow" else None,
+                          "per_trial_mean_deg": means,
+                          "per_trial_psi_gain": [d.get("psi_gain", 0.0) for d in disturbances],
+                          "per_trial_psi_ref_deg": [d.get("psi_ref_deg", 0.0) for d in disturbances]}
+    result.details = {"alpha": [float(a) for a in estimate.alpha[:n]], "condition": estimate.condition,
+                      "hac_bandwidth_rows": estimate.bandwidth_rows, "interval_dof": estimate.dof,
+                      "output": "psi"}
+    return result
+
+
+def _disturbance_interval(regression: steering.WeakRegression, estimate: steering.Estimate,
+                          quantile: float) -> list[float] | None:
+    """The interval of the mean of the knot coefficients (δ0 as one number)."""
+    weights = np.zeros(estimate.alpha.size)
+    for i, knots_s in enumerate(regression.knots_s):
+        first, _ = regression.disturbance_columns(i)
+        weights[first:first + len(knots_s)] = 1.0
+    if not weights.any():
+        return None
+    weights /= weights.sum()
+    mean = float(weights @ estimate.alpha)
+    half = quantile * math.sqrt(max(float(weights @ estimate.covariance @ weights), 0.0))
+    return [mean - half, mean + half]
+
+
+def _trial_disturbance(regression: steering.WeakRegression, alpha: np.ndarray, index: int
+                       ) -> dict[str, Any]:
+    """One trial's disturbance as structures' parameters: δ0(t) and the heading term."""
+    out: dict[str, Any] = {"delta0_deg": _disturbance_function(regression, alpha, index)}
+    if regression.heading_term:
+        first, count = regression.disturbance_columns(index)
+        out.update(psi_gain=float(alpha[first + count - 1]), psi_ref_deg=regression.heading_ref_deg[index])
+    return out
+
+
+def _disturbance_function(regression: steering.WeakRegression, alpha: np.ndarray,
+                          index: int) -> Callable[[float], float]:
+    """d(t) of one trial as a fast scalar function (piecewise linear on its knots, held outside);
+    the heading term is not in it (see _heading_terms)."""
+    if not regression.knots_s:
+        return lambda _t: 0.0
+    offset, _ = regression.disturbance_columns(index)
+    knots_s = [float(x) for x in regression.knots_s[index]]
+    values = [float(x) for x in alpha[offset:offset + len(knots_s)]]
+    if len(knots_s) == 1 or not math.isfinite(knots_s[-1] - knots_s[0]):
+        return lambda _t, v=values[0]: v
+    t0, step, last = knots_s[0], (knots_s[-1] - knots_s[0]) / (len(knots_s) - 1), len(knots_s) - 1
+
+    def d(t: float) -> float:
+        x = min(max((t - t0) / step, 0.0), float(last))
+        j = min(int(x), last - 1)
+        return values[j] + (values[j + 1] - values[j]) * (x - j)
+    return d
+
+
+def finish(result: SteeringResult, trials: Sequence[Trial], options: Options, poor: list[str]) -> None:
+    """Speed-scaled parameters, residuals, fit, physical checks and the verdict, in place."""
+    assert result.parameters is not None
+    _, reference = steering.speed_scales(trials)
+    if reference:
+        result.nondimensional = {**structures.to_nondimensional(result.model, result.parameters,
+                                                                reference, options.length_m),
+                                 "speed_m_s": reference, "length_m": options.length_m}
+    series, fits = [], []
+    for tr, d in zip(trials, result.trial_disturbances):
+        params = result.params_at(tr.speed_m_s, d)
+        try:
+            series.append(diagnostics.prediction_residuals(result.model, params, tr.t_s, tr.delta_deg,
+                                                           tr.psi_deg, tr.r_deg_s))
+            fits.append(diagnostics.fit_percent(tr.psi_deg, diagnostics.free_run(
+                result.model, params, tr.t_s, tr.delta_deg, tr.psi_deg, tr.r_deg_s)))
+        except FloatingPointError:
+            fits.append(-math.inf)
+    result.residuals = diagnostics.residual_summary(series)
+    result.fit_percent = float(np.min(fits)) if fits else None
+    result.verdict, result.warnings = verdict.judge(result.model, result.parameters, result.ci95,
+                                                    result.residuals, result.fit_percent, poor)
+
+
+def json_clean(value: Any) -> Any:
+    """NaN/inf as null, numpy numbers as Python numbers, tuples as lists."""
+    if isinstance(value, dict):
+        return {k: json_clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_clean(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
