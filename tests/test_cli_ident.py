@@ -20,7 +20,10 @@ ROOT = Path(__file__).resolve().parents[1]
 # second order T1 = 51.02, T2 = 5.24, T3 = 12.30 s; K < 0 with our rudder sign).
 BLUE_LADY_1 = NomotoFirstOrder(-0.02349, 43.97)
 BLUE_LADY_2 = NomotoSecondOrder(-0.02349, 5.24, 51.02, 12.30)
-JSON_KEYS = {"model", "output", "K", "T", "alpha", "J_f", "condition", "ci95", "fit_percent", "window"}
+# The issue-21 interface (parameters, intervals, speed scaling, residuals, validation, verdict) and
+# the flat keys `hil tune --from-json` and older scripts read.
+JSON_KEYS = {"model", "parameters", "ci95", "nondimensional", "residuals", "validation", "verdict",
+             "output", "K", "T", "alpha", "condition", "fit_percent", "window"}
 
 
 def hil(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
@@ -54,15 +57,17 @@ def zigzag_csv(tmp_path_factory) -> Path:
 
 def test_identify_json_second_order_from_psi(capsys, zigzag_csv):
     out = run_json(capsys, "identify", str(zigzag_csv), "--order", "2", "--json")
-    assert set(out) == JSON_KEYS | {"T1", "T2", "T3"}
+    assert JSON_KEYS | {"T1", "T2", "T3"} <= set(out)
     assert out["model"] == "nomoto2" and out["output"] == "psi"
     truth = {"K": -0.02349, "T1": 5.24, "T2": 51.02, "T3": 12.30, "T": 5.24 + 51.02 - 12.30}
     for name, value in truth.items():
         assert out[name] == pytest.approx(value, rel=1e-3), name
-    assert set(out["ci95"]) == {"K", "T", "T1", "T2", "T3"}
+    assert {"K", "T", "T1", "T2", "T3", "delta0_deg"} <= set(out["ci95"])
     assert len(out["alpha"]) == 4  # a0, a1, a2, b1 (eq. 7 order)
     assert out["window"] == pytest.approx([0.0, 800.0])
-    assert out["fit_percent"] > 99.9
+    # a free run from the first heading and (smoothed) rate over 800 s, as MATLAB's compare
+    assert out["fit_percent"] > 99.0
+    assert out["verdict"]["status"] == "trustworthy"
 
 
 def test_identify_first_order_from_r_with_bias_and_windows(capsys, tmp_path):
@@ -72,7 +77,7 @@ def test_identify_first_order_from_r_with_bias_and_windows(capsys, tmp_path):
     biased = write_csv(tmp_path / "b.csv", t, rec.delta_deg + 1.5, rec.r_deg_s, rec.psi_deg)
     out = run_json(capsys, "identify", str(biased), "--output", "r", "--bias", "--json",
                    "--window", "0", "290", "--window", "300", "599")
-    assert set(out) == JSON_KEYS | {"bias_deg"}
+    assert JSON_KEYS | {"bias_deg", "J_f"} <= set(out)
     assert out["K"] == pytest.approx(-0.02349, rel=1e-3) and out["T"] == pytest.approx(43.97, rel=1e-3)
     assert out["bias_deg"] == pytest.approx(1.5, abs=1e-3)
     assert out["window"] == pytest.approx([0.0, 599.0], abs=0.05)

@@ -67,44 +67,102 @@ def parse_windows(raw: list[list[str]] | None) -> list[tuple[float, float]] | st
     return windows
 
 
-def identify_source(args: argparse.Namespace):
-    """(record, segments, result) for the identify options; IdentificationError on bad input."""
-    from hil.ident import find_manoeuvre_windows, read_record
-    from hil.ident.nomoto import identify, segments_from_record
+LEGACY_HINT = "the paper's own functions (--functions, --family) or the yaw-rate form (--output r)"
 
-    record = read_record(args.source, heading=args.heading, allow_gaps=args.allow_gaps)
+
+def legacy_estimator(args: argparse.Namespace) -> bool:
+    """--functions, --family other than compact, or --output r: the issue-5 estimator (hil.ident.nomoto),
+    kept for the paper's settings; its intervals assume white sample noise."""
+    return bool(args.functions) or args.family != "compact" or args.output == "r"
+
+
+def steering_options(args: argparse.Namespace):
+    """hil.ident.pipeline.Options from the identify options (--order is an alias of --model)."""
+    from hil.ident.pipeline import Options
+
+    model = args.model or f"nomoto{args.order or 1}"
+    if args.model and args.order and args.model != f"nomoto{args.order}":
+        raise InputError(f"--order {args.order} contradicts --model {args.model} (--order 1|2 is "
+                         "an alias of --model nomoto1|nomoto2)")
+    model = "nomoto1" if model == "auto" else model  # rank_models tries every structure
+    disturbance = "constant" if args.bias and args.disturbance is None else (args.disturbance or "slow")
+    return Options(model=model, disturbance=disturbance,
+                   disturbance_s=args.disturbance_s, length_m=args.length_m, refine=args.refine,
+                   rudder_turns_bow_to_port=args.rudder_positive == "port",
+                   heading=not args.no_heading_term)
+
+
+def read_trials(args: argparse.Namespace, sources: list[str]):
+    """Every source's windows as trials (hil.ident.records), and the records."""
+    from hil.ident import read_record
+    from hil.ident.records import trials_from_record
+
     windows = parse_windows(args.window)
-    if windows == "auto":
-        windows = find_manoeuvre_windows(record)
-        if not windows:
-            raise InputError(f"{args.source}: --window auto found no manoeuvre (the "
-                             "rudder never left its neutral by more than 2 deg)")
-    segments = segments_from_record(record.t_s, record.delta_deg, record.output(args.output), windows)
-    result = identify(segments, order=args.order, output=args.output, bias=args.bias,
-                      functions=args.functions, family=args.family)
-    return record, segments, result
+    records = [read_record(src, heading=args.heading, allow_gaps=args.allow_gaps) for src in sources]
+    trials = [t for rec in records for t in trials_from_record(rec, windows, args.speed_m_s)]
+    return records, trials
+
+
+def identify_result(args: argparse.Namespace):
+    """(SteeringResult, trials): the identification the options ask for; ValueError on bad input."""
+    from hil.ident.pipeline import identify_steering, wrap_legacy
+    from hil.ident.select import rank_models
+
+    options = steering_options(args)
+    records, trials = read_trials(args, args.source)
+    if args.model == "auto":
+        if legacy_estimator(args):
+            raise InputError(f"--model auto is not available with {LEGACY_HINT}")
+        # --validate (identval's option) gives the records the structures are ranked on
+        validation = read_trials(args, args.validate)[1] if getattr(args, "validate", None) else []
+        return rank_models(trials, options, validation), trials
+    if legacy_estimator(args):
+        if options.model == "norrbin":
+            raise InputError(f"norrbin is not available with {LEGACY_HINT}")
+        from hil.ident.nomoto import identify, segments_from_record
+        segments = [seg for rec in records for seg in segments_from_record(
+            rec.t_s, rec.delta_deg, rec.output(args.output), [t.window_s for t in trials
+                                                               if t.source.startswith(rec.source)])]
+        legacy = identify(segments, order=int(options.model[-1]), output=args.output, bias=args.bias,
+                          functions=args.functions, family=args.family)
+        return wrap_legacy(legacy, trials, options), trials
+    return identify_steering(trials, options), trials
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
     if args.batch:
         return cmd_identify_batch(args)
-    if len(args.source) > 1:
-        _fail(args, InputError(f"{len(args.source)} sources: identify several with --batch"))
     for option in ("scheduler", "workers", "csv"):
         if getattr(args, option) is not None:
             _fail(args, InputError(f"--{option} is for --batch"))
-    args.source = args.source[0]
     try:
-        _, segments, result = identify_source(args)
+        result, trials = identify_result(args)
     except ValueError as exc:  # IdentificationError, SourceError, InputError: the input's fault
         _fail(args, exc)
     out = result.to_json_dict()
-    if args.plot is not None:
-        path = Path(args.plot) if args.plot else Path(args.source).with_name(
-            f"{Path(args.source).stem}-{result.model}-{result.output}.png")
-        out["plot"] = str(_plot(result, segments, path))
-    print(json.dumps(out) if args.json else format_identification(out, result))
-    return 0
+    if args.plot is not None and result.parameters is not None:
+        first = Path(args.source[0])
+        path = Path(args.plot) if args.plot else first.with_name(f"{first.stem}-{result.model}-psi.png")
+        out["plot"] = str(_plot_steering(result, trials, path))
+    print(json.dumps(out) if args.json else format_identification(out))
+    return 1 if out["verdict"]["status"] == "refused" else 0
+
+
+def _plot_steering(result, trials, path: Path) -> Path:
+    """--plot: measured heading against the model's free run, window by window."""
+    from types import SimpleNamespace
+
+    from hil.ident import diagnostics
+    from hil.ident.nomoto import Segment
+    from hil.report.ident_plot import write_response_plot
+
+    segments = [Segment(t.t_s, t.delta_deg, t.psi_deg) for t in trials]
+    outputs = [diagnostics.free_run(result.model, result.params_at(t.speed_m_s, d), t.t_s, t.delta_deg,
+                                    t.psi_deg, t.r_deg_s) for t, d in zip(trials, result.trial_disturbances)]
+    p = result.parameters
+    view = SimpleNamespace(model=result.model, output="psi", K=p["K"], T=p["T"], T1=p.get("T1"),
+                           T2=p.get("T2"), T3=p.get("T3"), fit_percent=result.fit_percent or float("nan"))
+    return write_response_plot(view, segments, outputs, path)
 
 
 def _plot(result, segments, path: Path) -> Path:
@@ -134,7 +192,10 @@ def cmd_identify_batch(args: argparse.Namespace) -> int:
         windows = parse_windows(args.window)
     except InputError as exc:
         _fail(args, exc)
-    options = IdentOptions(order=args.order, output=args.output, heading=args.heading,
+    if args.model in ("norrbin", "auto"):
+        _fail(args, InputError(f"--model {args.model} is not available with --batch (nomoto1|nomoto2)"))
+    order = int(args.model[-1]) if args.model else (args.order or 1)
+    options = IdentOptions(order=order, output=args.output, heading=args.heading,
                            bias=args.bias, functions=tuple(args.functions) if args.functions else None,
                            family=args.family, allow_gaps=args.allow_gaps,
                            windows=tuple(windows) if isinstance(windows, list) else windows)
@@ -149,18 +210,33 @@ def cmd_identify_batch(args: argparse.Namespace) -> int:
     return 0
 
 
-def format_identification(out: dict, result) -> str:
+def format_identification(out: dict) -> str:
+    """The text of `hil identify`: parameters with intervals, speed-scaled ones, residuals, verdict."""
     def interval(name: str) -> str:
         ci = out["ci95"].get(name)
         return f" [{ci[0]:.5g}, {ci[1]:.5g}]" if ci else ""
 
-    names = ["K", "T"] + (["T1", "T2", "T3"] if out["model"] == "nomoto2" else []) + (
-        ["bias_deg"] if "bias_deg" in out else [])
-    lines = [f"{out['model']} from {out['output']} over [{out['window'][0]:g}, {out['window'][1]:g}] s"
-             f" ({len(result.windows)} window{'s' if len(result.windows) > 1 else ''})"]
-    lines += [f"  {n:8} = {out[n]:.6g}{interval(n)}" for n in names]
-    lines.append(f"  fit {out['fit_percent']:.2f} %, J_f {out['J_f']:.4g}, condition "
-                 f"{out['condition']:.3g}; 95 % intervals in brackets")
+    windows = out.get("windows") or []
+    span = out.get("window") or [math.nan, math.nan]
+    lines = [f"{out['model']} from psi over [{span[0]:g}, {span[1]:g}] s ({len(windows)} window"
+             f"{'s' if len(windows) != 1 else ''}, {out['method']})"]
+    for name, value in (out.get("parameters") or {}).items():
+        lines.append(f"  {name:10} = {value:.6g}{interval(name)}")
+    nd = out.get("nondimensional")
+    if nd:
+        primes = ", ".join(f"{k} = {v:.4g}" for k, v in nd.items() if k.endswith("_prime"))
+        lines.append(f"  non-dimensional (U = {nd['speed_m_s']:.3g} m/s, L = {nd['length_m']:g} m): {primes}")
+    res = out.get("residuals") or {}
+    if res.get("count"):
+        lines.append(f"  residuals ({res['horizon_s']:g} s ahead, {res['count']}): lag-1 autocorrelation "
+                     f"{res['lag1_autocorrelation']:.2f}, Ljung-Box p = {res['whiteness_p']:.3g}")
+    if out.get("fit_percent") is not None:
+        lines.append(f"  fit {out['fit_percent']:.2f} % (free run, worst training window); "
+                     "95 % intervals in brackets")
+    lines += [f"  warning: {w}" for w in out.get("warnings", [])]
+    if out.get("selection_reason"):
+        lines.append(f"  {out['selection_reason']}")
+    lines.append(f"verdict: {out['verdict']['status']} ({out['verdict']['reason']})")
     if "plot" in out:
         lines.append(f"  plot: {out['plot']}")
     return "\n".join(lines)
@@ -302,35 +378,7 @@ def _tune(args: argparse.Namespace) -> dict:
 # -- registration ------------------------------------------------------------------------------
 def register(commands) -> None:
     """Add identify, trial and tune to hil's subcommands (hil.cli.main.build_parser)."""
-    ident = commands.add_parser("identify", help="identify a Nomoto steering model from a log or CSV")
-    ident.add_argument("source", nargs="+",
-                       help="a gateway MCAP log or a CSV (t, delta_deg, r_deg_s/psi_deg); "
-                            "several (or a glob) with --batch")
-    ident.add_argument("--order", type=int, choices=(1, 2), default=1, help="Nomoto order (default 1)")
-    ident.add_argument("--output", choices=("r", "psi"), default="psi",
-                       help="identify from the heading psi (default) or the yaw rate r")
-    ident.add_argument("--heading", choices=("gyro", "estimate"), default="gyro",
-                       help="MCAP: heading from /gyro/heading (default) or /estimate")
-    ident.add_argument("--window", nargs="+", action="append", metavar="T",
-                       help="T0 TK in s (repeat to stack windows) or 'auto'; default: whole record")
-    ident.add_argument("--functions", nargs="+", metavar="EXPR",
-                       help="modulating functions as expressions in t (e.g. 't*(t-20)*exp(-t)')")
-    ident.add_argument("--family", choices=("compact", "loeb-cahen", "hartley"), default="compact",
-                       help="built-in functions when --functions is not given (default compact)")
-    ident.add_argument("--bias", action="store_true", help="estimate a rudder bias delta0 (deg)")
-    ident.add_argument("--allow-gaps", action="store_true", help="accept gaps in the time base")
-    ident.add_argument("--json", action="store_true", help="print one JSON object")
-    ident.add_argument("--plot", nargs="?", const="", default=None, metavar="PNG",
-                       help="write measured vs model response (default: beside SOURCE)")
-    ident.add_argument("--batch", action="store_true",
-                       help="each source (and auto window) as a Dask task, a row each, and the "
-                            "pooled estimate over all")
-    ident.add_argument("--scheduler", metavar="ADDRESS",
-                       help="--batch: a running Dask scheduler (default: a LocalCluster)")
-    ident.add_argument("--workers", type=positive_int, metavar="N",
-                       help="--batch: LocalCluster worker processes (default: one per core)")
-    ident.add_argument("--csv", metavar="FILE", help="--batch: write the table as CSV")
-    ident.set_defaults(func=cmd_identify, command_parser=ident)
+    _register_identify(commands)
 
     trial = commands.add_parser("trial", help="sail a standard manoeuvre in the simulator and report it")
     trial.add_argument("kind", choices=("zigzag", "step", "turn"))
@@ -356,3 +404,55 @@ def register(commands) -> None:
                       help=f"damping ratio zeta (default {PAPER_DAMPING})")
     tune.add_argument("--json", action="store_true", help="print one JSON object")
     tune.set_defaults(func=cmd_tune, command_parser=tune)
+
+
+def _register_identify(commands) -> None:
+    """The identify command and its options."""
+    ident = commands.add_parser("identify", help="identify a Nomoto steering model from a log or CSV")
+    ident.add_argument("source", nargs="+",
+                       help="a gateway MCAP log or a CSV (t, delta_deg, r_deg_s/psi_deg[, u_m_s]); "
+                            "several pool into one model (or, with --batch, a row each)")
+    ident.add_argument("--model", choices=("nomoto1", "nomoto2", "norrbin", "auto"),
+                       help="steering structure (default nomoto1; auto: ranked by validation fit)")
+    ident.add_argument("--order", type=int, choices=(1, 2),
+                       help="Nomoto order: an alias of --model nomoto1|nomoto2")
+    ident.add_argument("--disturbance", choices=("none", "constant", "slow"),
+                       help="rudder-equivalent yaw disturbance estimated with the parameters (default "
+                            "slow: piecewise linear with knots --disturbance-s apart, per window)")
+    ident.add_argument("--disturbance-s", type=positive, default=900.0, metavar="S",
+                       help="knot spacing of the slow disturbance (s, default 900)")
+    ident.add_argument("--no-heading-term", action="store_true",
+                       help="no heading-proportional part in the disturbance (the wind's moment)")
+    ident.add_argument("--refine", action="store_true",
+                       help="refine by output error (prediction error), seeded by the modulating functions")
+    ident.add_argument("--length-m", type=positive, default=13.78, metavar="L",
+                       help="ship length for K' = K L/U, T' = T U/L (m, default the Blue Lady's 13.78)")
+    ident.add_argument("--speed-m-s", type=positive, metavar="U",
+                       help="speed for records that log none (CSV without u_m_s)")
+    ident.add_argument("--rudder-positive", choices=("port", "starboard"), default="port",
+                       help="the side positive rudder turns the bow to (default port, the project's)")
+    ident.add_argument("--output", choices=("r", "psi"), default="psi",
+                       help="identify from the heading psi (default) or the yaw rate r")
+    ident.add_argument("--heading", choices=("gyro", "estimate"), default="gyro",
+                       help="MCAP: heading from /gyro/heading (default) or /estimate")
+    ident.add_argument("--window", nargs="+", action="append", metavar="T",
+                       help="T0 TK in s (repeat to stack windows) or 'auto'; default: whole record")
+    ident.add_argument("--functions", nargs="+", metavar="EXPR",
+                       help="modulating functions as expressions in t (e.g. 't*(t-20)*exp(-t)')")
+    ident.add_argument("--family", choices=("compact", "loeb-cahen", "hartley"), default="compact",
+                       help="built-in functions when --functions is not given (default compact)")
+    ident.add_argument("--bias", action="store_true",
+                       help="estimate a constant rudder bias delta0 (deg): --disturbance constant")
+    ident.add_argument("--allow-gaps", action="store_true", help="accept gaps in the time base")
+    ident.add_argument("--json", action="store_true", help="print one JSON object")
+    ident.add_argument("--plot", nargs="?", const="", default=None, metavar="PNG",
+                       help="write measured vs model response (default: beside SOURCE)")
+    ident.add_argument("--batch", action="store_true",
+                       help="each source (and auto window) as a Dask task, a row each, and the "
+                            "pooled estimate over all")
+    ident.add_argument("--scheduler", metavar="ADDRESS",
+                       help="--batch: a running Dask scheduler (default: a LocalCluster)")
+    ident.add_argument("--workers", type=positive_int, metavar="N",
+                       help="--batch: LocalCluster worker processes (default: one per core)")
+    ident.add_argument("--csv", metavar="FILE", help="--batch: write the table as CSV")
+    ident.set_defaults(func=cmd_identify, command_parser=ident)

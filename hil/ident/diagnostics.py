@@ -50,6 +50,8 @@ def model_params(model: str, parameters: Mapping[str, float],
 def free_run(model: str, params: Mapping, t_s: np.ndarray, delta_deg: np.ndarray, psi_deg: np.ndarray,
              r_deg_s: np.ndarray | None) -> np.ndarray:
     """ψ̂ of the model simulated over the whole record from its first heading and (smoothed) rate."""
+    # r' = 0 at the start: records start on a steady course, and a slope estimated at the record's
+    # edge (noise, the rudder's first movement) costs more fit than it gains
     rate = start_rate(t_s, psi_deg, r_deg_s)
     return structures.simulate(model, params, t_s, delta_deg, float(psi_deg[0]), float(rate[0]))[0]
 
@@ -68,6 +70,7 @@ def prediction_residuals(model: str, params: Mapping, t_s: np.ndarray, delta_deg
     """ε_j of consecutive spans of horizon_s (see the module docstring), in deg."""
     t = np.asarray(t_s, dtype=float)
     rate = start_rate(t, psi_deg, r_deg_s)
+    accel = np.gradient(rate, t)
     # Spans do not share samples (nor the start rate's averaging): a shared sample would correlate
     # neighbours negatively through its noise.
     stride = horizon_s + START_RATE_SMOOTH_S
@@ -78,7 +81,7 @@ def prediction_residuals(model: str, params: Mapping, t_s: np.ndarray, delta_deg
         if b >= len(t) or b - a < 2:
             break
         psi_hat, _ = structures.simulate(model, params, t[a:b + 1], delta_deg[a:b + 1],
-                                         float(psi_deg[a]), float(rate[a]))
+                                         float(psi_deg[a]), float(rate[a]), float(accel[a]))
         out.append(float(psi_deg[b] - psi_hat[-1]))
     return np.asarray(out)
 

@@ -124,7 +124,7 @@ def identify_steering(trials: Sequence[Trial], options: Options = Options()) -> 
                                               options.knot_spacing_s(), options.heading)
         estimate = steering.solve(regression)
         physical = steering.physical_from_alpha(options.model, estimate.alpha)
-    except IdentificationError as exc:
+    except steering.PoorlyExcited as exc:
         if poor:  # a straight line: no estimate, and that is the finding, not an input error
             return refused(options.model, f"{poor[0]} ({exc})", trials, status="poorly excited")
         raise
@@ -230,6 +230,32 @@ def finish(result: SteeringResult, trials: Sequence[Trial], options: Options, po
     result.fit_percent = float(np.min(fits)) if fits else None
     result.verdict, result.warnings = verdict.judge(result.model, result.parameters, result.ci95,
                                                     result.residuals, result.fit_percent, poor)
+
+
+def wrap_legacy(legacy: Any, trials: Sequence[Trial], options: Options) -> SteeringResult:
+    """A hil.ident.nomoto result (the paper's functions or the r form) with the issue-21 report:
+    speed scaling, residuals, verdict; its intervals assume white sample noise (said in warnings)."""
+    parameters = {"K": legacy.K, "T": legacy.T}
+    if legacy.model == "nomoto2":
+        parameters.update(T1=legacy.T1, T2=legacy.T2, T3=legacy.T3)
+    parameters["delta0_deg"] = legacy.bias_deg or 0.0
+    ci95 = dict(legacy.ci95)
+    ci95.setdefault("delta0_deg", ci95.pop("bias_deg", None))
+    result = SteeringResult(legacy.model, parameters, ci95, None, {}, {},
+                            method="modulating functions (issue-5 estimator)",
+                            windows=[list(w) for w in legacy.windows], sources=[tr.source for tr in trials],
+                            disturbance={"kind": "constant" if legacy.bias_deg is not None else "none",
+                                         "heading_term": False},
+                            details={"output": legacy.output, "alpha": legacy.alpha, "J_f": legacy.J_f,
+                                     "condition": legacy.condition, "legacy_fit_percent": legacy.fit_percent},
+                            trial_disturbances=[{"delta0_deg": parameters["delta0_deg"]} for _ in trials])
+    if legacy.bias_deg is not None:
+        result.details["bias_deg"] = legacy.bias_deg
+    poor = [p for p in (excitation_problem(tr.t_s, tr.delta_deg, tr.psi_deg) for tr in trials) if p]
+    finish(result, trials, options, poor)
+    result.warnings.append("intervals of this estimator assume white sample noise (the default "
+                           "estimator's HAC intervals hold under coloured residuals)")
+    return result
 
 
 def json_clean(value: Any) -> Any:

@@ -40,6 +40,7 @@ from hil.ident.modulating import (
     IdentificationError,
     check_samples,
     moment_matrices,
+    noise_std,
     uniform_step_s,
 )
 
@@ -68,6 +69,11 @@ class Trial:
     @property
     def window_s(self) -> tuple[float, float]:
         return float(self.t_s[0]), float(self.t_s[-1])
+
+
+class PoorlyExcited(IdentificationError):
+    """A regression the data cannot determine (ill-conditioned, a vanishing regressor): with a record
+    that barely moved, the finding "poorly excited" rather than bad input."""
 
 
 @dataclass
@@ -160,6 +166,11 @@ def trial_columns(model: str, trial: Trial, scale: float, support_s: float, dist
                 "the estimator's r) for its r³ term; the heading alone cannot give it")
         signals["yaw rate"] = np.asarray(trial.r_deg_s, dtype=float)
     check_samples(t, signals)
+    noise = noise_std(delta)
+    if np.ptp(delta) <= max(10.0 * noise, 1e-9 * max(1.0, float(np.max(np.abs(delta))))):
+        raise IdentificationError(
+            f"the input is constant over [{t[0]:g}, {t[-1]:g}] s (range {np.ptp(delta):.3g}, noise "
+            f"{noise:.3g}): no excitation, the model is not identifiable")
     width = min(support_s, (t[-1] - t[0]) / 3.0)
     functions = compact_support_family((t[0], t[-1]), degree(model), width_s=width,
                                        grid_step_s=uniform_step_s(t))
@@ -252,13 +263,13 @@ def solve(regression: WeakRegression, max_condition: float = DEFAULT_MAX_CONDITI
         raise IdentificationError("the regression contains NaN/inf (check the signals)")
     norms = np.linalg.norm(a, axis=0)
     if np.any(norms == 0.0):
-        raise IdentificationError("a regressor vanishes: the data does not excite the model "
+        raise PoorlyExcited("a regressor vanishes: the data does not excite the model "
                                   "(not identifiable)")
     scaled = a / norms
     singular = np.linalg.svd(scaled, compute_uv=False)
     condition = float(singular[0] / singular[-1]) if singular[-1] > 0 else math.inf
     if not condition <= max_condition:
-        raise IdentificationError(
+        raise PoorlyExcited(
             f"regression matrix is ill-conditioned (condition number {condition:.3g}): the data does not "
             "identify the model and its disturbance; use more rudder activity, a simpler model or a "
             "longer --disturbance-s")
@@ -286,7 +297,7 @@ def physical_from_alpha(model: str, alpha: np.ndarray) -> dict[str, float]:
         total, product = a1 / a0, float(alpha[2]) / a0
         disc = total * total - 4.0 * product
         if disc < 0.0:
-            raise IdentificationError(
+            raise PoorlyExcited(
                 f"second-order fit has complex time constants (T1 + T2 = {total:.4g} s, T1 T2 = "
                 f"{product:.4g} s²): the data does not support nomoto2 with real T1, T2; use nomoto1")
         root = math.sqrt(disc)

@@ -7,7 +7,8 @@ In order, the first rule that applies:
    95 % interval of K or of a time constant includes zero or a non-physical value, or is wider than
    ±WIDE_FRACTION of its estimate: the data cannot pin the parameter down.
 3. ``model inadequate`` — the structure does not describe the record: the short-horizon residuals are
-   not white (Ljung–Box p < WHITENESS_P and lag-1 autocorrelation > RESIDUAL_LAG1), or the simulated
+   not white (Ljung–Box p < WHITENESS_P and lag-1 autocorrelation > RESIDUAL_LAG1, unless their rms
+   is below RESIDUAL_FLOOR_DEG, a noise-free record's numerical floor), or the simulated
    fit (free run over each training trial; over each validation record when given) is below
    MIN_FIT_PERCENT, or a Norrbin n3 < 0 (a cubic that makes large turns unstable).
 4. ``trustworthy`` — none of these.
@@ -22,6 +23,9 @@ from typing import Any
 
 WHITENESS_P = 0.01
 RESIDUAL_LAG1 = 0.3
+# Residuals smaller than this (deg rms) are at the numerical floor of a noise-free record (the
+# rudder's sampling, the RK4 steps): their colour says nothing about the structure.
+RESIDUAL_FLOOR_DEG = 0.01
 MIN_FIT_PERCENT = 80.0
 WIDE_FRACTION = 0.5
 TIME_CONSTANTS = ("T", "T1", "T2")
@@ -79,7 +83,8 @@ def judge(model: str, parameters: Mapping[str, float], ci95: Mapping[str, Sequen
 def _inadequacy(model: str, parameters: Mapping[str, float], residuals: Mapping[str, Any],
                 fit_percent: float | None, validation_fits: Sequence[float]) -> str | None:
     p, lag1 = residuals.get("whiteness_p"), residuals.get("lag1_autocorrelation")
-    if p is not None and lag1 is not None and p < WHITENESS_P and lag1 > RESIDUAL_LAG1:
+    floor = (residuals.get("rms_deg") or 0.0) < RESIDUAL_FLOOR_DEG
+    if p is not None and lag1 is not None and p < WHITENESS_P and lag1 > RESIDUAL_LAG1 and not floor:
         return (f"the {residuals.get('horizon_s', 0):g} s prediction residuals are not white (lag-1 "
                 f"autocorrelation {lag1:.2f}, Ljung-Box p = {p:.2g}): dynamics the structure misses")
     fits = [f for f in validation_fits if f is not None]
