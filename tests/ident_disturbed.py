@@ -48,3 +48,27 @@ def ou_zigzag(seed: int, K: float = SHIP_K_PER_S, T: float = SHIP_T_S, amplitude
     out["psi_deg"] = out["psi_deg"] + heading_noise_deg * rng.standard_normal(n)
     out["r_deg_s"] = out["r_deg_s"] + rate_noise_deg_s * rng.standard_normal(n)
     return out
+
+
+def structure_zigzag(model: str, params: dict, amplitude_deg: float = 10.0, duration_s: float = 600.0,
+                     dt_s: float = 0.1, rudder_rate_deg_s: float = 5.0, seed: int = 0,
+                     heading_noise_deg: float = 0.02, rate_noise_deg_s: float = 0.01
+                     ) -> dict[str, np.ndarray]:
+    """A zig-zag of any hil.ident.structures model (first order in r: nomoto1, norrbin), stepped
+    by structures.simulate one sample at a time with the rudder the switching rule sets."""
+    from hil.ident import structures
+
+    rng = np.random.default_rng(seed)
+    n = int(round(duration_s / dt_s)) + 1
+    t = np.arange(n) * dt_s
+    delta, psi, r = np.zeros(n), np.zeros(n), np.zeros(n)
+    command = -amplitude_deg if params["K"] < 0 else amplitude_deg
+    for j in range(n - 1):
+        if psi[j] * math.copysign(1.0, params["K"] * command) >= amplitude_deg:
+            command = -command
+        step = rudder_rate_deg_s * dt_s
+        delta[j + 1] = delta[j] + max(-step, min(step, command - delta[j]))
+        p, q = structures.simulate(model, params, t[j:j + 2], delta[j:j + 2], psi[j], r[j])
+        psi[j + 1], r[j + 1] = p[-1], q[-1]
+    return {"t_s": t, "delta_deg": delta, "psi_deg": psi + heading_noise_deg * rng.standard_normal(n),
+            "r_deg_s": r + rate_noise_deg_s * rng.standard_normal(n)}

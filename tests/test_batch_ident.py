@@ -50,10 +50,13 @@ def test_batch_rows_match_single_runs_and_pool(sources, capsys):
     for row in rows[:3]:
         assert row["error"] is None
         assert row["K"] == pytest.approx(-0.02349, rel=0.02) and row["T"] == pytest.approx(43.97, rel=0.1)
-        # the window alone through `hil identify`: the same numbers
+        # the window alone through `hil identify`: --batch keeps the issue-5 estimator (white-noise
+        # GLS), `hil identify` alone the issue-21 one (least squares, HAC intervals, a slow
+        # disturbance): close numbers, not equal ones
         assert main(["identify", row["source"], "--window", *map(str, row["window"]), "--json"]) == 0
         alone = json.loads(capsys.readouterr().out)
-        assert (alone["K"], alone["T"], alone["fit_percent"]) == (row["K"], row["T"], row["fit_percent"])
+        assert alone["K"] == pytest.approx(row["K"], rel=0.01)
+        assert alone["T"] == pytest.approx(row["T"], rel=0.03)
     pooled = result["pooled"]
     assert pooled["error"] is None and (pooled["windows"], pooled["sources"]) == (3, 2)
     lo, hi = pooled["ci95"]["K"]
@@ -79,8 +82,8 @@ def test_batch_text_and_one_source_rules(sources, capsys):
     text = format_batch(result)
     assert "pooled (1 windows, 1 sources)" in text and "error: c.csv: has no psi_deg" in text
     assert "[-0.024, -0.023]" in text
-    assert main(["identify", str(paths[0]), str(paths[1])]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "2 sources: identify several with --batch" in err
+    # without --batch several sources pool into one model (issue 21)
+    assert main(["identify", str(paths[0]), str(paths[1]), "--json"]) == 0
+    assert len(json.loads(capsys.readouterr().out)["windows"]) == 2
     assert main(["identify", str(paths[0]), "--workers", "2"]) == 2
     assert "--workers is for --batch" in capsys.readouterr().err

@@ -89,7 +89,7 @@ def steering_options(args: argparse.Namespace):
     return Options(model=model, disturbance=disturbance,
                    disturbance_s=args.disturbance_s, length_m=args.length_m, refine=args.refine,
                    rudder_turns_bow_to_port=args.rudder_positive == "port",
-                   heading=not args.no_heading_term)
+                   heading=args.heading_term)
 
 
 def read_trials(args: argparse.Namespace, sources: list[str]):
@@ -421,8 +421,9 @@ def _register_identify(commands) -> None:
                             "slow: piecewise linear with knots --disturbance-s apart, per window)")
     ident.add_argument("--disturbance-s", type=positive, default=900.0, metavar="S",
                        help="knot spacing of the slow disturbance (s, default 900)")
-    ident.add_argument("--no-heading-term", action="store_true",
-                       help="no heading-proportional part in the disturbance (the wind's moment)")
+    ident.add_argument("--heading-term", choices=("auto", "on", "off"), default="auto",
+                       help="a heading-proportional part of the disturbance, the wind's moment through "
+                            "a zig-zag (default auto: where a steady disturbance > 1 deg is found)")
     ident.add_argument("--refine", action="store_true",
                        help="refine by output error (prediction error), seeded by the modulating functions")
     ident.add_argument("--length-m", type=positive, default=13.78, metavar="L",

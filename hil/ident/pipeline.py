@@ -21,13 +21,18 @@ from hil.ident.modulating import IdentificationError
 from hil.ident.steering import Trial
 
 DISTURBANCES = ("none", "constant", "slow")
+# "auto" adds the heading term when a trial's mean disturbance exceeds this (deg) and its interval
+# excludes zero: a steady yaw moment comes from wind (and the screw), and the wind's moment changes
+# with the heading; in calm water the term only costs precision.
+HEADING_TERM_DEG = 1.0
 
 
 @dataclass(frozen=True)
 class Options:
     """How to identify: structure, disturbance (kind and knot spacing, s), modulating-function support
     (s), length L (m) for the speed scaling, output-error refinement, the rudder's sign convention,
-    and whether the disturbance has a heading-proportional part (the wind's moment through a zig-zag)."""
+    and whether the disturbance has a heading-proportional part (the wind's moment through a zig-zag):
+    "on", "off" or "auto" (on where a trial's steady disturbance is significant, HEADING_TERM_DEG)."""
     model: str = "nomoto1"
     disturbance: str = "slow"
     disturbance_s: float = steering.DEFAULT_DISTURBANCE_S
@@ -35,7 +40,7 @@ class Options:
     length_m: float = structures.BLUE_LADY_LENGTH_M
     refine: bool = False
     rudder_turns_bow_to_port: bool = True
-    heading: bool = True
+    heading: str = "auto"
 
     def knot_spacing_s(self) -> float | None:
         if self.disturbance not in DISTURBANCES:
@@ -120,9 +125,9 @@ def identify_steering(trials: Sequence[Trial], options: Options = Options()) -> 
         return refused(options.model, why, trials)
     poor = [p for p in (excitation_problem(tr.t_s, tr.delta_deg, tr.psi_deg) for tr in trials) if p]
     try:
-        regression = steering.weak_regression(options.model, trials, options.support_s,
-                                              options.knot_spacing_s(), options.heading)
-        estimate = steering.solve(regression)
+        regression, estimate = _weak_estimate(trials, options, options.heading == "on")
+        if options.heading == "auto" and _steady_disturbance(regression, estimate):
+            regression, estimate = _weak_estimate(trials, options, True)
         physical = steering.physical_from_alpha(options.model, estimate.alpha)
     except steering.PoorlyExcited as exc:
         if poor:  # a straight line: no estimate, and that is the finding, not an input error
@@ -134,6 +139,27 @@ def identify_steering(trials: Sequence[Trial], options: Options = Options()) -> 
         result = refine_output_error(result, trials, options)
     finish(result, trials, options, poor)
     return result
+
+
+def _weak_estimate(trials: Sequence[Trial], options: Options, heading: bool
+                   ) -> tuple[steering.WeakRegression, steering.Estimate]:
+    regression = steering.weak_regression(options.model, trials, options.support_s,
+                                          options.knot_spacing_s(), heading)
+    return regression, steering.solve(regression)
+
+
+def _steady_disturbance(regression: steering.WeakRegression, estimate: steering.Estimate) -> bool:
+    """Whether some trial's mean disturbance is larger than HEADING_TERM_DEG and significant."""
+    quantile = float(scipy.stats.t.ppf(0.975, estimate.dof))
+    for i, knots_s in enumerate(regression.knots_s):
+        first, _ = regression.disturbance_columns(i)
+        weights = np.zeros(estimate.alpha.size)
+        weights[first:first + len(knots_s)] = 1.0 / len(knots_s)
+        mean = float(weights @ estimate.alpha)
+        half = quantile * math.sqrt(max(float(weights @ estimate.covariance @ weights), 0.0))
+        if abs(mean) > HEADING_TERM_DEG and abs(mean) > half:
+            return True
+    return False
 
 
 def _mf_result(options: Options, trials: Sequence[Trial], regression: steering.WeakRegression,
