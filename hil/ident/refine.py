@@ -23,7 +23,7 @@ import scipy.optimize
 import scipy.stats
 
 from hil.ident import diagnostics, steering, structures
-from hil.ident.pipeline import Options, SteeringResult
+from hil.ident.result import Options, SteeringResult
 from hil.ident.steering import Trial
 
 OE_STEP_S = 0.5

@@ -26,7 +26,7 @@ RESIDUAL_LAG1 = 0.3
 # Residuals smaller than this (deg rms) are at the numerical floor of a noise-free record (the
 # rudder's sampling, the RK4 steps): their colour says nothing about the structure.
 RESIDUAL_FLOOR_DEG = 0.01
-MIN_FIT_PERCENT = 80.0
+MIN_FIT_PERCENT = 90.0
 WIDE_FRACTION = 0.5
 TIME_CONSTANTS = ("T", "T1", "T2")
 
