@@ -15,7 +15,12 @@ import numpy as np
 import scipy.stats
 
 from hil.ident import diagnostics, steering, structures, verdict
-from hil.ident.excitation import excitation_problem, rudder_periods, unanswered_rudder
+from hil.ident.excitation import (
+    excitation_problem,
+    rudder_amplitude_deg,
+    rudder_periods,
+    unanswered_rudder,
+)
 from hil.ident.modulating import IdentificationError
 from hil.ident.refine import refine_output_error
 from hil.ident.result import Options, SteeringResult, json_clean, refused  # noqa: F401 (re-exported)
@@ -178,7 +183,15 @@ def finish(result: SteeringResult, trials: Sequence[Trial], options: Options, po
     result.residuals = diagnostics.residual_summary(series)
     result.fit_percent = float(np.min(fits)) if fits else None
     result.verdict, result.warnings = verdict.judge(result.model, result.parameters, result.ci95,
-                                                    result.residuals, result.fit_percent, poor)
+                                                    result.residuals, result.fit_percent, poor,
+                                                    asymmetry=asymmetry(result, trials))
+
+
+def asymmetry(result: SteeringResult, trials: Sequence[Trial]) -> float:
+    """The largest |mean disturbance| / rudder amplitude (95th percentile of |δ|) over the windows."""
+    means = result.disturbance.get("per_trial_mean_deg") or [0.0] * len(trials)
+    ratios = [abs(d) / max(rudder_amplitude_deg(tr.delta_deg), 1e-9) for d, tr in zip(means, trials)]
+    return max(ratios, default=0.0)
 
 
 def wrap_legacy(legacy: Any, trials: Sequence[Trial], options: Options) -> SteeringResult:

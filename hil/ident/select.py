@@ -8,6 +8,9 @@ other. A validation record is simulated from its first heading and rate with its
 model rescaled to its measured speed (the non-dimensional parameters) and the training's mean δ0.
 A structure that is refused or poorly excited gets no score. The best score wins; a more complex
 structure must beat a simpler one (nomoto1 < norrbin < nomoto2) by PARSIMONY_PERCENT to be chosen.
+If the winner is not trustworthy and another structure is (on the whole record: held-out halves can
+be too short for it), the trustworthy one is chosen, scored by its whole-record fit, and the reason
+says so.
 """
 from __future__ import annotations
 
@@ -96,6 +99,14 @@ def _choose(rows: list[dict], results: dict[str, SteeringResult], basis: str) ->
             if row["score_percent"] > best["score_percent"] + PARSIMONY_PERCENT:
                 best = row
         chosen = results[best["model"]]
+        trusted = [r for r in results.values() if r.verdict["status"] == "trustworthy"]
+        if chosen.verdict["status"] != "trustworthy" and trusted:
+            # the held-out folds could not score it (each too short for it), the whole record trusts it
+            best = next(r for r in rows if r["model"] == trusted[0].model)
+            chosen = trusted[0]
+            basis = f"whole-record (the only trustworthy structure; {basis} folds too short for it)"
+            best["score_percent"] = best["score_percent"] if best["score_percent"] is not None \
+                else chosen.fit_percent
         others = ", ".join(f"{r['model']} {r['score_percent']:.1f} %" if r["score_percent"] is not None
                            else f"{r['model']} unscored ({r['status']})" for r in rows if r is not best)
         why = (f"chose {best['model']}: {basis} fit {best['score_percent']:.1f} % against {others} "

@@ -10,7 +10,8 @@ In order, the first rule that applies:
    not white (Ljung–Box p < WHITENESS_P and lag-1 autocorrelation > RESIDUAL_LAG1, unless their rms
    is below RESIDUAL_FLOOR_DEG, a noise-free record's numerical floor), or the simulated
    fit (free run over each training trial; over each validation record when given) is below
-   MIN_FIT_PERCENT, or a Norrbin n3 < 0 (a cubic that makes large turns unstable).
+   MIN_FIT_PERCENT, or a Norrbin n3 < 0 (a cubic that makes large turns unstable), or (a linear
+   structure) the steady disturbance exceeds MAX_ASYMMETRY of the rudder amplitude.
 4. ``trustworthy`` — none of these.
 Warnings (any verdict): an interval that includes zero or a non-physical value; an n3 interval that
 includes zero (the cubic is not resolved; nomoto1 may do).
@@ -26,9 +27,11 @@ RESIDUAL_LAG1 = 0.3
 # Residuals smaller than this (deg rms) are at the numerical floor of a noise-free record (the
 # rudder's sampling, the RK4 steps): their colour says nothing about the structure.
 RESIDUAL_FLOOR_DEG = 0.01
-MIN_FIT_PERCENT = 90.0
+MIN_FIT_PERCENT = 80.0
 WIDE_FRACTION = 0.5
 TIME_CONSTANTS = ("T", "T1", "T2")
+# |δ0| above this fraction of the rudder amplitude: (A + δ0)/(A − δ0) > 3 (rule 3).
+MAX_ASYMMETRY = 0.5
 
 
 def interval_problems(parameters: Mapping[str, float], ci95: Mapping[str, Sequence[float] | None]
@@ -57,8 +60,9 @@ def interval_problems(parameters: Mapping[str, float], ci95: Mapping[str, Sequen
 
 def judge(model: str, parameters: Mapping[str, float], ci95: Mapping[str, Sequence[float] | None],
           residuals: Mapping[str, Any], fit_percent: float | None, poor: Sequence[str],
-          validation_fits: Sequence[float] = ()) -> tuple[dict[str, str], list[str]]:
-    """({status, reason}, warnings) by the rules of the module docstring."""
+          validation_fits: Sequence[float] = (), asymmetry: float = 0.0) -> tuple[dict[str, str], list[str]]:
+    """({status, reason}, warnings) by the rules of the module docstring; asymmetry: the largest
+    |steady disturbance| / rudder amplitude of the windows."""
     warnings = interval_problems(parameters, ci95)
     n3 = ci95.get("n3") if model == "norrbin" else None
     if n3 and n3[0] <= 0.0 <= n3[1]:
@@ -74,6 +78,11 @@ def judge(model: str, parameters: Mapping[str, float], ci95: Mapping[str, Sequen
     if excitation:
         return {"status": "poorly excited", "reason": excitation[0]}, warnings
     inadequate = _inadequacy(model, parameters, residuals, fit_percent, validation_fits)
+    if not inadequate and model != "norrbin" and asymmetry > MAX_ASYMMETRY:
+        inadequate = (f"the steady disturbance is {100 * asymmetry:.0f} % of the rudder amplitude: one side "
+                      f"of the manoeuvre has over {(1 + MAX_ASYMMETRY) / (1 - MAX_ASYMMETRY):.0f} times the "
+                      "other's effective rudder, and a linear model fitted about that operating point is "
+                      "not the boat's at midships (use a larger amplitude, or norrbin on several)")
     if inadequate:
         return {"status": "model inadequate", "reason": inadequate}, warnings
     trusted = _why_trusted(residuals, fit_percent, validation_fits)

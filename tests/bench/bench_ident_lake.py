@@ -96,6 +96,19 @@ def lake_table(logs: dict[str, Path]) -> None:
                   f"{'yes' if covers else 'no'} |")
 
 
+def pooled_row(logs: dict[str, Path]) -> None:
+    """Norrbin on the three amplitudes pooled, calm against lake."""
+    args = ["--model", "norrbin", "--window", f"{EXECUTE_S:g}", "630"]
+    calm, _ = identify(*(str(logs[f"calm-0.8-{a}"]) for a in (10, 15, 20)), *args)
+    lake, _ = identify(*(str(logs[f"lake-0.8-{a}"]) for a in (10, 15, 20)), *args)
+    ck, ct, lk, lt = calm["K"], calm["T"], lake["K"], lake["T"]
+    covers = all(lake["ci95"][n][0] <= calm[n] <= lake["ci95"][n][1] for n in ("K", "T", "n3"))
+    print(f"| norrbin, pooled | 10+15+20 | {ck:.4g} | {ct:.4g} (n3 {calm['n3']:.3g}) | "
+          f"{lk:.4g} {interval(lake, 'K')} | {lt:.4g} {interval(lake, 'T')} (n3 {lake['n3']:.3g} "
+          f"{interval(lake, 'n3')}) | {lake['verdict']['status']} | {100 * (lk / ck - 1):+.1f} % | "
+          f"{100 * (lt / ct - 1):+.1f} % | {'yes' if covers else 'no'} |")
+
+
 def json_fit(out: dict, path: Path) -> float:
     """The free-run fit from the JSON numbers alone: the non-dimensional model at the record's speed,
     δ0, from the record's first heading and its rate averaged over the first 2 s."""
@@ -156,6 +169,7 @@ def main() -> int:
         logs = sail(folder)
         print("### Lake against calm (0.8 m/s)\n")
         lake_table(logs)
+        pooled_row(logs)
         print("\n### Across amplitudes and speeds (free-run heading fit)\n")
         transfer_table(logs)
         print("\n### Mission logs and a straight line\n")
