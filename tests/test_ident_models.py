@@ -128,3 +128,14 @@ def test_order_is_an_alias_of_model(tmp_path, capsys):
     assert by_order["parameters"] == by_model["parameters"]
     assert main(["identify", str(path), "--order", "2", "--model", "nomoto1"]) == 2
     assert "alias" in capsys.readouterr().err
+
+
+def test_validation_fits_decide_the_fit_rule(norrbin_trials):
+    """identval's --validate entries replace the training fit in the verdict (rule 3)."""
+    from hil.ident.pipeline import validated_verdict
+
+    result = identify_steering(norrbin_trials, Options(model="norrbin"))
+    assert result.verdict["status"] == "trustworthy"
+    validated_verdict(result, norrbin_trials, [{"source": "other", "fit_percent": 62.0}])
+    assert result.verdict["status"] == "model inadequate"
+    assert "validation fit 62.0" in result.verdict["reason"]

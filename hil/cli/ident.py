@@ -140,6 +140,11 @@ def cmd_identify(args: argparse.Namespace) -> int:
     except ValueError as exc:  # IdentificationError, SourceError, InputError: the input's fault
         _fail(args, exc)
     out = result.to_json_dict()
+    # --validate (identval) fills out["validation"]; the verdict then judges the fit on those records
+    if out["validation"]:
+        from hil.ident.pipeline import validated_verdict
+        validated_verdict(result, trials, out["validation"])
+        out["verdict"], out["warnings"] = result.verdict, result.warnings
     if args.plot is not None and result.parameters is not None:
         first = Path(args.source[0])
         path = Path(args.plot) if args.plot else first.with_name(f"{first.stem}-{result.model}-psi.png")

@@ -187,6 +187,18 @@ def finish(result: SteeringResult, trials: Sequence[Trial], options: Options, po
                                                     asymmetry=asymmetry(result, trials))
 
 
+def validated_verdict(result: SteeringResult, trials: Sequence[Trial], validation: Sequence[dict]) -> None:
+    """The verdict again with the validation records' fits (`validation` entries of the JSON, each
+    with fit_percent), in place: rule 3 then judges the fit on them instead of the training."""
+    if result.parameters is None or not validation:
+        return
+    fits = [v["fit_percent"] for v in validation if v.get("fit_percent") is not None]
+    poor = [p for p in (excitation_problem(tr.t_s, tr.delta_deg, tr.psi_deg) for tr in trials) if p]
+    result.verdict, result.warnings = verdict.judge(result.model, result.parameters, result.ci95,
+                                                    result.residuals, result.fit_percent, poor,
+                                                    validation_fits=fits, asymmetry=asymmetry(result, trials))
+
+
 def asymmetry(result: SteeringResult, trials: Sequence[Trial]) -> float:
     """The largest |mean disturbance| / rudder amplitude (95th percentile of |δ|) over the windows."""
     means = result.disturbance.get("per_trial_mean_deg") or [0.0] * len(trials)
