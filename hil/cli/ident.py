@@ -143,7 +143,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     # --validate (identval) fills out["validation"]; the verdict then judges the fit on those records
     if out["validation"]:
         from hil.ident.pipeline import validated_verdict
-        validated_verdict(result, trials, out["validation"])
+        validated_verdict(result, trials, out["validation"], steering_options(args))
         out["verdict"], out["warnings"] = result.verdict, result.warnings
     if args.plot is not None and result.parameters is not None:
         first = Path(args.source[0])

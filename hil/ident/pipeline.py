@@ -32,6 +32,24 @@ from hil.ident.steering import Trial
 HEADING_TERM_DEG = 1.0
 
 
+# Records shorter than this (s) are not judged closed-loop (a short open-loop step holds no 20 s span).
+CLOSED_LOOP_MIN_S = 120.0
+CLOSED_LOOP = ("closed loop: no window holds the rudder still (a controller steered, its rudder answering "
+               "the heading, so rudder and disturbance are correlated and the estimate is biased; on "
+               "the calm silm-3leg mission nomoto1 predicts zig-zags at 67-84 %, norrbin at 93-96 %); "
+               "validate on a zig-zag (--validate)")
+
+
+def excitation_problems(trials: Sequence[Trial], options: Options) -> tuple[list[str], list[str]]:
+    """(why the trials are poorly excited: too little rudder or heading, hil.ident.excitation;
+    warnings: a closed-loop record with no held rudder at all, a mission log)."""
+    poor = [p for p in (excitation_problem(tr.t_s, tr.delta_deg, tr.psi_deg) for tr in trials) if p]
+    long_enough = sum(tr.t_s[-1] - tr.t_s[0] for tr in trials) >= CLOSED_LOOP_MIN_S
+    held = any(rudder_periods(tr.t_s, tr.delta_deg, diagnostics.start_rate(tr.t_s, tr.psi_deg, tr.r_deg_s),
+                              options.rudder_turns_bow_to_port) for tr in trials)
+    return poor, ([CLOSED_LOOP] if long_enough and not held else [])
+
+
 def reversal_problem(trials: Sequence[Trial], options: Options) -> str | None:
     """The first trial whose heading never answered a held rudder (hil.ident.excitation), or None."""
     for tr in trials:
@@ -52,7 +70,7 @@ def identify_steering(trials: Sequence[Trial], options: Options = DEFAULT_OPTION
     why = reversal_problem(trials, options)
     if why:
         return refused(options.model, why, trials)
-    poor = [p for p in (excitation_problem(tr.t_s, tr.delta_deg, tr.psi_deg) for tr in trials) if p]
+    poor, notes = excitation_problems(trials, options)
     try:
         regression, estimate = _weak_estimate(trials, options, options.heading == "on")
         if options.heading == "auto" and _steady_disturbance(regression, estimate):
@@ -65,7 +83,7 @@ def identify_steering(trials: Sequence[Trial], options: Options = DEFAULT_OPTION
     result = _mf_result(options, trials, regression, estimate, physical)
     if options.refine:
         result = refine_output_error(result, trials, options)
-    finish(result, trials, options, poor)
+    finish(result, trials, options, poor, notes)
     return result
 
 
@@ -162,7 +180,8 @@ def _disturbance_function(regression: steering.WeakRegression, alpha: np.ndarray
     return d
 
 
-def finish(result: SteeringResult, trials: Sequence[Trial], options: Options, poor: list[str]) -> None:
+def finish(result: SteeringResult, trials: Sequence[Trial], options: Options, poor: list[str],
+           notes: Sequence[str] = ()) -> None:
     """Speed-scaled parameters, residuals, fit, physical checks and the verdict, in place."""
     assert result.parameters is not None
     _, reference = steering.speed_scales(trials)
@@ -185,18 +204,21 @@ def finish(result: SteeringResult, trials: Sequence[Trial], options: Options, po
     result.verdict, result.warnings = verdict.judge(result.model, result.parameters, result.ci95,
                                                     result.residuals, result.fit_percent, poor,
                                                     asymmetry=asymmetry(result, trials))
+    result.warnings += list(notes)
 
 
-def validated_verdict(result: SteeringResult, trials: Sequence[Trial], validation: Sequence[dict]) -> None:
+def validated_verdict(result: SteeringResult, trials: Sequence[Trial], validation: Sequence[dict],
+                      options: Options = DEFAULT_OPTIONS) -> None:
     """The verdict again with the validation records' fits (`validation` entries of the JSON, each
     with fit_percent), in place: rule 3 then judges the fit on them instead of the training."""
     if result.parameters is None or not validation:
         return
     fits = [v["fit_percent"] for v in validation if v.get("fit_percent") is not None]
-    poor = [p for p in (excitation_problem(tr.t_s, tr.delta_deg, tr.psi_deg) for tr in trials) if p]
+    poor, notes = excitation_problems(trials, options)
     result.verdict, result.warnings = verdict.judge(result.model, result.parameters, result.ci95,
                                                     result.residuals, result.fit_percent, poor,
                                                     validation_fits=fits, asymmetry=asymmetry(result, trials))
+    result.warnings += list(notes)
 
 
 def asymmetry(result: SteeringResult, trials: Sequence[Trial]) -> float:
@@ -225,8 +247,8 @@ def wrap_legacy(legacy: Any, trials: Sequence[Trial], options: Options) -> Steer
                             trial_disturbances=[{"delta0_deg": parameters["delta0_deg"]} for _ in trials])
     if legacy.bias_deg is not None:
         result.details["bias_deg"] = legacy.bias_deg
-    poor = [p for p in (excitation_problem(tr.t_s, tr.delta_deg, tr.psi_deg) for tr in trials) if p]
-    finish(result, trials, options, poor)
+    poor, notes = excitation_problems(trials, options)
+    finish(result, trials, options, poor, notes)
     result.warnings.append("intervals of this estimator assume white sample noise (the default "
                            "estimator's HAC intervals hold under coloured residuals)")
     return result

@@ -54,7 +54,7 @@ def _held_out_score(trials: Sequence[Trial], options: Options) -> float:
             fold = identify_steering(train, options)
         except IdentificationError:
             return math.nan
-        if fold.parameters is None or fold.verdict["status"] == "refused":
+        if fold.parameters is None:  # a poorly excited fold still predicts: score it
             return math.nan
         fits += [validation_fit(fold, trial) for trial in held]
     return min(fits)
