@@ -183,8 +183,8 @@ def test_truncated_and_foreign_files(tmp_path, trial):
     data = good.read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: len(data) // 2])
-    with pytest.raises(SourceError, match="not a readable MCAP log"):
-        read_record(cut)
+    with pytest.raises(SourceError, match=r"truncated MCAP log .*`hil log recover "):
+        read_record(cut)  # the one message every command gives a cut log (hil.log.mcaplog)
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"\x89MCAP0\r\n" + bytes(range(256)) * 4)
     with pytest.raises(SourceError, match="not a readable MCAP"):
