@@ -103,8 +103,51 @@ def cmd_identify(args: argparse.Namespace) -> int:
         path = Path(args.plot) if args.plot else Path(args.source).with_name(
             f"{Path(args.source).stem}-{result.model}-{result.output}.png")
         out["plot"] = str(_plot(result, segments, path))
-    print(json.dumps(out) if args.json else format_identification(out, result))
+    try:
+        add_validation(args, out)
+    except ValueError as exc:  # a validation record the model cannot be compared on
+        _fail(args, exc)
+    text = None if args.json else format_identification(out, result) + format_validation(out)
+    print(json.dumps(out) if args.json else text)
     return 0
+
+
+def add_validation(args: argparse.Namespace, out: dict) -> None:
+    """--validate VAL... [--horizon S]: out["validation"], one entry per record, from the JSON's
+    numbers alone (hil.ident.validation.validate); with --plot, the measured against the predicted
+    heading of each record in out["validation_plot"]."""
+    from hil.ident import read_record
+    from hil.ident.validation import validate
+
+    if not args.validate:
+        if args.horizon is not None:
+            raise InputError("--horizon needs --validate VAL...")
+        return
+    entries = [validate(out, read_record(source, heading=args.heading, allow_gaps=args.allow_gaps),
+                        horizon_s=args.horizon) for source in args.validate]
+    curves = [entry.pop("_curves") for entry in entries]
+    out["validation"] = entries
+    if args.plot is not None:
+        from hil.report.ident_plot import write_validation_plot
+
+        first = Path(args.source if isinstance(args.source, str) else args.source[0])
+        path = (Path(args.plot).with_name(f"{Path(args.plot).stem}-validation.png") if args.plot
+                else first.with_name(f"{first.stem}-{out['model']}-validation.png"))
+        out["validation_plot"] = str(write_validation_plot(out["model"], entries, curves, path))
+
+
+def format_validation(out: dict) -> str:
+    """The validation lines of the text output (empty without --validate)."""
+    lines = []
+    for v in out.get("validation", []):
+        what = (f"{v['horizon_s']:g} s ahead {v['fit_percent']:.1f} %, free run "
+                f"{v['free_run_fit_percent']:.1f} %" if v["horizon_s"] is not None
+                else f"free run {v['fit_percent']:.1f} %")
+        lines.append(f"  validation {v['source']} [{v['window'][0]:g}, {v['window'][1]:g}] s: "
+                     f"heading fit {what}")
+    if "validation_plot" in out:
+        lines.append(f"  validation plot: {out['validation_plot']}")
+    return "".join("\n" + line for line in lines)
 
 
 def _plot(result, segments, path: Path) -> Path:
@@ -126,6 +169,8 @@ def cmd_identify_batch(args: argparse.Namespace) -> int:
 
     if args.plot is not None:
         _fail(args, InputError("--plot is for one source; not with --batch"))
+    if args.validate or args.horizon is not None:
+        _fail(args, InputError("--validate and --horizon are not for --batch"))
     sources = [match for source in args.source
                for match in (sorted(glob.glob(source)) if glob.has_magic(source) else [source])]
     if not sources:
@@ -322,6 +367,12 @@ def register(commands) -> None:
     ident.add_argument("--json", action="store_true", help="print one JSON object")
     ident.add_argument("--plot", nargs="?", const="", default=None, metavar="PNG",
                        help="write measured vs model response (default: beside SOURCE)")
+    ident.add_argument("--validate", nargs="+", metavar="VAL",
+                       help="validate on these records: the model simulated on each one's measured "
+                            "rudder, heading fit as MATLAB's compare (docs/commands.md)")
+    ident.add_argument("--horizon", type=positive, metavar="S",
+                       help="with --validate: fit of the S-seconds-ahead predictions instead of the "
+                            "free run (which is reported beside it)")
     ident.add_argument("--batch", action="store_true",
                        help="each source (and auto window) as a Dask task, a row each, and the "
                             "pooled estimate over all")

@@ -44,3 +44,34 @@ def write_response_plot(result: Any, segments: Sequence[Any], model_outputs: Seq
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def write_validation_plot(model: str, entries: Sequence[dict], curves: Sequence[dict], path: Path) -> Path:
+    """PNG at path: for each validation record (one panel each) the measured heading ψ (deg)
+    against the model's free run and, with a horizon, the end points of its S-seconds-ahead
+    predictions, against t (s) of that record.
+
+    entries are the JSON's validation entries (source, fit_percent, horizon_s,
+    free_run_fit_percent); curves the arrays hil.ident.validation.validate returned beside each
+    (t_s, psi_deg, free_run_psi_deg[, horizon_t_s, horizon_psi_deg])."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(entries), 1, squeeze=False, figsize=(9, 3.2 * len(entries)))
+    for ax, entry, curve in zip(axes[:, 0], entries, curves):
+        ax.plot(curve["t_s"], curve["psi_deg"], color="0.3", lw=0.9, label="measured")
+        ax.plot(curve["t_s"], curve["free_run_psi_deg"], color="C1", lw=1.0,
+                label=f"{model} free run: fit {entry['free_run_fit_percent']:.1f} %")
+        if entry.get("horizon_s") is not None:
+            ax.plot(curve["horizon_t_s"], curve["horizon_psi_deg"], color="C2", lw=1.0,
+                    label=f"{entry['horizon_s']:g} s ahead: fit {entry['fit_percent']:.1f} %")
+        ax.set_title(Path(entry["source"]).name, fontsize=9)
+        ax.set_ylabel("ψ (deg)")
+        ax.legend(fontsize=8)
+    axes[-1, 0].set_xlabel("t (s)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
