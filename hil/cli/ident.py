@@ -21,6 +21,7 @@ import argparse
 import dataclasses
 import json
 import math
+import sys
 from pathlib import Path
 
 from hil.cli.common import default_log_path, finite, positive, positive_int
@@ -30,6 +31,9 @@ DEFAULT_TRIAL_MISSION = "silm-trial"
 KIND_DEFAULTS = {"zigzag": {"amplitude_deg": 10.0, "duration_s": 600.0},
                  "step": {"amplitude_deg": 10.0, "duration_s": 300.0},
                  "turn": {"amplitude_deg": 35.0, "duration_s": 3600.0}}
+# `hil trial`: a zig-zag whose heading did not reverse at a rudder switch (hil.core.trials.
+# check_zigzag_reversals) is a failed trial; its log is kept, the report says which switch failed.
+EXIT_TRIAL_FAILED = 4
 PAPER_BANDWIDTH_RAD_S = 0.0247  # Tomera 2016, the ω_b used with eq. 41–43
 PAPER_DAMPING = 0.83
 
@@ -257,19 +261,25 @@ def cmd_trial(args: argparse.Namespace) -> int:
                                   args.reversals, args.port)
     except InputError as exc:
         _fail(args, exc)
+    from hil.core.trial_weather import trial_weather_warning
+
+    steady_rudder_deg, warning = trial_weather_warning(mission, settings)
+    if warning:
+        print(warning, file=sys.stderr)
     name = f"{mission.name}-{settings.kind}{settings.amplitude_deg:g}"
     log_path = Path(args.log) if args.log else default_log_path(name, Path(args.logs_dir))
     log_path.parent.mkdir(parents=True, exist_ok=True)
     result, report = run_trial(mission, settings, log_path)
     report.update(finished=result.finished, sim_seconds=result.sim_seconds,
-                  wall_seconds=result.wall_seconds)
+                  wall_seconds=result.wall_seconds, steady_rudder_deg=steady_rudder_deg,
+                  weather_warning=warning)
     if args.json:
         print(json.dumps(report))
     else:
         print(format_trial_report(report))
         print(f"\nsimulated {result.sim_seconds:.0f} s in {result.wall_seconds:.1f} s wall"
               + ("" if result.finished else " (the trial did not finish)"))
-    return 0
+    return EXIT_TRIAL_FAILED if report.get("passed") is False else 0
 
 
 # -- tune --------------------------------------------------------------------------------------

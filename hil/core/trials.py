@@ -27,9 +27,9 @@ import math
 from dataclasses import dataclass
 from typing import Annotated, Protocol
 
+from hil.base.frames import wrap_deg
 from hil.base.ranges import Range
 from hil.core.estimator import Estimate
-from hil.base.frames import wrap_deg
 
 TRIAL_KINDS = ("zigzag", "step", "turn")
 # First event of a trial: "trial zigzag 10/10 deg" (parsed back by hil.report.trial_report.trial_title)
@@ -220,3 +220,109 @@ def trial_mission(mission, settings: TrialSettings):
         max_duration_s=max(mission.max_duration_s,
                            settings.approach_s + settings.duration_s + TRIAL_MARGIN_S),
         sim=dataclasses.replace(mission.sim, initial=initial))
+
+
+# -- did the zig-zag reverse? (IMO MSC.137(76): each rudder switch must turn the heading) ----------
+RUDDER_ACTIVE_DEG = 1.0     # |δ| above this is the rudder put over (noise and a small bias below)
+TURN_BACK_DEG = 0.5         # the heading turned at a switch: it came back this far from its peak
+STALL_FACTOR = 2.0          # an unfinished last half-cycle this many times the longest whole one
+
+
+@dataclass(frozen=True)
+class ReversalCheck:
+    """Whether a zig-zag's heading reversed at each rudder switch (``check_zigzag_reversals``).
+
+    switches: one dict per rudder switch {n, t_s, heading_change_deg (at the switch, + towards
+    the side the rudder had turned it), peak_deg (the furthest it went after the switch, same
+    sign), turned (bool)}; failed_switch: the number n of the first switch that failed (0: before
+    the first switch — the heading never reached it), None when passed; reason: one line."""
+    passed: bool
+    switches: tuple[dict, ...]
+    failed_switch: int | None
+    reason: str
+
+    def to_json_dict(self) -> dict:
+        return {"passed": self.passed, "failed_switch": self.failed_switch, "reason": self.reason,
+                "switches": [dict(s) for s in self.switches]}
+
+
+def check_zigzag_reversals(t_s, rudder_deg, psi_deg, switch_deg: float | None = None,
+                           end_by_time: bool = True) -> ReversalCheck:
+    """The IMO zig-zag's own test of a record (t s, rudder δ deg, heading ψ deg): the heading
+    change c (counted + towards the first rudder's turn, from ψ at execute) must reach the
+    switching angle S on each side and, at each rudder switch, turn: after switch n it stops
+    moving away, peaks and comes back at least TURN_BACK_DEG before the next switch.
+
+    Shared by `hil trial` (hil.report.trial_report) and the identification's verdict (a
+    never-reversed zig-zag is refused): it needs only the three arrays. switch_deg None: S is
+    not checked (only the turns and the stall). Failed when the rudder never switched (the
+    heading never reached S), when the heading did not turn at a switch, or when the last
+    half-cycle, unfinished at the end of the record, lasted STALL_FACTOR times the longest whole
+    one without reaching the switch (end_by_time False: the record ended on the trial's own
+    "last overshoot complete", which is not a stall). A last switch the record ends too soon
+    after to show its turn (within STALL_FACTOR times the longest whole half-cycle) is not judged.
+    """
+    import numpy as np
+
+    t, delta = np.asarray(t_s, dtype=float), np.asarray(rudder_deg, dtype=float)
+    psi = np.rad2deg(np.unwrap(np.deg2rad(np.asarray(psi_deg, dtype=float))))
+    active = np.flatnonzero(np.abs(delta) > RUDDER_ACTIVE_DEG)
+    if active.size == 0:
+        return ReversalCheck(False, (), 0, "the rudder was never put over")
+    execute = int(active[0])
+    change = -np.sign(delta[execute]) * (psi - psi[execute])  # starboard rudder (δ < 0) turns ψ up
+    signs = np.sign(delta[active])
+    switch_idx = [int(active[j]) for j in np.flatnonzero(np.diff(signs) != 0) + 1]
+    bounds = [execute] + switch_idx + [t.size - 1]
+    if not switch_idx:
+        return ReversalCheck(False, (), 0, _never_reached(t, change, execute, switch_deg))
+    # the longest whole half-cycle (execute to switch 1, switch to switch): how long the heading
+    # may take before a record's end is a stall rather than a cut
+    longest_s = float(np.max(np.diff(t[bounds[:-1]])))
+    switches = []
+    for n, j in enumerate(switch_idx, start=1):
+        side = 1.0 if n % 2 == 1 else -1.0  # the side the rudder before switch n turned to
+        after = side * change[j:bounds[n + 1] + 1]
+        peak = int(np.argmax(after))
+        turned = bool(after[peak] - after[-1] >= TURN_BACK_DEG) and peak < after.size - 1
+        switches.append({"n": n, "t_s": float(t[j]), "heading_change_deg": float(side * change[j]),
+                         "peak_deg": float(after[peak]), "turned": turned})
+        last = n == len(switch_idx)
+        cut_short = last and (not end_by_time or t[-1] - t[j] <= STALL_FACTOR * longest_s)
+        if not turned and not cut_short:
+            return ReversalCheck(False, tuple(switches), n, _not_turned(switches[-1], t[-1]))
+    return _last_half_cycle(t, change, bounds, tuple(switches), switch_deg, end_by_time, longest_s)
+
+
+def _never_reached(t, change, execute: int, switch_deg: float | None) -> str:
+    import numpy as np
+
+    reached = float(np.max(change[execute:]))
+    target = f"the switching angle {switch_deg:g} deg" if switch_deg else "a switch"
+    return (f"never reversed: the heading change reached only {reached:.1f} deg of {target} in "
+            f"{t[-1] - t[execute]:.0f} s after execute (the rudder cannot overcome the steady yaw "
+            "moment: a higher speed or a larger amplitude)")
+
+
+def _not_turned(switch: dict, end_s: float) -> str:
+    return (f"switch {switch['n']} at t = {switch['t_s']:.1f} s did not turn the heading: it went on "
+            f"to {switch['peak_deg']:.1f} deg and had not come back {TURN_BACK_DEG:g} deg by "
+            f"t = {end_s:.1f} s")
+
+
+def _last_half_cycle(t, change, bounds: list[int], switches: tuple[dict, ...],
+                     switch_deg: float | None, end_by_time: bool, longest_s: float) -> ReversalCheck:
+    """Passed, unless the unfinished half-cycle after the last switch stalled (STALL_FACTOR)."""
+    import numpy as np
+
+    last = t[bounds[-1]] - t[bounds[-2]]
+    n = len(switches)
+    side = -1.0 if n % 2 == 1 else 1.0  # where the heading goes after the last switch
+    reached = float(np.max(side * change[bounds[-2]:]))
+    if end_by_time and last > STALL_FACTOR * longest_s and (
+            switch_deg is None or reached < switch_deg - max(1.0, 0.1 * switch_deg)):
+        return ReversalCheck(False, switches, n + 1,
+                             f"switch {n + 1} never came: {last:.0f} s after switch {n} the heading "
+                             f"change reached only {reached:.1f} deg on the other side")
+    return ReversalCheck(True, switches, None,
+                         f"the heading reversed at each of the {n} rudder switches")

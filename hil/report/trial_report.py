@@ -167,7 +167,23 @@ def trial_report(run: RunData, kind: str | None = None, length_m: float = BLUE_L
         criteria.append(_criterion("turning: tactical diameter" + note,
                                    turn.get("tactical_diameter_L"), 5.0, "L"))
     report["criteria"] = criteria
+    if kind == "zigzag":
+        report["reversal_check"] = _reversal_check(run, control, t, psi, title.get("switch_deg"))
+        report["passed"] = report["reversal_check"]["passed"]
     return report
+
+
+def _reversal_check(run: RunData, control: dict, t: np.ndarray, psi: np.ndarray,
+                    switch_deg: float | None) -> dict:
+    """hil.core.trials.check_zigzag_reversals on the track's heading against the commanded rudder
+    (its sign changes are the switches); a trial that ended on its own "last overshoot complete"
+    is not judged for a stall."""
+    from hil.core.trials import check_zigzag_reversals
+
+    rudder = np.interp(t, control["t_s"], control["rudder_cmd_deg"])
+    own_end = any(name == "trial.phase" and "last overshoot complete" in text
+                  for _, name, text in run.events)
+    return check_zigzag_reversals(t, rudder, psi, switch_deg, end_by_time=not own_end).to_json_dict()
 
 
 @dataclass(frozen=True)
@@ -294,6 +310,10 @@ def format_trial_report(report: dict) -> str:
             lines.append(f"steady turn: radius {tc['steady_radius_m']:.1f} m (diameter "
                          f"{tc['steady_diameter_L']:.2f} L), {tc['steady_speed_m_s']:.3f} m/s, "
                          f"{tc['steady_yaw_rate_deg_s']:.3f} deg/s")
+    if "reversal_check" in report:
+        check = report["reversal_check"]
+        lines.append(f"reversal check: {'passed' if check['passed'] else 'TRIAL FAILED'}: "
+                     f"{check['reason']}")
     lines.append("IMO MSC.137(76):")
     for c in report["criteria"]:
         if c["value"] is None or c["limit"] is None:
