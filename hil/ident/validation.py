@@ -15,7 +15,8 @@ the measured y that enter the fit.
   Each starts from the measured ψ(t_s) and r(t_s), taken as the values at t_s of least-squares
   lines through the last RATE_FIT_S of ψ and of r (causal, and without a mean's lag on a trend;
   a single sample carries the gyro's noise and the waves' 3 s yaw, and each 0.1 deg/s of r0 is
-  T × 0.1 deg at the end: on silm-lake trials the lines raised the 30 s fit from 76 to 88 %);
+  T × 0.1 deg at the end: on silm-lake trials lines through 10 s raised the 30 s fit from 76 to
+  88 %; on a noise-free record they cost a few points, as they cut the bend of r after a switch);
   for nomoto2 r'(t_s) is the mean of r's difference quotient over the last FIRST_SLOPE_S. It
   runs S seconds on the measured rudder. Its disturbance is re-estimated from the data before
   its start: δ0 is the rudder-equivalent bias that makes the model's equation hold on average
@@ -49,6 +50,7 @@ from hil.ident.modulating import IdentificationError
 
 DISTURBANCE_WINDOW_S = 60.0   # W: the stretch before a prediction that sets its δ0
 RATE_FIT_S = 10.0             # r at a start and at each end of W: a line fitted over this before it
+START_FIT_DEGREE = 1          # lines (2, quadratics, lost 2-6 points on silm-lake: more noise)
 FIRST_SLOPE_S = 2.0           # r' at a start: slope of r over this (nomoto2 only)
 
 
@@ -184,21 +186,26 @@ def _window_means(values: np.ndarray, ends: np.ndarray, width: int) -> np.ndarra
     return (sums[ends + 1] - sums[ends + 1 - width]) / width
 
 
-def trailing_line_end(values: np.ndarray, ends: np.ndarray, width: int) -> np.ndarray:
-    """For each index e in ends, the value at e of the least-squares line through
-    values[e − width + 1 … e] (uniform samples): a causal estimate that follows a trend without
-    the lag of a mean (cumulative sums; width >= 2)."""
+def trailing_line_end(values: np.ndarray, ends: np.ndarray, width: int,
+                      degree: int = 1) -> np.ndarray:
+    """For each index e in ends, the value at e of the least-squares polynomial (degree 1: a
+    line) through values[e − width + 1 … e] (uniform samples): a causal estimate that follows a
+    trend (and, degree 2, a bend) without the lag of a mean. Cumulative sums of o^p · y with the
+    offset o = k − e from the end, so every window costs the same few operations."""
     k = np.arange(values.size, dtype=float)
-    sums = np.concatenate([[0.0], np.cumsum(values)])
-    ksums = np.concatenate([[0.0], np.cumsum(k * values)])
-    total = sums[ends + 1] - sums[ends + 1 - width]
-    weighted = ksums[ends + 1] - ksums[ends + 1 - width]
-    offsets = np.arange(width, dtype=float) - (width - 1)       # −(n−1) … 0 relative to e
-    centre = offsets.mean()
-    spread = float(np.sum((offsets - centre) ** 2))
-    # Σ (k − e − c) y over the window = weighted − (e + c) total
-    slope = (weighted - (ends + centre) * total) / spread
-    return total / width - slope * centre
+    e = ends.astype(float)
+    raw = []  # Σ k^p y over each window, p = 0 … degree
+    for p in range(degree + 1):
+        sums = np.concatenate([[0.0], np.cumsum(k ** p * values)])
+        raw.append(sums[ends + 1] - sums[ends + 1 - width])
+    # Σ (k − e)^q y = Σ_p C(q, p) (−e)^(q−p) Σ k^p y
+    from math import comb
+    moments = np.array([sum(comb(q, p) * (-e) ** (q - p) * raw[p] for p in range(q + 1))
+                        for q in range(degree + 1)])
+    offsets = np.arange(width, dtype=float) - (width - 1)
+    design = np.vander(offsets, degree + 1, increasing=True)
+    first_row = np.linalg.inv(design.T @ design)[0]
+    return first_row @ moments
 
 
 def local_bias_deg(model: str, params: Mapping[str, float], rec: ValidationRecord,
@@ -207,8 +214,8 @@ def local_bias_deg(model: str, params: Mapping[str, float], rec: ValidationRecor
     docstring), vectorized over the starts."""
     begins = starts - window + 1
     span_s = (window - 1) * dt_s
-    r_end = trailing_line_end(rec.r_deg_s, starts, end_mean)
-    r_begin = trailing_line_end(rec.r_deg_s, begins + end_mean - 1, end_mean)
+    r_end = trailing_line_end(rec.r_deg_s, starts, end_mean, START_FIT_DEGREE)
+    r_begin = trailing_line_end(rec.r_deg_s, begins + end_mean - 1, end_mean, START_FIT_DEGREE)
     mean_r = _window_means(rec.r_deg_s, starts, window)
     mean_delta = _window_means(rec.delta_deg, starts, window)
     k = params["K"]
@@ -227,14 +234,14 @@ def local_bias_deg(model: str, params: Mapping[str, float], rec: ValidationRecor
 
 
 def horizon_predictions(model: str, params: Mapping[str, float], rec: ValidationRecord,
-                        horizon_s: float) -> tuple[np.ndarray, np.ndarray]:
+                        horizon_s: float, rate_fit_s: float = RATE_FIT_S) -> tuple[np.ndarray, np.ndarray]:
     """(end indices, predicted ψ at them) of the horizon_s-ahead predictions (module docstring):
     every start with DISTURBANCE_WINDOW_S before it and horizon_s after it, all advanced together
     by classical RK4 on the sample intervals (structures.rhs on arrays, one column per start)."""
     t = rec.t_s
     dt = float(np.median(np.diff(t)))
     window = int(round(DISTURBANCE_WINDOW_S / dt)) + 1
-    end_mean = max(2, int(round(RATE_FIT_S / dt)))
+    end_mean = max(2, int(round(rate_fit_s / dt)))
     ahead = int(round(horizon_s / dt))
     if ahead < 1:
         raise IdentificationError(f"--horizon {horizon_s:g} s is shorter than a sample ({dt:g} s)")
@@ -246,8 +253,8 @@ def horizon_predictions(model: str, params: Mapping[str, float], rec: Validation
     bias = local_bias_deg(model, params, rec, starts, window, end_mean, dt)
     # the start's ψ and r: lines through the last RATE_FIT_S, not single samples, which carry the
     # gyro's noise and the waves' yaw at 3 s (each 0.1 deg/s of r0 is T × 0.1 deg at the end)
-    state = [trailing_line_end(rec.psi_deg, starts, end_mean),
-             trailing_line_end(rec.r_deg_s, starts, end_mean)]
+    state = [trailing_line_end(rec.psi_deg, starts, end_mean, START_FIT_DEGREE),
+             trailing_line_end(rec.r_deg_s, starts, end_mean, START_FIT_DEGREE)]
     if model == "nomoto2":
         slope = max(2, int(round(FIRST_SLOPE_S / dt)))
         rdot = np.gradient(rec.r_deg_s, t)
@@ -268,10 +275,14 @@ def horizon_predictions(model: str, params: Mapping[str, float], rec: Validation
 
 
 def validate(result: Mapping[str, Any], record: Any, horizon_s: float | None = None,
-             window_s: tuple[float, float] | None = None) -> dict[str, Any]:
+             window_s: tuple[float, float] | None = None, rate_fit_s: float = RATE_FIT_S
+             ) -> dict[str, Any]:
     """One entry of the JSON's ``validation`` list for a record (a hil.ident.SteeringLog), the
     model taken from the JSON object ``result`` alone; with the arrays for a plot under the
-    private key ``_curves`` (t_s, psi_deg, free_run_psi_deg, horizon end t_s and ψ̂)."""
+    private key ``_curves`` (t_s, psi_deg, free_run_psi_deg, horizon end t_s and ψ̂).
+    rate_fit_s: the stretch the prediction's start state is fitted over (module docstring); on a
+    noise-free record a tenth of a second makes the predictions exact, the default's lines cost
+    a few points there (they cut a rudder switch's bend) and gain more on a noisy one."""
     model = model_from_json(result)
     rec = validation_record(record, window_s)
     params = model.at_speed(rec.speed_m_s)
@@ -288,7 +299,7 @@ def validate(result: Mapping[str, Any], record: Any, horizon_s: float | None = N
                            "parameters_used": params}
     curves = {"t_s": rec.t_s, "psi_deg": rec.psi_deg, "free_run_psi_deg": psi_free}
     if horizon_s is not None:
-        ends, psi_ahead = horizon_predictions(model.model, params, rec, horizon_s)
+        ends, psi_ahead = horizon_predictions(model.model, params, rec, horizon_s, rate_fit_s)
         out["fit_percent"] = nrmse_fit_percent(rec.psi_deg[ends], psi_ahead)
         out["horizon_s"] = float(horizon_s)
         out["predictions"] = int(ends.size)
