@@ -3,6 +3,7 @@ laws on a synthetic heading, then zig-zag and turning circle sailed in lockstep 
 from __future__ import annotations
 
 import math
+from dataclasses import replace as dataclasses_replace
 
 import numpy as np
 import pytest
@@ -24,7 +25,7 @@ DT_S = 0.1
 
 
 def sail_nomoto(settings: TrialSettings, K: float = -0.0235, T: float = 44.0, psi0_deg: float = 0.0,
-                seconds: float = 2000.0):
+                seconds: float = 2000.0, bias_deg: float = 0.0):
     """Drive the manoeuvre with a first-order Nomoto boat (T r' + r = K δ, δ positive to port, so
     K < 0 as in our frame): (t, ψ, rudder, events) until it finishes."""
     manoeuvre = make_manoeuvre(settings)
@@ -40,7 +41,7 @@ def sail_nomoto(settings: TrialSettings, K: float = -0.0235, T: float = 44.0, ps
         times.append(t)
         headings.append(psi)
         rudders.append(out.rudder_cmd_deg)
-        r += DT_S * (K * out.rudder_cmd_deg - r) / T
+        r += DT_S * (K * (out.rudder_cmd_deg - bias_deg) - r) / T
         psi += DT_S * r
     raise AssertionError("the manoeuvre never finished")
 
@@ -192,3 +193,55 @@ def test_turning_circle_in_lockstep(tmp_path):
         if c["limit"] is not None and c["value"] is not None:
             assert c["passed"] == (c["value"] <= c["limit"])
     assert {c["name"]: c["limit"] for c in report["criteria"]}["turning: tactical diameter"] == 5.0
+
+
+# -- the zig-zag's reversal check and the weather warning (issue 21, part 7) ----------------------
+def test_reversal_check_passes_a_zigzag_and_fails_one_that_never_reverses():
+    from hil.core.trials import check_zigzag_reversals
+
+    settings = TrialSettings(kind="zigzag", amplitude_deg=10.0, approach_s=20.0, reversals=3)
+    t, psi, rudder, _ = sail_nomoto(settings)
+    check = check_zigzag_reversals(t, rudder, psi, 10.0, end_by_time=False)
+    assert check.passed and check.failed_switch is None and len(check.switches) == 3
+    assert all(s["heading_change_deg"] >= 9.9 for s in check.switches)
+    # the trial ends as the last overshoot turns back 0.5 deg: the earlier switches show the turn
+    assert all(s["turned"] for s in check.switches[:-1])
+    # a steady yaw moment the rudder cannot beat (a rudder bias of 12 deg against a 10 deg
+    # amplitude): against the first rudder the heading never reaches the switch, and the check
+    # fails before switch 1; with the first rudder the switch comes, but the heading never turns
+    timed = dataclasses_replace(settings, duration_s=600.0, reversals=0)
+    t, psi, rudder, _ = sail_nomoto(timed, bias_deg=-12.0)
+    check = check_zigzag_reversals(t, rudder, psi, 10.0)
+    assert not check.passed and check.failed_switch == 0 and "never reversed" in check.reason
+    assert check.to_json_dict()["failed_switch"] == 0
+    t, psi, rudder, _ = sail_nomoto(timed, bias_deg=12.0)
+    check = check_zigzag_reversals(t, rudder, psi, 10.0)
+    assert not check.passed and check.failed_switch == 1 and "did not turn" in check.reason
+
+
+def test_reversal_check_fails_a_switch_the_heading_did_not_turn_at():
+    from hil.core.trials import check_zigzag_reversals
+
+    t = np.arange(0.0, 400.0, 0.1)
+    rudder = np.where(t < 100.0, -10.0, 10.0)  # one switch at 100 s
+    psi = np.where(t < 100.0, 0.1 * t, 10.0 + 0.02 * (t - 100.0))  # still turning away at the end
+    check = check_zigzag_reversals(t, rudder, psi, 10.0)
+    assert not check.passed and check.failed_switch == 1
+    assert "switch 1 at t = 100.0 s did not turn" in check.reason
+    # the same record cut 20 s after the switch is not judged on it (the trial's time ran out)
+    short = t < 120.0
+    assert check_zigzag_reversals(t[short], rudder[short], psi[short], 10.0).passed
+
+
+def test_weather_warning_at_the_lake_speeds():
+    from hil.core.trial_weather import trial_weather_warning
+
+    lake = load_mission(bundled_mission_path("silm-lake"))
+    slow = TrialSettings(kind="zigzag", amplitude_deg=20.0, approach_speed_m_s=0.5)
+    needed, warning = trial_weather_warning(lake, slow)
+    assert needed > 15.0 and "may not reverse" in warning  # measured: 17.7 deg; no zig-zag reversed
+    needed, warning = trial_weather_warning(lake, TrialSettings(kind="zigzag", amplitude_deg=20.0,
+                                                                approach_speed_m_s=1.0))
+    assert needed < 6.0 and warning is None  # 4.4 deg: the lake trial of docs/commands.md
+    calm = load_mission(bundled_mission_path("silm-trial"))
+    assert trial_weather_warning(calm, slow) == (pytest.approx(0.0, abs=1e-6), None)
