@@ -267,3 +267,44 @@ def test_identify_tune_sail_end_to_end(capsys, tmp_path):
     assert summary["controller"] == "pdpi"
     assert summary["finished"] and summary["legs_completed"] == summary["legs_total"] == 2
     assert summary["indices"]["e_yE"] < 10.0
+
+
+# -- issue 21: validation on other records, and trials that fail ----------------------------------
+def test_identify_validate_reports_the_fit_the_json_alone_recomputes(capsys, tmp_path):
+    from hil.ident import read_record
+    from hil.ident.validation import recompute_fit
+
+    train = zigzag(BLUE_LADY_1, amplitude_deg=10.0, rudder_rate_deg_s=11.4, duration_s=600.0)
+    other = zigzag(BLUE_LADY_1, amplitude_deg=20.0, rudder_rate_deg_s=11.4, duration_s=600.0)
+    train_csv = write_csv(tmp_path / "train.csv", train.t_s, train.delta_deg, train.r_deg_s, train.psi_deg)
+    val_csv = write_csv(tmp_path / "val.csv", other.t_s, other.delta_deg, other.r_deg_s, other.psi_deg)
+    out = run_json(capsys, "identify", str(train_csv), "--validate", str(val_csv), "--horizon", "30",
+                   "--json", "--plot", str(tmp_path / "fit.png"))
+    (entry,) = out["validation"]
+    assert set(entry) >= {"source", "fit_percent", "window", "horizon_s", "free_run_fit_percent"}
+    assert entry["source"] == str(val_csv) and entry["horizon_s"] == 30.0
+    assert entry["window"] == [0.0, pytest.approx(other.t_s[-1])]
+    # a linear boat identified at 10 deg predicts its 20 deg zig-zag (noise-free)
+    assert entry["free_run_fit_percent"] > 99.0 and entry["fit_percent"] > 90.0
+    record = read_record(val_csv)
+    assert recompute_fit(out, record) == pytest.approx(entry["free_run_fit_percent"], abs=1e-9)
+    assert recompute_fit(out, record, horizon_s=30.0) == pytest.approx(entry["fit_percent"], abs=1e-9)
+    assert Path(out["validation_plot"]).stat().st_size > 10_000
+    # without --horizon fit_percent is the free run and horizon_s null
+    free = run_json(capsys, "identify", str(train_csv), "--validate", str(val_csv), "--json")
+    assert free["validation"][0]["horizon_s"] is None
+    assert free["validation"][0]["fit_percent"] == free["validation"][0]["free_run_fit_percent"]
+    assert main(["identify", str(train_csv), "--validate", str(val_csv)]) == 0
+    assert "free run" in capsys.readouterr().out
+
+
+def test_a_lake_zigzag_that_never_reverses_fails(tmp_path):
+    lake = ROOT / "hil" / "config" / "missions" / "silm-lake.toml"
+    done = hil("trial", "zigzag", str(lake), "--amplitude", "20", "--speed", "0.5", "--duration", "300",
+               "--json", "--log", str(tmp_path / "lake.mcap"))
+    assert done.returncode == 4, done.stderr
+    assert "may not reverse" in done.stderr  # warned before sailing
+    report = json.loads(done.stdout)
+    assert report["passed"] is False and report["reversal_check"]["failed_switch"] == 0
+    assert "never reversed" in report["reversal_check"]["reason"]
+    assert report["weather_warning"] and report["steady_rudder_deg"] > 15.0
