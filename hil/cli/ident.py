@@ -142,11 +142,14 @@ def add_validation(args: argparse.Namespace, out: dict) -> None:
 
 def format_validation(out: dict) -> str:
     """The validation lines of the text output (empty without --validate)."""
+    def percent(value: float | None) -> str:
+        return "n/a (constant heading or a model that diverged)" if value is None else f"{value:.1f} %"
+
     lines = []
     for v in out.get("validation", []):
-        what = (f"{v['horizon_s']:g} s ahead {v['fit_percent']:.1f} %, free run "
-                f"{v['free_run_fit_percent']:.1f} %" if v["horizon_s"] is not None
-                else f"free run {v['fit_percent']:.1f} %")
+        what = (f"{v['horizon_s']:g} s ahead {percent(v['fit_percent'])}, free run "
+                f"{percent(v['free_run_fit_percent'])}" if v["horizon_s"] is not None
+                else f"free run {percent(v['fit_percent'])}")
         lines.append(f"  validation {v['source']} [{v['window'][0]:g}, {v['window'][1]:g}] s: "
                      f"heading fit {what}")
     if "validation_plot" in out:

@@ -109,7 +109,9 @@ def nrmse_fit_percent(y: np.ndarray, y_hat: np.ndarray) -> float:
     """compare's fit, 100 (1 − ‖y − ŷ‖/‖y − ȳ‖) %; NaN when y does not vary."""
     y, y_hat = np.asarray(y, dtype=float), np.asarray(y_hat, dtype=float)
     spread = float(np.linalg.norm(y - np.mean(y)))
-    return math.nan if spread == 0.0 else 100.0 * (1.0 - float(np.linalg.norm(y - y_hat)) / spread)
+    if spread == 0.0 or not np.all(np.isfinite(y_hat)):
+        return math.nan  # (a model that diverged on the record: reported as null)
+    return 100.0 * (1.0 - float(np.linalg.norm(y - y_hat)) / spread)
 
 
 @dataclass(frozen=True)
@@ -304,6 +306,9 @@ def validate(result: Mapping[str, Any], record: Any, horizon_s: float | None = N
         out["horizon_s"] = float(horizon_s)
         out["predictions"] = int(ends.size)
         curves.update(horizon_t_s=rec.t_s[ends], horizon_psi_deg=psi_ahead)
+    for key in ("fit_percent", "free_run_fit_percent"):
+        if not math.isfinite(out[key]):
+            out[key] = None  # JSON has no NaN: a constant heading, or a model that diverged
     out["_curves"] = curves
     return out
 
@@ -311,6 +316,8 @@ def validate(result: Mapping[str, Any], record: Any, horizon_s: float | None = N
 def recompute_fit(result: Mapping[str, Any], record: Any, horizon_s: float | None = None,
                   window_s: Sequence[float] | None = None) -> float:
     """The fit (%) of the model in a `hil identify --json` object on a record, from the JSON's
-    numbers alone: free run without horizon_s, else the horizon_s-ahead prediction."""
+    numbers alone: free run without horizon_s, else the horizon_s-ahead prediction (NaN where
+    the JSON's entry is null)."""
     window = None if window_s is None else (float(window_s[0]), float(window_s[1]))
-    return float(validate(result, record, horizon_s, window)["fit_percent"])
+    fit = validate(result, record, horizon_s, window)["fit_percent"]
+    return math.nan if fit is None else float(fit)

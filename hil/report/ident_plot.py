@@ -62,10 +62,10 @@ def write_validation_plot(model: str, entries: Sequence[dict], curves: Sequence[
     for ax, entry, curve in zip(axes[:, 0], entries, curves):
         ax.plot(curve["t_s"], curve["psi_deg"], color="0.3", lw=0.9, label="measured")
         ax.plot(curve["t_s"], curve["free_run_psi_deg"], color="C1", lw=1.0,
-                label=f"{model} free run: fit {entry['free_run_fit_percent']:.1f} %")
+                label=f"{model} free run: fit {_percent(entry['free_run_fit_percent'])}")
         if entry.get("horizon_s") is not None:
             ax.plot(curve["horizon_t_s"], curve["horizon_psi_deg"], color="C2", lw=1.0,
-                    label=f"{entry['horizon_s']:g} s ahead: fit {entry['fit_percent']:.1f} %")
+                    label=f"{entry['horizon_s']:g} s ahead: fit {_percent(entry['fit_percent'])}")
         ax.set_title(Path(entry["source"]).name, fontsize=9)
         ax.set_ylabel("ψ (deg)")
         ax.legend(fontsize=8)
@@ -75,3 +75,7 @@ def write_validation_plot(model: str, entries: Sequence[dict], curves: Sequence[
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _percent(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.1f} %"
