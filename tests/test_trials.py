@@ -234,7 +234,7 @@ def test_reversal_check_fails_a_switch_the_heading_did_not_turn_at():
 
 
 def test_weather_warning_at_the_lake_speeds():
-    from hil.core.trial_weather import trial_weather_warning
+    from hil.report.trial_weather import trial_weather_warning
 
     lake = load_mission(bundled_mission_path("silm-lake"))
     slow = TrialSettings(kind="zigzag", amplitude_deg=20.0, approach_speed_m_s=0.5)

@@ -264,7 +264,7 @@ def cmd_trial(args: argparse.Namespace) -> int:
                                   args.reversals, args.port)
     except InputError as exc:
         _fail(args, exc)
-    from hil.core.trial_weather import trial_weather_warning
+    from hil.report.trial_weather import trial_weather_warning
 
     steady_rudder_deg, warning = trial_weather_warning(mission, settings)
     if warning:
@@ -395,7 +395,11 @@ def register(commands) -> None:
                        help="--batch: LocalCluster worker processes (default: one per core)")
     ident.add_argument("--csv", metavar="FILE", help="--batch: write the table as CSV")
     ident.set_defaults(func=cmd_identify, command_parser=ident)
+    _register_trial(commands)
+    _register_tune(commands)
 
+
+def _register_trial(commands) -> None:
     trial = commands.add_parser("trial", help="sail a standard manoeuvre in the simulator and report it")
     trial.add_argument("kind", choices=("zigzag", "step", "turn"))
     trial.add_argument("mission", nargs="?",
@@ -410,6 +414,8 @@ def register(commands) -> None:
     trial.add_argument("--logs-dir", default="logs", help="directory for logs (default: logs)")
     trial.set_defaults(func=cmd_trial, command_parser=trial)
 
+
+def _register_tune(commands) -> None:
     tune = commands.add_parser("tune", help="PD heading gains from a Nomoto model (eq. 41-43)")
     tune.add_argument("--K", type=finite, help="Nomoto gain K (1/s; its sign is ignored)")
     tune.add_argument("--T", type=finite, help="Nomoto time constant T (s)")
