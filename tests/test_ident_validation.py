@@ -120,3 +120,13 @@ def test_the_older_json_form_and_bad_models():
     rec = record("nomoto1", {"K": -0.02, "T": 30.0}, seconds=80.0)
     with pytest.raises(IdentificationError, match="too short"):
         validate({"model": "nomoto1", "K": -0.02, "T": 30.0}, rec, horizon_s=30.0)
+
+
+@pytest.mark.parametrize("model, params", [
+    ("nomoto1", {"K": -0.0235, "T": 44.0, "delta0_deg": 0.0}),
+    ("nomoto2", {"K": -0.0235, "T1": 5.24, "T2": 51.02, "T3": 12.3, "delta0_deg": 0.0}),
+])
+def test_every_structure_predicts_ahead_through_an_unknown_bias(model, params):
+    rec = record(model, {**params, "delta0_deg": -1.5})
+    entry = validate({"model": model, "parameters": params}, rec, horizon_s=30.0, rate_fit_s=0.2)
+    assert entry["fit_percent"] > 99.0 > entry["free_run_fit_percent"]

@@ -7,9 +7,9 @@ Fit (``compare``'s NRMSE): fit = 100 (1 − ‖y − ŷ‖ / ‖y − ȳ‖) % o
 the measured y that enter the fit.
 
 - Free run (``--validate`` without ``--horizon``): the model simulated on the record's measured
-  rudder over the window [t0, t1], from the measured heading and rate of turn at t0 (r'(t0) = the
-  least-squares slope of r over the first FIRST_SLOPE_S, for nomoto2). The disturbance is the
-  JSON's constant delta0_deg. y and ŷ are every sample of the window.
+  rudder over the window [t0, t1], from the measured heading and rate of turn at t0 (for nomoto2
+  r'(t0) = the slope at t0 of a least-squares quadratic through r over the first RATE_FIT_S).
+  The disturbance is the JSON's constant delta0_deg. y and ŷ are every sample of the window.
 - S-seconds-ahead prediction (``--horizon S``, ``compare(data, model, S)``): a prediction starts at
   every sample t_s of the window that has DISTURBANCE_WINDOW_S of data before it and S after it.
   Each starts from the measured ψ(t_s) and r(t_s), taken as the values at t_s of least-squares
@@ -17,7 +17,7 @@ the measured y that enter the fit.
   a single sample carries the gyro's noise and the waves' 3 s yaw, and each 0.1 deg/s of r0 is
   T × 0.1 deg at the end: on silm-lake trials lines through 10 s raised the 30 s fit from 76 to
   88 %; on a noise-free record they cost a few points, as they cut the bend of r after a switch);
-  for nomoto2 r'(t_s) is the mean of r's difference quotient over the last FIRST_SLOPE_S. It
+  for nomoto2 r'(t_s) is the slope at t_s of a quadratic through the last RATE_FIT_S of r. It
   runs S seconds on the measured rudder. Its disturbance is re-estimated from the data before
   its start: δ0 is the rudder-equivalent bias that makes the model's equation hold on average
   over [t_s − W, t_s] (W = DISTURBANCE_WINDOW_S); averaging T r' + r + n3 r³ = K (δ − δ0) over
@@ -25,9 +25,10 @@ the measured y that enter the fit.
       δ0 = mean(δ) − [T (r̄_end − r̄_begin)/W + mean(r) + n3 mean(r³)] / K
   (nomoto2: T1 T2 (ṙ_end − ṙ_begin)/W + (T1+T2) (r̄_end − r̄_begin)/W + mean(r)
   = K (mean(δ) − δ0 + T3 (δ_end − δ_begin)/W)), r̄ at each end the value of the line through
-  RATE_FIT_S of r there. W = 60 s (30 s gave 1–3 points less on silm-lake trials). This
-  carries the slowly varying disturbance (the wind's yaw moment changes with the heading) into
-  each prediction from the data before it, as ``compare``'s predictor carries its noise model.
+  RATE_FIT_S of r there, ṙ the slope of a quadratic through it. W = 60 s (30 s gave 1–3 points
+  less on silm-lake trials). This carries the slowly varying disturbance (the wind's yaw moment
+  changes with the heading) into each prediction from the data before it, as ``compare``'s
+  predictor carries its noise model.
   y and ŷ are the predictions' END POINTS: y(t_s + S) against ŷ(t_s + S | data up to t_s), one
   pair per start — ``compare``'s k-step-ahead fit. ``free_run_fit_percent`` is reported beside it.
 
@@ -51,7 +52,6 @@ from hil.ident.modulating import IdentificationError
 DISTURBANCE_WINDOW_S = 60.0   # W: the stretch before a prediction that sets its δ0
 RATE_FIT_S = 10.0             # r at a start and at each end of W: a line fitted over this before it
 START_FIT_DEGREE = 1          # lines (2, quadratics, lost 2-6 points on silm-lake: more noise)
-FIRST_SLOPE_S = 2.0           # r' at a start: slope of r over this (nomoto2 only)
 
 
 @dataclass(frozen=True)
@@ -150,10 +150,12 @@ def validation_record(record: Any, window_s: tuple[float, float] | None = None) 
 
 
 def _rate_slope(t_s: np.ndarray, r_deg_s: np.ndarray) -> float:
-    """Least-squares slope (deg/s²) of r against t."""
-    if t_s.size < 2 or np.ptp(t_s) == 0.0:
-        return 0.0
-    return float(np.polyfit(t_s - t_s[0], r_deg_s, 1)[0])
+    """r'(t0) (deg/s²): the slope at the first sample of a least-squares quadratic through r (a
+    line's slope is the mean over the stretch, late where the rudder is moving; an error e in
+    r'(t0) moves a nomoto2 heading by about e T1 T2 for good)."""
+    if t_s.size < 3 or np.ptp(t_s) == 0.0:
+        return 0.0 if t_s.size < 2 else float((r_deg_s[1] - r_deg_s[0]) / (t_s[1] - t_s[0]))
+    return float(np.polyfit(t_s - t_s[0], r_deg_s, 2)[1])
 
 
 def free_run(model: str, params: Mapping[str, float], t_s: np.ndarray, delta_deg: np.ndarray,
@@ -189,11 +191,12 @@ def _window_means(values: np.ndarray, ends: np.ndarray, width: int) -> np.ndarra
 
 
 def trailing_line_end(values: np.ndarray, ends: np.ndarray, width: int,
-                      degree: int = 1) -> np.ndarray:
+                      degree: int = 1, slope: bool = False) -> np.ndarray:
     """For each index e in ends, the value at e of the least-squares polynomial (degree 1: a
     line) through values[e − width + 1 … e] (uniform samples): a causal estimate that follows a
-    trend (and, degree 2, a bend) without the lag of a mean. Cumulative sums of o^p · y with the
-    offset o = k − e from the end, so every window costs the same few operations."""
+    trend (and, degree 2, a bend) without the lag of a mean; slope: its derivative at e instead,
+    per sample (divide by the step). Cumulative sums of o^p · y with the offset o = k − e from
+    the end, so every window costs the same few operations. width > degree."""
     k = np.arange(values.size, dtype=float)
     e = ends.astype(float)
     raw = []  # Σ k^p y over each window, p = 0 … degree
@@ -206,8 +209,8 @@ def trailing_line_end(values: np.ndarray, ends: np.ndarray, width: int,
                         for q in range(degree + 1)])
     offsets = np.arange(width, dtype=float) - (width - 1)
     design = np.vander(offsets, degree + 1, increasing=True)
-    first_row = np.linalg.inv(design.T @ design)[0]
-    return first_row @ moments
+    row = np.linalg.inv(design.T @ design)[1 if slope else 0]
+    return row @ moments
 
 
 def local_bias_deg(model: str, params: Mapping[str, float], rec: ValidationRecord,
@@ -223,9 +226,9 @@ def local_bias_deg(model: str, params: Mapping[str, float], rec: ValidationRecor
     k = params["K"]
     if model == "nomoto2":
         t1, t2, t3 = params["T1"], params["T2"], params["T3"]
-        rdot = np.gradient(rec.r_deg_s, rec.t_s)
-        rdot_end = _window_means(rdot, starts, end_mean)
-        rdot_begin = _window_means(rdot, begins + end_mean - 1, end_mean)  # r' itself is noisy
+        width = max(3, end_mean)
+        rdot_end = trailing_line_end(rec.r_deg_s, starts, width, 2, slope=True) / dt_s
+        rdot_begin = trailing_line_end(rec.r_deg_s, begins + width - 1, width, 2, slope=True) / dt_s
         left = t1 * t2 * (rdot_end - rdot_begin) / span_s + (t1 + t2) * (r_end - r_begin) / span_s + mean_r
         delta_rate = (rec.delta_deg[starts] - rec.delta_deg[begins]) / span_s
         return mean_delta + t3 * delta_rate - left / k
@@ -258,9 +261,7 @@ def horizon_predictions(model: str, params: Mapping[str, float], rec: Validation
     state = [trailing_line_end(rec.psi_deg, starts, end_mean, START_FIT_DEGREE),
              trailing_line_end(rec.r_deg_s, starts, end_mean, START_FIT_DEGREE)]
     if model == "nomoto2":
-        slope = max(2, int(round(FIRST_SLOPE_S / dt)))
-        rdot = np.gradient(rec.r_deg_s, t)
-        state.append(_window_means(rdot, starts, slope))
+        state.append(trailing_line_end(rec.r_deg_s, starts, max(3, end_mean), 2, slope=True) / dt)
     state = np.array(state)
     zero_bias = {**params, "delta0_deg": 0.0}
     for step in range(ahead):
@@ -290,7 +291,7 @@ def validate(result: Mapping[str, Any], record: Any, horizon_s: float | None = N
     params = model.at_speed(rec.speed_m_s)
     r_dot0 = 0.0
     if model.model == "nomoto2":
-        first = rec.t_s <= rec.t_s[0] + FIRST_SLOPE_S
+        first = rec.t_s <= rec.t_s[0] + max(rate_fit_s, 2.5 * float(np.median(np.diff(rec.t_s))))
         r_dot0 = _rate_slope(rec.t_s[first], rec.r_deg_s[first])
     psi_free = free_run(model.model, params, rec.t_s, rec.delta_deg, float(rec.psi_deg[0]),
                         float(rec.r_deg_s[0]), r_dot0)
