@@ -135,6 +135,8 @@ BAD_CSV_ROWS = {
     "gap": "t,delta_deg,psi_deg\n" + "".join(f"{k * 0.1 + (30.0 if k >= 50 else 0.0)},1.0,{k * 0.01}\n"
                                               for k in range(100)),
     "columns": "t,rudder,psi_deg\n0,1,2\n",
+    "r-only": "t,delta_deg,r_deg_s\n" + "".join(f"{k * 0.1},{10.0 if k % 600 < 300 else -10.0},0.1\n"
+                                                  for k in range(3000)),
 }
 
 
@@ -177,6 +179,12 @@ BAD_INPUT_IN_PROCESS = [
     (["tune", "--K", "0.02"], "--T"),
     (["tune", "--K", "0.02", "--T", "nan"], "finite"),
     (["trial", "zigzag", "--reversals", "-1"], "reversals"),
+    (["identify", "{zz}", "--horizon", "30"], "--horizon needs --validate"),
+    (["identify", "{zz}", "--validate", "{bad}/missing.csv"], "cannot read"),
+    (["identify", "{zz}", "--validate", "{bad}/r-only.csv"], "no heading psi_deg"),
+    (["identify", "{zz}", "--validate", "{zz}", "--horizon", "790"], "too short"),
+    (["identify", "{zz}", "--validate", "{zz}", "--horizon", "-1"], "--horizon"),
+    (["identify", "{zz}", "--batch", "--validate", "{zz}"], "not for --batch"),
 ]
 
 
