@@ -57,7 +57,8 @@ def table(directory: Path, model: str, train: list[str], val: list[str], disturb
         row = f"| {n} | {entry['free_run_fit_percent']:.1f} |"
         if horizon:
             k = int(round(horizon / 0.1))
-            row += f" {entry['fit_percent']:.1f} | {nrmse_fit_percent(rec.psi_deg[k:], rec.psi_deg[:-k]):.1f} |"
+            persistence = nrmse_fit_percent(rec.psi_deg[k:], rec.psi_deg[:-k])  # ψ̂(t + S) = ψ(t)
+            row += f" {entry['fit_percent']:.1f} | {persistence:.1f} |"
         print(row)
 
 
