@@ -187,7 +187,8 @@ def test_truncated_and_foreign_files(tmp_path, trial):
         read_record(cut)  # the one message every command gives a cut log (hil.log.mcaplog)
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"\x89MCAP0\r\n" + bytes(range(256)) * 4)
-    with pytest.raises(SourceError, match="not a readable MCAP"):
+    # the magic and no footer: as a cut log (recover then finds no complete record)
+    with pytest.raises(SourceError, match="truncated MCAP log"):
         read_record(junk)
     binary = tmp_path / "image.png"
     binary.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(range(256)))

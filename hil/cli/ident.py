@@ -21,6 +21,7 @@ import argparse
 import dataclasses
 import json
 import math
+import sys
 from pathlib import Path
 
 from hil.base.ranges import Range
@@ -39,6 +40,9 @@ DEFAULT_TRIAL_MISSION = "silm-trial"
 KIND_DEFAULTS = {"zigzag": {"amplitude_deg": 10.0, "duration_s": 600.0},
                  "step": {"amplitude_deg": 10.0, "duration_s": 300.0},
                  "turn": {"amplitude_deg": 35.0, "duration_s": 3600.0}}
+# `hil trial`: a zig-zag whose heading did not reverse at a rudder switch (hil.core.trials.
+# check_zigzag_reversals) is a failed trial; its log is kept, the report says which switch failed.
+EXIT_TRIAL_FAILED = 4
 PAPER_BANDWIDTH_RAD_S = 0.0247  # Tomera 2016, the ω_b used with eq. 41–43
 PAPER_DAMPING = 0.83
 # What a ship's heading loop can be tuned for (eq. 41-43 overflow far outside: --T 1e308 gave kd = inf)
@@ -159,6 +163,10 @@ def cmd_identify(args: argparse.Namespace) -> int:
     except ValueError as exc:  # IdentificationError, SourceError, InputError: the input's fault
         _fail(args, exc)
     out = result.to_json_dict()
+    try:
+        add_validation(args, out)
+    except ValueError as exc:  # a validation record the model cannot be compared on
+        _fail(args, exc)
     # --validate (identval) fills out["validation"]; the verdict then judges the fit on those records
     if out["validation"]:
         from hil.ident.pipeline import validated_verdict
@@ -167,7 +175,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     if args.plot is not None and result.parameters is not None:
         path = plot_path if args.plot else first.with_name(f"{first.stem}-{result.model}-psi.png")
         out["plot"] = str(_plot_steering(result, trials, path))
-    print(json.dumps(out) if args.json else format_identification(out))
+    print(json.dumps(out) if args.json else format_identification(out) + format_validation(out))
     return 1 if out["verdict"]["status"] == "refused" else 0
 
 
@@ -186,6 +194,47 @@ def _plot_steering(result, trials, path: Path) -> Path:
     view = SimpleNamespace(model=result.model, output="psi", K=p["K"], T=p["T"], T1=p.get("T1"),
                            T2=p.get("T2"), T3=p.get("T3"), fit_percent=result.fit_percent or float("nan"))
     return write_response_plot(view, segments, outputs, path)
+
+
+def add_validation(args: argparse.Namespace, out: dict) -> None:
+    """--validate VAL... [--horizon S]: out["validation"], one entry per record, from the JSON's
+    numbers alone (hil.ident.validation.validate); with --plot, the measured against the predicted
+    heading of each record in out["validation_plot"]."""
+    from hil.ident import read_record
+    from hil.ident.validation import validate
+
+    if not args.validate:
+        if args.horizon is not None:
+            raise InputError("--horizon needs --validate VAL...")
+        return
+    entries = [validate(out, read_record(source, heading=args.heading, allow_gaps=args.allow_gaps),
+                        horizon_s=args.horizon) for source in args.validate]
+    curves = [entry.pop("_curves") for entry in entries]
+    out["validation"] = entries
+    if args.plot is not None:
+        from hil.report.ident_plot import write_validation_plot
+
+        first = Path(args.source if isinstance(args.source, str) else args.source[0])
+        path = (Path(args.plot).with_name(f"{Path(args.plot).stem}-validation.png") if args.plot
+                else first.with_name(f"{first.stem}-{out['model']}-validation.png"))
+        out["validation_plot"] = str(write_validation_plot(out["model"], entries, curves, path))
+
+
+def format_validation(out: dict) -> str:
+    """The validation lines of the text output (empty without --validate)."""
+    def percent(value: float | None) -> str:
+        return "n/a (constant heading or a model that diverged)" if value is None else f"{value:.1f} %"
+
+    lines = []
+    for v in out.get("validation", []):
+        what = (f"{v['horizon_s']:g} s ahead {percent(v['fit_percent'])}, free run "
+                f"{percent(v['free_run_fit_percent'])}" if v["horizon_s"] is not None
+                else f"free run {percent(v['fit_percent'])}")
+        lines.append(f"  validation {v['source']} [{v['window'][0]:g}, {v['window'][1]:g}] s: "
+                     f"heading fit {what}")
+    if "validation_plot" in out:
+        lines.append(f"  validation plot: {out['validation_plot']}")
+    return "".join("\n" + line for line in lines)
 
 
 def _plot(result, segments, path: Path) -> Path:
@@ -207,6 +256,8 @@ def cmd_identify_batch(args: argparse.Namespace) -> int:
 
     if args.plot is not None:
         _fail(args, InputError("--plot is for one source; not with --batch"))
+    if args.validate or args.horizon is not None:
+        _fail(args, InputError("--validate and --horizon are not for --batch"))
     sources = [match for source in args.source
                for match in (sorted(glob.glob(source)) if glob.has_magic(source) else [source])]
     if not sources:
@@ -314,20 +365,27 @@ def cmd_trial(args: argparse.Namespace) -> int:
                                   args.reversals, args.port)
     except InputError as exc:
         _fail(args, exc)
+    from hil.report.trial_weather import trial_weather_warning
+
+    steady_rudder_deg, warning = trial_weather_warning(mission, settings)
+    if warning:
+        print(warning, file=sys.stderr)
     name = f"{mission.name}-{settings.kind}{settings.amplitude_deg:g}"
     log_path = (check_output_file(args.log, "--log") if args.log else
                 default_log_path(name, check_output_dir(args.logs_dir, "--logs-dir")))
     check_output_file(trial_plot_path(log_path), "plot")
     result, report = run_trial(mission, settings, log_path)
     report.update(finished=result.finished, sim_seconds=result.run_seconds,
-                  wall_seconds=result.wall_seconds, plot=str(write_trial_plot(result.log_path, report)))
+                  wall_seconds=result.wall_seconds, steady_rudder_deg=steady_rudder_deg,
+                  weather_warning=warning)
+    report["plot"] = str(write_trial_plot(result.log_path, report))
     if args.json:
         print(json.dumps(report))
     else:
         print(format_trial_report(report))
         print(f"\nsimulated {result.run_seconds:.0f} s in {result.wall_seconds:.1f} s wall"
               + ("" if result.finished else " (the trial did not finish)") + f"; plot: {report['plot']}")
-    return 0
+    return EXIT_TRIAL_FAILED if report.get("passed") is False else 0
 
 
 # -- tune --------------------------------------------------------------------------------------
@@ -409,7 +467,11 @@ def _tune(args: argparse.Namespace) -> dict:
 def register(commands) -> None:
     """Add identify, trial and tune to hil's subcommands (hil.cli.main.build_parser)."""
     _register_identify(commands)
+    _register_trial(commands)
+    _register_tune(commands)
 
+
+def _register_trial(commands) -> None:
     trial = commands.add_parser("trial", help="sail a standard manoeuvre in the simulator and report it")
     trial.add_argument("kind", choices=("zigzag", "step", "turn"))
     trial.add_argument("mission", nargs="?",
@@ -428,6 +490,8 @@ def register(commands) -> None:
     trial.add_argument("--logs-dir", default="logs", help="directory for logs (default: logs)")
     trial.set_defaults(func=cmd_trial, command_parser=trial)
 
+
+def _register_tune(commands) -> None:
     tune = commands.add_parser("tune", help="PD heading gains from a Nomoto model (eq. 41-43)")
     tune.add_argument("--K", type=within(NOMOTO_K_RANGE), help="Nomoto gain K (1/s; its sign is ignored)")
     tune.add_argument("--T", type=within(NOMOTO_T_RANGE), help="Nomoto time constant T (s)")
@@ -482,6 +546,12 @@ def _register_identify(commands) -> None:
     ident.add_argument("--json", action="store_true", help="print one JSON object")
     ident.add_argument("--plot", nargs="?", const="", default=None, metavar="PNG",
                        help="write measured vs model response (default: beside SOURCE)")
+    ident.add_argument("--validate", nargs="+", metavar="VAL",
+                       help="validate on these records: the model simulated on each one's measured "
+                            "rudder, heading fit as MATLAB's compare (docs/commands.md)")
+    ident.add_argument("--horizon", type=positive, metavar="S",
+                       help="with --validate: fit of the S-seconds-ahead predictions instead of the "
+                            "free run (which is reported beside it)")
     ident.add_argument("--batch", action="store_true",
                        help="each source (and auto window) as a Dask task, a row each, and the "
                             "pooled estimate over all")
