@@ -151,23 +151,24 @@ def test_dgps_quality_gps_raises_degraded_and_dead_reckons(tmp_path):
 
 
 def test_dgps_jump_is_refused_then_taken_and_raises_cross_track(tmp_path):
-    """A 15 m step in the fixes (beyond the 2 Hz innovation gate, hil.core.plausibility): refused,
+    """A 25 m step in the fixes (beyond the 2 Hz innovation gate, hil.core.plausibility, and the
+    bundled mission's 18 m off-track limit): refused,
     the position.refused alarm dead-reckons; once the shifted fixes agree with each other for the
     gate's count the filter re-initialises on them, and the boat now off its track in the
     estimate's eyes raises the cross-track alarm."""
-    run, _, _ = sail(tmp_path, Fault("dgps_jump", 60.0, 30.0, east_m=15.0))
+    run, _, _ = sail(tmp_path, Fault("dgps_jump", 60.0, 30.0, east_m=25.0))
     assert first(run, "dgps.refused.jump", 60.0) - 60.0 <= 0.6  # the first shifted fix
     refused = first(run, "alarm.position.refused", 60.0)
-    report("dgps_jump 15 m east", "position.refused", refused - 60.0, "the fault", 1.2)
+    report("dgps_jump 25 m east", "position.refused", refused - 60.0, "the fault", 1.2)
     assert refused - 60.0 <= 1.2  # two fixes in a row refused (2 Hz)
     assert first(run, "failsafe.dead_reckoning", 60.0) - refused <= TICK_S
     reinitialised = first(run, "dgps.reinitialised", 60.0)
     assert reinitialised - 60.0 <= 6.0  # ten self-consistent fixes at 2 Hz
     alarm = first(run, "alarm.track.cross_track", reinitialised)
-    # the estimate jumped 15 m off the track: the limit is passed at once, and the error does not
+    # the estimate jumped 25 m off the track: the limit is passed at once, and the error does not
     # close until the boat has turned towards the track (about 4 s at 11.4 deg/s of rudder)
     bound = SETTINGS.cross_track_s + 6.0
-    report("dgps_jump 15 m east", "track.cross_track", alarm - reinitialised,
+    report("dgps_jump 25 m east", "track.cross_track", alarm - reinitialised,
            "the re-initialisation", bound)
     assert SETTINGS.cross_track_s <= alarm - reinitialised <= bound
     assert "failsafe.midships" not in failsafe_names(run)

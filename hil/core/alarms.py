@@ -214,8 +214,9 @@ class FailsafeSettings:
     - ``steering_rate_deg_s`` 11.4: the rudder command's rate on every transition, the steering gear's
       (SOLAS 2.32 °/s × √24), so the command never steps and never lags the gear.
     - ``cross_track_limit_m`` 10 and ``cross_track_s`` 2.0: IEC 62065's off-track limit is the
-      operator's; 240 m (0.13 NM) full scale ÷ 24 (lengths scale with the model), above the 7.7 m
-      overshoot measured after the turns of silm-3leg; raised when the error has stayed above it for
+      operator's; 240 m (0.13 NM) full scale ÷ 24 (lengths scale with the model), above the track
+      pilot's overshoot after the turns of silm-3leg; LQG overshoots to 15.6 m there, so the
+      bundled lake missions set 18 m in their [failsafe]; raised when the error has stayed above it for
       2 s (10 s full scale ÷ √24) without closing at 0.05 m/s, so the 15-22 m at a leg switch (the
       turn starts at the acceptance radius) that the controller is already closing raises nothing;
       cleared below 80 % of the limit.
