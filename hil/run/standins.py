@@ -31,8 +31,11 @@ to spare, so a 5 Hz DGPS on a 4 800 Bd line is refused; the stand-ins' own ptys 
 
 Actuators: a ``sim.standins.vehicle.StandinVehicle`` with ArduPilot Rover's behaviour (MAVLink 2,
 MAV_TYPE_SURFACE_BOAT, 1 Hz feedback until asked, RC dead zone, 3 s override timeout), armed in
-MANUAL at start as an operator would, whose on_command sets the plant's command and whose feedback is the plant's actual rudder
-and propeller.
+MANUAL at start as an operator would (armed before its first heartbeat), whose on_command sets the
+plant's command and whose feedback is the plant's actual rudder and the board's throttle *output*:
+SERVO_OUTPUT_RAW carries the PWM the board sends the ESC, which is at trim the moment the stop is
+commanded, not the shaft speed, which runs down with the propeller's time constant (reporting
+that, every stop went unconfirmed: ~4 s to within 3 µs of trim).
 
 Mirroring a devices file (:func:`plan_from_devices`): the stand-ins serve exactly what the gateway
 opens. A device path ``P?baud=B`` becomes a pty with a symlink at P (never over a file that is not a
@@ -316,10 +319,12 @@ class StandinDevices:
         if self.plan.vehicle_url is not None:
             self._vehicle = StandinVehicle(self.plan.vehicle_url, self.plan.calibration,
                                            on_command=self._on_command, feedback=self._feedback,
-                                           on_event=self._event, clock=self._clock).start()
+                                           on_event=self._event, clock=self._clock,
+                                           armed=True).start()
             # the operator arms the board in MANUAL before the run, as on the lake (a Rover board
-            # boots disarmed; the gateway arms only when its devices file says request_arm)
-            self._vehicle.arm()
+            # boots disarmed; the gateway arms only when its devices file says request_arm): armed
+            # before start, so its first heartbeat already says so (armed after start, the first
+            # one could say "disarmed" and the gateway stop for it)
         return self.served()
 
     @property
@@ -367,7 +372,11 @@ class StandinDevices:
                                  {"rudder_cmd_deg": rudder_cmd_deg, "propeller_cmd": propeller_cmd}))
 
     def _feedback(self) -> tuple[float, float]:
-        return self._feedback_values
+        """(rudder deg, propeller units) on the vehicle's feedback: the plant's actual rudder and
+        the throttle output last commanded (see the module docstring)."""
+        with self._lock:
+            throttle_output = self.last_command[1]
+        return self._feedback_values[0], throttle_output
 
     # -- the plant loop ----------------------------------------------------------------------------
     def run(self, duration_s: float | None = None, manage_gc: bool = True) -> None:
