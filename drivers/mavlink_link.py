@@ -78,7 +78,8 @@ each new command at once, and resends the last one every :data:`RESEND_PERIOD_S`
 transport holds at each wake-up (:func:`drivers.mavlink_transport.read_available`) and keeps the
 newest state, so a burst of noise or a backlog cannot make the feedback old.
 
-**Shutdown** (``stop()``): midships and stop are sent every :data:`STOP_REPEAT_S` until a feedback
+**Shutdown** (``stop()``; a link that never sent a command, as ``hil preflight``'s, sends nothing
+and only closes): midships and stop are sent every :data:`STOP_REPEAT_S` until a feedback
 message newer than the first stop shows both outputs at their trim (± :data:`STOP_TOLERANCE_US`) or
 :data:`STOP_CONFIRM_S` = 1 s has passed (``mavlink.stop_confirmed`` / ``mavlink.stop_unconfirmed``);
 then, for RC overrides, the two channels are *released* as the MAVLink spec says (0 on channels 1-8,
@@ -100,15 +101,24 @@ import socket
 import threading
 import time
 from collections import Counter, deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 from drivers.backoff import backoff_delays
 from drivers.calibration import ActuatorCalibration, PwmChannel
 from drivers.mavlink_gcs import GroundStationOutbox
 from drivers.mavlink_signing import enable_signing, is_signature_refusal, refusal_kind
-from drivers.mavlink_transport import (DIALECT, UdpConnection, mavlink2, mavutil, open_mavlink,
-                                       parse_url, read_available)
+from drivers.mavlink_transport import (
+    DIALECT,
+    UdpConnection,
+    mavlink2,
+    mavutil,
+    may_concern,
+    open_mavlink,
+    parse_url,
+    read_available,
+)
 from drivers.vehicle_profile import DEFAULT_PROFILE, VehicleProfile, profile
 from hil.base.alarm_names import LINK_ALARMS, Alarm
 from hil.base.samples import ActuatorState
@@ -357,6 +367,7 @@ class MavlinkActuatorLink:
         self._vehicle_address: Any = None
         self._command: tuple[float, float] | None = None
         self._command_new = False
+        self._ever_commanded = False  # a link that never commanded (a preflight) stops nothing
         self._state: ActuatorState | None = None
         self._feedback_pwm: tuple[float, float] | None = None
         self._feedback_times: deque[float] = deque()
@@ -392,7 +403,7 @@ class MavlinkActuatorLink:
 
     # --- the loop's side: cheap, non-blocking -----------------------------------------------------
 
-    def start(self) -> "MavlinkActuatorLink":
+    def start(self) -> MavlinkActuatorLink:
         """Start the I/O thread (it opens the connection) and the timer thread; returns self."""
         if self._thread is None:
             self._started_s = self._clock()
@@ -418,6 +429,7 @@ class MavlinkActuatorLink:
             if self._stopping.is_set():
                 return  # the shutdown sequence owns the command now
             self._command = (float(rudder_cmd_deg), float(propeller_cmd))
+            self._ever_commanded = True
             self._command_new = True
         self._wake()
 
@@ -484,8 +496,9 @@ class MavlinkActuatorLink:
         (timeout_s each: generous, so a loaded machine still logs the release before the log closes)."""
         with self._lock:
             self.expect_control = False
-            self._command = (0.0, 0.0)
-            self._command_new = True
+            if self._ever_commanded:
+                self._command = (0.0, 0.0)
+                self._command_new = True
         self._stopping.set()
         self._wake()
         for thread in (self._thread, self._watch_thread):
@@ -593,8 +606,10 @@ class MavlinkActuatorLink:
         key, link_id = self._signing
         if key is not None:
             enable_signing(conn.mav, key, link_id)
-        if isinstance(conn, UdpConnection) and conn.listening and self._vehicle_address is not None:
-            conn.peer = self._vehicle_address
+        if isinstance(conn, UdpConnection) and self._vehicle is not None:
+            if conn.listening and self._vehicle_address is not None:
+                conn.peer = self._vehicle_address
+            conn.accept = self._accept_datagram
         return conn
 
     def _read(self, conn: mavutil.mavfile, timeout_s: float) -> None:
@@ -762,13 +777,24 @@ class MavlinkActuatorLink:
               or not self.profile.accepts_autopilot(msg.autopilot)):
             return False
         self._vehicle, self._vehicle_address = source, sender
-        if isinstance(conn, UdpConnection) and conn.listening:
-            conn.peer = sender
+        if isinstance(conn, UdpConnection):
+            if conn.listening:
+                conn.peer = sender
+            conn.accept = self._accept_datagram
         where = f" at {sender[0]}:{sender[1]}" if sender else ""
         self._event("info", "mavlink.vehicle_pinned",
                     f"vehicle {source[0]}:{source[1]}{where} (autopilot {msg.autopilot}, type "
                     f"{msg.type}) pinned for the run")
         return True
+
+    def _accept_datagram(self, data: bytes, sender: Any) -> bool:
+        """Once pinned: the vehicle's datagrams, and from elsewhere only those that may concern it
+        (drivers.mavlink_transport.may_concern); the rest are counted in ``other_sources`` unparsed,
+        so a flood from other senders cannot starve the vehicle's heartbeats."""
+        if sender == self._vehicle_address or may_concern(data, self._vehicle):
+            return True
+        self.counts["other_sources"] += 1
+        return False
 
     def _heartbeat_in(self, conn: mavutil.mavfile, msg: Any, source: tuple[int, int], sender: Any,
                       t_s: float) -> None:
@@ -866,7 +892,7 @@ class MavlinkActuatorLink:
 
     def _finish(self) -> None:
         conn = self._conn
-        if conn is not None:
+        if conn is not None and self._ever_commanded:  # never commanded: nothing to stop or release
             try:
                 self._stop_sequence(conn)
             except Exception as exc:  # noqa: BLE001 - closing anyway

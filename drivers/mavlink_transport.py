@@ -23,6 +23,12 @@ byte, up to a time budget, and returns the messages with the address each came f
 consumed in one wake-up and the newest state wins. On UDP a datagram is a unit: the parser starts
 clean for each one, so garbage cannot swallow the next datagram's packet, and a datagram without a
 MAVLink start byte costs one ``bytes.find``, not one BAD_DATA message per byte.
+
+Floods: a UDP socket's receive buffer is asked for :data:`UDP_RECEIVE_BUFFER_BYTES` (4 MiB: about
+two seconds of a 1 900 datagram/s flood; the kernel's default of ~200 kB held a tenth of a
+second, behind which the vehicle's heartbeats were dropped), and a connection's ``accept``
+(set by the link once it has pinned its vehicle: :func:`may_concern`) sets aside a datagram before
+it is parsed, for the cost of a header peek, counting it in ``set_aside``.
 """
 from __future__ import annotations
 
@@ -30,6 +36,7 @@ import errno
 import os
 import socket
 import time
+from collections.abc import Callable
 from typing import Any
 
 os.environ["MAVLINK20"] = "1"  # before mavutil: pymavlink reads it at import and in set_dialect
@@ -44,6 +51,9 @@ mavutil.set_dialect(DIALECT)  # in case mavutil was imported before MAVLINK20 wa
 
 DEFAULT_SERIAL_BAUD = 57600
 UDP_MAX_DATAGRAM = 65535
+UDP_RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
+"""What a UDP connection asks for its receive buffer (SO_RCVBUFFORCE where permitted, else
+SO_RCVBUF, which the kernel caps at net.core.rmem_max)."""
 READ_BUDGET_S = 0.05
 """Longest one wake-up spends reading (s); what is left is read after the sends that are due."""
 TCP_CONNECT_TIMEOUT_S = 2.0
@@ -110,9 +120,12 @@ class UdpConnection(mavutil.mavfile):
         except OSError:
             self.port.close()
             raise
+        self.receive_buffer_bytes = enlarge_receive_buffer(self.port, UDP_RECEIVE_BUFFER_BYTES)
         self.sender: tuple[str, int] | None = None
         self.unsent = 0
         self.send_errors = 0
+        self.accept: Callable[[bytes, tuple[str, int] | None], bool] | None = None
+        self.set_aside = 0  # datagrams accept() refused, unparsed
         mavutil.mavfile.__init__(self, self.port.fileno(), url, source_system=source_system,
                                  source_component=source_component, input=self.listening)
 
@@ -142,6 +155,36 @@ class UdpConnection(mavutil.mavfile):
                 self.port.send(buf)
         except OSError:  # no route, refused, full buffer: this packet is lost; commands are resent
             self.send_errors += 1
+
+
+def enlarge_receive_buffer(sock: socket.socket, size_bytes: int) -> int:
+    """Ask for a receive buffer of size_bytes (beyond rmem_max where the process may); the size the
+    kernel gave (it reports twice what it books for its own overhead)."""
+    for option in (getattr(socket, "SO_RCVBUFFORCE", None), socket.SO_RCVBUF):
+        if option is None:
+            continue
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, option, size_bytes)
+            break
+        except OSError:  # SO_RCVBUFFORCE needs CAP_NET_ADMIN
+            continue
+    return sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+
+
+HEARTBEAT_ID = 0
+
+
+def may_concern(data: bytes, ids: tuple[int, int]) -> bool:
+    """Whether a datagram from an address other than the pinned vehicle's may matter to the link:
+    its first packet is a HEARTBEAT (a second vehicle, the vehicle from a new address) or carries
+    the vehicle's ids (system, component: forged or re-routed), or it does not start as MAVLink
+    (the parser counts it as bad data). Read from the header alone (MAVLink 2: ids at bytes 5-6,
+    message id at 7-9; MAVLink 1: 3-4 and 5), so a flood of other systems' traffic costs a peek."""
+    if len(data) >= 10 and data[0] == mavlink2.PROTOCOL_MARKER_V2:
+        return (data[7] | data[8] << 8 | data[9] << 16) == HEARTBEAT_ID or (data[5], data[6]) == ids
+    if len(data) >= 6 and data[0] == mavlink2.PROTOCOL_MARKER_V1:
+        return data[5] == HEARTBEAT_ID or (data[3], data[4]) == ids
+    return True
 
 
 class TcpClient(mavutil.mavtcp):
@@ -285,7 +328,10 @@ def read_available(conn: mavutil.mavfile, budget_s: float = READ_BUDGET_S,
             return out, False
         if datagrams:
             sender = conn.sender
-            out += [(msg, sender) for msg in _parse_datagram(conn.mav, data)]
+            if conn.accept is not None and not conn.accept(data, sender):
+                conn.set_aside += 1
+            else:
+                out += [(msg, sender) for msg in _parse_datagram(conn.mav, data)]
         else:
             out += [(msg, None) for msg in conn.mav.parse_buffer(data) or []]
         if clock() >= deadline:
