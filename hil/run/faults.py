@@ -162,7 +162,7 @@ class FaultInjector:
         stuck = self.active(t_s, "rudder_stuck")
         return stuck[-1].deg if stuck else None
 
-    def wire(self) -> "LockstepActuatorWire":
+    def wire(self) -> LockstepActuatorWire:
         """The actuator side of this plan for run_lockstep (hil.run.lockstep.ActuatorWire)."""
         return LockstepActuatorWire(self)
 

@@ -24,17 +24,17 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from hil.run.intake import Intake
+from hil.base.samples import ActuatorCommand, ActuatorState
+from hil.config.mission import Mission
+from hil.core.map_messages import TRUTH_BODY_FRAME, frame_transform
+from hil.core.records import Record, quantize_s
+from hil.core.step import Gateway
 from hil.log.contract import LOCKSTEP_TOPICS
 from hil.log.live import Tee
 from hil.log.liveprocess import LiveProcess
 from hil.log.logprocess import LogProcess
-from hil.config.mission import Mission
-from hil.core.map_messages import TRUTH_BODY_FRAME, frame_transform
-from hil.core.records import Record, quantize_s
 from hil.log.runmeta import run_metadata
-from hil.base.samples import ActuatorCommand, ActuatorState
-from hil.core.step import Gateway
+from hil.run.intake import Intake
 from hil.run.result import RunResult
 from hil.run.tick import Sentence, run_tick
 from sim.actuators import steady_state_propeller

@@ -31,8 +31,8 @@ from pathlib import Path
 
 from drivers.lines import LineSplitter
 from drivers.nmea import CHECKSUM_REASONS, FRAME_REASONS, SENTENCE_TYPES
-from hil.base.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn, SensorInvalid
 from hil.base.fix_quality import DEFAULT_ACCEPTANCE
+from hil.base.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn, SensorInvalid
 from hil.core.plausibility import not_usable
 from hil.run.intake import Intake
 

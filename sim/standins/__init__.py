@@ -1,1 +1,2 @@
-"""Protocol-speaking stand-ins for the boat's devices that need nothing of the gateway: the MAVLink vehicle."""
+"""Protocol-speaking stand-ins for the boat's devices that need nothing of the gateway: the MAVLink
+vehicle."""

@@ -60,7 +60,8 @@ import select
 import threading
 import time
 from collections import Counter
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from drivers.calibration import ActuatorCalibration, PwmChannel
 from drivers.mavlink_link import HEARTBEAT_PERIOD_S, UINT16_MAX, is_vehicle_heartbeat, mavlink2
@@ -190,7 +191,7 @@ class StandinVehicle:
             self.mode = mode
         self._apply()
 
-    def start(self) -> "StandinVehicle":
+    def start(self) -> StandinVehicle:
         """Open the endpoint (raises if it cannot) and start the thread; restartable after stop()."""
         if self._thread is not None:
             return self
