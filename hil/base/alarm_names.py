@@ -45,6 +45,7 @@ class Alarm(StrEnum):
     TRACK_COURSE_DIFFERENCE = "track.course_difference"
     LOOP_OVERRUN_STREAK = "loop.overrun_streak"
     LOG_WRITER = "log.writer"
+    LOG_FAILED = "log.failed"
     DISK_NEARLY_FULL = "disk.nearly_full"
 
 

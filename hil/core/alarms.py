@@ -127,6 +127,9 @@ ALARMS = {kind.name: kind for kind in (
     AlarmKind(Alarm.TRACK_COURSE_DIFFERENCE, None, "warning", "course difference limit exceeded"),
     AlarmKind(Alarm.LOOP_OVERRUN_STREAK, None, "warning", "control loop overrunning"),
     AlarmKind(Alarm.LOG_WRITER, None, "warning", "log writer stalled or dropping"),
+    # Writing the log failed (disk full, an I/O error): the boat is still steered, but what happens
+    # from now on may not be recorded; the operator decides whether the trial goes on.
+    AlarmKind(Alarm.LOG_FAILED, None, "error", "writing the log failed"),
     AlarmKind(Alarm.DISK_NEARLY_FULL, None, "warning", "disk nearly full"),
 )}
 """Every alarm the gateway raises, by name."""
@@ -138,7 +141,8 @@ LINK_LOST, NOT_FOLLOWING = Alarm.ACTUATOR_LINK_LOST, Alarm.ACTUATOR_NOT_FOLLOWIN
 CROSS_TRACK, COURSE_DIFFERENCE = Alarm.TRACK_CROSS_TRACK, Alarm.TRACK_COURSE_DIFFERENCE
 
 POSITION_ALARMS = (Alarm.POSITION_NO_FIX, Alarm.POSITION_DEGRADED, Alarm.POSITION_REFUSED)
-EXTERNAL_ALARMS = (Alarm.LOOP_OVERRUN_STREAK, Alarm.LOG_WRITER, Alarm.DISK_NEARLY_FULL) + LINK_ALARMS
+EXTERNAL_ALARMS = (Alarm.LOOP_OVERRUN_STREAK, Alarm.LOG_WRITER, Alarm.LOG_FAILED,
+                   Alarm.DISK_NEARLY_FULL) + LINK_ALARMS
 """Alarms whose condition is observed outside the core (hil/run) and fed by observe(): the run's
 (loop, log writer, disk) and the actuator link's own (hil.base.alarm_names.LINK_ALARMS)."""
 OBSERVED_ONLY = tuple(name for name in EXTERNAL_ALARMS if name != LINK_LOST)

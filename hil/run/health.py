@@ -46,8 +46,13 @@ def disk_cause(path: Path, min_free_mb: float) -> str | None:
         free_mb = shutil.disk_usage(path).free / 1e6
     except OSError as exc:
         return f"free space of {path} unknown ({exc.strerror or exc})"
-    return (f"{free_mb:.0f} MB free on the log's disk (limit {min_free_mb:g} MB)"
+    return (f"{megabytes(free_mb)} MB free on the log's disk (limit {min_free_mb:g} MB)"
             if free_mb < min_free_mb else None)
+
+
+def megabytes(value_mb: float) -> str:
+    """A size in MB with the precision that matters near empty: 0.43, 9.87, 123."""
+    return f"{value_mb:.2f}" if value_mb < 10 else f"{value_mb:.0f}"
 
 
 class WriterWatch:
@@ -91,7 +96,7 @@ class RunHealth:
         self._stopping = threading.Event()
         self._thread = threading.Thread(target=self._run, name="run-health", daemon=True)
 
-    def start(self) -> "RunHealth":
+    def start(self) -> RunHealth:
         self._thread.start()
         return self
 

@@ -12,6 +12,11 @@ Log writer: the loop hands records to a bounded queue; a writer thread drains it
 A slow disk never stalls control: when the queue is full the record is dropped and counted. When
 no record has come for IDLE_FLUSH_S the writer flushes the log (McapLog.flush: every held message
 and the open chunk onto the file), so a quiet log is never more than that behind on disk.
+
+A failing disk (full, a write error) never stops the loop either: the writer keeps the first error
+(``error``) and counts the failed writes (``failures``), and the run reads ``failure`` each tick
+to raise ``log.failed`` at once (hil.run.boat). ``close`` never raises: an error while closing is
+kept the same way, and what reached the disk is left for ``hil log recover``.
 """
 from __future__ import annotations
 
@@ -22,8 +27,8 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
-from hil.log.mcaplog import McapLog
 from hil.core.records import Record
+from hil.log.mcaplog import McapLog
 
 # Sleep to this long before a deadline, then spin: time.sleep overshoots by ~50–100 µs on Linux.
 SPIN_MARGIN_S = 0.0002
@@ -125,6 +130,8 @@ class AsyncLogWriter:
         self.log = log
         self.dropped = 0
         self.written = 0  # records written so far (read by hil.run.health to see a stall)
+        self.failures = 0  # writes, flushes and the close that raised
+        self.failure: str | None = None  # the first failure, one line (read by the loop each tick)
         self._queue: queue.Queue[Record | None] = queue.Queue(maxsize=max_records)
         self._thread = threading.Thread(target=self._drain, name="mcap-writer", daemon=True)
         self._thread.start()
@@ -158,16 +165,27 @@ class AsyncLogWriter:
                 self.written += 1
 
     def _guarded(self, action: Callable[..., None], *args: object) -> bool:
-        """True when the action succeeded; a failure is kept for close to report."""
+        """True when the action succeeded; the first failure is kept (``error``, ``failure``) and
+        every one counted."""
         try:
             action(*args)
             return True
-        except BaseException as exc:  # a failing disk must not kill the loop; reported at close
-            self.error = exc
+        except BaseException as exc:  # a failing disk must not kill the loop: the run raises log.failed
+            self.failures += 1
+            if self.error is None:
+                self.error = exc
+                self.failure = describe_failure(exc)
             return False
 
     def close(self) -> None:
-        """Write everything queued, then close the log properly."""
+        """Write everything queued, then close the log properly; a failure is kept, not raised."""
         self._queue.put(None)
         self._thread.join()
-        self.log.close()
+        self._guarded(self.log.close)
+
+
+def describe_failure(exc: BaseException) -> str:
+    """One line for a failed log write: ``[Errno 28] No space left on device`` or the exception."""
+    if isinstance(exc, OSError) and exc.strerror:
+        return f"[Errno {exc.errno}] {exc.strerror}" if exc.errno else exc.strerror
+    return f"{type(exc).__name__}: {exc}"

@@ -33,3 +33,4 @@ class RunResult:
     dropped_records: int = 0
     restamped: int = 0
     scheduling: str = ""
+    log_failure: str | None = None                     # writing the log failed (disk full, I/O)
