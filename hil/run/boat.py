@@ -53,13 +53,14 @@ from typing import Any, TextIO
 from drivers.mavlink_link import MavlinkActuatorLink
 from drivers.mavlink_schema import message_body
 from drivers.transport import LineReader
+from hil.base.alarm_names import Alarm
 from hil.config.devices import Devices
 from hil.config.mission import Mission
 from hil.core.records import Record, event, quantize_s
 from hil.core.step import Gateway, StepResult
 from hil.log.runmeta import run_metadata
 from hil.run.arrivals import Arrivals
-from hil.run.console import ACKNOWLEDGE_KEY, Status, StatusLine, status_of
+from hil.run.console import ACKNOWLEDGE_KEY, Status, StatusLine, alarm_lines, status_of, waiting_text
 from hil.run.groundstation import GroundStationFeed
 from hil.run.health import OverrunStreak, RunHealth
 from hil.run.intake import Intake
@@ -82,13 +83,15 @@ class BoatRun:
     ``status``: a text stream to draw the live status line on (None: no status line).
     ``metadata``: extra MCAP metadata records merged into hil.log.runmeta's.
     ``keys``: a terminal's input; with a status line, the key ACKNOWLEDGE_KEY acknowledges alarms.
+    ``notices``: where the run's notices go without a status line (the log path and live URL at
+    start, each alarm raised or cleared), one a line; with a status line they go above it.
     """
 
     def __init__(self, mission: Mission, devices: Devices, log_path: str | Path, *,
                  mode: str = "boat", status: TextIO | None = None,
                  metadata: dict[str, dict[str, str]] | None = None,
                  clock: Callable[[], float] = time.monotonic, keys: TextIO | None = None,
-                 live: tuple[str, int] | None = None) -> None:
+                 live: tuple[str, int] | None = None, notices: TextIO | None = None) -> None:
         """live: (host, port) to serve the log's channels on over the Foxglove WebSocket protocol."""
         self.live = live
         self.live_port: int | None = None
@@ -97,6 +100,9 @@ class BoatRun:
         self.log_path = Path(log_path)
         self.mode = mode
         self._status_stream = status
+        self._notice_stream = notices
+        self._status_line: StatusLine | None = None
+        self._log_failure: str | None = None
         self._extra_metadata = metadata or {}
         self._clock = clock
         self._t0 = clock()
@@ -160,12 +166,24 @@ class BoatRun:
                 return
             self._alarms[device] = name
         self._log_event("error", name, message)
+        self._say(f"{self.run_clock():8.1f} s  {name}: {message}")
 
     def _clear_alarm(self, device: str, name: str, message: str) -> None:
         with self._alarm_lock:
             if self._alarms.pop(device, None) is None:
                 return
         self._log_event("info", name, message)
+        self._say(f"{self.run_clock():8.1f} s  {name}: {message}")
+
+    def _say(self, text: str) -> None:
+        """A notice for the operator: above the status line, or a line on the notice stream."""
+        if self._status_line is not None:
+            self._status_line.say(text)
+        elif self._notice_stream is not None:
+            try:
+                print(text, file=self._notice_stream, flush=True)
+            except (OSError, ValueError):  # the terminal went away
+                self._notice_stream = None
 
     @property
     def alarms(self) -> tuple[str, ...]:
@@ -193,6 +211,10 @@ class BoatRun:
             who, self._ack_request = self._ack_request, None
             gateway.acknowledge(t_tick, who)
         gateway.observe("loop.overrun_streak", self._overrun_cause)
+        failure = self._writer.failure
+        gateway.observe(Alarm.LOG_FAILED, None if failure is None else
+                        f"{failure} ({self.log_path}); steering goes on, the log may be "
+                        "incomplete (hil log recover)")
         if self._health is not None:
             for name, cause in self._health.causes.items():
                 gateway.observe(name, cause)
@@ -217,6 +239,8 @@ class BoatRun:
         self._writer.put_all(records)
         self._tick_s = t_tick
         self._status = status = self._status_of(t_tick, result)
+        for line in alarm_lines(result.records):
+            self._say(line)
         self._ground.events(result.records)
         self._ground.track(t_tick, status.leg, status.cross_track_m, status.distance_to_go_m, status.mode)
         if result.finished and not self.finished:
@@ -229,10 +253,12 @@ class BoatRun:
 
     def _status_of(self, t_tick: float, result: StepResult) -> Status:
         state, matrix = self._arrivals.last_state, self._gateway.alarms
+        dgps = self._gateway.plausibility.dgps
+        waiting = "" if dgps.used else waiting_text(t_tick, self._intake.counts, dgps.detail)
         return status_of(t_tick, result, self.mission.route.legs_total,
                          None if state is None else state.rudder_deg,
                          self.alarms + matrix.names,
-                         matrix.awaiting_ack, self._status)
+                         matrix.awaiting_ack, self._status, waiting)
 
     def _on_tick_stats(self, k: int, _deadline_s: float, latency_s: float, exec_s: float,
                        overrun: bool) -> None:
@@ -261,6 +287,7 @@ class BoatRun:
                                       clock=self._clock)
             scheduling = stack.enter_context(
                 realtime_scheduling(self.devices.loop.realtime_priority, self._log_event))
+            self._announce()
             if self._stop_reason is None:
                 stats = self._loop.run(duration_s)
         stats = stats or LoopStats()
@@ -273,7 +300,14 @@ class BoatRun:
             plausibility=self._gateway.plausibility.counts(), no_fix_reason=self._no_fix_reason,
             overruns=stats.overruns, skipped_deadlines=stats.skipped_deadlines,
             max_latency_s=stats.max_latency_s, max_exec_s=stats.max_exec_s,
-            dropped_records=self._writer.dropped, restamped=self.restamped, scheduling=scheduling)
+            dropped_records=self._writer.dropped, restamped=self.restamped, scheduling=scheduling,
+            log_failure=self._log_failure)
+
+    def _announce(self) -> None:
+        """Where the log goes and where to watch it live, before the first tick."""
+        self._say(f"log: {self.log_path}")
+        if self.live_port is not None:
+            self._say(f"live view (Foxglove WebSocket): ws://{self.live[0]}:{self.live_port}")
 
     def _open_log(self, stack: ExitStack) -> None:
         """The log, the live view beside it and the writer thread, closed last by the stack."""
@@ -303,6 +337,7 @@ class BoatRun:
         if self._status_stream is not None:
             status_line = StatusLine(self._status_stream, self.status, keys=self._keys,
                                      on_key=self._on_key)
+            self._status_line = status_line
             stack.callback(status_line.stop)
         stack.callback(self._finish_records)
         for device in self.devices.nmea:
@@ -341,6 +376,12 @@ class BoatRun:
         self._sentences = self._intake.summary(self._framing())
 
     def _close_writer(self) -> None:
+        """Close the log; a failure (now or during the run) is the result's ``log_failure``, said
+        on the terminal, never raised: the run still ends with its summary."""
         self._writer.close()
-        if self._writer.error is not None:
-            raise OSError(f"{self.log_path}: writing the log failed: {self._writer.error}")
+        writer = self._writer
+        if writer.failure is not None:
+            self._log_failure = (f"writing {self.log_path} failed ({writer.failures} failed writes, "
+                                 f"first: {writer.failure})")
+            self._say(f"hil: {self._log_failure}; recover what reached the disk with "
+                      f"`hil log recover {self.log_path}`")

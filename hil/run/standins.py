@@ -47,9 +47,10 @@ Faults (optional, hil/run/faults.py): the sentences pass the injector's sentence
 writer (a delayed one leaves at the first tick at or after its new time); ``actuator_link_down``
 cuts the vehicle's cable (StandinVehicle.silent) and ``rudder_stuck`` replaces the rudder command.
 
-Truth log (optional MCAP): ``/sim/truth`` and the actual ``/actuators/state`` at every tick (50 Hz), ``/standin/command`` for each command
-the vehicle took, ``/events``; its clock is the stand-in's monotonic run clock mapped to epoch time
-like the gateway's (hil.run.boat.epoch_ns_at), so the two logs share one time axis on the same machine.
+Truth log (optional MCAP): ``/sim/truth`` and the actual ``/actuators/state`` at every tick
+(50 Hz), ``/standin/command`` for each command the vehicle took, ``/events``; its clock is the
+stand-in's monotonic run clock mapped to epoch time like the gateway's (hil.run.boat.epoch_ns_at),
+so the two logs share one time axis on the same machine.
 """
 from __future__ import annotations
 
@@ -57,7 +58,7 @@ import threading
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -67,15 +68,15 @@ from drivers.calibration import ActuatorCalibration
 from drivers.endpoint import Endpoint
 from drivers.mavlink_link import parse_url
 from drivers.transport import LineWriter
-from hil.config.strict_toml import ConfigError
 from hil.config.devices import DEVICE_NAMES, NMEA_SOURCES, Devices
+from hil.config.mission import Mission
+from hil.config.strict_toml import ConfigError
+from hil.core.records import Record, event, quantize_s
+from hil.log.mcaplog import McapLog
+from hil.log.runmeta import run_metadata
 from hil.run.faults import FaultInjector
 from hil.run.lockstep import build_plant, truth_pose_record, truth_record
-from hil.log.mcaplog import McapLog
-from hil.config.mission import Mission
 from hil.run.realtime import AsyncLogWriter, RealtimeLoop
-from hil.core.records import Record, event, quantize_s
-from hil.log.runmeta import run_metadata
 from sim.sensors import DgpsSim, GyroSim
 from sim.standins.vehicle import StandinVehicle
 
@@ -276,7 +277,7 @@ class StandinDevices:
         self._on_event = on_event
         self._t0 = clock()
         self.epoch_ns = epoch_ns_at(self._t0)
-        epoch_utc = datetime.fromtimestamp(self.epoch_ns / 1e9, tz=timezone.utc)
+        epoch_utc = datetime.fromtimestamp(self.epoch_ns / 1e9, tz=UTC)
         self._plant = build_plant(mission)
         self._sensors = build_sensors(mission, epoch_utc)
         self._lock = threading.Lock()
