@@ -13,7 +13,7 @@ from hil.cli.common import EXIT_USAGE, Parser, UsageError
 from hil.config.strict_toml import ConfigError
 from hil.log.mcaplog import LogError
 
-GROUPS = ("sim", "run", "replay", "ident", "mission", "batch", "nmea")
+GROUPS = ("sim", "run", "preflight", "replay", "ident", "mission", "batch", "nmea")
 """The command groups, in the order `hil --help` lists them: hil/cli/<group>.py, each with register()."""
 
 

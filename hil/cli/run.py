@@ -45,6 +45,9 @@ STANDIN_READY_TIMEOUT_S = 30.0
 STANDIN_STOP_TIMEOUT_S = 10.0
 STANDIN_BAUD = 38400
 EXIT_SIGNAL_BASE = 128
+EXIT_LOG_FAILED = 5
+"""``hil run``'s status when writing the log failed (disk full, an I/O error): the run went on and
+ended with its summary; what reached the disk is left for ``hil log recover``."""
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -63,6 +66,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     run.add_argument("--logs-dir", default="logs", help="directory for logs (default: logs)")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     run.add_argument("--no-status", action="store_true", help="no live status line on stderr")
+    run.add_argument("--no-preflight", action="store_true",
+                     help="start even when a preflight check is a blocker (see hil preflight)")
     run.add_argument("--faults", metavar="FILE",
                      help="with --sim: the stand-ins inject the faults of this TOML file")
     run.add_argument("--live", nargs="?", const=live_address(LIVE_DEFAULT), type=live_address,
@@ -96,10 +101,7 @@ def _device_names(text: str) -> tuple[str, ...]:
 # --- hil run -----------------------------------------------------------------------------------
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from hil.run.boat import BoatRun
-    from hil.run.signals import acknowledge_on_signal, stop_on_signals
-    from hil.cli.common import UsageError, default_log_path
-    from hil.log.live import LiveError
+    from hil.cli.common import default_log_path
     from hil.config.devices import load_devices
     from hil.config.mission import load_mission
 
@@ -115,13 +117,13 @@ def cmd_run(args: argparse.Namespace) -> int:
         load_faults(args.faults)  # a bad file: one line and status 2 here, not in the stand-in
     devices = load_devices(args.devices) if args.devices else None
     log_path = Path(args.log) if args.log else default_log_path(mission.name, Path(args.logs_dir))
-    status = sys.stderr if sys.stderr.isatty() and not args.no_status else None
     wall_start = time.perf_counter()
     standins = truth_log = None
     try:
         metadata = {}
         if args.sim:
             truth_log = log_path.with_name(log_path.stem + "-truth.mcap")
+            print("hil: starting the stand-in devices ...", file=sys.stderr, flush=True)
             try:
                 standins = StandinProcess(mission, truth_log, args.duration, args.faults)
             except RuntimeError as exc:
@@ -130,20 +132,61 @@ def cmd_run(args: argparse.Namespace) -> int:
             devices = load_devices(standins.devices_path)
             metadata["standins"] = {"truth_log": str(truth_log),
                                     "served": json.dumps(standins.served)}
-        keys = sys.stdin if status is not None and sys.stdin.isatty() else None
-        boat = BoatRun(mission, devices, log_path, mode="hil-sim" if args.sim else "boat",
-                       status=status, metadata=metadata, keys=keys, live=args.live)
-        with stop_on_signals(boat.stop), acknowledge_on_signal(boat.acknowledge):
-            try:
-                result = boat.run(args.duration)
-            except LiveError as exc:
-                raise UsageError(f"--live: {exc}") from None
+        if not args.no_preflight:
+            refused = preflight_before_run(mission, devices, log_path, args.duration)
+            if refused is not None:
+                return refused
+        result, live_port = sail(args, mission, devices, log_path, metadata)
     finally:
         standin_summary = standins.close() if standins is not None else None
+    return finish_run(args, result, truth_log, live_port, standin_summary, wall_start)
+
+
+def preflight_before_run(mission: Any, devices: Any, log_path: Path,
+                         duration_s: float | None) -> int | None:
+    """hil preflight's checks, the table on stderr; the exit status when a blocker refuses the
+    run (None: sail)."""
+    from hil.cli.preflight import run_preflight
+    from hil.run.preflight import LISTEN_S
+
+    print(f"hil: preflight: listening to the devices for {LISTEN_S:g} s ...", file=sys.stderr,
+          flush=True)
+    status = run_preflight(mission, devices, log_path.parent, duration_s, LISTEN_S, out=sys.stderr)
+    if status:
+        print("hil: not starting: a preflight check is a blocker (see above; --no-preflight "
+              "to start anyway)", file=sys.stderr, flush=True)
+        return status
+    return None
+
+
+def sail(args: argparse.Namespace, mission: Any, devices: Any, log_path: Path,
+         metadata: dict[str, dict[str, str]]) -> tuple[RunResult, int | None]:
+    """The real-time run with its status line and signals; the result and the live view's port."""
+    from hil.cli.common import UsageError
+    from hil.log.live import LiveError
+    from hil.run.boat import BoatRun
+    from hil.run.signals import acknowledge_on_signal, stop_on_signals
+
+    status = sys.stderr if sys.stderr.isatty() and not args.no_status else None
+    keys = sys.stdin if status is not None and sys.stdin.isatty() else None
+    boat = BoatRun(mission, devices, log_path, mode="hil-sim" if args.sim else "boat",
+                   status=status, metadata=metadata, keys=keys, live=args.live,
+                   notices=sys.stderr)
+    with stop_on_signals(boat.stop), acknowledge_on_signal(boat.acknowledge):
+        try:
+            return boat.run(args.duration), boat.live_port
+        except LiveError as exc:
+            raise UsageError(f"--live: {exc}") from None
+
+
+def finish_run(args: argparse.Namespace, result: RunResult, truth_log: Path | None,
+               live_port: int | None, standin_summary: dict[str, Any] | None,
+               wall_start: float) -> int:
+    """Print the summary; the exit status (a signal's, log failed, no fix, or 0)."""
     summary = run_summary(result, truth_log, args.no_plots)
     summary["wall_seconds"] = time.perf_counter() - wall_start
     if args.live is not None:
-        summary["live"] = {"host": args.live[0], "port": boat.live_port}
+        summary["live"] = {"host": args.live[0], "port": live_port}
     if standin_summary is not None:
         summary["standins"] = standin_summary
     if args.json:
@@ -153,6 +196,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     signum = getattr(signal, result.stopped_by, None)
     if isinstance(signum, signal.Signals):
         return EXIT_SIGNAL_BASE + int(signum)
+    if result.log_failure:
+        return EXIT_LOG_FAILED
     return EXIT_NO_FIX if result.no_fix_reason else 0
 
 
@@ -162,7 +207,10 @@ def run_summary(result: RunResult, truth_log: Path | None, no_plots: bool) -> di
     from hil.report.plots import write_plots
     from hil.report.run_report import alarm_events, load_run, summarize
 
-    run = load_run(result.log_path)
+    try:
+        run = load_run(result.log_path)
+    except (LogError, OSError, ValueError) as exc:  # a failed disk: the log is cut or missing
+        return unreadable_log_summary(result, truth_log, exc)
     if truth_log is not None and truth_log.exists():
         attach_truth(run, truth_log)
     try:
@@ -179,12 +227,31 @@ def run_summary(result: RunResult, truth_log: Path | None, no_plots: bool) -> di
     summary["alarms"] = alarm_events(run)
     summary["stopped_by"] = result.stopped_by
     summary["truth_log"] = str(truth_log) if truth_log is not None else None
-    summary["loop"] = {"ticks": result.ticks, "overruns": result.overruns,
-                       "skipped_deadlines": result.skipped_deadlines,
-                       "max_latency_s": result.max_latency_s, "max_exec_s": result.max_exec_s,
-                       "dropped_records": result.dropped_records, "restamped": result.restamped,
-                       "scheduling": result.scheduling}
+    summary["log_failure"] = result.log_failure
+    summary["loop"] = loop_summary(result)
     return summary
+
+
+def loop_summary(result: RunResult) -> dict[str, Any]:
+    return {"ticks": result.ticks, "overruns": result.overruns,
+            "skipped_deadlines": result.skipped_deadlines,
+            "max_latency_s": result.max_latency_s, "max_exec_s": result.max_exec_s,
+            "dropped_records": result.dropped_records, "restamped": result.restamped,
+            "scheduling": result.scheduling}
+
+
+def unreadable_log_summary(result: RunResult, truth_log: Path | None,
+                           exc: Exception) -> dict[str, Any]:
+    """The summary of a run whose log cannot be read back (writing it failed): the run's own
+    figures, and how to recover what reached the disk."""
+    return {"log": str(result.log_path), "indices": None, "plots": [],
+            "error": f"{exc}; recover what reached the disk with "
+                     f"`hil log recover {result.log_path}`",
+            "rejected_sentences": result.rejected, "sentences": result.sentences,
+            "plausibility": result.plausibility, "no_usable_fix": result.no_fix_reason,
+            "alarms": [], "stopped_by": result.stopped_by, "log_failure": result.log_failure,
+            "truth_log": str(truth_log) if truth_log is not None else None,
+            "loop": loop_summary(result)}
 
 
 def attach_truth(run: Any, truth_log: Path) -> None:
@@ -211,6 +278,12 @@ def format_run(summary: dict[str, Any]) -> str:
     loop = summary["loop"]
     head = (format_report(summary) if summary.get("indices") is not None
             else f"log: {summary['log']}\n{summary.get('error') or summary.get('missing', '')}")
+    if summary.get("alarms"):
+        head += "\n\nalarms and failsafe actions:\n" + "\n".join(
+            f"  {entry['t_s']:9.2f} s  {entry['name']}: {entry['message']}"
+            for entry in summary["alarms"])
+    if summary.get("log_failure"):
+        head += f"\n\nlog failure: {summary['log_failure']}"
     return (f"{head}\n\nstopped by {summary['stopped_by']}; {loop['ticks']} ticks, "
             f"{loop['overruns']} overruns, max lateness {loop['max_latency_s'] * 1e3:.2f} ms, "
             f"max execution {loop['max_exec_s'] * 1e3:.2f} ms, {loop['dropped_records']} log "
@@ -299,9 +372,9 @@ def _free_udp_port() -> int:
 # --- hil devices -------------------------------------------------------------------------------
 
 def cmd_devices(args: argparse.Namespace) -> int:
-    from hil.run.signals import stop_on_signals
     from hil.config.devices import load_devices
     from hil.config.mission import load_mission
+    from hil.run.signals import stop_on_signals
     from hil.run.standins import StandinDevices, default_plan, plan_from_devices
 
     mission = load_mission(args.mission)
