@@ -79,7 +79,7 @@ def test_the_acknowledge_key_on_a_real_terminal_reaches_the_run():
         os.close(master)
     drawn = os.read(out_read, 65536).decode()
     os.close(out_read)
-    assert "alarms: heading.missing, midships" in drawn and "press a to acknowledge" in drawn
+    assert "MIDSHIPS  ALARMS heading.missing" in drawn and "press a to acknowledge" in drawn
 
 
 def test_sigusr1_acknowledges():
@@ -94,8 +94,8 @@ def test_sigusr1_acknowledges():
 def test_status_line_shows_the_last_transition():
     text = format_status(Status(mode="stop", alarms=("actuator.link_lost",),
                                 last_transition="17.3 s normal -> stop: rudder midships, propeller stop"))
-    assert text.endswith("alarms: actuator.link_lost, stop  | 17.3 s normal -> stop: rudder midships, "
-                         "propeller stop")
+    assert text.startswith("STOP  ALARMS actuator.link_lost")
+    assert text.endswith("  | 17.3 s normal -> stop: rudder midships, propeller stop")
 
 
 def test_hil_run_sim_with_faults_raises_the_alarms_in_real_time(tmp_path):

@@ -1,12 +1,16 @@
 """The real-time subcommands of `hil`: ``run`` (the boat, or the stand-ins over their real endpoints)
 and ``devices`` (the stand-ins alone). Registered by hil.cli.main.build_parser.
 
-- ``hil run MISSION --devices boat.toml`` sails on the boat's devices.
+- ``hil run MISSION --devices boat.toml`` sails on the boat's devices, after ``hil preflight``'s
+  checks (hil.run.preflight; the table on stderr): a blocker refuses the run with exit status 4
+  unless ``--no-preflight``.
 - ``hil run [MISSION] --sim`` starts ``hil devices`` as a subprocess (its own interpreter, so the
   simulated plant never competes with the loop for the GIL) on two ptys with stable symlinks and a
   UDP MAVLink port in a temporary directory, writes the matching devices file there, and connects
   to them exactly as on the boat. The stand-in writes the simulated truth to ``<log>-truth.mcap``
-  beside the gateway's log; the summary's ``indices_truth`` come from it.
+  beside the gateway's log; the summary's ``indices_truth`` come from it. The stand-ins' boat sails
+  from their start, so the preflight, which would hold the gateway back for its 3 s while the boat
+  drifts without commands (and shift every fault time), runs only with ``--preflight``.
 - ``hil devices [MISSION] [--devices FILE] [--only dgps,gyro,actuators]`` serves the stand-ins a
   devices file names (or ptys and udpin:127.0.0.1:14550) and prints where they are.
 
@@ -68,6 +72,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     run.add_argument("--no-status", action="store_true", help="no live status line on stderr")
     run.add_argument("--no-preflight", action="store_true",
                      help="start even when a preflight check is a blocker (see hil preflight)")
+    run.add_argument("--preflight", action="store_true",
+                     help="with --sim: check the stand-ins first too (their boat drifts meanwhile)")
     run.add_argument("--faults", metavar="FILE",
                      help="with --sim: the stand-ins inject the faults of this TOML file")
     run.add_argument("--live", nargs="?", const=live_address(LIVE_DEFAULT), type=live_address,
@@ -132,7 +138,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             devices = load_devices(standins.devices_path)
             metadata["standins"] = {"truth_log": str(truth_log),
                                     "served": json.dumps(standins.served)}
-        if not args.no_preflight:
+        if (args.preflight or not args.sim) and not args.no_preflight:
             refused = preflight_before_run(mission, devices, log_path, args.duration)
             if refused is not None:
                 return refused

@@ -228,8 +228,8 @@ def fix_check(mission: Mission, samples: list[Any]) -> Check:
         return Check("fix", BLOCKER, f"({fix.lat_deg:.6f}, {fix.lon_deg:.6f}) is "
                                      f"{math.hypot(north_m, east_m) / 1000:.1f} km from the origin, "
                                      "outside the mission's operating area")
-    return Check("fix", OK, f"quality {fix.quality}, {north_m:+.0f} m N {east_m:+.0f} m E of the "
-                            f"origin, inside the operating area")
+    return Check("fix", OK, f"quality {fix.quality}, {north_m:.0f} m N {east_m:.0f} m E of the "
+                            "origin: in the operating area")
 
 
 def heading_check(mission: Mission, samples: list[Any]) -> Check:
@@ -305,8 +305,8 @@ def disk_check(mission: Mission, log_dir: Path, duration_s: float | None) -> Che
     except OSError as exc:
         return Check("disk", BLOCKER, f"free space of {log_dir} unknown ({exc.strerror or exc})")
     limit_mb = mission.failsafe.disk_min_free_mb
-    text = (f"{megabytes(free_mb)} MB free at {directory}; {planned_s:.0f} s of log needs about "
-            f"{megabytes(needed_mb)} MB and the run alarms below {limit_mb:g} MB")
+    text = (f"{megabytes(free_mb)} MB free; {planned_s:.0f} s of log take ~{megabytes(needed_mb)} MB, "
+            f"the alarm is below {limit_mb:g} MB ({directory})")
     return Check("disk", BLOCKER if free_mb - needed_mb < limit_mb else OK, text)
 
 
