@@ -232,8 +232,12 @@ def test_sim_run_logs_raw_nmea_mavlink_both_ways_and_every_tick(sail):
     assert {"THS", "HDT", "ROT"} <= set(kinds["/gyro/nmea"])
     ticks = counts["/control"]
     assert counts["/loop"] == ticks == summary["loop"]["ticks"]
-    # a command every tick (plus the stop commands), heartbeats both ways, feedback back
-    assert kinds["/mavlink/out"]["RC_CHANNELS_OVERRIDE"] >= ticks
+    # a command every tick once the vehicle is pinned (none goes out before), heartbeats both ways,
+    # feedback back (the stop is now confirmed in a tick or two, so its repeats no longer make up
+    # for the ticks before the pin)
+    pinned_ns = next(t for t, name, _ in events(sail.log) if name == "mavlink.vehicle_pinned")
+    ticks_pinned = sum(1 for _, t, _ in read_messages(sail.log, ["/control"]) if t > pinned_ns)
+    assert kinds["/mavlink/out"]["RC_CHANNELS_OVERRIDE"] >= ticks_pinned
     assert kinds["/mavlink/out"]["HEARTBEAT"] >= 10 and kinds["/mavlink/in"]["HEARTBEAT"] >= 10
     assert kinds["/mavlink/in"]["SERVO_OUTPUT_RAW"] >= 0.5 * ticks
     assert counts["/actuators/state"] >= 0.5 * ticks
