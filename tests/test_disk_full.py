@@ -4,7 +4,7 @@ an alarm (``log.failed``) on the terminal, goes on steering, ends with its summa
 says how much is free with the precision that matters near empty (not "0 MB" at 0.43 MB).
 
 The disk is a 3 MB tmpfs mounted for the test (root only: skipped with the reason otherwise),
-filled to leave a few tens of kB, so a run of seconds fills it (a run logs ~10 MB/h).
+filled to leave a few tens of kB, so a run of seconds fills it (a run logs ~25 MB/h).
 """
 from __future__ import annotations
 

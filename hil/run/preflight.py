@@ -52,8 +52,9 @@ from hil.run.intake import Intake
 LISTEN_S = 3.0
 """How long the devices are listened to (s): two DGPS fixes at 1 Hz after a slow open, and the
 feedback rate measured over the link's 2 s window after its request (sent at the first heartbeat)."""
-LOG_MB_PER_HOUR = 10.0
-"""The log's growth at full logging (MB per hour; docs/benchmarks.md, "log size"), for the disk check."""
+LOG_MB_PER_HOUR = 25.0
+"""The log's growth at full logging (MB per hour), for the disk check: docs/benchmarks.md's hour of
+``hil run --sim`` wrote 24.2 MB (its 10.4 MB/h is the process's memory growth, not the log's)."""
 CLOCK_TOLERANCE_S = 1.0
 """System clock against the GNSS time of day beyond this (s): a warning."""
 OK, WARNING, BLOCKER = "ok", "warning", "blocker"
