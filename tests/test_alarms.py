@@ -77,7 +77,7 @@ def test_healthy_sensors_raise_nothing():
 
 def test_each_alarm_has_an_action_or_is_an_alarm_only():
     assert {kind.action for kind in ALARMS.values()} == {None, DEAD_RECKONING, MIDSHIPS, STOP}
-    assert len(ALARMS) == 19
+    assert len(ALARMS) == 20
 
 
 def test_heading_loss_within_the_timeout_and_position_loss_at_once_both_raised_worse_wins():
@@ -343,6 +343,14 @@ def test_bounded_rudder_never_steps():
     assert bounded_rudder(0.5, 0.0, 11.4, 0.1) == 0.0
 
 
+def bundled_with_failsafe(lines: str) -> str:
+    """The bundled mission's text with these [failsafe] lines added to its own [failsafe] table."""
+    source = load_mission().source_text
+    if "\n[failsafe]\n" in source:
+        return source.replace("\n[failsafe]\n", f"\n[failsafe]\n{lines}\n", 1)
+    return source + f"\n[failsafe]\n{lines}\n"
+
+
 @pytest.mark.parametrize("text, field", [
     ("heading_timeout_s = 0", "failsafe.heading_timeout_s"),
     ('fix_qualities = "29"', "failsafe.fix_qualities"),
@@ -351,7 +359,7 @@ def test_bounded_rudder_never_steps():
     ("acknowledge = 1", "failsafe.acknowledge"),
 ])
 def test_bad_failsafe_values_are_refused_with_their_field(tmp_path, text, field):
-    source = load_mission().source_text + f"\n[failsafe]\n{text}\n"
+    source = bundled_with_failsafe(text)
     path = tmp_path / "m.toml"
     path.write_text(source)
     with pytest.raises(ConfigError) as error:
@@ -361,6 +369,8 @@ def test_bad_failsafe_values_are_refused_with_their_field(tmp_path, text, field)
 
 def test_failsafe_settings_load_from_the_mission(tmp_path):
     path = tmp_path / "m.toml"
-    path.write_text(load_mission().source_text + "\n[failsafe]\nheading_timeout_s = 0.2\nacknowledge = true\n")
+    path.write_text(bundled_with_failsafe("heading_timeout_s = 0.2\nacknowledge = true"))
     settings = load_mission(path).failsafe
-    assert settings == dataclasses.replace(FailsafeSettings(), heading_timeout_s=0.2, acknowledge=True)
+    # the bundled mission's own [failsafe] (its off-track limit) kept, the two lines added
+    assert settings == dataclasses.replace(load_mission().failsafe, heading_timeout_s=0.2,
+                                           acknowledge=True)
