@@ -165,7 +165,8 @@ def port_checks(name: str, heard: Heard) -> list[Check]:
     """The port opened, and lines came."""
     failed = [message for _level, event, message in heard.events
               if event in (f"{name}.open_failed", f"{name}.lost")]
-    opened = any(event == f"{name}.opened" for _level, event, _message in heard.events)
+    opened = any(event in (f"{name}.opened", f"{name}.reopened")
+                 for _level, event, _message in heard.events)
     lines = heard.lines[name]
     if not opened:
         reason = failed[0].split("; retrying")[0] if failed else f"not opened within {heard.listen_s:g} s"
