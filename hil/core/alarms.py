@@ -133,6 +133,9 @@ ALARMS = {kind.name: kind for kind in (
     AlarmKind(Alarm.TRACK_COURSE_DIFFERENCE, None, "warning", "course difference limit exceeded"),
     AlarmKind(Alarm.LOOP_OVERRUN_STREAK, None, "warning", "control loop overrunning"),
     AlarmKind(Alarm.LOG_WRITER, None, "warning", "log writer stalled or dropping"),
+    # Writing the log failed (disk full, an I/O error): the boat is still steered, but what happens
+    # from now on may not be recorded; the operator decides whether the trial goes on.
+    AlarmKind(Alarm.LOG_FAILED, None, "error", "writing the log failed"),
     AlarmKind(Alarm.DISK_NEARLY_FULL, None, "warning", "disk nearly full"),
 )}
 """Every alarm the gateway raises, by name."""
@@ -144,7 +147,8 @@ LINK_LOST, NOT_FOLLOWING = Alarm.ACTUATOR_LINK_LOST, Alarm.ACTUATOR_NOT_FOLLOWIN
 CROSS_TRACK, COURSE_DIFFERENCE = Alarm.TRACK_CROSS_TRACK, Alarm.TRACK_COURSE_DIFFERENCE
 
 POSITION_ALARMS = (Alarm.POSITION_NO_FIX, Alarm.POSITION_DEGRADED, Alarm.POSITION_REFUSED)
-EXTERNAL_ALARMS = (Alarm.LOOP_OVERRUN_STREAK, Alarm.LOG_WRITER, Alarm.DISK_NEARLY_FULL) + LINK_ALARMS
+EXTERNAL_ALARMS = (Alarm.LOOP_OVERRUN_STREAK, Alarm.LOG_WRITER, Alarm.LOG_FAILED,
+                   Alarm.DISK_NEARLY_FULL) + LINK_ALARMS
 """Alarms whose condition is observed outside the core (hil/run) and fed by observe(): the run's
 (loop, log writer, disk) and the actuator link's own (hil.base.alarm_names.LINK_ALARMS)."""
 OBSERVED_ONLY = tuple(name for name in EXTERNAL_ALARMS if name != LINK_LOST)
@@ -220,8 +224,9 @@ class FailsafeSettings:
     - ``steering_rate_deg_s`` 11.4: the rudder command's rate on every transition, the steering gear's
       (SOLAS 2.32 °/s × √24), so the command never steps and never lags the gear.
     - ``cross_track_limit_m`` 10 and ``cross_track_s`` 2.0: IEC 62065's off-track limit is the
-      operator's; 240 m (0.13 NM) full scale ÷ 24 (lengths scale with the model), above the 7.7 m
-      overshoot measured after the turns of silm-3leg; raised when the error has stayed above it for
+      operator's; 240 m (0.13 NM) full scale ÷ 24 (lengths scale with the model), above the track
+      pilot's overshoot after the turns of silm-3leg; LQG overshoots to 15.6 m there, so the
+      bundled lake missions set 18 m in their [failsafe]; raised when the error has stayed above it for
       2 s (10 s full scale ÷ √24) without closing at 0.05 m/s, so the 15-22 m at a leg switch (the
       turn starts at the acceptance radius) that the controller is already closing raises nothing;
       cleared below 80 % of the limit.
