@@ -78,7 +78,7 @@ def test_sim_with_an_unwritable_log_gets_one_line_and_status_2(tmp_path):
                           capture_output=True, text=True, cwd=tmp_path, timeout=120)
     assert done.returncode == 2, done.stderr
     lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and "a-file/run.mcap: cannot write the log" in lines[0], done.stderr
+    assert len(lines) == 1 and "a-file/run.mcap: cannot be written" in lines[0], done.stderr
 
 
 CALLER = """\

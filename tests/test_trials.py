@@ -245,3 +245,19 @@ def test_weather_warning_at_the_lake_speeds():
     assert needed < 6.0 and warning is None  # 4.4 deg: the lake trial of docs/commands.md
     calm = load_mission(bundled_mission_path("silm-trial"))
     assert trial_weather_warning(calm, slow) == (pytest.approx(0.0, abs=1e-6), None)
+
+
+def test_reversal_check_does_not_judge_a_record_cut_before_the_first_switch_was_due():
+    """Ended by its duration while the heading was still turning towards the first switch: not a
+    failed trial (that is a stall, above) but one not judged, with the reason."""
+    from hil.core.trials import check_zigzag_reversals
+
+    settings = TrialSettings(kind="zigzag", amplitude_deg=10.0, approach_s=20.0, reversals=3)
+    t, psi, rudder, _ = sail_nomoto(settings)
+    first_switch = int(np.flatnonzero(np.diff(np.sign(rudder[np.abs(rudder) > 1.0])) != 0)[0])
+    execute = int(np.flatnonzero(np.abs(rudder) > 1.0)[0])
+    cut = execute + max(first_switch // 2, 1)   # halfway to the first switch, the heading turning
+    check = check_zigzag_reversals(t[:cut], rudder[:cut], psi[:cut], 10.0)
+    assert check.passed is None and check.failed_switch is None
+    assert check.reason.startswith("not judged") and "still turning" in check.reason
+    assert check.to_json_dict()["passed"] is None

@@ -229,6 +229,7 @@ def trial_mission(mission, settings: TrialSettings):
 RUDDER_ACTIVE_DEG = 1.0     # |δ| above this is the rudder put over (noise and a small bias below)
 TURN_BACK_DEG = 0.5         # the heading turned at a switch: it came back this far from its peak
 STALL_FACTOR = 2.0          # an unfinished last half-cycle this many times the longest whole one
+STILL_TURNING_DEG_S = 0.05  # heading change still growing this fast at the end: cut short, not stalled
 
 
 @dataclass(frozen=True)
@@ -238,8 +239,9 @@ class ReversalCheck:
     switches: one dict per rudder switch {n, t_s, heading_change_deg (at the switch, + towards
     the side the rudder had turned it), peak_deg (the furthest it went after the switch, same
     sign), turned (bool)}; failed_switch: the number n of the first switch that failed (0: before
-    the first switch — the heading never reached it), None when passed; reason: one line."""
-    passed: bool
+    the first switch — the heading never reached it), None when passed or not judged; reason: one
+    line."""
+    passed: bool | None  # None: not judged (the record ended before the first switch was due)
     switches: tuple[dict, ...]
     failed_switch: int | None
     reason: str
@@ -278,6 +280,8 @@ def check_zigzag_reversals(t_s, rudder_deg, psi_deg, switch_deg: float | None = 
     switch_idx = [int(active[j]) for j in np.flatnonzero(np.diff(signs) != 0) + 1]
     bounds = [execute] + switch_idx + [t.size - 1]
     if not switch_idx:
+        if end_by_time and _still_turning(t, change, execute):
+            return ReversalCheck(None, (), None, _cut_before_first_switch(t, change, execute, switch_deg))
         return ReversalCheck(False, (), 0, _never_reached(t, change, execute, switch_deg))
     # the longest whole half-cycle (execute to switch 1, switch to switch): how long the heading
     # may take before a record's end is a stall rather than a cut
@@ -295,6 +299,25 @@ def check_zigzag_reversals(t_s, rudder_deg, psi_deg, switch_deg: float | None = 
         if not turned and not cut_short:
             return ReversalCheck(False, tuple(switches), n, _not_turned(switches[-1], t[-1]))
     return _last_half_cycle(t, change, bounds, tuple(switches), switch_deg, end_by_time, longest_s)
+
+
+def _still_turning(t, change, execute: int) -> bool:
+    """Whether the heading change was still growing towards the switch at the record's end (over
+    its last quarter, at least 10 s): a trial cut short by its duration, not a stalled one."""
+    import numpy as np
+
+    window_s = max(10.0, 0.25 * (t[-1] - t[execute]))
+    k = max(execute, int(np.searchsorted(t, t[-1] - window_s)))
+    if t[-1] - t[k] <= 0.0:
+        return False
+    return (change[-1] - change[k]) / (t[-1] - t[k]) > STILL_TURNING_DEG_S
+
+
+def _cut_before_first_switch(t, change, execute: int, switch_deg: float | None) -> str:
+    target = f"the switching angle {switch_deg:g} deg" if switch_deg else "a switch"
+    return (f"not judged: the record ended {t[-1] - t[execute]:.0f} s after execute with the heading "
+            f"change at {float(change[-1]):.1f} deg, still turning towards {target} (a longer "
+            "--duration)")
 
 
 def _never_reached(t, change, execute: int, switch_deg: float | None) -> str:

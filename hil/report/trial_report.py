@@ -312,7 +312,8 @@ def format_trial_report(report: dict) -> str:
                          f"{tc['steady_yaw_rate_deg_s']:.3f} deg/s")
     if "reversal_check" in report:
         check = report["reversal_check"]
-        lines.append(f"reversal check: {'passed' if check['passed'] else 'TRIAL FAILED'}: "
+        verdict = {True: "passed", False: "TRIAL FAILED", None: "not judged"}[check["passed"]]
+        lines.append(f"reversal check: {verdict}: "
                      f"{check['reason']}")
     lines.append("IMO MSC.137(76):")
     for c in report["criteria"]:
