@@ -381,16 +381,46 @@ def solve(system: WeakSystem, solver: str = "lstsq", weighting: str = "gls",
                         gram_condition, residual, system.model.parameter_names)
 
 
-def _least_squares(a: np.ndarray, w: np.ndarray, solver: str,
-                   max_condition: float) -> tuple[np.ndarray, float]:
-    """Column-scaled least squares; refuses rank-deficient or ill-conditioned matrices."""
+def column_scaled(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """(column norms, the matrix with unit columns, its condition number), or None when a column
+    vanishes (the data does not excite that term): the scaling every weak-form solve uses."""
     norms = np.linalg.norm(a, axis=0)
     if np.any(norms == 0.0):
-        raise IdentificationError(f"regressor column(s) {np.flatnonzero(norms == 0).tolist()} vanish: "
-                                  "the data does not excite those terms (not identifiable)")
+        return None
     scaled = a / norms
     singular = np.linalg.svd(scaled, compute_uv=False)
     condition = float(singular[0] / singular[-1]) if singular[-1] > 0 else math.inf
+    return norms, scaled, condition
+
+
+def delta_method(physical, alpha: np.ndarray, covariance: np.ndarray) -> dict[str, float]:
+    """Standard errors of physical parameters p = physical(α) (a dict): sqrt(diag(J Σ_α Jᵀ)), J by
+    central differences; NaN where a perturbed α has no physical parameters."""
+    names = list(physical(alpha))
+    jac = np.empty((len(names), len(alpha)))
+    for j in range(len(alpha)):
+        step = 1e-6 * max(abs(alpha[j]), 1e-12)
+        up, down = alpha.copy(), alpha.copy()
+        up[j] += step
+        down[j] -= step
+        try:
+            hi, lo = physical(up), physical(down)
+        except IdentificationError:
+            return {n: math.nan for n in names}
+        jac[:, j] = [(hi[n] - lo[n]) / (2 * step) for n in names]
+    var = np.einsum("ij,jk,ik->i", jac, covariance, jac)
+    return {n: math.sqrt(v) if v >= 0 else math.nan for n, v in zip(names, var)}
+
+
+def _least_squares(a: np.ndarray, w: np.ndarray, solver: str,
+                   max_condition: float) -> tuple[np.ndarray, float]:
+    """Column-scaled least squares; refuses rank-deficient or ill-conditioned matrices."""
+    scaling = column_scaled(a)
+    if scaling is None:
+        vanished = np.flatnonzero(np.linalg.norm(a, axis=0) == 0).tolist()
+        raise IdentificationError(f"regressor column(s) {vanished} vanish: "
+                                  "the data does not excite those terms (not identifiable)")
+    norms, scaled, condition = scaling
     if not condition <= max_condition:
         raise IdentificationError(
             f"regression matrix is ill-conditioned (condition number {condition:.3g} > "

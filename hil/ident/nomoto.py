@@ -45,6 +45,7 @@ from hil.ident.modulating import (
     WeakModel,
     WeakSolution,
     build_system,
+    delta_method,
     solve,
     stack_systems,
     uniform_step_s,
@@ -238,21 +239,8 @@ def _refuse_unstable(params: dict[str, float], order: int) -> None:
 
 def _delta_method(alpha: np.ndarray, covariance: np.ndarray, order: int, bias: bool
                   ) -> dict[str, float]:
-    """Standard errors of the physical parameters: sqrt(diag(J Σ_α Jᵀ)), J by central differences."""
-    names = list(physical_parameters(alpha, order, bias))
-    jac = np.empty((len(names), len(alpha)))
-    for j in range(len(alpha)):
-        step = 1e-6 * max(abs(alpha[j]), 1e-12)
-        up, down = alpha.copy(), alpha.copy()
-        up[j] += step
-        down[j] -= step
-        try:
-            hi, lo = physical_parameters(up, order, bias), physical_parameters(down, order, bias)
-        except IdentificationError:
-            return {n: math.nan for n in names}
-        jac[:, j] = [(hi[n] - lo[n]) / (2 * step) for n in names]
-    var = np.einsum("ij,jk,ik->i", jac, covariance, jac)
-    return {n: math.sqrt(v) if v >= 0 else math.nan for n, v in zip(names, var)}
+    """Standard errors of the physical parameters (hil.ident.modulating.delta_method)."""
+    return delta_method(lambda a: physical_parameters(a, order, bias), alpha, covariance)
 
 
 def _result(solution: WeakSolution, model: WeakModel, order: int, output: str, bias: bool,

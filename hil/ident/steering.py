@@ -33,12 +33,14 @@ import numpy as np
 import scipy.linalg
 import scipy.stats
 
+from hil.ident import modulating
 from hil.ident.excitation import smoothed
 from hil.ident.functions import compact_support_family
 from hil.ident.modulating import (
     DEFAULT_MAX_CONDITION,
     IdentificationError,
     check_samples,
+    column_scaled,
     moment_matrices,
     noise_std,
     uniform_step_s,
@@ -261,13 +263,11 @@ def solve(regression: WeakRegression, max_condition: float = DEFAULT_MAX_CONDITI
                                   "--disturbance constant)")
     if not (np.all(np.isfinite(a)) and np.all(np.isfinite(w))):
         raise IdentificationError("the regression contains NaN/inf (check the signals)")
-    norms = np.linalg.norm(a, axis=0)
-    if np.any(norms == 0.0):
+    scaling = column_scaled(a)
+    if scaling is None:
         raise PoorlyExcited("a regressor vanishes: the data does not excite the model "
-                                  "(not identifiable)")
-    scaled = a / norms
-    singular = np.linalg.svd(scaled, compute_uv=False)
-    condition = float(singular[0] / singular[-1]) if singular[-1] > 0 else math.inf
+                            "(not identifiable)")
+    norms, scaled, condition = scaling
     if not condition <= max_condition:
         raise PoorlyExcited(
             f"regression matrix is ill-conditioned (condition number {condition:.3g}): the data does not "
@@ -307,18 +307,5 @@ def physical_from_alpha(model: str, alpha: np.ndarray) -> dict[str, float]:
 
 
 def delta_method(model: str, alpha: np.ndarray, covariance: np.ndarray) -> dict[str, float]:
-    """Standard errors of the physical parameters, J Σ_α Jᵀ with J by central differences."""
-    base = physical_from_alpha(model, alpha)
-    jac = np.empty((len(base), len(alpha)))
-    for j in range(len(alpha)):
-        step = 1e-6 * max(abs(alpha[j]), 1e-12)
-        up, down = alpha.copy(), alpha.copy()
-        up[j] += step
-        down[j] -= step
-        try:
-            hi, lo = physical_from_alpha(model, up), physical_from_alpha(model, down)
-        except IdentificationError:
-            return {n: math.nan for n in base}
-        jac[:, j] = [(hi[n] - lo[n]) / (2 * step) for n in base]
-    var = np.einsum("ij,jk,ik->i", jac, covariance, jac)
-    return {n: math.sqrt(v) if v >= 0 else math.nan for n, v in zip(base, var)}
+    """Standard errors of the physical parameters of ``model`` (hil.ident.modulating.delta_method)."""
+    return modulating.delta_method(lambda a: physical_from_alpha(model, a), alpha, covariance)
