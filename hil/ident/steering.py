@@ -151,7 +151,8 @@ def cubic_rate(t_s: np.ndarray, r_deg_s: np.ndarray) -> np.ndarray:
     """r³ of the rate smoothed over RATE_SMOOTH_S: the cube of a noisy rate is biased by 3 σ² r
     (E (r + ε)³ = r³ + 3 σ² r), which leaks into the linear term; the gyro's rate of turn has
     σ ≈ 0.05 deg/s against |r| ≈ 0.2–0.5 deg/s, a bias of several % in n3 unsmoothed."""
-    return smoothed(t_s, r_deg_s, RATE_SMOOTH_S) ** 3
+    rate = smoothed(t_s, r_deg_s, RATE_SMOOTH_S)
+    return rate * rate * rate
 
 
 def trial_columns(model: str, trial: Trial, scale: float, support_s: float, disturbance_s: float | None,

@@ -70,7 +70,9 @@ def norrbin_rhs(state: np.ndarray, delta_deg: float, params: Params, t_s: float 
     """(ψ', r') of T r' + r + n3 r³ = K (δ − δ0)."""
     r = state[1]
     drive = params["K"] * (delta_deg - _delta0(params, t_s))
-    return np.array([r, (drive - r - params["n3"] * r ** 3) / params["T"]])
+    # r * r * r, not r ** 3: numpy's power is ~18x slower on arrays of negative rates, and the
+    # horizon predictions run this on every start at once
+    return np.array([r, (drive - r - params["n3"] * (r * r * r)) / params["T"]])
 
 
 def nomoto2_rhs(state: np.ndarray, delta_deg: float, params: Params, t_s: float = 0.0,

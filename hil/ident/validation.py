@@ -234,7 +234,7 @@ def local_bias_deg(model: str, params: Mapping[str, float], rec: ValidationRecor
         return mean_delta + t3 * delta_rate - left / k
     left = params["T"] * (r_end - r_begin) / span_s + mean_r
     if model == "norrbin":
-        left = left + params["n3"] * _window_means(rec.r_deg_s ** 3, starts, window)
+        left = left + params["n3"] * _window_means(rec.r_deg_s * rec.r_deg_s * rec.r_deg_s, starts, window)
     return mean_delta - left / k
 
 
