@@ -321,3 +321,15 @@ def test_replay_of_the_real_time_log_reproduces_its_commands_bit_for_bit(sail, t
     result = replay_gateway(load_recorded(sail.log), tmp_path / "replayed.mcap")
     assert result.ticks == sail.summary()["loop"]["ticks"]
     assert result.identical, (result.max_rudder_difference_deg, result.max_propeller_difference)
+
+
+@pytest.mark.realtime
+def test_a_normal_run_against_the_stand_ins_raises_no_alarm(sail):
+    """Issue 22: an operator learns to ignore alarms that every normal run raises. The stand-ins'
+    30 s sail (no fault) raises none, its vehicle never says disarmed, and its stop is confirmed."""
+    sail.summary()
+    events = [m for _, _, m in read_messages(sail.log, ["/events"])]
+    names = [e["name"] for e in events]
+    assert not [n for n in names if n.startswith("alarm.")], names
+    assert "mavlink.stop_unconfirmed" not in names and "mavlink.stop_confirmed" in names
+    assert not [e for e in events if e["level"] in ("warning", "error")], events

@@ -13,6 +13,7 @@ from mcap.reader import make_reader
 from hil.config.mission import InitialState, load_mission
 from hil.core.guidance import Route
 from hil.log.contract import SCHEMAS
+from hil.log.mcaplog import read_messages
 from hil.report.run_report import load_run, summarize
 from hil.run.lockstep import run_lockstep
 
@@ -152,3 +153,10 @@ def test_sentence_filter_drops_delays_and_moves_sentences_between_ports(tmp_path
     assert gga_after == [t + 500_000_000 for t in gga_before if t + 500_000_000 <= max(gga_before)]
     rmc_on_gyro = [t for topic, t, kind in after if topic == "/gyro/nmea" and kind == "RMC"]
     assert rmc_on_gyro == [t for topic, t, kind in before if kind == "RMC"]
+
+
+def test_the_demo_raises_no_alarm(default_runs):
+    """Issue 22: the README's demo (`hil sim`, the bundled route under the default controller)
+    raises no alarm from its start to its last waypoint."""
+    names = [m["name"] for _, _, m in read_messages(default_runs["lqg"], ["/events"])]
+    assert not [n for n in names if n.startswith("alarm.")], names
