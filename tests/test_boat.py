@@ -270,6 +270,12 @@ def fix_delays(path: Path, latency_s: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array(arrivals), np.array(delays)
 
 
+FEEDBACK_WINDOW_S = 0.3
+"""How long before its sending a fed-back rudder may have been read (s)."""
+RUDDER_PWM_STEP_DEG = 0.0875
+"""One PWM step of the stand-in's rudder calibration, in degrees."""
+
+
 @pytest.mark.realtime
 def test_estimate_follows_the_standin_truth(sail):
     """After 10 s of settling, the gateway's estimate of the stand-in's true state, both logs on one
@@ -302,8 +308,13 @@ def test_estimate_follows_the_standin_truth(sail):
     t_servo, servo = topic_arrays(sail.log, "/mavlink/in/SERVO_OUTPUT_RAW")
     in_transit = t_servo - servo["time_usec"] * 1e-6
     t_sent = t_state - np.interp(t_state, t_servo, in_transit - in_transit.min())
-    assert np.max(np.abs(state["rudder_deg"] - np.interp(t_sent, t_actual, actual["rudder_deg"]))
-                  ) < 1.0
+    # each fed-back rudder is one the stand-in's rudder took within FEEDBACK_WINDOW_S before it was
+    # sent (a loaded machine delays the vehicle between reading its rudder and stamping time_usec,
+    # and the rudder moves 11.4 deg/s): within two PWM steps of the nearest actual value there
+    errors = [np.min(np.abs(value - actual["rudder_deg"][(t_actual >= t - FEEDBACK_WINDOW_S)
+                                                         & (t_actual <= t + 0.02)]), initial=np.inf)
+              for t, value in zip(t_sent, state["rudder_deg"])]
+    assert np.max(errors) < 2 * RUDDER_PWM_STEP_DEG + 0.01, max(errors)
 
 
 def _write(path: Path, text: str) -> Path:
