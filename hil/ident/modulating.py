@@ -26,7 +26,7 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.linalg
@@ -432,3 +432,16 @@ def _least_squares(a: np.ndarray, w: np.ndarray, solver: str,
     else:
         beta = scipy.linalg.lstsq(scaled, w, lapack_driver="gelsd")[0]
     return beta / norms, condition
+
+
+def json_clean(value: Any) -> Any:
+    """NaN/inf as null, numpy numbers as Python numbers, tuples as lists: a result's JSON."""
+    if isinstance(value, dict):
+        return {k: json_clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_clean(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value

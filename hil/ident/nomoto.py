@@ -46,6 +46,7 @@ from hil.ident.modulating import (
     WeakSolution,
     build_system,
     delta_method,
+    json_clean,
     solve,
     stack_systems,
     uniform_step_s,
@@ -101,7 +102,7 @@ class NomotoResult:
             out["bias_deg"] = self.bias_deg
         out.update(alpha=self.alpha, J_f=self.J_f, condition=self.condition, ci95=self.ci95,
                    fit_percent=self.fit_percent, window=self.window)
-        return _json_clean(out)
+        return json_clean(out)
 
 
 def weak_model(order: int, output: str, bias: bool) -> WeakModel:
@@ -289,15 +290,3 @@ def fit_percent(result: NomotoResult, segments: Sequence[Segment]) -> float:
     if spread == 0.0:
         return math.nan
     return 100.0 * (1.0 - float(np.linalg.norm(y - y_hat)) / spread)
-
-
-def _json_clean(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _json_clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_clean(v) for v in value]
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    return value

@@ -8,9 +8,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from hil.ident import diagnostics, steering, structures
+from hil.ident.modulating import json_clean
 from hil.ident.steering import Trial
 
 DISTURBANCES = ("none", "constant", "slow")
@@ -93,16 +92,3 @@ def refused(model: str, reason: str, trials: Sequence[Trial], status: str = "ref
     return SteeringResult(model, None, {}, None, diagnostics.residual_summary([]),
                           {"status": status, "reason": reason},
                           windows=[list(tr.window_s) for tr in trials], sources=[tr.source for tr in trials])
-
-
-def json_clean(value: Any) -> Any:
-    """NaN/inf as null, numpy numbers as Python numbers, tuples as lists."""
-    if isinstance(value, dict):
-        return {k: json_clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_clean(v) for v in value]
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
