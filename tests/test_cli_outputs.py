@@ -70,6 +70,8 @@ def cut_log(small_log, tmp_path_factory) -> Path:
     (("batch", SWEEP, "--logs-dir", "/proc/x"), "--logs-dir /proc/x: cannot be written"),
     (("sim", "--log", "/nonexistent/x.mcap"), "no directory /nonexistent; create it first"),
     (("sim", "--logs-dir", "/proc/x"), "--logs-dir /proc/x: cannot be written"),
+    (("run", "--sim", "--log", "/nonexistent/x.mcap"), "no directory /nonexistent; create it first"),
+    (("run", "--sim", "--log", "/proc/x.mcap"), "--log /proc/x.mcap: cannot be written"),
     (("trial", "zigzag", "--log", "/nonexistent/x.mcap"), "no directory /nonexistent"),
     (("replay", "LOG", "--out", "/proc/x.mcap"), "--out /proc/x.mcap: cannot be written"),
     (("log", "recover", "CUT", "--output", "/proc/x.mcap"), "--output /proc/x.mcap"),
