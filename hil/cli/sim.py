@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 import time
+from contextlib import ExitStack
 from pathlib import Path
 
 from hil.cli.common import (
@@ -20,13 +21,13 @@ from hil.cli.common import (
     positive_seconds,
 )
 
+EXIT_PLOT_FAILED = 1
+"""A figure could not be drawn (the summary was printed; each failure said in one line)."""
+
 
 def cmd_sim(args: argparse.Namespace) -> int:
     from hil.config.mission import load_mission
-    from hil.log.live import LiveError
-    from hil.report.plots import plot_paths, write_plots
-    from hil.report.run_report import alarm_events, format_report, load_run, summarize
-    from hil.run.lockstep import run_lockstep
+    from hil.report.plot_process import PlotProcess, plot_paths
 
     mission = load_mission(args.mission)
     if args.controller:
@@ -36,23 +37,60 @@ def cmd_sim(args: argparse.Namespace) -> int:
     for path in () if args.no_plots else plot_paths(log_path):
         check_output_file(path, "plot")
     warn_route_problems(mission)
-    wires = {}
+    with ExitStack() as stack:
+        # the figures' process imports matplotlib on the other core while the run goes
+        plotter = None if args.no_plots else stack.enter_context(PlotProcess())
+        result, summary, run = sail_and_summarize(args, mission, log_path)
+        drawing = plotter is not None and summary["indices"] is not None
+        if drawing:
+            plotter.draw(run)
+        if not args.json:
+            print_sim_report(summary)  # while the figures are drawn
+        plots, failures = plotter.wait() if drawing else ([], [])  # else the stack ends the child
+    summary["plots"] = [str(p) for p in plots]
+    if failures:
+        summary["plot_errors"] = failures
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"\nsimulated {result.run_seconds:.0f} s in {result.wall_seconds:.1f} s wall "
+              f"({summary['speedup']:.0f}x real time); plots: {', '.join(summary['plots']) or 'none'}")
+        if result.no_fix_reason:
+            print(result.no_fix_reason)
+    for failure in failures:
+        print(f"hil: error: {failure}", file=sys.stderr)
+    return EXIT_NO_FIX if result.no_fix_reason else EXIT_PLOT_FAILED if failures else 0
+
+
+def sail_and_summarize(args: argparse.Namespace, mission, log_path: Path):
+    """Sail the mission (faults, live view and pace as the options say); (the RunResult, the
+    summary of `hil sim --json` without its plots, the RunData it was made from: the records the
+    run logged, kept as it went by a RunRecorder, not read back from the log)."""
+    from hil.log.live import LiveError
+    from hil.log.logprocess import LogProcess
+    from hil.report.run_recorder import RunRecorder
+    from hil.report.run_report import alarm_events, summarize
+    from hil.run.lockstep import run_lockstep
+
+    wires, faults = {}, []
     if args.faults:
         from hil.config.faults import load_faults
         from hil.run.faults import FaultInjector
 
         injector = FaultInjector(load_faults(args.faults), mission.frame)
         wires = {"sentence_filter": injector.sentence_filter, "actuator_wire": injector.wire()}
+        faults = [fault.describe() for fault in injector.plan.faults]
     pace = args.pace if args.pace is not None else (1.0 if args.live is not None else None)
+    recorder = RunRecorder()
     try:
         result = run_lockstep(mission, log_path, duration_s=args.duration, live=args.live, pace=pace,
-                              **wires)
+                              log_writer=recorder.writer(LogProcess), **wires)
     except LiveError as exc:
         raise UsageError(f"--live: {exc}") from None
-    run = load_run(result.log_path)
+    run = recorder.run_data(route=mission.route)
     summary = summarize(run)
     if args.faults:
-        summary["faults"] = [fault.describe() for fault in injector.plan.faults]
+        summary["faults"] = faults
     summary["alarms"] = alarm_events(run)
     summary["wall_seconds"] = result.wall_seconds
     summary["speedup"] = result.run_seconds / result.wall_seconds if result.wall_seconds else None
@@ -60,21 +98,18 @@ def cmd_sim(args: argparse.Namespace) -> int:
     summary["sentences"] = result.sentences
     summary["plausibility"] = result.plausibility
     summary["no_usable_fix"] = result.no_fix_reason
-    summary["plots"] = ([str(p) for p in write_plots(run)]
-                        if not args.no_plots and summary["indices"] is not None else [])
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        print(format_report(summary))
-        if summary["alarms"]:
-            print("\nalarms and failsafe actions:")
-            for entry in summary["alarms"]:
-                print(f"  {entry['t_s']:9.2f} s  {entry['name']}: {entry['message']}")
-        print(f"\nsimulated {result.run_seconds:.0f} s in {result.wall_seconds:.1f} s wall "
-              f"({summary['speedup']:.0f}x real time); plots: {', '.join(summary['plots']) or 'none'}")
-        if result.no_fix_reason:
-            print(result.no_fix_reason)
-    return EXIT_NO_FIX if result.no_fix_reason else 0
+    return result, summary, run
+
+
+def print_sim_report(summary: dict) -> None:
+    """Table 7 and the alarms of `hil sim` (the line of times and plots follows once they exist)."""
+    from hil.report.run_report import format_report
+
+    print(format_report(summary))
+    if summary["alarms"]:
+        print("\nalarms and failsafe actions:")
+        for entry in summary["alarms"]:
+            print(f"  {entry['t_s']:9.2f} s  {entry['name']}: {entry['message']}")
 
 
 def warn_route_problems(mission) -> None:

@@ -23,6 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from hil.report.plot_process import plot_paths  # noqa: E402
 from hil.report.run_report import RunData, route_of_run, state_cross_track_m  # noqa: E402
 
 TRUTH = "/sim/truth"
@@ -229,13 +230,7 @@ def signals_figure(run: RunData):
     return fig
 
 
-def plot_paths(log: Path) -> tuple[Path, Path]:
-    """Where write_plots puts the figures of a log: <log>-route.png and <log>-signals.png."""
-    stem = log.with_suffix("")
-    return Path(f"{stem}-route.png"), Path(f"{stem}-signals.png")
-
-
 def write_plots(run: RunData) -> list[Path]:
-    """Both figures beside the log (:func:`plot_paths`)."""
+    """Both figures beside the log (:func:`plot_paths`), in this process."""
     route_png, signals_png = plot_paths(run.path)
     return [plot_route(run, route_png), plot_signals(run, signals_png)]

@@ -54,11 +54,15 @@ SETTLED_HEADING_DEG = 5.0
 
 @dataclass
 class RunData:
-    """A log's signals as arrays, keyed by topic then field; "t_s" is seconds from the first tick."""
+    """A log's signals as arrays, keyed by topic then field; "t_s" is seconds from the first tick.
+    events: (t_s, name, message) of each /events record, event_levels their foxglove.Log levels;
+    route: the Route sailed when the run that made this knows it (else read from the metadata)."""
     path: Path
     metadata: dict[str, dict[str, str]]
     signals: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
     events: list[tuple[float, str, str]] = field(default_factory=list)
+    event_levels: list[int] = field(default_factory=list)
+    route: Route | None = None
 
     def topic(self, name: str) -> dict[str, np.ndarray]:
         try:
@@ -75,7 +79,8 @@ def load_run(path: str | Path) -> RunData:
     raw_events = []
     for topic, log_time_ns, message in read_messages(path, INDEX_TOPICS):
         if topic == "/events":
-            raw_events.append((log_time_ns, message.get("name", ""), message.get("message", "")))
+            raw_events.append((log_time_ns, message.get("name", ""), message.get("message", ""),
+                               message.get("level", 0)))
         else:
             rows.setdefault(topic, []).append((log_time_ns, message))
     if "/control" not in rows:
@@ -88,7 +93,8 @@ def load_run(path: str | Path) -> RunData:
             columns[name] = np.array([np.nan if m.get(name) is None else m[name] for _, m in items],
                                      dtype=float)
         run.signals[topic] = columns
-    run.events = [((t - t0_ns) * 1e-9, name, text) for t, name, text in raw_events]
+    run.events = [((t - t0_ns) * 1e-9, name, text) for t, name, text, _ in raw_events]
+    run.event_levels = [level for *_, level in raw_events]
     return run
 
 
@@ -102,6 +108,8 @@ def route_of_run(run: RunData) -> Route | None:
     """The route the run sailed, read from the mission text logged with it (waypoints in local
     metres, lat/lon converted as the mission reader does); None when the log holds no readable
     mission (a foreign log, a mission file of an older format)."""
+    if run.route is not None:
+        return run.route
     mission = run.metadata.get("mission", {})
     return _route_of_text(mission.get("toml", ""), mission.get("source_path") or "log")
 
