@@ -2,7 +2,8 @@
 
 One case is one lockstep run (hil.run.lockstep.run_lockstep) of the case's mission, read from its
 TOML text by the same strict reader as `hil sim` reads a file, with the mission's own seed; then its
-summary (hil.report.run_report.summarize) from the log the run wrote. The simulation is
+summary (hil.report.run_report.summarize) from the records the run wrote to its log, kept as they
+were written (hil.report.run_recorder), not read back from the file. The simulation is
 deterministic in (mission, seed): the same case gives the same bits alone, in a batch, on one worker
 or on many, because nothing of the worker (its process, its neighbours, the order of tasks) enters
 the run.
@@ -83,7 +84,7 @@ def _run_case(task: CaseTask, start: float, cpu_start: float) -> dict[str, Any]:
     from hil.config.mission import mission_from_toml
     from hil.log.logprocess import LogProcess
     from hil.log.mcaplog import McapLog
-    from hil.report.run_report import load_run
+    from hil.report.run_recorder import RunRecorder
     from hil.run.lockstep import run_lockstep
 
     mission = mission_from_toml(tomllib.loads(task.mission_text), task.mission_text,
@@ -95,11 +96,12 @@ def _run_case(task: CaseTask, start: float, cpu_start: float) -> dict[str, Any]:
 
         injector = FaultInjector(task.faults, mission.frame)
         wires = {"sentence_filter": injector.sentence_filter, "actuator_wire": injector.wire()}
+    recorder = RunRecorder()  # the summary from the records as they are logged, not read back
     with _log_file(task.log_path) as log_path:
         result = run_lockstep(mission, log_path, duration_s=task.duration_s,
-                              metadata=task.metadata, log_writer=writer, **wires)
+                              metadata=task.metadata, log_writer=recorder.writer(writer), **wires)
         ran = time.perf_counter()
-        summary = case_summary(load_run(log_path))
+        summary = case_summary(recorder.run_data(route=mission.route))
     done = time.perf_counter()
     return {"case": task.index, "axes": task.axes, "seed": task.seed,
             "indices": summary["indices"], "indices_truth": summary.get("indices_truth", {}),

@@ -26,7 +26,6 @@ from typing import Any
 
 import numpy as np
 
-from hil.log.mcaplog import read_messages
 from hil.report.run_report import RunData, summarize
 
 ALARM_LEVEL = 3  # foxglove.Log WARNING
@@ -40,8 +39,7 @@ PLOTTED = ("e_yE", "psi_E", "delta_E", "r_E", "v_E", RUDDER_TRAVEL, "heading_ove
 
 def alarms_raised(run: RunData) -> int:
     """How many /events of the run are alarms (level warning or above)."""
-    return sum(1 for _, _, message in read_messages(run.path, ("/events",))
-               if message.get("level", 0) >= ALARM_LEVEL)
+    return sum(1 for level in run.event_levels if level >= ALARM_LEVEL)
 
 
 class NotSailed(Exception):

@@ -123,7 +123,7 @@ def warn_route_problems(mission) -> None:
 
 def cmd_report(args: argparse.Namespace) -> int:
     from hil.log.loginfo import check_complete
-    from hil.report.plots import plot_paths, write_plots
+    from hil.report.plot_process import PlotProcess, plot_paths
     from hil.report.run_report import format_report, load_run, summarize
 
     start = time.perf_counter()
@@ -131,13 +131,23 @@ def cmd_report(args: argparse.Namespace) -> int:
     if not args.no_plots:
         for path in plot_paths(Path(args.log)):
             check_output_file(path, "plot")
-    run = load_run(args.log)
-    summary = summarize(run)
-    summary["plots"] = ([str(p) for p in write_plots(run)]
-                        if not args.no_plots and summary["indices"] is not None else [])
+    with ExitStack() as stack:
+        # matplotlib is imported in the figures' process while this one reads the log (one pass)
+        plotter = None if args.no_plots else stack.enter_context(PlotProcess())
+        run = load_run(args.log)
+        summary = summarize(run)
+        drawing = plotter is not None and summary["indices"] is not None
+        if drawing:
+            plotter.draw(run)
+        plots, failures = plotter.wait() if drawing else ([], [])
+    summary["plots"] = [str(p) for p in plots]
+    if failures:
+        summary["plot_errors"] = failures
     summary["wall_seconds"] = time.perf_counter() - start
     print(json.dumps(summary) if args.json else format_report(summary))
-    return EXIT_NO_FIX if summary.get("missing") else 0
+    for failure in failures:
+        print(f"hil: error: {failure}", file=sys.stderr)
+    return EXIT_NO_FIX if summary.get("missing") else EXIT_PLOT_FAILED if failures else 0
 
 
 def register(commands: argparse._SubParsersAction) -> None:

@@ -16,6 +16,7 @@ window is written at the last written log time; lockstep never makes one.)
 """
 from __future__ import annotations
 
+import operator
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
@@ -28,42 +29,49 @@ from hil.report.run_report import INDEX_TOPICS, RunData
 BLOCK_ROWS = 4096
 """Rows of a topic held as Python tuples before they are folded into one float array (a 15-minute
 run's report then costs its floats, 8 bytes each, not a Python object per value)."""
+_NOT_KEPT = object()
 _NUMERIC = (int, float, bool, np.number, np.bool_)
 """What the log's JSON gives back as a number (or bool), numpy scalars included."""
 
 
+def _getter(names: tuple[str, ...]) -> Callable[[dict[str, Any]], tuple]:
+    """The values of names in a message, as a tuple (KeyError when one is missing): itemgetter,
+    five times faster than a get per field, and always a tuple."""
+    if len(names) > 1:
+        return operator.itemgetter(*names)
+    return lambda message: tuple(message[name] for name in names)
+
+
 class _TopicRows:
-    """One topic's log times and numeric fields, in the order written."""
+    """One topic's records as rows (t_s, the numeric fields...), flat in a list and folded into a
+    float array every BLOCK_ROWS rows, in the order written."""
 
     def __init__(self, message: dict[str, Any]) -> None:
         self.names = tuple(k for k, v in message.items() if v is None or isinstance(v, _NUMERIC))
-        self.t_s: list[float] = []
-        self.rows: list[tuple] = []
+        self.values = _getter(self.names)
+        self.width = len(self.names) + 1
+        self.fold_at = BLOCK_ROWS * self.width
+        self.flat: list[Any] = []
         self.blocks: list[np.ndarray] = []
 
-    def add(self, t_s: float, message: dict[str, Any]) -> None:
-        self.t_s.append(t_s)
-        self.rows.append(tuple(map(message.get, self.names)))
-        if len(self.rows) >= BLOCK_ROWS:
-            self._fold()
+    def fold(self) -> None:
+        """The rows held in the list into one more float array (None → NaN; bools, ints and numpy
+        scalars → float64)."""
+        if self.flat:
+            self.blocks.append(np.array(self.flat, dtype=float).reshape(-1, self.width))
+            self.flat = []
 
-    def _fold(self) -> None:
-        if self.rows:  # None → NaN; bools, ints and numpy scalars → float64
-            self.blocks.append(np.array(self.rows, dtype=float).reshape(len(self.rows), len(self.names)))
-            self.rows = []
-
-    def log_times_ns(self, epoch_ns: int) -> list[int]:
-        return [epoch_ns + round(t_s * 1e9) for t_s in self.t_s]
-
-    def columns(self, order: list[int], times_ns: list[int], t0_ns: int) -> dict[str, np.ndarray]:
-        """The topic's columns in log-time order (``order``), "t_s" seconds from t0_ns."""
-        self._fold()
-        values = (np.concatenate(self.blocks) if self.blocks
-                  else np.empty((0, len(self.names))))[order]
+    def columns(self, epoch_ns: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """(the log times, ns, in log-time order; the columns in that order, "t_s" still to come).
+        A log time is the writer's: epoch_ns + round(t_s · 1e9) (rint: the same half-even rounding
+        of the same product)."""
+        self.fold()
+        table = np.concatenate(self.blocks) if self.blocks else np.empty((0, self.width))
+        times_ns = epoch_ns + np.rint(table[:, 0] * 1e9).astype(np.int64)
+        order = np.argsort(times_ns, kind="stable")  # ties in the order written, as in the file
+        values = table[order, 1:]
         values[~np.isfinite(values)] = np.nan  # the log's JSON has no NaN or infinity: null
-        columns = {"t_s": np.array([(times_ns[i] - t0_ns) * 1e-9 for i in order])}
-        columns.update((name, values[:, k].copy()) for k, name in enumerate(self.names))
-        return columns
+        return times_ns[order], {name: values[:, k].copy() for k, name in enumerate(self.names)}
 
 
 class RunRecorder:
@@ -73,6 +81,7 @@ class RunRecorder:
         self.path: Path | None = None
         self.metadata: dict[str, dict[str, str]] = {}
         self.epoch_ns = 0
+        # a topic's rows, None until its first record; /events stays None (its records go to _events)
         self._topics: dict[str, _TopicRows | None] = dict.fromkeys(INDEX_TOPICS)
         self._events: list[tuple[float, int, str, str]] = []   # (t_s, level, name, message)
 
@@ -87,21 +96,35 @@ class RunRecorder:
         return open_log
 
     def keep(self, records: Iterable[Record]) -> None:
-        """Keep the report's part of records (any others pass)."""
+        """Keep the report's part of records (any others pass). Called once a tick: the per-record
+        work is inlined here (one dictionary look-up for a record not kept)."""
         topics = self._topics
         for record in records:
-            topic = record.topic
-            if topic not in topics:
+            rows = topics.get(record.topic, _NOT_KEPT)
+            if rows is _NOT_KEPT:
                 continue
-            message = record.message
-            if topic == "/events":
-                self._events.append((record.t_s, message.get("level", 0), message.get("name", ""),
-                                     message.get("message", "")))
-                continue
-            rows = topics[topic]
             if rows is None:
-                rows = topics[topic] = _TopicRows(message)
-            rows.add(record.t_s, message)
+                rows = self._first(record)
+                if rows is None:
+                    continue
+            flat = rows.flat
+            flat.append(record.t_s)
+            try:
+                flat.extend(rows.values(record.message))
+            except KeyError:  # a field missing from this message: null in the log, NaN here
+                flat.extend(map(record.message.get, rows.names))
+            if len(flat) >= rows.fold_at:
+                rows.fold()
+
+    def _first(self, record: Record) -> _TopicRows | None:
+        """The rows of a record's topic, made at its first record (None: /events, kept apart)."""
+        if record.topic == "/events":
+            message = record.message
+            self._events.append((record.t_s, message.get("level", 0), message.get("name", ""),
+                                 message.get("message", "")))
+            return None
+        rows = self._topics[record.topic] = _TopicRows(record.message)
+        return rows
 
     def run_data(self, route: Any = None) -> RunData:
         """What load_run would read from the log written (a LogError when it has no /control);
@@ -111,14 +134,11 @@ class RunRecorder:
         if self.path is None or self._topics["/control"] is None:
             raise LogError(f"{self.path}: no /control messages; not a log of a gateway run")
         run = RunData(path=self.path, metadata=self.metadata, route=route)
-        control = self._topics["/control"]
-        t0_ns = min(control.log_times_ns(self.epoch_ns))
-        for topic, rows in self._topics.items():
-            if rows is None:
-                continue
-            times_ns = rows.log_times_ns(self.epoch_ns)
-            order = sorted(range(len(times_ns)), key=times_ns.__getitem__)  # stable: ties as written
-            run.signals[topic] = rows.columns(order, times_ns, t0_ns)
+        tables = {topic: rows.columns(self.epoch_ns) for topic, rows in self._topics.items()
+                  if rows is not None}  # None: never written, or /events
+        t0_ns = int(tables["/control"][0][0])
+        for topic, (times_ns, columns) in tables.items():
+            run.signals[topic] = {"t_s": (times_ns - t0_ns) * 1e-9, **columns}
         events = sorted(((self.epoch_ns + round(t_s * 1e9), level, name, text)
                          for t_s, level, name, text in self._events), key=lambda e: e[0])
         run.events = [((t_ns - t0_ns) * 1e-9, name, text) for t_ns, _, name, text in events]
