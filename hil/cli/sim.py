@@ -133,7 +133,7 @@ def cmd_report(args: argparse.Namespace) -> int:
             check_output_file(path, "plot")
     with ExitStack() as stack:
         # matplotlib is imported in the figures' process while this one reads the log (one pass)
-        plotter = None if args.no_plots else stack.enter_context(PlotProcess())
+        plotter = None if args.no_plots else stack.enter_context(PlotProcess(route_from_log=True))
         run = load_run(args.log)
         summary = summarize(run)
         drawing = plotter is not None and summary["indices"] is not None

@@ -21,16 +21,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from hil.report.run_report import plot_paths
+
 _PACKAGE_ROOT = str(Path(__file__).resolve().parents[2])
 FIGURES = ("route", "signals")
 """The figures of a run, in the order of plot_paths."""
-
-
-def plot_paths(log: Path) -> tuple[Path, Path]:
-    """Where a run's figures go: <log>-route.png and <log>-signals.png (here, not in plots.py,
-    so that a command knows them without importing matplotlib)."""
-    stem = Path(log).with_suffix("")
-    return Path(f"{stem}-route.png"), Path(f"{stem}-signals.png")
 
 
 def one_line(exc: BaseException) -> str:
@@ -45,11 +40,15 @@ class PlotProcess:
     """The figures of one run, drawn by a child process (see the module). Use as a context
     manager (or call close): a child that is not needed any more is ended."""
 
-    def __init__(self) -> None:
+    def __init__(self, route_from_log: bool = False) -> None:
+        """route_from_log: the run handed over will not carry its Route (a RunData of load_run),
+        so the child reads it from the mission logged with it and imports the mission reader (a
+        second or so on a busy machine) while it waits, not after."""
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(
             p for p in (_PACKAGE_ROOT, os.environ.get("PYTHONPATH")) if p))
         self._process = subprocess.Popen(
-            [sys.executable, "-m", "hil.report.plot_process"], stdin=subprocess.PIPE,
+            [sys.executable, "-m", "hil.report.plot_process", *(["--route-from-log"] if route_from_log
+                                                                 else [])], stdin=subprocess.PIPE,
             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env, start_new_session=True)
         self._paths: list[Path] = []
 
@@ -108,12 +107,16 @@ class PlotProcess:
 
 
 # -- the child --------------------------------------------------------------------------------
-def _warm_up() -> Any:
+def _warm_up(route_from_log: bool) -> Any:
     """Import the figures' module and draw a small figure (fonts, glyphs, the PNG encoder), so that
-    the run's figures cost only their own drawing."""
+    the run's figures cost only their own drawing; with route_from_log, import the mission reader
+    too (hil.report.run_report.route_of_run)."""
     import io
 
     from hil.report import plots
+
+    if route_from_log:
+        import hil.config.mission  # noqa: F401
 
     fig, ax = plots.plt.subplots(figsize=(2, 2))
     ax.plot([0.0, 1.0], [0.0, 1.0], label="ψ δ")
@@ -138,9 +141,9 @@ def _say(line: str) -> None:
     sys.stdout.flush()
 
 
-def _child() -> int:
+def _child(argv: list[str]) -> int:
     try:
-        plots = _warm_up()
+        plots = _warm_up("--route-from-log" in argv)
         warm_failure = None
     except Exception as exc:  # matplotlib missing or broken: every figure fails with this line
         plots, warm_failure = None, f"cannot draw ({one_line(exc)})"
@@ -167,4 +170,4 @@ def _child() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(_child())
+    sys.exit(_child(sys.argv[1:]))

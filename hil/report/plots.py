@@ -23,8 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from hil.report.plot_process import plot_paths  # noqa: E402
-from hil.report.run_report import RunData, route_of_run, state_cross_track_m  # noqa: E402
+from hil.report.run_report import RunData, plot_paths, route_of_run, state_cross_track_m  # noqa: E402
 
 TRUTH = "/sim/truth"
 ESTIMATE_STYLE = {"color": "tab:blue", "lw": 2.6, "alpha": 0.45, "zorder": 2}

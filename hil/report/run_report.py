@@ -98,6 +98,13 @@ def load_run(path: str | Path) -> RunData:
     return run
 
 
+def plot_paths(log: Path) -> tuple[Path, Path]:
+    """Where a run's figures go (hil.report.plots): <log>-route.png and <log>-signals.png (here,
+    so that a command knows them without importing matplotlib)."""
+    stem = Path(log).with_suffix("")
+    return Path(f"{stem}-route.png"), Path(f"{stem}-signals.png")
+
+
 def alarm_events(run: RunData) -> list[dict]:
     """The run's alarm and failsafe events (raise, clear, change of action), in time order."""
     return [{"t_s": round(t_s, 3), "name": name, "message": text} for t_s, name, text in run.events
