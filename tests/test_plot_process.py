@@ -3,6 +3,8 @@ both PNGs are on disk and whole, drawn by a child started before the run (hil.re
 a figure that cannot be written is one line on stderr, the other figure and the summary still come."""
 from __future__ import annotations
 
+import contextlib
+import io
 from pathlib import Path
 
 import pytest
@@ -25,14 +27,26 @@ def assert_valid_png(path: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def sim_log(tmp_path_factory) -> Path:
-    return tmp_path_factory.mktemp("sim") / "run.mcap"
+def sim_run(tmp_path_factory) -> tuple[Path, str]:
+    """`hil sim --duration 90` with its plots: (the log, what it printed); the PNGs are checked
+    before any other test touches them."""
+    log = tmp_path_factory.mktemp("sim") / "run.mcap"
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert main(["sim", "--duration", "90", "--log", str(log)]) == 0
+    for path in plot_paths(log):
+        assert_valid_png(path)  # on disk and whole the moment the command returned
+    return log, printed.getvalue()
 
 
-def test_hil_sim_returns_with_both_figures_on_disk(capsys, sim_log):
-    assert main(["sim", "--duration", "90", "--log", str(sim_log)]) == 0
-    out = capsys.readouterr().out
-    route, signals = plot_paths(sim_log)
+@pytest.fixture
+def sim_log(sim_run) -> Path:
+    return sim_run[0]
+
+
+def test_hil_sim_returns_with_both_figures_on_disk(sim_run):
+    log, out = sim_run
+    route, signals = plot_paths(log)
     assert out.rstrip().splitlines()[-1].endswith(f"plots: {route}, {signals}")
     for path in (route, signals):
         assert_valid_png(path)
@@ -45,6 +59,27 @@ def test_hil_report_draws_them_again_from_the_log(capsys, sim_log):
     assert all(path.exists() for path in plot_paths(sim_log))
     for path in plot_paths(sim_log):
         assert_valid_png(path)
+
+
+def test_the_childs_figures_are_those_drawn_in_process_pixel_for_pixel(tmp_path, sim_log):
+    """The child draws on axes made before the data came (and the route from the log's mission):
+    the same pictures as write_plots in this process."""
+    import numpy as np
+
+    from hil.report.plots import write_plots
+
+    run = load_run(sim_log)
+    (tmp_path / "here").mkdir()
+    (tmp_path / "child").mkdir()
+    run.path = tmp_path / "here" / "run.mcap"  # the same name: the titles carry it
+    in_process = [np.asarray(Image.open(path)) for path in write_plots(run)]
+    run.path = tmp_path / "child" / "run.mcap"
+    with PlotProcess(route_from_log=True) as plotter:
+        plotter.draw(run)
+        written, failures = plotter.wait()
+    assert failures == [] and written == list(plot_paths(run.path))
+    for mine, theirs in zip(in_process, (np.asarray(Image.open(path)) for path in written)):
+        assert mine.shape == theirs.shape and np.array_equal(mine, theirs)
 
 
 def test_a_figure_that_cannot_be_written_is_one_line_and_the_rest_still_comes(capsys, tmp_path):

@@ -107,10 +107,14 @@ class PlotProcess:
 
 
 # -- the child --------------------------------------------------------------------------------
+_CANVASES: dict[str, Any] = {}
+"""The child's empty (figure, axes) of each figure, made by _warm_up."""
+
+
 def _warm_up(route_from_log: bool) -> Any:
-    """Import the figures' module and draw a small figure (fonts, glyphs, the PNG encoder), so that
-    the run's figures cost only their own drawing; with route_from_log, import the mission reader
-    too (hil.report.run_report.route_of_run)."""
+    """Import the figures' module, draw a small figure (fonts, glyphs, the PNG encoder) and make
+    the figures' empty axes, so that the run's figures cost only their own drawing; with
+    route_from_log, import the mission reader too (hil.report.run_report.route_of_run)."""
     import io
 
     from hil.report import plots
@@ -124,13 +128,18 @@ def _warm_up(route_from_log: bool) -> Any:
     ax.set_title("warm-up ψ_k e_y (m)")
     fig.tight_layout()
     plots.save(fig, io.BytesIO(), 50)
+    # the figures' empty axes, a fifth of drawing them, made before the data comes
+    _CANVASES.update(route=plots.route_canvas(), signals=plots.signals_canvas())
     return plots
 
 
 def _draw(plots: Any, run: Any, figure: str, path: str) -> str:
-    """One figure as a status line."""
+    """One figure, on its canvas made ahead of the data, as a status line."""
     try:
-        (plots.plot_route if figure == "route" else plots.plot_signals)(run, Path(path))
+        if figure == "route":
+            plots.plot_route(run, Path(path), _CANVASES["route"])
+        else:
+            plots.plot_signals(run, Path(path), _CANVASES["signals"])
         return f"wrote {path}"
     except Exception as exc:  # drawing or writing failed: say so in one line, the other goes on
         return f"error {path}\t{one_line(exc)}"

@@ -111,14 +111,25 @@ def save(fig, path: Path, dpi: int) -> Path:
     return path
 
 
-def plot_route(run: RunData, path: Path) -> Path:
+def route_canvas():
+    """The empty figure and axes of Fig. 4 (made ahead of the data by hil/report/plot_process.py)."""
+    return plt.subplots(figsize=(7.5, 7.5))
+
+
+def signals_canvas():
+    """The empty figure and six axes of Fig. 5 (made ahead of the data, as route_canvas)."""
+    return plt.subplots(6, 1, figsize=(9, 12.5), sharex=True)
+
+
+def plot_route(run: RunData, path: Path, canvas=None) -> Path:
     """Fig. 4 (:func:`route_figure`) as a PNG at path."""
-    return save(route_figure(run), path, 110)
+    return save(route_figure(run, canvas), path, 110)
 
 
-def route_figure(run: RunData):
-    """Fig. 4: map view, east to the right, north up; the truth above the estimate."""
-    fig, ax = plt.subplots(figsize=(7.5, 7.5))
+def route_figure(run: RunData, canvas=None):
+    """Fig. 4: map view, east to the right, north up; the truth above the estimate. canvas: the
+    empty (figure, axes) of :func:`route_canvas` to draw on (default: made here)."""
+    fig, ax = canvas if canvas is not None else route_canvas()
     points, radii = _route(run)
     for i, ((north, east), radius) in enumerate(zip(points, radii)):
         ax.add_patch(plt.Circle((east, north), radius, fill=False, linestyle="--", color="grey",
@@ -192,16 +203,17 @@ def _heading_and_track(axes, run: RunData) -> None:
     axes[1].set_ylabel(CROSS_TRACK_LABEL)
 
 
-def plot_signals(run: RunData, path: Path) -> Path:
+def plot_signals(run: RunData, path: Path, canvas=None) -> Path:
     """Fig. 5 (:func:`signals_figure`) as a PNG at path."""
-    return save(signals_figure(run), path, 100)
+    return save(signals_figure(run, canvas), path, 100)
 
 
-def signals_figure(run: RunData):
-    """Fig. 5: heading, cross-track error, rudder, speed, sway and yaw rate against time."""
+def signals_figure(run: RunData, canvas=None):
+    """Fig. 5: heading, cross-track error, rudder, speed, sway and yaw rate against time. canvas:
+    the empty (figure, axes) of :func:`signals_canvas` to draw on (default: made here)."""
     estimate, guidance, control = (run.signals.get(t) for t in ("/estimate", "/guidance", "/control"))
     actual, truth = run.signals.get("/actuators/state"), run.signals.get(TRUTH)
-    fig, axes = plt.subplots(6, 1, figsize=(9, 12.5), sharex=True)
+    fig, axes = canvas if canvas is not None else signals_canvas()
     _heading_and_track(axes, run)
     panels = [
         (axes[2], RUDDER_LABEL, [
