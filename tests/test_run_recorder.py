@@ -82,3 +82,16 @@ def test_a_run_that_never_had_a_fix_says_why_from_memory_as_from_the_log(tmp_pat
 def test_a_recorder_that_saw_no_run_says_so_as_load_run_would():
     with pytest.raises(LogError, match="no /control messages"):
         RunRecorder().run_data()
+
+
+def test_hil_sim_prints_what_hil_report_reads_from_its_log(tmp_path, capsys):
+    from hil.cli.main import main
+
+    log = tmp_path / "run.mcap"
+    assert main(["sim", "--duration", "120", "--no-plots", "--json", "--log", str(log)]) == 0
+    from_memory = json.loads(capsys.readouterr().out)
+    assert main(["report", str(log), "--no-plots", "--json"]) == 0
+    from_log = json.loads(capsys.readouterr().out)
+    shared = set(from_log) - {"wall_seconds"}
+    assert shared <= set(from_memory) and {"indices", "indices_truth", "legs_completed"} <= shared
+    assert {k: from_memory[k] for k in shared} == {k: from_log[k] for k in shared}
