@@ -3,9 +3,15 @@
 
 A :class:`RunRecorder` stands between a run and its log writer (:meth:`RunRecorder.writer` wraps
 any of hil.run.lockstep's LogWriters): every record goes on to the log as before, and of the
-report's topics (run_report.INDEX_TOPICS) it keeps the numeric fields, as rows of values in small
-lists folded into float arrays every BLOCK_ROWS rows, and the events. The tick and the step are
-not touched; the cost on the loop is one dictionary look-up per record and one tuple per kept one.
+report's topics (run_report.INDEX_TOPICS) it keeps the time and the numeric fields, flat in a list
+folded into a float array every BLOCK_ROWS rows, and the events. The tick and the step are not
+touched: the recorder sits where the loop hands a tick's records to its log (one call a tick), and
+costs it one dictionary look-up per record and an itemgetter per kept one (about 2 µs a tick of
+some 180 µs on this machine, idle).
+
+Where the loop hands records to the log in another way than write_record / write_records (a new
+writer interface), the wrapper has no such method and the run fails at once, rather than a report
+missing records: tests/test_run_recorder.py compares the two on real runs.
 
 The same numbers as the log's, bit for bit (tests/test_run_recorder.py reads a run's log back and
 compares): a record's log time is the writer's (epoch_ns + round(t_s · 1e9), integer ns); the
@@ -27,9 +33,10 @@ from hil.core.records import Record
 from hil.report.run_report import INDEX_TOPICS, RunData
 
 BLOCK_ROWS = 4096
-"""Rows of a topic held as Python tuples before they are folded into one float array (a 15-minute
+"""Rows of a topic held as Python floats before they are folded into one float array (a 15-minute
 run's report then costs its floats, 8 bytes each, not a Python object per value)."""
 _NOT_KEPT = object()
+"""What RunRecorder._topics.get gives for a topic the report does not read."""
 _NUMERIC = (int, float, bool, np.number, np.bool_)
 """What the log's JSON gives back as a number (or bool), numpy scalars included."""
 
