@@ -11,7 +11,6 @@ import warnings
 
 from hil.cli.common import EXIT_USAGE, Parser, UsageError, VersionAction
 from hil.config.strict_toml import ConfigError
-from hil.log.mcaplog import LogError
 
 GROUPS = ("sim", "run", "preflight", "replay", "ident", "mission", "batch", "nmea")
 """The command groups, in the order `hil --help` lists them: hil/cli/<group>.py, each with register()."""
@@ -24,6 +23,14 @@ def build_parser() -> Parser:
     for group in GROUPS:
         importlib.import_module(f"hil.cli.{group}").register(commands)
     return parser
+
+
+def input_errors() -> tuple[type[Exception], ...]:
+    """The exceptions that are the input's fault: one line and exit status 2. LogError is looked
+    up only if its module was imported (hil.log.mcaplog brings mcap; a command that never imported
+    it cannot have raised it), so that the parser and `hil --help` import nothing heavy."""
+    mcaplog = sys.modules.get("hil.log.mcaplog")
+    return (UsageError, ConfigError) + ((mcaplog.LogError,) if mcaplog is not None else ())
 
 
 EXIT_BROKEN_PIPE = 128 + signal.SIGPIPE
@@ -45,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = parser.parse_args(argv)
         return args.func(args)
-    except (UsageError, ConfigError, LogError) as exc:
+    except input_errors() as exc:
         print(f"hil: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:

@@ -15,12 +15,14 @@ from typing import Any
 
 EXIT_PREFLIGHT_BLOCKED = 4
 """``hil preflight`` and ``hil run``: a preflight check is a blocker (nothing sailed)."""
+LISTEN_S = 3.0
+"""hil.run.preflight.LISTEN_S, the default --listen: not imported, so that the parser imports no
+mission, driver or filter (tests/test_cli_startup.py checks that the two agree)."""
 
 
 def register(commands: argparse._SubParsersAction) -> None:
     """Add ``preflight`` to the `hil` command's subparsers."""
     from hil.cli.common import positive_seconds
-    from hil.run.preflight import LISTEN_S
 
     parser = commands.add_parser("preflight", help="check the devices before a trial")
     parser.add_argument("devices", help="devices TOML of the boat")

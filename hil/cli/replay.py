@@ -19,11 +19,8 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from hil.cli.common import check_output_file, non_negative, positive
 from hil.config.strict_toml import ConfigError
-from hil.log.mcaplog import LogError
 
 MODES = ("gateway", "sim", "wire")
 LINEARIZED = "linearized"
@@ -53,6 +50,7 @@ def _mission(args: argparse.Namespace, recorded):
 
 
 def _indices(path: Path) -> dict | None:
+    from hil.log.mcaplog import LogError
     from hil.report.run_report import load_run, quality_indices
     try:
         return quality_indices(load_run(path))
@@ -62,6 +60,8 @@ def _indices(path: Path) -> dict | None:
 
 def gateway_report(recorded, result, mission) -> dict:
     """The JSON object of --mode gateway (module docstring)."""
+    import numpy as np
+
     recorded_rudder = np.array([c[0] for c in recorded.recorded_commands])
     replayed_rudder = np.array([c[0] for c in result.replayed_commands])
     n = min(recorded_rudder.size, replayed_rudder.size)
@@ -305,15 +305,18 @@ def _add_wire_options(wire: argparse._ArgumentGroup) -> None:
                            "connect (default 1)")
 
 
-def _register_events(log_commands: argparse._SubParsersAction) -> None:
-    from hil.log.events import LEVELS
+EVENT_LEVELS = ("debug", "info", "warning", "error", "fatal")
+"""hil.log.events.LEVELS' names, lowest first: not imported, so that `hil --help` imports no mcap
+(tests/test_cli_startup.py checks that the two agree)."""
 
+
+def _register_events(log_commands: argparse._SubParsersAction) -> None:
     events = log_commands.add_parser("events", help="the events and alarms of a log as a table: "
                                                     "time, level, name, how long each alarm held, "
                                                     "message")
     events.add_argument("log", help="an MCAP log")
-    events.add_argument("--level", choices=tuple(LEVELS), metavar="L",
-                        help=f"only events at level L or above ({', '.join(LEVELS)})")
+    events.add_argument("--level", choices=EVENT_LEVELS, metavar="L",
+                        help=f"only events at level L or above ({', '.join(EVENT_LEVELS)})")
     events.add_argument("--name", metavar="PATTERN",
                         help="only events whose name matches the shell-style PATTERN "
                              "(e.g. 'alarm.*', '*cross_track*')")

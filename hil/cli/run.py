@@ -36,10 +36,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from hil.cli.common import EXIT_NO_FIX
-from hil.config.devices import DEVICE_NAMES
 
 if TYPE_CHECKING:
     from hil.run.result import RunResult
@@ -52,6 +49,9 @@ EXIT_SIGNAL_BASE = 128
 EXIT_LOG_FAILED = 5
 """``hil run``'s status when writing the log failed (disk full, an I/O error): the run went on and
 ended with its summary; what reached the disk is left for ``hil log recover``."""
+DEVICE_NAMES = ("dgps", "gyro", "actuators")
+"""hil.config.devices.DEVICE_NAMES: not imported, so that the parser imports no driver (pymavlink);
+tests/test_cli_startup.py checks that the two agree."""
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -267,6 +267,8 @@ def attach_truth(run: Any, truth_log: Path) -> None:
     Both logs map the machine's monotonic clock to epoch time (hil.run.boat.epoch_ns_at), so a truth
     log time and a gateway log time are the same instant to within microseconds.
     """
+    import numpy as np
+
     from hil.log.mcaplog import read_messages
 
     t0_ns = next(t for _topic, t, _message in read_messages(run.path, ["/control"]))

@@ -16,10 +16,15 @@ import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from hil.base.frames import LocalFrame
-from hil.config.mission import Mission, parse_mission
 from hil.config.strict_toml import ConfigError, Table
+
+if TYPE_CHECKING:
+    from hil.config.mission import Mission
+
+# The frame (numpy) and the mission reader (the step's settings) are imported where they are used:
+# `hil mission import --help` reads this module's defaults and must stay light (docs/architecture.md).
 
 DEFAULT_ACCEPTANCE_RADIUS_M = 30.0
 """The bundled mission's circle of acceptance (about 2.2 boat lengths): used where a file gives none."""
@@ -86,6 +91,8 @@ def merge_repeats(route: GeoRoute) -> GeoRoute:
     keeping the first one's radius and name, dropping the leg of no length between them (noted)."""
     if not route.waypoints:
         return route
+    from hil.base.frames import LocalFrame
+
     frame = LocalFrame(route.waypoints[0].lat_deg, route.waypoints[0].lon_deg)
     kept, speeds, notes = [route.waypoints[0]], [], list(route.notes)
     for k, (point, speed) in enumerate(zip(route.waypoints[1:], route.leg_speeds_m_s), start=1):
@@ -114,6 +121,9 @@ def mission_toml(route: GeoRoute, name: str, source: str | Path,
     """A whole mission file for the route (see the module docstring); ConfigError naming source."""
     if len(route.waypoints) < 2:
         raise ConfigError(source, "", f"a route needs at least 2 waypoints, found {len(route.waypoints)}")
+    from hil.base.frames import LocalFrame
+    from hil.config.mission import parse_mission
+
     first = route.waypoints[0]
     frame = LocalFrame(first.lat_deg, first.lon_deg)
     local = [frame.to_local(w.lat_deg, w.lon_deg) for w in route.waypoints]
