@@ -52,7 +52,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 
 from sim.environment import Environment
 
@@ -133,6 +132,8 @@ class _WaveResponse:
         Loan's method this needs only e^{Ah} of the stable A, which cannot overflow: with a short
         peak period, heavy damping and the longest plant step, Van Loan's e^{−Ah} reached e^125
         and its Q_d was lost to rounding."""
+        from scipy.linalg import expm  # here, once per step length: only waves need scipy.linalg
+
         w0, lam = self.omega, self.damping
         a = np.array([[0.0, 1.0], [-w0 * w0, -2.0 * lam * w0]])
         phi = expm(a * h)

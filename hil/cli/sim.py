@@ -23,8 +23,6 @@ from hil.cli.common import (
 
 def cmd_sim(args: argparse.Namespace) -> int:
     from hil.config.mission import load_mission
-    from hil.log.live import LiveError
-    from hil.report.plots import plot_paths, write_plots
     from hil.report.run_report import alarm_events, format_report, load_run, summarize
     from hil.run.lockstep import run_lockstep
 
@@ -33,8 +31,11 @@ def cmd_sim(args: argparse.Namespace) -> int:
         mission = mission.with_controller(args.controller)
     log_path = (check_output_file(args.log, "--log") if args.log else
                 default_log_path(mission.name, check_output_dir(args.logs_dir, "--logs-dir")))
-    for path in () if args.no_plots else plot_paths(log_path):
-        check_output_file(path, "plot")
+    if not args.no_plots:  # matplotlib only for a run that draws
+        from hil.report.plots import plot_paths, write_plots
+
+        for path in plot_paths(log_path):
+            check_output_file(path, "plot")
     warn_route_problems(mission)
     wires = {}
     if args.faults:
@@ -47,7 +48,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     try:
         result = run_lockstep(mission, log_path, duration_s=args.duration, live=args.live, pace=pace,
                               **wires)
-    except LiveError as exc:
+    except live_errors(args.live) as exc:
         raise UsageError(f"--live: {exc}") from None
     run = load_run(result.log_path)
     summary = summarize(run)
@@ -75,6 +76,16 @@ def cmd_sim(args: argparse.Namespace) -> int:
         if result.no_fix_reason:
             print(result.no_fix_reason)
     return EXIT_NO_FIX if result.no_fix_reason else 0
+
+
+def live_errors(live: tuple[str, int] | None) -> tuple[type[Exception], ...]:
+    """What a run watched live raises when its server cannot start (hil.log.live.LiveError); a run
+    not watched raises none and imports no foxglove."""
+    if live is None:
+        return ()
+    from hil.log.live import LiveError
+
+    return (LiveError,)
 
 
 def warn_route_problems(mission) -> None:

@@ -43,7 +43,6 @@ from typing import Annotated, Any
 from drivers.calibration import METHODS, ActuatorCalibration, PwmChannel
 from drivers.endpoint import Endpoint, parse_endpoint
 from drivers.mavlink_signing import load_key
-from drivers.mavlink_transport import parse_url
 from drivers.nmea import SENTENCE_TYPES
 from drivers.vehicle_profile import DEFAULT_PROFILE, PROFILES, profile
 from hil.base.ranges import Range
@@ -224,6 +223,10 @@ def _boolean(table: Table, key: str, default: bool) -> bool:
 
 
 def _actuator_device(table: Table) -> ActuatorDevice:
+    # here, not at the top: drivers.mavlink_transport brings pymavlink, which a lockstep run (whose
+    # intake reads this module's sentence roles) never needs
+    from drivers.mavlink_transport import parse_url
+
     url = table.string("endpoint")
     try:
         parse_url(url)

@@ -26,7 +26,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
 
 from hil.base.frames import wrap_deg
 from hil.core.estimator import Estimate
@@ -72,6 +71,10 @@ class SteeringEkf:
         self.reset()
 
     def reset(self) -> None:
+        # here, not at the top: filterpy's package imports all of it, with scipy.stats (half a
+        # second), and a mission file names EkfSettings whatever its controller
+        from filterpy.kalman import ExtendedKalmanFilter
+
         self.kf = ExtendedKalmanFilter(dim_x=DIM, dim_z=2)
         self._t_s: float | None = None
         self._have_position = False

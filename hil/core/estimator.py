@@ -30,11 +30,11 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from filterpy.common import Q_continuous_white_noise
-from filterpy.kalman import KalmanFilter
-from scipy.linalg import block_diag, solve_discrete_are
 
 from hil.base.frames import wrap_deg
+
+# filterpy and scipy are imported where they are used: filterpy's package imports all of it, with
+# scipy.stats (half a second), and the paper's filter at its own interval needs neither
 
 PAPER_GAIN = (0.07945, 0.36869)
 """L = [L1, L2] of eq. 49 (position gain, rate gain 1/s), the same on every axis."""
@@ -89,6 +89,8 @@ def constant_velocity_gain(interval_s: float, noise_ratio_per_s3: float) -> tupl
 
 @lru_cache(maxsize=64)
 def _cv_gain_cached(interval_s: float, ratio: float) -> tuple[float, float]:
+    from scipy.linalg import solve_discrete_are
+
     t = interval_s
     f = np.array([[1.0, t], [0.0, 1.0]])
     q = ratio * np.array([[t ** 3 / 3.0, t ** 2 / 2.0], [t ** 2 / 2.0, t]])
@@ -305,6 +307,8 @@ class FilterpyKalman:
         self.reset()
 
     def reset(self) -> None:
+        from filterpy.kalman import KalmanFilter
+
         self.kf = KalmanFilter(dim_x=6, dim_z=2)
         self.kf.P = np.zeros((6, 6))
         self._t_s: float | None = None
@@ -318,6 +322,9 @@ class FilterpyKalman:
 
     def transition(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """F(Δt), Q(Δt) of the whole state."""
+        from filterpy.common import Q_continuous_white_noise
+        from scipy.linalg import block_diag
+
         axis_f = np.array([[1.0, dt_s], [0.0, 1.0]])
         f = block_diag(axis_f, axis_f, axis_f)
         q_pos = Q_continuous_white_noise(dim=2, dt=dt_s, spectral_density=self.position_accel_psd_m2_s3)

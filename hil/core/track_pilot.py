@@ -27,7 +27,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_continuous_are
 
 from hil.base.frames import wrap_rad
 from hil.core.ekf import BR, CE, CN, PSI, E, N, R, SteeringEkf, V
@@ -80,6 +79,8 @@ def design_matrices(model: SteeringModel, u_m_s: float) -> tuple[np.ndarray, np.
 
 def lqr_gain(model: SteeringModel, u_m_s: float, settings: TrackPilotSettings) -> np.ndarray:
     """K (1×6, rad/s per state unit) of δ̇ = −K x̃ at speed U (m/s)."""
+    from scipy.linalg import solve_continuous_are  # only the track pilot needs scipy.linalg
+
     a, b = design_matrices(model, u_m_s)
     s = settings
     maxima = np.array([s.sway_max_m_s, math.radians(s.yaw_rate_max_deg_s), math.radians(s.heading_max_deg),

@@ -30,8 +30,6 @@ from hil.core.map_messages import TRUTH_BODY_FRAME, frame_transform
 from hil.core.records import Record, quantize_s
 from hil.core.step import Gateway
 from hil.log.contract import LOCKSTEP_TOPICS
-from hil.log.live import Tee
-from hil.log.liveprocess import LiveProcess
 from hil.log.logprocess import LogProcess
 from hil.log.runmeta import run_metadata
 from hil.run.intake import Intake
@@ -170,10 +168,16 @@ def _open_log(stack: ExitStack, log_writer: LogWriter, log_path: Path,
     """The run's log (and the live view beside it), each closed by the stack on every way out."""
     server = None
     if live is not None:
+        from hil.log.liveprocess import LiveProcess  # here: foxglove only for a run watched live
+
         server = LiveProcess(*live, epoch_ns=epoch_ns, topics=LOCKSTEP_TOPICS)
         stack.callback(server.close)
     file_log = stack.enter_context(log_writer(log_path, metadata, epoch_ns))
-    return Tee(file_log, server) if server is not None else file_log
+    if server is None:
+        return file_log
+    from hil.log.live import Tee
+
+    return Tee(file_log, server)
 
 
 def _sail(mission: Mission, log_path: str | Path, duration_s: float,
