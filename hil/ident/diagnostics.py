@@ -22,10 +22,10 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
-import scipy.stats
 
 from hil.ident import structures
 from hil.ident.excitation import rate_from_heading, smoothed
+from hil.ident.quantiles import chi2_survival
 
 RESIDUAL_HORIZON_S = 10.0
 # The start rate of each prediction: the rate averaged over this (s), so that the gyro's noise does
@@ -102,7 +102,7 @@ def ljung_box_p(x: np.ndarray, lags: int | None = None) -> float:
         return math.nan
     m = lags or max(1, min(10, n // 5))
     q = n * (n + 2) * sum(autocorrelation(x, lag) ** 2 / (n - lag) for lag in range(1, m + 1))
-    return float(scipy.stats.chi2.sf(q, m))
+    return float(chi2_survival(q, m))
 
 
 def residual_summary(series: Sequence[np.ndarray], horizon_s: float = RESIDUAL_HORIZON_S) -> dict:
@@ -121,7 +121,7 @@ def residual_summary(series: Sequence[np.ndarray], horizon_s: float = RESIDUAL_H
            math.nan for lag in range(1, m + 1)]
     if n >= 10 and variance > 0.0:
         q = n * (n + 2) * sum(r * r / (n - lag) for lag, r in enumerate(rho, start=1))
-        p = float(scipy.stats.chi2.sf(q, m))
+        p = float(chi2_survival(q, m))
     else:
         p = math.nan
     return {"lag1_autocorrelation": rho[0], "whiteness_p": p, "horizon_s": horizon_s, "count": n,

@@ -9,6 +9,10 @@ shared by all its translates, which keeps many compact-support functions cheap.
 A function whose support is a sub-window [a, b] and that meets eq. (2) at a and b is also a modulating
 function of the whole window (it vanishes, with its derivatives, everywhere outside [a, b]).
 
+sympy is imported when a shape needs it (a typed function, the paper's families, a bump power or
+order that hil.ident.bumps does not write out): the default bumps' derivatives are the code sympy
+prints for them, written out there, so that `hil identify` does not wait for sympy.
+
 Typed expressions are parsed without ``eval``: the text is parsed by Python's ``ast`` into a tree,
 every node is checked against a whitelist (numbers, ``t``, ``pi``, ``E``, + − * / **, and the math
 functions of ``ALLOWED_FUNCTIONS``) and the tree is translated node by node into sympy objects.
@@ -28,27 +32,38 @@ import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import sympy
 
+from hil.ident.bumps import DERIVATIVES as WRITTEN_BUMP_DERIVATIVES
 from hil.ident.modulating import IdentificationError
 
-S = sympy.Symbol("s", real=True)
-T = sympy.Symbol("t", real=True)
+if TYPE_CHECKING:
+    import sympy
 
-ALLOWED_FUNCTIONS: dict[str, Callable[..., sympy.Expr]] = {
-    "sin": sympy.sin, "cos": sympy.cos, "tan": sympy.tan, "exp": sympy.exp, "log": sympy.log,
-    "sqrt": sympy.sqrt, "sinh": sympy.sinh, "cosh": sympy.cosh, "tanh": sympy.tanh,
-    "atan": sympy.atan, "asin": sympy.asin, "acos": sympy.acos,
-}
-ALLOWED_CONSTANTS: dict[str, sympy.Expr] = {"pi": sympy.pi, "E": sympy.E, "e": sympy.E}
+ALLOWED_FUNCTION_NAMES = ("sin", "cos", "tan", "exp", "log", "sqrt", "sinh", "cosh", "tanh", "atan",
+                          "asin", "acos")
 MAX_EXPRESSION_CHARS = 500
 END_CONDITION_RTOL = 1e-9
 
 
 class ModulatingFunctionError(IdentificationError):
     """An expression that is not a (safe, valid) modulating function of the required degree."""
+
+
+def _import_sympy() -> None:
+    """Bind sympy, the symbols S (s) and T (t), ALLOWED_FUNCTIONS and ALLOWED_CONSTANTS in this
+    module, once: the code that uses them calls this first (see the module docstring)."""
+    global sympy, S, T, ALLOWED_FUNCTIONS, ALLOWED_CONSTANTS
+    if "ALLOWED_CONSTANTS" in globals():
+        return
+    import sympy
+
+    S = sympy.Symbol("s", real=True)
+    T = sympy.Symbol("t", real=True)
+    ALLOWED_FUNCTIONS = {name: getattr(sympy, name) for name in ALLOWED_FUNCTION_NAMES}
+    ALLOWED_CONSTANTS = {"pi": sympy.pi, "E": sympy.E, "e": sympy.E}
 
 
 class _Translator:
@@ -111,6 +126,7 @@ class _Translator:
 
 def parse_expression(text: str) -> sympy.Expr:
     """Parse a math expression in ``t`` safely into a sympy expression (see module docstring)."""
+    _import_sympy()
     if not isinstance(text, str) or not text.strip():
         raise ModulatingFunctionError("modulating function: empty expression")
     if len(text) > MAX_EXPRESSION_CHARS:
@@ -134,6 +150,7 @@ class Shape:
     polynomial_degree: int | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
+        _import_sympy()
         # Known polynomial degree lets the quadrature use one exact Gauss panel per interval.
         if self.expr.is_polynomial(S):
             self.polynomial_degree = int(sympy.degree(self.expr, S)) if self.expr.has(S) else 0
@@ -141,10 +158,9 @@ class Shape:
     def derivative(self, order: int) -> Callable[[np.ndarray], np.ndarray]:
         """g⁽ᵒʳᵈᵉʳ⁾ as a numpy function of s (always returns an array the shape of s)."""
         if order not in self._cache:
+            _import_sympy()
             d = sympy.diff(self.expr, S, order) if order else self.expr
-            fn = sympy.lambdify(S, d, modules="numpy")
-            self._cache[order] = lambda s, fn=fn: np.broadcast_to(
-                np.asarray(fn(s), dtype=float), np.shape(s))
+            self._cache[order] = _on_array(sympy.lambdify(S, d, modules="numpy"))
         return self._cache[order]
 
     def check_end_conditions(self, degree: int) -> None:
@@ -173,6 +189,31 @@ class Shape:
                         f"derivative {order} at {end} is {value:.6g}, not 0")
 
 
+def _on_array(fn: Callable[[np.ndarray], np.ndarray]) -> Callable[[np.ndarray], np.ndarray]:
+    """fn(s) as an array of floats the shape of s (a constant derivative returns a number)."""
+    return lambda s: np.broadcast_to(np.asarray(fn(s), dtype=float), np.shape(s))
+
+
+class BumpShape(Shape):
+    """(4 s (1 − s))^p: the Shape of bump_shape, whose derivatives are the ones hil.ident.bumps
+    writes out (sympy's own code for them); sympy derives only an order the table lacks."""
+
+    def __init__(self, power: int) -> None:
+        self.power, self.label, self._cache = power, f"(4s(1-s))^{power}", {}
+        self.polynomial_degree = 2 * power  # of the expanded (4 s (1 − s))^p
+
+    @functools.cached_property
+    def expr(self) -> sympy.Expr:
+        _import_sympy()
+        return sympy.expand((4 * S * (1 - S)) ** self.power)
+
+    def derivative(self, order: int) -> Callable[[np.ndarray], np.ndarray]:
+        written = WRITTEN_BUMP_DERIVATIVES.get((self.power, order))
+        if order not in self._cache and written is not None:
+            self._cache[order] = _on_array(written)
+        return super().derivative(order)
+
+
 @dataclass(frozen=True, eq=False)
 class ModulatingFunction:
     """f(t) = g((t − a)/(b − a)) on the support [a, b] (s), zero elsewhere."""
@@ -193,7 +234,7 @@ class ModulatingFunction:
 def expression_function(text: str, window_s: tuple[float, float], degree: int) -> ModulatingFunction:
     """A typed function of t (e.g. ``t*(t-20)*exp(-t)``) on the whole window, checked by eq. (2)."""
     t0, tk = _check_window(window_s)
-    expr_t = parse_expression(text)
+    expr_t = parse_expression(text)  # imports sympy
     t0_exact, width_exact = sympy.nsimplify(t0), sympy.nsimplify(tk - t0)
     shape = Shape(sympy.expand_power_base(expr_t.subs(T, t0_exact + width_exact * S)), text)
     shape.check_end_conditions(degree)
@@ -209,7 +250,7 @@ def expression_functions(texts: Sequence[str], window_s: tuple[float, float],
 @functools.lru_cache(maxsize=16)
 def bump_shape(power: int) -> Shape:
     """(4 s (1 − s))^p: peak 1 at s = ½, derivatives of order < p vanish at both ends."""
-    return Shape(sympy.expand((4 * S * (1 - S)) ** power), f"(4s(1-s))^{power}")
+    return BumpShape(power)
 
 
 def default_bump_power(degree: int) -> int:
@@ -255,6 +296,7 @@ def loeb_cahen_family(window_s: tuple[float, float], degree: int, count: int,
     """s^p (1 − s)^q on the whole window, (p, q) = (n + j, n + count − 1 − j) + extra, j < count."""
     t0, tk = _check_window(window_s)
     base = degree if power is None else max(power, degree)
+    _import_sympy()
     functions = []
     for j in range(count):
         p, q = base + j, base + count - 1 - j
@@ -273,6 +315,7 @@ def hartley_family(window_s: tuple[float, float], degree: int, count: int,
     """
     t0, tk = _check_window(window_s)
     order = degree + 1 if power is None else max(power, degree)
+    _import_sympy()
     functions = []
     for m in range(count):
         expr = sum((-1) ** j * sympy.binomial(order, j)

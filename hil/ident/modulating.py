@@ -31,7 +31,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import scipy.linalg
 import scipy.sparse
-import scipy.stats
+
+from hil.ident.quantiles import t_quantile
 
 if TYPE_CHECKING:
     from hil.ident.functions import ModulatingFunction
@@ -115,7 +116,7 @@ class WeakSolution:
         """95 % intervals [[lo, hi], …] of α from the Student t quantile (NaN when dof = 0)."""
         if self.dof <= 0:
             return np.full((len(self.alpha), 2), np.nan)
-        half = scipy.stats.t.ppf(0.975, self.dof) * np.sqrt(np.diag(self.covariance))
+        half = t_quantile(0.975, self.dof) * np.sqrt(np.diag(self.covariance))
         return np.column_stack([self.alpha - half, self.alpha + half])
 
 

@@ -30,7 +30,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.stats
 
 from hil.ident.functions import (
     ModulatingFunction,
@@ -51,6 +50,7 @@ from hil.ident.modulating import (
     stack_systems,
     uniform_step_s,
 )
+from hil.ident.quantiles import t_quantile
 from sim.nomoto import NomotoFirstOrder, NomotoSecondOrder, response_with_free_basis
 
 FAMILIES = ("compact", "loeb-cahen", "hartley")
@@ -251,7 +251,7 @@ def _result(solution: WeakSolution, model: WeakModel, order: int, output: str, b
     params = physical_parameters(alpha, order, bias)
     _refuse_unstable(params, order)
     errors = _delta_method(alpha, solution.covariance, order, bias)
-    quantile = scipy.stats.t.ppf(0.975, solution.dof) if solution.dof > 0 else math.nan
+    quantile = t_quantile(0.975, solution.dof) if solution.dof > 0 else math.nan
     ci95 = {n: ([params[n] - quantile * errors[n], params[n] + quantile * errors[n]]
                 if math.isfinite(errors[n]) and solution.dof > 0 else None) for n in params}
     std_error = {n: (errors[n] if solution.dof > 0 and math.isfinite(errors[n]) else None)

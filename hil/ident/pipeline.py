@@ -12,7 +12,6 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
-import scipy.stats
 
 from hil.ident import diagnostics, steering, structures, verdict
 from hil.ident.excitation import (
@@ -22,6 +21,7 @@ from hil.ident.excitation import (
     unanswered_rudder,
 )
 from hil.ident.modulating import IdentificationError
+from hil.ident.quantiles import t_quantile
 from hil.ident.refine import refine_output_error
 from hil.ident.result import Options, SteeringResult, json_clean, refused  # noqa: F401 (re-exported)
 from hil.ident.steering import Trial
@@ -96,7 +96,7 @@ def _weak_estimate(trials: Sequence[Trial], options: Options, heading: bool
 
 def _steady_disturbance(regression: steering.WeakRegression, estimate: steering.Estimate) -> bool:
     """Whether some trial's mean disturbance is larger than HEADING_TERM_DEG and significant."""
-    quantile = float(scipy.stats.t.ppf(0.975, estimate.dof))
+    quantile = float(t_quantile(0.975, estimate.dof))
     for i, knots_s in enumerate(regression.knots_s):
         first, _ = regression.disturbance_columns(i)
         weights = np.zeros(estimate.alpha.size)
@@ -112,7 +112,7 @@ def _mf_result(options: Options, trials: Sequence[Trial], regression: steering.W
                estimate: steering.Estimate, physical: dict[str, float]) -> SteeringResult:
     n = regression.n_alpha
     errors = steering.delta_method(options.model, estimate.alpha[:n], estimate.covariance[:n, :n])
-    quantile = float(scipy.stats.t.ppf(0.975, estimate.dof))
+    quantile = float(t_quantile(0.975, estimate.dof))
     disturbances = [_trial_disturbance(regression, estimate.alpha, i) for i in range(len(trials))]
     means = [float(np.mean([d["delta0_deg"](float(x)) for x in tr.t_s[::10]]))
              for d, tr in zip(disturbances, trials)]

@@ -19,10 +19,9 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-import scipy.optimize
-import scipy.stats
 
 from hil.ident import diagnostics, steering, structures
+from hil.ident.quantiles import t_quantile
 from hil.ident.result import Options, SteeringResult
 from hil.ident.steering import Trial
 
@@ -73,6 +72,8 @@ def refine_output_error(result: SteeringResult, trials: Sequence[Trial], options
             out.append(tr.psi_deg - psi)
         return np.concatenate(out)
 
+    import scipy.optimize  # here: only --refine needs it, and it takes a third of a second to import
+
     fit = scipy.optimize.least_squares(residual, np.asarray(seed, dtype=float), x_scale="jac", max_nfev=60)
     return _refined_result(result, fit, names, data, unpack, options)
 
@@ -100,7 +101,7 @@ def _refined_result(seed: SteeringResult, fit, names: list[str], data: list[Tria
     n, p = jac.shape
     cov = bread @ steering.newey_west(jac, res, trial_of_row, lag) @ bread * n / max(n - p, 1)
     dof = max(steering.DOF_PER_ROW_BLOCK * n / lag - p, 1.0)
-    quantile = float(scipy.stats.t.ppf(0.975, dof))
+    quantile = float(t_quantile(0.975, dof))
     x = fit.x
     parameters = dict(zip(names, (float(v) for v in x[:len(names)])))
     trial_terms = [unpack(x, i)[0] for i in range(len(data))]

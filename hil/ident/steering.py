@@ -31,7 +31,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
-import scipy.stats
 
 from hil.ident import modulating
 from hil.ident.excitation import smoothed
