@@ -15,7 +15,7 @@ import json
 from datetime import UTC, datetime
 from pathlib import Path
 
-from hil.cli.common import check_output_dir, positive_int, positive_seconds
+from hil.cli.common import check_output_dir, input_file, positive_int, positive_seconds
 
 SCHEDULER_TIMEOUT_S = 10.0  # as hil.batch.engine's; not imported here so `hil --help` stays light
 
@@ -52,7 +52,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
 def register(commands: argparse._SubParsersAction) -> None:
     """Add ``batch`` to the `hil` command's subparsers."""
     batch = commands.add_parser("batch", help="a sweep of missions (Monte Carlo) on Dask")
-    batch.add_argument("sweep", help="sweep TOML: a base mission and the axes to vary (docs/batch.md)")
+    batch.add_argument("sweep", type=input_file,
+                       help="sweep TOML: a base mission and the axes to vary (docs/batch.md)")
     where = batch.add_mutually_exclusive_group()
     where.add_argument("--scheduler", metavar="ADDRESS",
                        help="a running Dask scheduler, e.g. tcp://127.0.0.1:8786 "

@@ -130,6 +130,24 @@ def field_value(module: str, cls: str, name: str, whole: bool = False):
     return parse
 
 
+def input_file(text: str) -> str:
+    """An option type for a file the command reads: a missing one is the readers' own one line
+    ("PATH: no such file", exit status 2), said by the parser, before the command imports what would
+    read the file (docs/architecture.md: the one-line errors import nothing heavy)."""
+    if not os.path.exists(text):
+        raise UsageError(f"{text}: no such file")
+    return text
+
+
+def mission_file(text: str) -> str:
+    """input_file for a mission, but for a bare name (no suffix, no directory), which may name a
+    bundled mission (hil.config.mission.load_mission) and is left to the reader."""
+    path = Path(text)
+    if path.suffix == "" and path.parent == Path("."):
+        return text
+    return input_file(text)
+
+
 def positive_int(text: str) -> int:
     """A whole number >= 1 (a count of workers)."""
     return int(_number(text, whole=True, minimum=1))

@@ -30,6 +30,7 @@ from hil.cli.common import (
     check_output_file,
     default_log_path,
     field_value,
+    mission_file,
     positive,
     positive_int,
     within,
@@ -158,6 +159,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     first = Path(args.source[0])
     plot_path = None if args.plot is None else check_output_file(  # before the work
         args.plot or first.with_name(f"{first.stem}-{args.model or 'model'}-psi.png"), "--plot")
+    _check_inputs(args)
     try:
         result, trials = identify_result(args)
     except ValueError as exc:  # IdentificationError, SourceError, InputError: the input's fault
@@ -177,6 +179,21 @@ def cmd_identify(args: argparse.Namespace) -> int:
         out["plot"] = str(_plot_steering(result, trials, path))
     print(json.dumps(out) if args.json else format_identification(out) + format_validation(out))
     return 1 if out["verdict"]["status"] == "refused" else 0
+
+
+def _check_inputs(args: argparse.Namespace) -> None:
+    """A bad --window or a source that cannot be opened: the one line hil.ident would say, said
+    before the identification's modules (scipy) are imported."""
+    try:
+        parse_windows(args.window)
+        for source in [*args.source, *(args.validate or [])]:
+            try:
+                with open(source, "rb"):
+                    pass
+            except OSError as exc:  # as hil.ident.sources.read_record words it
+                raise InputError(f"{Path(source)}: cannot read ({exc.strerror})") from None
+    except InputError as exc:
+        _fail(args, exc)
 
 
 def _plot_steering(result, trials, path: Path) -> Path:
@@ -474,7 +491,7 @@ def register(commands) -> None:
 def _register_trial(commands) -> None:
     trial = commands.add_parser("trial", help="sail a standard manoeuvre in the simulator and report it")
     trial.add_argument("kind", choices=("zigzag", "step", "turn"))
-    trial.add_argument("mission", nargs="?",
+    trial.add_argument("mission", nargs="?", type=mission_file,
                        help=f"mission TOML (default: the bundled {DEFAULT_TRIAL_MISSION})")
     trial.add_argument("--amplitude", type=field_value(*TRIAL_FIELD, "amplitude_deg"), metavar="DEG",
                        help="rudder amplitude (deg, (0, 35])")

@@ -19,7 +19,7 @@ import json
 import sys
 from pathlib import Path
 
-from hil.cli.common import check_output_file, non_negative, positive
+from hil.cli.common import check_output_file, input_file, non_negative, positive
 from hil.config.strict_toml import ConfigError
 
 MODES = ("gateway", "sim", "wire")
@@ -256,7 +256,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _register_replay(subparsers: argparse._SubParsersAction) -> None:
     replay = subparsers.add_parser("replay", help="replay a recorded log: through the gateway, "
                                    "the simulator, or onto the wire")
-    replay.add_argument("log", help="an MCAP log of a gateway run")
+    replay.add_argument("log", type=input_file, help="an MCAP log of a gateway run")
     replay.add_argument("--mode", choices=MODES, default="gateway",
                         help="gateway: recorded sensors through the gateway step (default); sim: "
                              "re-simulate from the recorded initial state; wire: play the NMEA "
@@ -314,7 +314,7 @@ def _register_events(log_commands: argparse._SubParsersAction) -> None:
     events = log_commands.add_parser("events", help="the events and alarms of a log as a table: "
                                                     "time, level, name, how long each alarm held, "
                                                     "message")
-    events.add_argument("log", help="an MCAP log")
+    events.add_argument("log", type=input_file, help="an MCAP log")
     events.add_argument("--level", choices=EVENT_LEVELS, metavar="L",
                         help=f"only events at level L or above ({', '.join(EVENT_LEVELS)})")
     events.add_argument("--name", metavar="PATTERN",
@@ -330,7 +330,7 @@ def _register_log(subparsers: argparse._SubParsersAction) -> None:
     log_commands = log.add_subparsers(dest="log_command", required=True, parser_class=type(log))
     info = log_commands.add_parser("info", help="topics, counts, rates, duration, gaps, software "
                                                 "version and mission of a log")
-    info.add_argument("log", help="an MCAP log")
+    info.add_argument("log", type=input_file, help="an MCAP log")
     info.add_argument("--json", action="store_true", help="print one JSON object")
     info.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     info.set_defaults(func=cmd_log_info)
@@ -338,7 +338,7 @@ def _register_log(subparsers: argparse._SubParsersAction) -> None:
     recover = log_commands.add_parser("recover", help="rebuild a readable, indexed MCAP log from "
                                                       "one cut short (a killed run): every "
                                                       "complete record kept")
-    recover.add_argument("log", help="the damaged MCAP log (never written to)")
+    recover.add_argument("log", type=input_file, help="the damaged MCAP log (never written to)")
     recover.add_argument("--output", help="the recovered log (default: <LOG>-recovered.mcap)")
     recover.add_argument("--json", action="store_true", help="print one JSON object")
     recover.set_defaults(func=cmd_log_recover)

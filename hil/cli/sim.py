@@ -15,7 +15,9 @@ from hil.cli.common import (
     check_output_dir,
     check_output_file,
     default_log_path,
+    input_file,
     live_address,
+    mission_file,
     positive,
     positive_seconds,
 )
@@ -119,7 +121,8 @@ def cmd_report(args: argparse.Namespace) -> int:
 def register(commands: argparse._SubParsersAction) -> None:
     """Add ``sim`` and ``report`` to the `hil` command's subparsers."""
     sim = commands.add_parser("sim", help="sail a mission on the simulated boat in lockstep")
-    sim.add_argument("mission", nargs="?", help="mission TOML (default: the bundled silm-3leg)")
+    sim.add_argument("mission", nargs="?", type=mission_file,
+                     help="mission TOML (default: the bundled silm-3leg)")
     sim.add_argument("--controller", choices=("lqg", "pdpi", "track-pilot"),
                      help="override the mission's controller")
     sim.add_argument("--duration", type=positive_seconds, help="stop after S simulated seconds")
@@ -138,7 +141,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     sim.set_defaults(func=cmd_sim)
 
     report = commands.add_parser("report", help="quality indices and plots of a recorded log")
-    report.add_argument("log", help="an MCAP log of a gateway run")
+    report.add_argument("log", type=input_file, help="an MCAP log of a gateway run")
     report.add_argument("--json", action="store_true", help="print one JSON summary object")
     report.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     report.set_defaults(func=cmd_report)
