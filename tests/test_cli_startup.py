@@ -82,7 +82,7 @@ def test_one_line_errors_import_nothing_heavy(args, tmp_path):
 
 
 def test_a_missing_file_is_the_readers_own_line(tmp_path):
-    # said by the parser now (hil.cli.common.input_file), in the words hil.config and hil.log use
+    # said before the command's imports now (hil.cli.common.input_file), in the readers' words
     assert run_hil("sim", "nowhere.toml", cwd=tmp_path)[2] == "hil: error: nowhere.toml: no such file"
     assert run_hil("log", "info", "x.mcap", cwd=tmp_path)[2] == "hil: error: x.mcap: no such file"
     assert run_hil("identify", "x.mcap", cwd=tmp_path)[2] == \

@@ -22,15 +22,17 @@ SCHEDULER_TIMEOUT_S = 10.0  # as hil.batch.engine's; not imported here so `hil -
 
 def cmd_batch(args: argparse.Namespace) -> int:
     from hil.batch.engine import EngineError, check_scheduler_address, dask_client
-    from hil.batch.sweep import load_sweep
-    from hil.batch.sweep_run import format_result, run_sweep
-    from hil.log.loginfo import ProgressBar
 
     try:
         if args.scheduler is not None:
             check_scheduler_address(args.scheduler)
     except EngineError as exc:
         args.command_parser.error(str(exc))
+    input_file(args.sweep)  # a missing sweep file before the imports
+    from hil.batch.sweep import load_sweep
+    from hil.batch.sweep_run import format_result, run_sweep
+    from hil.log.loginfo import ProgressBar
+
     sweep = load_sweep(args.sweep)  # ConfigError: one line, exit 2 (hil.cli.main)
     stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     out_dir = (check_output_dir(args.out, "--out") if args.out else
@@ -52,8 +54,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
 def register(commands: argparse._SubParsersAction) -> None:
     """Add ``batch`` to the `hil` command's subparsers."""
     batch = commands.add_parser("batch", help="a sweep of missions (Monte Carlo) on Dask")
-    batch.add_argument("sweep", type=input_file,
-                       help="sweep TOML: a base mission and the axes to vary (docs/batch.md)")
+    batch.add_argument("sweep", help="sweep TOML: a base mission and the axes to vary (docs/batch.md)")
     where = batch.add_mutually_exclusive_group()
     where.add_argument("--scheduler", metavar="ADDRESS",
                        help="a running Dask scheduler, e.g. tcp://127.0.0.1:8786 "

@@ -131,17 +131,20 @@ def field_value(module: str, cls: str, name: str, whole: bool = False):
 
 
 def input_file(text: str) -> str:
-    """An option type for a file the command reads: a missing one is the readers' own one line
-    ("PATH: no such file", exit status 2), said by the parser, before the command imports what would
-    read the file (docs/architecture.md: the one-line errors import nothing heavy)."""
+    """text, if it names a file that exists; else UsageError, the readers' own one line ("PATH: no
+    such file", exit status 2). A command calls it where it would first read the file but before it
+    imports what reads it (docs/architecture.md: the one-line errors import nothing heavy)."""
     if not os.path.exists(text):
         raise UsageError(f"{text}: no such file")
     return text
 
 
-def mission_file(text: str) -> str:
-    """input_file for a mission, but for a bare name (no suffix, no directory), which may name a
-    bundled mission (hil.config.mission.load_mission) and is left to the reader."""
+def mission_file(text: str | None) -> str | None:
+    """input_file for a mission (None: the bundled default), but for a bare name (no suffix, no
+    directory), which may name a bundled mission (hil.config.mission.load_mission) and is left to
+    the reader."""
+    if text is None:
+        return text
     path = Path(text)
     if path.suffix == "" and path.parent == Path("."):
         return text

@@ -97,14 +97,20 @@ def legacy_estimator(args: argparse.Namespace) -> bool:
     return bool(args.functions) or args.family != "compact" or args.output == "r"
 
 
-def steering_options(args: argparse.Namespace):
-    """hil.ident.pipeline.Options from the identify options (--order is an alias of --model)."""
-    from hil.ident.pipeline import Options
-
+def model_option(args: argparse.Namespace) -> str:
+    """--model, or nomoto1|nomoto2 from its alias --order (InputError when the two contradict)."""
     model = args.model or f"nomoto{args.order or 1}"
     if args.model and args.order and args.model != f"nomoto{args.order}":
         raise InputError(f"--order {args.order} contradicts --model {args.model} (--order 1|2 is "
                          "an alias of --model nomoto1|nomoto2)")
+    return model
+
+
+def steering_options(args: argparse.Namespace):
+    """hil.ident.pipeline.Options from the identify options (--order is an alias of --model)."""
+    model = model_option(args)
+    from hil.ident.pipeline import Options
+
     model = "nomoto1" if model == "auto" else model  # rank_models tries every structure
     disturbance = "constant" if args.bias and args.disturbance is None else (args.disturbance or "slow")
     return Options(model=model, disturbance=disturbance,
@@ -182,11 +188,13 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def _check_inputs(args: argparse.Namespace) -> None:
-    """A bad --window or a source that cannot be opened: the one line hil.ident would say, said
-    before the identification's modules (scipy) are imported."""
+    """The first bad option or source identify_result would find before it identifies (--order
+    against --model, --window, a source that cannot be opened), in its words, but before the
+    identification's modules (scipy) are imported: the one-line errors start at once."""
     try:
+        model_option(args)
         parse_windows(args.window)
-        for source in [*args.source, *(args.validate or [])]:
+        for source in args.source:
             try:
                 with open(source, "rb"):
                     pass
@@ -372,6 +380,7 @@ def run_trial(mission, settings, log_path: str | Path):
 
 
 def cmd_trial(args: argparse.Namespace) -> int:
+    mission_file(args.mission)  # a missing file before the imports
     from hil.config.mission import bundled_mission_path, load_mission
     from hil.report.trial_plot import trial_plot_path, write_trial_plot
     from hil.report.trial_report import format_trial_report
@@ -491,7 +500,7 @@ def register(commands) -> None:
 def _register_trial(commands) -> None:
     trial = commands.add_parser("trial", help="sail a standard manoeuvre in the simulator and report it")
     trial.add_argument("kind", choices=("zigzag", "step", "turn"))
-    trial.add_argument("mission", nargs="?", type=mission_file,
+    trial.add_argument("mission", nargs="?",
                        help=f"mission TOML (default: the bundled {DEFAULT_TRIAL_MISSION})")
     trial.add_argument("--amplitude", type=field_value(*TRIAL_FIELD, "amplitude_deg"), metavar="DEG",
                        help="rudder amplitude (deg, (0, 35])")

@@ -13,6 +13,7 @@ from hil.cli.common import UsageError, input_file, mission_file, positive
 
 
 def cmd_import(args: argparse.Namespace) -> int:
+    input_file(args.file)  # a missing file before the imports (pymavlink)
     from hil.config.exchange.formats import read_route
     from hil.config.exchange.georoute import ImportDefaults, mission_toml, warnings_of
 
@@ -31,6 +32,7 @@ def cmd_import(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
+    mission_file(args.mission)  # a missing file before the imports (pymavlink)
     from hil.config.exchange.formats import FORMATS
     from hil.config.exchange.georoute import route_of_mission
     from hil.config.mission import load_mission
@@ -99,8 +101,7 @@ def register(commands: argparse._SubParsersAction) -> None:
 
     imp = actions.add_parser("import", help="a .plan, QGC WPL 110 .waypoints or GPX route/track → "
                                             "mission TOML")
-    imp.add_argument("file", type=input_file,
-                     help="FILE.plan, FILE.waypoints or FILE.gpx (else told by its content)")
+    imp.add_argument("file", help="FILE.plan, FILE.waypoints or FILE.gpx (else told by its content)")
     imp.add_argument("--output", "-o", help="mission TOML to write (default: standard output)")
     imp.add_argument("--name", help="the mission's name (default: the file's stem)")
     imp.add_argument("--acceptance-radius", type=positive, default=DEFAULT_ACCEPTANCE_RADIUS_M,
@@ -114,7 +115,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     imp.set_defaults(func=cmd_import)
 
     exp = actions.add_parser("export", help="a mission's route → .plan, .waypoints or GPX")
-    exp.add_argument("mission", type=mission_file, help="mission TOML")
+    exp.add_argument("mission", help="mission TOML")
     exp.add_argument("--format", required=True, choices=("plan", "waypoints", "gpx"))
     exp.add_argument("--output", "-o", help="file to write (default: standard output)")
     exp.set_defaults(func=cmd_export)
@@ -122,6 +123,6 @@ def register(commands: argparse._SubParsersAction) -> None:
     check = actions.add_parser("check", help="validate a mission without sailing it: legs at speed "
                                              "0 or shorter than their circles (errors, exit 1), "
                                              "turns the hull cannot make inside a circle (warnings)")
-    check.add_argument("mission", type=mission_file, help="mission TOML (or a bundled mission's name)")
+    check.add_argument("mission", help="mission TOML (or a bundled mission's name)")
     check.add_argument("--json", action="store_true", help="print one JSON object")
     check.set_defaults(func=cmd_check)

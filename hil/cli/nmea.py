@@ -8,7 +8,6 @@ import argparse
 import json
 from pathlib import Path
 
-from hil.cli.common import input_file
 from hil.config.strict_toml import ConfigError
 
 EXIT_NOTHING_USABLE = 1
@@ -46,11 +45,11 @@ def register(commands: argparse._SubParsersAction) -> None:
     sub = nmea.add_subparsers(dest="nmea_command", required=True, parser_class=type(nmea))
     check = sub.add_parser("check", help="read a raw capture (cat /dev/ttyUSB0 > capture.nmea) "
                                          "through the gateway's line reader and decoder")
-    check.add_argument("capture", type=input_file, help="a raw capture file: bytes as the receiver sent them")
+    check.add_argument("capture", help="a raw capture file: bytes as the receiver sent them")
     check.add_argument("--port", choices=("dgps", "gyro"),
                        help="the port it would be on: only that port's sentence types are used "
                             "(default: every role allowed)")
-    check.add_argument("--devices", type=input_file, help="devices file whose port roles ('sentences') apply "
+    check.add_argument("--devices", help="devices file whose port roles ('sentences') apply "
                                          "(with --port)")
     check.add_argument("--json", action="store_true", help="print one JSON object")
     check.set_defaults(func=cmd_check, parser=check)

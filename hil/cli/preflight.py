@@ -22,12 +22,11 @@ mission, driver or filter (tests/test_cli_startup.py checks that the two agree).
 
 def register(commands: argparse._SubParsersAction) -> None:
     """Add ``preflight`` to the `hil` command's subparsers."""
-    from hil.cli.common import input_file, mission_file, positive_seconds
+    from hil.cli.common import positive_seconds
 
     parser = commands.add_parser("preflight", help="check the devices before a trial")
-    parser.add_argument("devices", type=input_file, help="devices TOML of the boat")
-    parser.add_argument("mission", nargs="?", type=mission_file,
-                        help="mission TOML (default: the bundled silm-3leg)")
+    parser.add_argument("devices", help="devices TOML of the boat")
+    parser.add_argument("mission", nargs="?", help="mission TOML (default: the bundled silm-3leg)")
     parser.add_argument("--duration", type=positive_seconds,
                         help="planned run length for the disk check (default: the mission's max)")
     parser.add_argument("--logs-dir", default="logs", help="where the log will go (default: logs)")

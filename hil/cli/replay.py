@@ -108,6 +108,7 @@ def format_gateway_report(report: dict) -> str:
 
 
 def cmd_replay_gateway(args: argparse.Namespace) -> dict:
+    input_file(args.log)  # a missing log before the imports
     from hil.replay.gateway import load_recorded, replay_gateway
 
     recorded = load_recorded(args.log)
@@ -140,13 +141,14 @@ def format_sim_report(report: dict) -> str:
 
 
 def cmd_replay_sim(args: argparse.Namespace) -> dict:
-    from hil.replay.sim import load_signals, nomoto_from_json, replay_sim
-
     if args.nomoto and args.plant != "nomoto":
         raise ConfigError("--nomoto", "", "needs --plant nomoto")
     if args.plant == "nomoto" and not args.nomoto and args.loop == "open":
         raise ConfigError("--plant nomoto", "", "needs --nomoto ID.json (as printed by `hil "
                           "identify --json`) or --nomoto linearized (the simulator's model)")
+    input_file(args.log)  # the options and a missing log before the imports
+    from hil.replay.sim import load_signals, nomoto_from_json, replay_sim
+
     signals = load_signals(args.log)
     mission = _mission(args, signals.mission)
     nomoto = None
@@ -179,6 +181,7 @@ def format_wire_report(report: dict) -> str:
 
 
 def cmd_replay_wire(args: argparse.Namespace) -> dict:
+    input_file(args.log)  # a missing log before the imports
     from hil.replay.wire import WirePlayer, load_wire_recording
 
     recording = load_wire_recording(args.log, start_s=args.start, duration_s=args.duration)
@@ -221,6 +224,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def cmd_log_info(args: argparse.Namespace) -> int:
+    input_file(args.log)  # a missing log before the imports
     from hil.log.loginfo import ProgressBar, format_log_info, log_info
 
     with ProgressBar("scan") as bar:
@@ -230,6 +234,7 @@ def cmd_log_info(args: argparse.Namespace) -> int:
 
 
 def cmd_log_events(args: argparse.Namespace) -> int:
+    input_file(args.log)  # a missing log before the imports
     from hil.log.events import events_json, format_events, read_events, select
 
     rows = select(read_events(args.log), level=args.level, pattern=args.name)
@@ -238,10 +243,11 @@ def cmd_log_events(args: argparse.Namespace) -> int:
 
 
 def cmd_log_recover(args: argparse.Namespace) -> int:
-    from hil.log.recover import format_recovery, recover_log
-
     if args.output:
         check_output_file(args.output, "--output")
+    input_file(args.log)  # a missing log before the imports
+    from hil.log.recover import format_recovery, recover_log
+
     recovery = recover_log(args.log, args.output)
     print(json.dumps(recovery.to_json_dict()) if args.json else format_recovery(recovery))
     return 0
@@ -256,7 +262,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _register_replay(subparsers: argparse._SubParsersAction) -> None:
     replay = subparsers.add_parser("replay", help="replay a recorded log: through the gateway, "
                                    "the simulator, or onto the wire")
-    replay.add_argument("log", type=input_file, help="an MCAP log of a gateway run")
+    replay.add_argument("log", help="an MCAP log of a gateway run")
     replay.add_argument("--mode", choices=MODES, default="gateway",
                         help="gateway: recorded sensors through the gateway step (default); sim: "
                              "re-simulate from the recorded initial state; wire: play the NMEA "
@@ -314,7 +320,7 @@ def _register_events(log_commands: argparse._SubParsersAction) -> None:
     events = log_commands.add_parser("events", help="the events and alarms of a log as a table: "
                                                     "time, level, name, how long each alarm held, "
                                                     "message")
-    events.add_argument("log", type=input_file, help="an MCAP log")
+    events.add_argument("log", help="an MCAP log")
     events.add_argument("--level", choices=EVENT_LEVELS, metavar="L",
                         help=f"only events at level L or above ({', '.join(EVENT_LEVELS)})")
     events.add_argument("--name", metavar="PATTERN",
@@ -330,7 +336,7 @@ def _register_log(subparsers: argparse._SubParsersAction) -> None:
     log_commands = log.add_subparsers(dest="log_command", required=True, parser_class=type(log))
     info = log_commands.add_parser("info", help="topics, counts, rates, duration, gaps, software "
                                                 "version and mission of a log")
-    info.add_argument("log", type=input_file, help="an MCAP log")
+    info.add_argument("log", help="an MCAP log")
     info.add_argument("--json", action="store_true", help="print one JSON object")
     info.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     info.set_defaults(func=cmd_log_info)
@@ -338,7 +344,7 @@ def _register_log(subparsers: argparse._SubParsersAction) -> None:
     recover = log_commands.add_parser("recover", help="rebuild a readable, indexed MCAP log from "
                                                       "one cut short (a killed run): every "
                                                       "complete record kept")
-    recover.add_argument("log", type=input_file, help="the damaged MCAP log (never written to)")
+    recover.add_argument("log", help="the damaged MCAP log (never written to)")
     recover.add_argument("--output", help="the recovered log (default: <LOG>-recovered.mcap)")
     recover.add_argument("--json", action="store_true", help="print one JSON object")
     recover.set_defaults(func=cmd_log_recover)

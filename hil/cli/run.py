@@ -56,14 +56,12 @@ tests/test_cli_startup.py checks that the two agree."""
 
 def register(commands: argparse._SubParsersAction) -> None:
     """Add ``run`` and ``devices`` to the `hil` command's subparsers."""
-    from hil.cli.common import LIVE_DEFAULT, input_file, live_address, mission_file, positive_seconds
+    from hil.cli.common import LIVE_DEFAULT, live_address, positive_seconds
 
     run = commands.add_parser("run", help="sail a mission in real time on devices or stand-ins")
-    run.add_argument("mission", nargs="?", type=mission_file,
-                     help="mission TOML (with --sim default: silm-3leg)")
+    run.add_argument("mission", nargs="?", help="mission TOML (with --sim default: silm-3leg)")
     source = run.add_mutually_exclusive_group()
-    source.add_argument("--devices", type=input_file,
-                        help="devices TOML: the boat's endpoints and calibration")
+    source.add_argument("--devices", help="devices TOML: the boat's endpoints and calibration")
     source.add_argument("--sim", action="store_true",
                         help="start the stand-in devices and connect to them over their endpoints")
     run.add_argument("--duration", type=positive_seconds, help="stop cleanly after S seconds")
@@ -85,9 +83,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     run.set_defaults(func=cmd_run, parser=run)
 
     devices = commands.add_parser("devices", help="the simulated boat's devices in real time")
-    devices.add_argument("mission", nargs="?", type=mission_file,
-                         help="mission TOML (default: the bundled silm-3leg)")
-    devices.add_argument("--devices", type=input_file, help="serve the endpoints this devices file names")
+    devices.add_argument("mission", nargs="?", help="mission TOML (default: the bundled silm-3leg)")
+    devices.add_argument("--devices", help="serve the endpoints this devices file names")
     devices.add_argument("--only", type=_device_names, default=DEVICE_NAMES,
                          help="comma-separated subset of dgps,gyro,actuators to serve")
     devices.add_argument("--truth-log", help="write the simulated truth to this MCAP file")
@@ -384,6 +381,11 @@ def _free_udp_port() -> int:
 # --- hil devices -------------------------------------------------------------------------------
 
 def cmd_devices(args: argparse.Namespace) -> int:
+    from hil.cli.common import input_file, mission_file
+
+    mission_file(args.mission)  # missing files, in the order they are read, before the imports
+    if args.devices:
+        input_file(args.devices)
     from hil.config.devices import load_devices
     from hil.config.mission import load_mission
     from hil.run.signals import stop_on_signals

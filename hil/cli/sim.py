@@ -24,6 +24,7 @@ from hil.cli.common import (
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
+    mission_file(args.mission)  # a missing file before the imports
     from hil.config.mission import load_mission
     from hil.report.run_report import alarm_events, format_report, load_run, summarize
     from hil.run.lockstep import run_lockstep
@@ -100,6 +101,7 @@ def warn_route_problems(mission) -> None:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
+    input_file(args.log)  # a missing log before the imports
     from hil.log.loginfo import check_complete
     from hil.report.plots import plot_paths, write_plots
     from hil.report.run_report import format_report, load_run, summarize
@@ -121,8 +123,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 def register(commands: argparse._SubParsersAction) -> None:
     """Add ``sim`` and ``report`` to the `hil` command's subparsers."""
     sim = commands.add_parser("sim", help="sail a mission on the simulated boat in lockstep")
-    sim.add_argument("mission", nargs="?", type=mission_file,
-                     help="mission TOML (default: the bundled silm-3leg)")
+    sim.add_argument("mission", nargs="?", help="mission TOML (default: the bundled silm-3leg)")
     sim.add_argument("--controller", choices=("lqg", "pdpi", "track-pilot"),
                      help="override the mission's controller")
     sim.add_argument("--duration", type=positive_seconds, help="stop after S simulated seconds")
@@ -141,7 +142,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     sim.set_defaults(func=cmd_sim)
 
     report = commands.add_parser("report", help="quality indices and plots of a recorded log")
-    report.add_argument("log", type=input_file, help="an MCAP log of a gateway run")
+    report.add_argument("log", help="an MCAP log of a gateway run")
     report.add_argument("--json", action="store_true", help="print one JSON summary object")
     report.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     report.set_defaults(func=cmd_report)
