@@ -15,22 +15,24 @@ import json
 from datetime import UTC, datetime
 from pathlib import Path
 
-from hil.cli.common import check_output_dir, positive_int, positive_seconds
+from hil.cli.common import check_output_dir, input_file, positive_int, positive_seconds
 
 SCHEDULER_TIMEOUT_S = 10.0  # as hil.batch.engine's; not imported here so `hil --help` stays light
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
     from hil.batch.engine import EngineError, check_scheduler_address, dask_client
-    from hil.batch.sweep import load_sweep
-    from hil.batch.sweep_run import format_result, run_sweep
-    from hil.log.loginfo import ProgressBar
 
     try:
         if args.scheduler is not None:
             check_scheduler_address(args.scheduler)
     except EngineError as exc:
         args.command_parser.error(str(exc))
+    input_file(args.sweep)  # a missing sweep file before the imports
+    from hil.batch.sweep import load_sweep
+    from hil.batch.sweep_run import format_result, run_sweep
+    from hil.log.loginfo import ProgressBar
+
     sweep = load_sweep(args.sweep)  # ConfigError: one line, exit 2 (hil.cli.main)
     stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     out_dir = (check_output_dir(args.out, "--out") if args.out else

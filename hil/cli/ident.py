@@ -30,6 +30,7 @@ from hil.cli.common import (
     check_output_file,
     default_log_path,
     field_value,
+    mission_file,
     positive,
     positive_int,
     within,
@@ -96,14 +97,20 @@ def legacy_estimator(args: argparse.Namespace) -> bool:
     return bool(args.functions) or args.family != "compact" or args.output == "r"
 
 
-def steering_options(args: argparse.Namespace):
-    """hil.ident.pipeline.Options from the identify options (--order is an alias of --model)."""
-    from hil.ident.pipeline import Options
-
+def model_option(args: argparse.Namespace) -> str:
+    """--model, or nomoto1|nomoto2 from its alias --order (InputError when the two contradict)."""
     model = args.model or f"nomoto{args.order or 1}"
     if args.model and args.order and args.model != f"nomoto{args.order}":
         raise InputError(f"--order {args.order} contradicts --model {args.model} (--order 1|2 is "
                          "an alias of --model nomoto1|nomoto2)")
+    return model
+
+
+def steering_options(args: argparse.Namespace):
+    """hil.ident.pipeline.Options from the identify options (--order is an alias of --model)."""
+    model = model_option(args)
+    from hil.ident.pipeline import Options
+
     model = "nomoto1" if model == "auto" else model  # rank_models tries every structure
     disturbance = "constant" if args.bias and args.disturbance is None else (args.disturbance or "slow")
     return Options(model=model, disturbance=disturbance,
@@ -158,6 +165,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     first = Path(args.source[0])
     plot_path = None if args.plot is None else check_output_file(  # before the work
         args.plot or first.with_name(f"{first.stem}-{args.model or 'model'}-psi.png"), "--plot")
+    _check_inputs(args)
     try:
         result, trials = identify_result(args)
     except ValueError as exc:  # IdentificationError, SourceError, InputError: the input's fault
@@ -177,6 +185,23 @@ def cmd_identify(args: argparse.Namespace) -> int:
         out["plot"] = str(_plot_steering(result, trials, path))
     print(json.dumps(out) if args.json else format_identification(out) + format_validation(out))
     return 1 if out["verdict"]["status"] == "refused" else 0
+
+
+def _check_inputs(args: argparse.Namespace) -> None:
+    """The first bad option or source identify_result would find before it identifies (--order
+    against --model, --window, a source that cannot be opened), in its words, but before the
+    identification's modules (scipy) are imported: the one-line errors start at once."""
+    try:
+        model_option(args)
+        parse_windows(args.window)
+        for source in args.source:
+            try:
+                with open(source, "rb"):
+                    pass
+            except OSError as exc:  # as hil.ident.sources.read_record words it
+                raise InputError(f"{Path(source)}: cannot read ({exc.strerror})") from None
+    except InputError as exc:
+        _fail(args, exc)
 
 
 def _plot_steering(result, trials, path: Path) -> Path:
@@ -355,6 +380,7 @@ def run_trial(mission, settings, log_path: str | Path):
 
 
 def cmd_trial(args: argparse.Namespace) -> int:
+    mission_file(args.mission)  # a missing file before the imports
     from hil.config.mission import bundled_mission_path, load_mission
     from hil.report.trial_plot import trial_plot_path, write_trial_plot
     from hil.report.trial_report import format_trial_report

@@ -9,10 +9,11 @@ import re
 import sys
 from pathlib import Path
 
-from hil.cli.common import UsageError, positive
+from hil.cli.common import UsageError, input_file, mission_file, positive
 
 
 def cmd_import(args: argparse.Namespace) -> int:
+    input_file(args.file)  # a missing file before the imports (pymavlink)
     from hil.config.exchange.formats import read_route
     from hil.config.exchange.georoute import ImportDefaults, mission_toml, warnings_of
 
@@ -31,6 +32,7 @@ def cmd_import(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
+    mission_file(args.mission)  # a missing file before the imports (pymavlink)
     from hil.config.exchange.formats import FORMATS
     from hil.config.exchange.georoute import route_of_mission
     from hil.config.mission import load_mission

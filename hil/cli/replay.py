@@ -19,11 +19,8 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
-from hil.cli.common import check_output_file, non_negative, positive
+from hil.cli.common import check_output_file, input_file, non_negative, positive
 from hil.config.strict_toml import ConfigError
-from hil.log.mcaplog import LogError
 
 MODES = ("gateway", "sim", "wire")
 LINEARIZED = "linearized"
@@ -53,6 +50,7 @@ def _mission(args: argparse.Namespace, recorded):
 
 
 def _indices(path: Path) -> dict | None:
+    from hil.log.mcaplog import LogError
     from hil.report.run_report import load_run, quality_indices
     try:
         return quality_indices(load_run(path))
@@ -62,6 +60,8 @@ def _indices(path: Path) -> dict | None:
 
 def gateway_report(recorded, result, mission) -> dict:
     """The JSON object of --mode gateway (module docstring)."""
+    import numpy as np
+
     recorded_rudder = np.array([c[0] for c in recorded.recorded_commands])
     replayed_rudder = np.array([c[0] for c in result.replayed_commands])
     n = min(recorded_rudder.size, replayed_rudder.size)
@@ -108,6 +108,7 @@ def format_gateway_report(report: dict) -> str:
 
 
 def cmd_replay_gateway(args: argparse.Namespace) -> dict:
+    input_file(args.log)  # a missing log before the imports
     from hil.replay.gateway import load_recorded, replay_gateway
 
     recorded = load_recorded(args.log)
@@ -140,13 +141,14 @@ def format_sim_report(report: dict) -> str:
 
 
 def cmd_replay_sim(args: argparse.Namespace) -> dict:
-    from hil.replay.sim import load_signals, nomoto_from_json, replay_sim
-
     if args.nomoto and args.plant != "nomoto":
         raise ConfigError("--nomoto", "", "needs --plant nomoto")
     if args.plant == "nomoto" and not args.nomoto and args.loop == "open":
         raise ConfigError("--plant nomoto", "", "needs --nomoto ID.json (as printed by `hil "
                           "identify --json`) or --nomoto linearized (the simulator's model)")
+    input_file(args.log)  # the options and a missing log before the imports
+    from hil.replay.sim import load_signals, nomoto_from_json, replay_sim
+
     signals = load_signals(args.log)
     mission = _mission(args, signals.mission)
     nomoto = None
@@ -179,6 +181,7 @@ def format_wire_report(report: dict) -> str:
 
 
 def cmd_replay_wire(args: argparse.Namespace) -> dict:
+    input_file(args.log)  # a missing log before the imports
     from hil.replay.wire import WirePlayer, load_wire_recording
 
     recording = load_wire_recording(args.log, start_s=args.start, duration_s=args.duration)
@@ -221,6 +224,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def cmd_log_info(args: argparse.Namespace) -> int:
+    input_file(args.log)  # a missing log before the imports
     from hil.log.loginfo import ProgressBar, format_log_info, log_info
 
     with ProgressBar("scan") as bar:
@@ -230,6 +234,7 @@ def cmd_log_info(args: argparse.Namespace) -> int:
 
 
 def cmd_log_events(args: argparse.Namespace) -> int:
+    input_file(args.log)  # a missing log before the imports
     from hil.log.events import events_json, format_events, read_events, select
 
     rows = select(read_events(args.log), level=args.level, pattern=args.name)
@@ -238,10 +243,11 @@ def cmd_log_events(args: argparse.Namespace) -> int:
 
 
 def cmd_log_recover(args: argparse.Namespace) -> int:
-    from hil.log.recover import format_recovery, recover_log
-
     if args.output:
         check_output_file(args.output, "--output")
+    input_file(args.log)  # a missing log before the imports
+    from hil.log.recover import format_recovery, recover_log
+
     recovery = recover_log(args.log, args.output)
     print(json.dumps(recovery.to_json_dict()) if args.json else format_recovery(recovery))
     return 0
@@ -305,15 +311,18 @@ def _add_wire_options(wire: argparse._ArgumentGroup) -> None:
                            "connect (default 1)")
 
 
-def _register_events(log_commands: argparse._SubParsersAction) -> None:
-    from hil.log.events import LEVELS
+EVENT_LEVELS = ("debug", "info", "warning", "error", "fatal")
+"""hil.log.events.LEVELS' names, lowest first: not imported, so that `hil --help` imports no mcap
+(tests/test_cli_startup.py checks that the two agree)."""
 
+
+def _register_events(log_commands: argparse._SubParsersAction) -> None:
     events = log_commands.add_parser("events", help="the events and alarms of a log as a table: "
                                                     "time, level, name, how long each alarm held, "
                                                     "message")
     events.add_argument("log", help="an MCAP log")
-    events.add_argument("--level", choices=tuple(LEVELS), metavar="L",
-                        help=f"only events at level L or above ({', '.join(LEVELS)})")
+    events.add_argument("--level", choices=EVENT_LEVELS, metavar="L",
+                        help=f"only events at level L or above ({', '.join(EVENT_LEVELS)})")
     events.add_argument("--name", metavar="PATTERN",
                         help="only events whose name matches the shell-style PATTERN "
                              "(e.g. 'alarm.*', '*cross_track*')")

@@ -16,7 +16,9 @@ from hil.cli.common import (
     check_output_dir,
     check_output_file,
     default_log_path,
+    input_file,
     live_address,
+    mission_file,
     positive,
     positive_seconds,
 )
@@ -26,6 +28,7 @@ EXIT_PLOT_FAILED = 1
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
+    mission_file(args.mission)  # a missing file before the imports
     from hil.config.mission import load_mission
     from hil.report.plot_process import PlotProcess, plot_paths
 
@@ -34,8 +37,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
         mission = mission.with_controller(args.controller)
     log_path = (check_output_file(args.log, "--log") if args.log else
                 default_log_path(mission.name, check_output_dir(args.logs_dir, "--logs-dir")))
-    for path in () if args.no_plots else plot_paths(log_path):
-        check_output_file(path, "plot")
+    if not args.no_plots:
+        for path in plot_paths(log_path):
+            check_output_file(path, "plot")
     warn_route_problems(mission)
     with ExitStack() as stack:
         # the figures' process imports matplotlib on the other core while the run goes
@@ -66,7 +70,6 @@ def sail_and_summarize(args: argparse.Namespace, mission, log_path: Path):
     """Sail the mission (faults, live view and pace as the options say); (the RunResult, the
     summary of `hil sim --json` without its plots, the RunData it was made from: the records the
     run logged, kept as it went by a RunRecorder, not read back from the log)."""
-    from hil.log.live import LiveError
     from hil.log.logprocess import LogProcess
     from hil.report.run_recorder import RunRecorder
     from hil.report.run_report import alarm_events, summarize
@@ -85,7 +88,7 @@ def sail_and_summarize(args: argparse.Namespace, mission, log_path: Path):
     try:
         result = run_lockstep(mission, log_path, duration_s=args.duration, live=args.live, pace=pace,
                               log_writer=recorder.writer(LogProcess), **wires)
-    except LiveError as exc:
+    except live_errors(args.live) as exc:
         raise UsageError(f"--live: {exc}") from None
     run = recorder.run_data(route=mission.route)
     summary = summarize(run)
@@ -112,6 +115,16 @@ def print_sim_report(summary: dict) -> None:
             print(f"  {entry['t_s']:9.2f} s  {entry['name']}: {entry['message']}")
 
 
+def live_errors(live: tuple[str, int] | None) -> tuple[type[Exception], ...]:
+    """What a run watched live raises when its server cannot start (hil.log.live.LiveError); a run
+    not watched raises none and imports no foxglove."""
+    if live is None:
+        return ()
+    from hil.log.live import LiveError
+
+    return (LiveError,)
+
+
 def warn_route_problems(mission) -> None:
     """What `hil mission check` would say of the mission, as warnings before it is sailed."""
     from hil.config.mission import route_problems
@@ -122,6 +135,7 @@ def warn_route_problems(mission) -> None:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
+    input_file(args.log)  # a missing log before the imports
     from hil.log.loginfo import check_complete
     from hil.report.plot_process import PlotProcess, plot_paths
     from hil.report.run_report import format_report, load_run, summarize
