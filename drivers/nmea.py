@@ -65,6 +65,12 @@ international knot, 1852 m / 3600 s.
 Cost (timeit on this 2-core machine, 19 Dec 2026; the tests do no wall-clock timing): GGA 31 µs,
 RMC 24 µs, GST 14 µs, HDT/THS/ROT 7 µs (with an NMEAMessage built per sentence and strptime for
 every time field, as first written: 196, 207, 135, 60); a line rejected at its checksum 4 µs.
+
+The fast path: a sentence of the forms the simulator sends (and most real receivers: the plain
+numbers, times and positions) is read first by :mod:`drivers.nmea_direct`, one regular expression
+per type, to the same sample as above; anything it does not read exactly so (every rejection, every
+odd form) comes here. tests/test_nmea_direct.py holds the two paths, and pynmeagps, to the same
+results.
 """
 from __future__ import annotations
 
@@ -73,8 +79,7 @@ import math
 import re
 from collections import Counter
 from collections.abc import Callable
-from functools import lru_cache, partial, reduce
-from operator import xor
+from functools import lru_cache, partial
 from types import SimpleNamespace
 from typing import Any, NamedTuple
 
@@ -83,14 +88,9 @@ from pynmeagps.nmeatypes_core import CH, DE, DM, DT, HX, IN, LAD, LND, QS, ST, T
 from pynmeagps.nmeatypes_get import NMEA_PAYLOADS_GET
 
 from drivers.lines import MAX_SENTENCE_BYTES
+from drivers.nmea_direct import KNOT_M_S, MAX_RATE_OF_TURN_DEG_MIN, nmea_checksum, read_direct
 from hil.base.fix_quality import GGA_QUALITIES, HIGHEST_QUALITY, RMC_MODES, RMC_NO_FIX_MODES, THS_MODES
 from hil.base.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn, Sample
-
-KNOT_M_S = 1852.0 / 3600.0
-"""One international knot in m/s (exact by definition of the nautical mile)."""
-
-MAX_RATE_OF_TURN_DEG_MIN = 3600.0
-"""Largest believable |ROT| (60 °/s): a 1:24 model turns at a few °/s; beyond this it is noise."""
 
 MAX_RAW_CHARS = 2 * MAX_SENTENCE_BYTES
 """Decoded.raw is cut to this length, so a run of binary noise does not flood the log."""
@@ -155,10 +155,15 @@ class Decoded(NamedTuple):
 
 
 class NmeaDecoder:
-    """Decode NMEA 0183 sentences into samples; ``counts``: "accepted" and one key per reason."""
+    """Decode NMEA 0183 sentences into samples; ``counts``: "accepted" and one key per reason.
 
-    def __init__(self) -> None:
+    direct: read the sentences of the simulator's forms by :mod:`drivers.nmea_direct` first (the
+    same samples, a fifth of the time); False sends every line down the general path, the
+    reference tests/test_nmea_direct.py holds the direct reader to."""
+
+    def __init__(self, direct: bool = True) -> None:
         self.counts: Counter[str] = Counter()
+        self._direct = direct
 
     @property
     def rejected(self) -> int:
@@ -176,6 +181,12 @@ class NmeaDecoder:
                 data = data[:-1]
             if data.endswith(b"\r"):
                 data = data[:-1]
+            if self._direct and len(data) <= MAX_SENTENCE_BYTES and data.isascii():
+                raw = data.decode("ascii")
+                sample = read_direct(raw, data, t_s)
+                if sample is not None:
+                    self.counts["accepted"] += 1
+                    return Decoded(raw, raw[1:6], sample, None)
             raw = data[:MAX_RAW_CHARS].decode("ascii", errors="backslashreplace")
             talker_sentence, payload = _checked_frame(data)
             sample = _to_sample(data, talker_sentence, payload, t_s)
@@ -189,11 +200,6 @@ class NmeaDecoder:
     def _reject(self, raw: str, talker_sentence: str, reason: str) -> Decoded:
         self.counts[reason] += 1
         return Decoded(raw, talker_sentence, None, reason)
-
-
-def nmea_checksum(body: bytes) -> int:
-    """XOR of every byte between the start character and '*' (NMEA 0183 checksum)."""
-    return reduce(xor, body, 0)
 
 
 def _checked_frame(data: bytes) -> tuple[str, str]:

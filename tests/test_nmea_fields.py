@@ -72,7 +72,7 @@ def test_the_corpus_holds_every_decoded_type():
 
 def test_every_corpus_sentence_is_typed_as_pynmeagps_types_it():
     lines = corpus_sentences()
-    assert len(lines) > 250   # 301 in the eight captures
+    assert len(lines) > 250   # 802 in the thirteen captures
     differing = [line for line in lines if lean(line) != reference(line)]
     assert differing == []
 
