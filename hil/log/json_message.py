@@ -14,16 +14,14 @@ raises TypeError (orjson.JSONEncodeError), as the standard library's encoder doe
 from __future__ import annotations
 
 import json
+from functools import partial
 from typing import Any
 
 import orjson
 
-_OPTIONS = orjson.OPT_SERIALIZE_NUMPY
-
-
-def encode_message(message: dict[str, Any]) -> bytes:
-    """message as compact JSON bytes (see the module docstring for numbers, NaN and numpy)."""
-    return orjson.dumps(message, option=_OPTIONS)
+encode_message = partial(orjson.dumps, option=orjson.OPT_SERIALIZE_NUMPY)
+"""encode_message(message): message as compact JSON bytes (see the module docstring for numbers,
+NaN and numpy). orjson itself, its option bound: a function around it cost half as much again."""
 
 
 def decode_message(data: bytes) -> Any:

@@ -171,7 +171,7 @@ def _serve(path: str, epoch_ns: int, requests: BinaryIO, answers: BinaryIO) -> N
             if failure:
                 continue  # keep reading so the caller never blocks on a full pipe
             try:
-                log.write_records(Record(*fields) for fields in batch)
+                log.write_records(batch)  # (topic, t_s, message) tuples, as Records
             except Exception as exc:  # reported to the caller at close, with the file named
                 failure = f"{path}: writing the log failed ({type(exc).__name__}: {exc})"
     answer(f"error {failure}" if failure else f"done {log.messages_written}")

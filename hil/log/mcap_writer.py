@@ -44,6 +44,8 @@ _MESSAGE_HEAD = struct.Struct("<BQHIQQ")
 """Opcode, record length, then the Message fields channel_id, sequence, log_time, publish_time."""
 _MESSAGE_FIELDS_BYTES = 2 + 4 + 8 + 8
 _MESSAGE_OPCODE = int(Opcode.MESSAGE)
+_COMPRESSOR = zstandard.ZstdCompressor(level=3)
+"""What zstandard.compress(data) builds for every call (its documented equivalent), built once."""
 _INDEX_HEAD = struct.Struct("<BQHI")
 """Opcode, record length, then the MessageIndex fields channel_id and the entries' byte length."""
 
@@ -67,10 +69,9 @@ class ChunkedMcapWriter:
         self._reset_chunk()
 
     def _reset_chunk(self) -> None:
-        self._chunk_messages = 0
-        self._chunk_start_ns = 0
-        self._chunk_end_ns = 0
-        self._chunk_index: dict[int, list[int]] = {}  # channel id: [log_time, offset, ...]
+        # channel id: [log_time, offset, ...]; the chunk's times and counts are read from it when
+        # the chunk ends, so a message costs one lookup, one pack and two appends
+        self._chunk_index: dict[int, list[int]] = {}
 
     def start(self, profile: str, library: str) -> None:
         self._stream.write(MCAP0_MAGIC)
@@ -101,16 +102,6 @@ class ChunkedMcapWriter:
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
                     sequence: int) -> None:
-        if self._message_count == 0 or log_time < self._message_start_ns:
-            self._message_start_ns = log_time
-        self._message_end_ns = max(log_time, self._message_end_ns)
-        self._message_count += 1
-        counts = self._channel_message_counts
-        counts[channel_id] = counts.get(channel_id, 0) + 1
-        if self._chunk_messages == 0 or log_time < self._chunk_start_ns:
-            self._chunk_start_ns = log_time
-        self._chunk_end_ns = max(self._chunk_end_ns, log_time)
-        self._chunk_messages += 1
         chunk = self._chunk
         entries = self._chunk_index.get(channel_id)
         if entries is None:
@@ -120,6 +111,23 @@ class ChunkedMcapWriter:
                                     sequence, log_time, publish_time)
         chunk += data
 
+    def _count_chunk(self) -> tuple[int, int]:
+        """The open chunk's first and last log time (ns), its messages added to the statistics as
+        mcap's writer counts them message by message (start: the earliest; end: the latest, from 0;
+        channels in the order of their first message)."""
+        start_ns, end_ns = None, 0
+        counts = self._channel_message_counts
+        for channel_id, entries in self._chunk_index.items():
+            times = entries[::2]
+            start_ns = min(times) if start_ns is None else min(start_ns, *times)
+            end_ns = max(end_ns, *times)
+            counts[channel_id] = counts.get(channel_id, 0) + len(times)
+        if self._message_count == 0 or start_ns < self._message_start_ns:
+            self._message_start_ns = start_ns
+        self._message_end_ns = max(end_ns, self._message_end_ns)
+        self._message_count += sum(len(entries) // 2 for entries in self._chunk_index.values())
+        return start_ns, end_ns
+
     def flush(self) -> None:
         """Close the open chunk (if it holds a message) onto the stream and flush the stream."""
         self._end_chunk()
@@ -127,12 +135,13 @@ class ChunkedMcapWriter:
         self._stream.flush()
 
     def _end_chunk(self) -> None:
-        if self._chunk_messages == 0:
+        if not self._chunk_index:
             return
+        start_ns, end_ns = self._count_chunk()
         uncompressed = bytes(self._chunk)
-        compressed = zstandard.compress(uncompressed)
-        chunk = Chunk(compression="zstd", data=compressed, message_start_time=self._chunk_start_ns,
-                      message_end_time=self._chunk_end_ns,
+        compressed = _COMPRESSOR.compress(uncompressed)
+        chunk = Chunk(compression="zstd", data=compressed, message_start_time=start_ns,
+                      message_end_time=end_ns,
                       uncompressed_crc=zlib.crc32(uncompressed),
                       uncompressed_size=len(uncompressed))
         self._write_records()

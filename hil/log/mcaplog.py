@@ -113,31 +113,55 @@ class McapLog:
 
     def write(self, topic: str, log_time_ns: int, message: dict[str, Any]) -> None:
         """Append one message; log_time_ns is when the value was produced (ns since the epoch)."""
-        self._sequence += 1
-        self._channel(topic)
-        heapq.heappush(self._held, (log_time_ns, self._sequence, topic, encode_message(message)))
-        if self._newest_ns is None or log_time_ns > self._newest_ns:
-            self._newest_ns = log_time_ns
-        self._release(self._newest_ns - self._window_ns)
+        self._hold(((topic, log_time_ns, message),), records=False)
+
+    def _hold(self, messages: Iterable[tuple[str, Any, dict[str, Any]]], records: bool) -> None:
+        """Put (topic, log_time_ns, message) into the sort buffer, encoded, each one releasing what
+        it leaves behind the reorder window; records: (topic, t_s, message) instead, the log time
+        epoch_ns + t_s and a stamped topic's message given its foxglove timestamp from it. One
+        loop for every message of a call, with the buffer's state in locals: this runs for every
+        record of a run."""
+        held, channels, stamped_topics = self._held, self._channels, self._stamped_topics
+        newest_ns, window_ns, sequence = self._newest_ns, self._window_ns, self._sequence
+        epoch_ns = self.epoch_ns
+        try:
+            for topic, time_value, message in messages:
+                sequence += 1
+                log_time_ns = epoch_ns + round(time_value * 1e9) if records else time_value
+                channel = channels.get(topic)
+                if channel is None:
+                    channel = self._channel(topic)
+                if records and topic in stamped_topics:
+                    message = {"timestamp": foxglove_time(log_time_ns), **message}
+                heapq.heappush(held, (log_time_ns, sequence, channel, encode_message(message)))
+                if newest_ns is None or log_time_ns > newest_ns:
+                    newest_ns = log_time_ns
+                if held[0][0] <= newest_ns - window_ns:
+                    self._release(newest_ns - window_ns)
+        finally:  # a message that cannot be encoded has still taken its sequence number
+            self._sequence, self._newest_ns = sequence, newest_ns
 
     def _release(self, up_to_ns: int | None) -> None:
         """Write the held messages up to up_to_ns (all when None) in log-time order."""
-        held = self._held
+        held, add_message = self._held, self._writer.add_message
+        written_ns, chunk_start_ns, chunk_ns = self._written_ns, self._chunk_start_ns, self._chunk_ns
+        released = 0
         while held and (up_to_ns is None or held[0][0] <= up_to_ns):
-            log_time_ns, sequence, topic, data = heapq.heappop(held)
+            log_time_ns, sequence, channel, data = heapq.heappop(held)
             publish_ns = log_time_ns
-            if self._written_ns is not None and log_time_ns < self._written_ns:
-                log_time_ns = self._written_ns      # later than the window allows: keep the order
+            if written_ns is not None and log_time_ns < written_ns:
+                log_time_ns = written_ns      # later than the window allows: keep the order
                 self.late_messages += 1
-            if self._chunk_start_ns is None:
-                self._chunk_start_ns = log_time_ns
-            elif log_time_ns - self._chunk_start_ns >= self._chunk_ns:
+            if chunk_start_ns is None:
+                chunk_start_ns = log_time_ns
+            elif log_time_ns - chunk_start_ns >= chunk_ns:
                 self._end_chunk()
-                self._chunk_start_ns = log_time_ns
-            self._writer.add_message(self._channels[topic], log_time=log_time_ns, data=data,
-                                     publish_time=publish_ns, sequence=sequence)
-            self._written_ns = log_time_ns
-            self.messages_written += 1
+                chunk_start_ns = log_time_ns
+            add_message(channel, log_time_ns, data, publish_ns, sequence)
+            written_ns = log_time_ns
+            released += 1
+        self._written_ns, self._chunk_start_ns = written_ns, chunk_start_ns
+        self.messages_written += released
 
     def _end_chunk(self) -> None:
         """Close the open chunk onto the file, flush it to the OS, fsync when the period is up."""
@@ -157,16 +181,11 @@ class McapLog:
 
     def write_record(self, record: Record) -> None:
         """Append a gateway record, mapping its run-clock time to epoch nanoseconds."""
-        log_time_ns = self.epoch_ns + round(record.t_s * 1e9)
-        message = record.message
-        self._channel(record.topic)
-        if record.topic in self._stamped_topics:
-            message = {"timestamp": foxglove_time(log_time_ns), **message}
-        self.write(record.topic, log_time_ns, message)
+        self.write_records((record,))
 
-    def write_records(self, records: Iterable[Record]) -> None:
-        for record in records:
-            self.write_record(record)
+    def write_records(self, records: Iterable[Record | tuple[str, float, dict[str, Any]]]) -> None:
+        """Append gateway records (or plain (topic, t_s, message) tuples) in order."""
+        self._hold(records, records=True)
 
     def close(self) -> None:
         """Finish the file (summary, index, footer). Safe to call twice."""
