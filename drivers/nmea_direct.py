@@ -42,21 +42,32 @@ KNOT_M_S = 1852.0 / 3600.0
 MAX_RATE_OF_TURN_DEG_MIN = 3600.0
 """Largest believable |ROT| (60 °/s): a 1:24 model turns at a few °/s; beyond this it is noise."""
 
-_FOLD_MASKS = tuple((1 << (8 << k)) - 1 for k in range(7))  # the low 1, 2, 4 ... 64 bytes
+_BYTES_64, _BYTES_32, _BYTES_16, _BYTES_8, _BYTES_4, _BYTES_2, _BYTE = (
+    (1 << (8 << k)) - 1 for k in range(6, -1, -1))  # masks of the low 64, 32 ... 1 bytes
 
 
 def nmea_checksum(body: bytes) -> int:
     """XOR of every byte between the start character and '*' (NMEA 0183 checksum).
 
-    A body of up to 128 bytes (every sentence the decoder accepts) is read as one integer and
-    folded in halves, 64 bytes onto the other 64 down to one: seven shifts and XORs instead of one
-    XOR per byte, 0.7 against 1.7 µs for a GGA; longer ones byte by byte."""
-    if len(body) > 128:
+    A body of 33 to 128 bytes (a DGPS sentence) is read as one integer and folded in halves, the
+    high 64 bytes onto the low 64 and so on down to one byte (the stages above the body's length
+    skipped): a few shifts and XORs instead of one XOR per byte, 10 500 against 18 500
+    instructions for a GGA (callgrind). A shorter body (a gyro's) or a longer one, byte by byte."""
+    length = len(body)
+    if not 32 < length <= 128:
         return reduce(xor, body, 0)
     value = int.from_bytes(body, "little")
-    for bits, mask in zip((512, 256, 128, 64, 32, 16, 8), reversed(_FOLD_MASKS)):
-        value = (value >> bits) ^ (value & mask)
-    return value
+    if length > 64:
+        value = (value >> 512) ^ (value & _BYTES_64)
+    if length > 32:
+        value = (value >> 256) ^ (value & _BYTES_32)
+    if length > 16:
+        value = (value >> 128) ^ (value & _BYTES_16)
+    if length > 8:
+        value = (value >> 64) ^ (value & _BYTES_8)
+    value = (value >> 32) ^ (value & _BYTES_4)
+    value = (value >> 16) ^ (value & _BYTES_2)
+    return (value >> 8) ^ (value & _BYTE)
 
 
 _TALKER = r"\$(?P<header>(?!P)[A-Z0-9]{2}"  # '$', a talker (not proprietary $P...), the type

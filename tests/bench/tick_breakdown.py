@@ -2,6 +2,7 @@
 
     .venv/bin/python tests/bench/tick_breakdown.py [--tree TREE] [--seconds 600] [--repeats 5]
     .venv/bin/python tests/bench/tick_breakdown.py --profile [--tree TREE] [--seconds 600]
+    .venv/bin/python tests/bench/tick_breakdown.py --callgrind [--tree TREE] [--seconds 60]
 
 Sails tests/bench/bench_lockstep.py's long mission (LQG, paper's estimator) in lockstep with full
 logging, TREE's code (default: this tree), and splits the main process's time of a tick into
@@ -15,11 +16,16 @@ groups:
 - log hand-off: the log writer's ``write_records`` in this process (batching, pickling, the pipe);
 - loop: the rest of hil/run/lockstep.py and tick.py (arrivals, /sim/truth, /loop records).
 
-Default mode: each group's functions wrapped in a perf_counter timer (its own cost calibrated and
-taken off), the best of --repeats runs per group; µs a tick and the share of the run's wall time,
-and the log writer child's CPU time (resource.getrusage of children) for the same run. --profile:
-cProfile's own time per group instead (builtins charged to their callers), µs a tick under the
-profiler (which inflates call-heavy code: shares, not wall figures).
+Default mode: each group's functions wrapped in a perf_counter timer (its cost per call is
+printed, not taken off), the best of --repeats runs per group; µs a tick and the share of the
+run's wall time, and the log writer child's CPU time (resource.getrusage of children) for the same
+run. --profile: cProfile's own time per group instead (builtins charged to their callers), µs a
+tick under the profiler (which inflates call-heavy code: shares, not wall figures). --callgrind:
+instructions a tick by group, counted by valgrind's callgrind (the same on a loaded machine as on
+an idle one): each group's functions are called through a C function of their own (operator.call,
+Context.run, ...) whose inclusive count callgrind reports, and two runs (10 s, and 10 s + --seconds)
+are subtracted so that start-up and the first ticks drop out. The log writer child is not counted
+(it runs natively beside); about three minutes for --seconds 60 on the idle machine.
 """
 from __future__ import annotations
 
@@ -131,6 +137,88 @@ print(result.ticks)
 """
 
 
+COUNTED = r"""
+import contextvars, itertools, operator, sys
+from pathlib import Path
+tree, seconds, log_path = sys.argv[1], float(sys.argv[2]), sys.argv[3]
+sys.path[:0] = [tree, tree + "/tests/bench"]
+from bench_lockstep import long_mission
+import hil.run.lockstep as lockstep
+import hil.log.logprocess as logprocess
+import hil.run.intake as intake
+import drivers.nmea as nmea
+import sim.plant as plant
+import sim.sensors as sensors
+import hil.core.step as step
+context = contextvars.copy_context()
+TRAMPOLINES = {
+    "plant": lambda f, a, k: operator.call(f, *a, **k),
+    "sensors": lambda f, a, k: context.run(f, *a, **k),
+    "decode": lambda f, a, k: sys.call_tracing(f, a),
+    "intake": lambda f, a, k: next(itertools.starmap(f, (a,))),
+    "step": lambda f, a, k: through_filter(f, a, k),
+    "log hand-off": lambda f, a, k: next(iter(lambda: f(*a, **k), object())),
+}
+def through_filter(f, a, k):
+    result = []
+    next(filter(lambda _: result.append(f(*a, **k)) or True, (0,)))
+    return result[0]
+def through(owner, name, group):
+    original, trampoline = getattr(owner, name), TRAMPOLINES[group]
+    setattr(owner, name, lambda *a, **k: trampoline(original, a, k))
+through(plant.BlueLadyPlant, "advance", "plant")
+through(plant.BlueLadyPlant, "truth", "plant")
+through(sensors.DgpsSim, "poll", "sensors")
+through(sensors.GyroSim, "poll", "sensors")
+through(nmea.NmeaDecoder, "decode", "decode")
+through(intake.Intake, "receive", "intake")
+through(intake.Intake, "after_tick", "intake")
+through(step.Gateway, "step", "step")
+through(logprocess.LogProcess, "write_records", "log hand-off")
+lockstep.run_lockstep(long_mission("lqg", "paper"), Path(log_path), duration_s=seconds)
+"""
+SYMBOLS = {"plant": "_operator_call", "sensors": "context_run", "decode": "sys_call_tracing",
+           "intake": "starmap_next", "step": "filter_next", "log hand-off": "calliter_iternext"}
+
+
+def callgrind_counts(tree: str, seconds: float, tmp: str) -> tuple[int, dict[str, int]]:
+    """(all instructions, inclusive instructions by group) of a run of seconds under callgrind."""
+    out = str(Path(tmp, f"callgrind.{seconds:.0f}"))
+    subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", sys.executable,
+                    "-c", COUNTED, tree, str(seconds), str(Path(tmp, "run.mcap"))],
+                   capture_output=True, check=True)
+    text = subprocess.run(["callgrind_annotate", "--inclusive=yes", "--threshold=100", out],
+                          capture_output=True, text=True, check=True).stdout
+    total, groups = 0, dict.fromkeys(SYMBOLS, 0)
+    for line in text.splitlines():
+        count, _, rest = line.strip().partition(" ")
+        if rest.endswith("PROGRAM TOTALS"):
+            total = int(count.replace(",", ""))
+        for group, symbol in SYMBOLS.items():
+            if f":{symbol} [" in rest:   # the function itself, not its inlined parts
+                groups[group] = max(groups[group], int(count.replace(",", "")))
+    return total, groups
+
+
+def print_counted(tree: str, seconds: float) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        short_total, short = callgrind_counts(tree, 10.0, tmp)
+        long_total, long = callgrind_counts(tree, 10.0 + seconds, tmp)
+    ticks = round(seconds * 10)
+    per_tick = {group: (long[group] - short[group]) / ticks for group in SYMBOLS}
+    per_tick["intake"] -= per_tick["decode"]   # the decoder runs inside Intake.receive
+    total = (long_total - short_total) / ticks
+    print(f"tree {tree}: instructions a tick (callgrind), {seconds:.0f} s simulated after 10 s, "
+          "the main process")
+    print("| group | instructions a tick | share |")
+    print("|---|---:|---:|")
+    for group, count in per_tick.items():
+        print(f"| {group} | {count:,.0f} | {count / total:.0%} |")
+    rest = total - sum(per_tick.values())
+    print(f"| loop and the rest | {rest:,.0f} | {rest / total:.0%} |")
+    print(f"| **a tick** | {total:,.0f} | |")
+
+
 def group_of(filename: str, function: str) -> str | None:
     """The group a profiled function belongs to (None: a builtin, charged to its callers)."""
     if filename == "~":
@@ -209,12 +297,18 @@ def print_profiled(tree: str, seconds: float) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tree", default=str(Path(__file__).resolve().parents[2]))
-    parser.add_argument("--seconds", type=float, default=600.0)
+    parser.add_argument("--seconds", type=float, default=None,
+                        help="simulated seconds (default 600; 60 with --callgrind)")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--profile", action="store_true")
+    parser.add_argument("--callgrind", action="store_true")
     args = parser.parse_args()
     start = time.perf_counter()
-    if args.profile:
+    if args.seconds is None:
+        args.seconds = 60.0 if args.callgrind else 600.0
+    if args.callgrind:
+        print_counted(args.tree, args.seconds)
+    elif args.profile:
         print_profiled(args.tree, args.seconds)
     else:
         print_wrapped(args.tree, args.seconds, args.repeats)
