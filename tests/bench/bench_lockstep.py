@@ -13,13 +13,24 @@ Before and after: the machine's own speed, as the time of a fixed pure-Python lo
 speed drifts by up to 1.6x over minutes with nothing else running; the figures are only comparable
 between runs at the same loop time.
 Prints markdown tables.
+
+    .venv/bin/python tests/bench/bench_lockstep.py --trees OLD_TREE NEW_TREE [--minutes 30] [--repeats 5]
+
+Two source trees against each other instead (e.g. /work/baseline and this one): each repeat sails
+the long mission with full logging (LQG, then PDPI, paper's estimator) in a fresh interpreter with
+each tree's own code, the trees' order alternating from one repeat to the next, so the machine's
+drift falls on both; the median and the best speed-up of each tree, and the median of the
+per-repeat ratios new/old.
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -96,14 +107,62 @@ class DiscardRecords:
         pass
 
 
+SAIL = r"""
+import json, sys
+from pathlib import Path
+tree, controller, seconds, log_path = sys.argv[1], sys.argv[2], float(sys.argv[3]), sys.argv[4]
+sys.path[:0] = [tree, tree + "/tests/bench"]
+from bench_lockstep import long_mission
+from hil.run.lockstep import run_lockstep
+result = run_lockstep(long_mission(controller, "paper"), Path(log_path), duration_s=seconds)
+print(json.dumps(result.run_seconds / result.wall_seconds))
+"""
+"""One lockstep run with a tree's own code: its speed-up (simulated s / wall s, full logging)."""
+
+
+def sail_tree(tree: str, controller: str, duration_s: float, log_path: Path) -> float:
+    done = subprocess.run([sys.executable, "-c", SAIL, tree, controller, str(duration_s),
+                           str(log_path)], capture_output=True, text=True, check=True)
+    return json.loads(done.stdout.splitlines()[-1])
+
+
+def compare_trees(old: str, new: str, duration_s: float, repeats: int) -> None:
+    """Interleaved runs of two trees, medians and the ratio new/old (see the module docstring)."""
+    loop_before_s = python_loop_s()
+    speedups = {(tree, c): [] for tree in (old, new) for c in ("lqg", "pdpi")}
+    with tempfile.TemporaryDirectory() as tmp:
+        for repeat in range(repeats):
+            for tree in ((old, new) if repeat % 2 == 0 else (new, old)):
+                for controller in ("lqg", "pdpi"):
+                    speedups[tree, controller].append(
+                        sail_tree(tree, controller, duration_s, Path(tmp, "run.mcap")))
+    print(f"{duration_s:.0f} s simulated with full logging, {repeats} interleaved repeats")
+    print("| tree | controller | speed-up median | best | all |")
+    print("|---|---|---:|---:|---|")
+    for (tree, controller), runs in speedups.items():
+        print(f"| {tree} | {controller} | {statistics.median(runs):.0f} | {max(runs):.0f} | "
+              f"{', '.join(f'{x:.0f}' for x in runs)} |")
+    for controller in ("lqg", "pdpi"):
+        ratios = [b / a for a, b in zip(speedups[old, controller], speedups[new, controller])]
+        print(f"\n{controller}: new/old per repeat, median {statistics.median(ratios):.2f} "
+              f"({', '.join(f'{x:.2f}' for x in ratios)})")
+    print(f"\nMachine speed (python_loop_s, lower is faster): {loop_before_s:.3f} s before, "
+          f"{python_loop_s():.3f} s after")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=30.0)
     parser.add_argument("--repeats", type=int, default=3,
                         help="lockstep runs per configuration (the filterpy one runs once); the "
                              "median and the best are shown, the order interleaved")
+    parser.add_argument("--trees", nargs=2, metavar=("OLD", "NEW"),
+                        help="compare two source trees instead, interleaved (module docstring)")
     args = parser.parse_args()
     duration_s = args.minutes * 60.0
+    if args.trees:
+        compare_trees(*args.trees, duration_s, args.repeats)
+        return
     loop_before_s = python_loop_s()
     configurations = (("lqg", "paper"), ("pdpi", "paper"), ("lqg", "filterpy"))
     speedups = {configuration: [] for configuration in configurations}
