@@ -31,6 +31,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     if args.controller:
         mission = mission.with_controller(args.controller)
+    firmware = check_autopilot(args, mission)
     log_path = (check_output_file(args.log, "--log") if args.log else
                 default_log_path(mission.name, check_output_dir(args.logs_dir, "--logs-dir")))
     for path in () if args.no_plots else plot_paths(log_path):
@@ -45,8 +46,11 @@ def cmd_sim(args: argparse.Namespace) -> int:
         wires = {"sentence_filter": injector.sentence_filter, "actuator_wire": injector.wire()}
     pace = args.pace if args.pace is not None else (1.0 if args.live is not None else None)
     try:
-        result = run_lockstep(mission, log_path, duration_s=args.duration, live=args.live, pace=pace,
-                              **wires)
+        if firmware:
+            result = run_with_firmware(mission, log_path, args.duration, wires)
+        else:
+            result = run_lockstep(mission, log_path, duration_s=args.duration, live=args.live,
+                                  pace=pace, **wires)
     except LiveError as exc:
         raise UsageError(f"--live: {exc}") from None
     run = load_run(result.log_path)
@@ -75,6 +79,42 @@ def cmd_sim(args: argparse.Namespace) -> int:
         if result.no_fix_reason:
             print(result.no_fix_reason)
     return EXIT_NO_FIX if result.no_fix_reason else 0
+
+
+def check_autopilot(args: argparse.Namespace, mission) -> bool:
+    """True to sail with the firmware in the loop (--autopilot ardupilot); UsageError (one line)
+    without ARDUPILOT_SITL, for a firmware controller without the firmware, or for options the
+    firmware's own pace excludes."""
+    from hil.config.mission import FIRMWARE_CONTROLLERS
+
+    if args.autopilot != "ardupilot":
+        if mission.controller in FIRMWARE_CONTROLLERS:
+            raise UsageError(f"controller {mission.controller!r} is the firmware's own navigation: "
+                             "it needs --autopilot ardupilot")
+        return False
+    from sim.sitl.firmware import FirmwareNotFound, firmware_path
+
+    try:
+        firmware_path()
+    except FirmwareNotFound as exc:
+        raise UsageError(f"--autopilot ardupilot: {exc}") from None
+    for option in ("live", "pace"):
+        if getattr(args, option) is not None:
+            raise UsageError(f"--{option} cannot be used with --autopilot ardupilot (the firmware "
+                             "sets the pace)")
+    return True
+
+
+def run_with_firmware(mission, log_path: Path, duration_s: float | None, wires: dict):
+    """The lockstep with the firmware in the loop (hil.run.sitl_lockstep, or hil.run.sitl_auto for
+    the firmware's own navigation); a firmware failure is one line."""
+    from hil.run.sitl_lockstep import run_sitl_lockstep
+    from hil.run.sitl_session import FirmwareError
+
+    try:
+        return run_sitl_lockstep(mission, log_path, duration_s=duration_s, **wires)
+    except FirmwareError as exc:
+        raise UsageError(f"--autopilot ardupilot: {exc}") from None
 
 
 def warn_route_problems(mission) -> None:
@@ -109,8 +149,12 @@ def register(commands: argparse._SubParsersAction) -> None:
     """Add ``sim`` and ``report`` to the `hil` command's subparsers."""
     sim = commands.add_parser("sim", help="sail a mission on the simulated boat in lockstep")
     sim.add_argument("mission", nargs="?", help="mission TOML (default: the bundled silm-3leg)")
-    sim.add_argument("--controller", choices=("lqg", "pdpi", "track-pilot"),
-                     help="override the mission's controller")
+    sim.add_argument("--controller", choices=("lqg", "pdpi", "track-pilot", "ardupilot-auto"),
+                     help="override the mission's controller (ardupilot-auto: the firmware's own "
+                          "navigation in AUTO, with --autopilot ardupilot)")
+    sim.add_argument("--autopilot", choices=("standin", "ardupilot"), default="standin",
+                     help="the autopilot board: the stand-in vehicle (default) or ArduPilot Rover "
+                          "SITL in the loop (the binary named by ARDUPILOT_SITL; docs/ardupilot.md)")
     sim.add_argument("--duration", type=positive_seconds, help="stop after S simulated seconds")
     sim.add_argument("--json", action="store_true", help="print one JSON summary object")
     sim.add_argument("--log", help="log path (default: logs/<mission>-<UTC time>.mcap)")

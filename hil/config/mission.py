@@ -32,7 +32,10 @@ from sim.sensors import DgpsConfig, GyroConfig
 
 T = TypeVar("T")
 
-CONTROLLERS = ("lqg", "pdpi", "track-pilot")
+CONTROLLERS = ("lqg", "pdpi", "track-pilot", "ardupilot-auto")
+"""ardupilot-auto: the firmware's own navigation in AUTO (only with the firmware in the loop,
+hil.run.sitl_lockstep; the step estimates and is logged but does not steer)."""
+FIRMWARE_CONTROLLERS = ("ardupilot-auto",)
 ESTIMATORS = ("paper", "filterpy")
 DEFAULT_MISSION = "silm-3leg"
 LEG_SPEED_RANGE = Range(0.0, 2.0, "a leg is sailed at a speed above 0; the model tops about 1.2 m/s",

@@ -160,8 +160,13 @@ class _SimulatedWorld:
         plant = self.plant
         while plant.t_s < t_s - 1e-9:
             plant.advance(min(self._plant_step_s, t_s - plant.t_s))
-            self.truth = plant.truth()
-            self._in_flight.extend(poll_sensors(self._sensors, self.truth, self._filter))
+            self.sample(plant.truth())
+
+    def sample(self, truth: Truth) -> None:
+        """The sensors polled at the plant's truth (a plant stepped by someone else: the firmware's
+        frames, hil.run.sitl_lockstep)."""
+        self.truth = truth
+        self._in_flight.extend(poll_sensors(self._sensors, truth, self._filter))
 
 
 def _open_log(stack: ExitStack, log_writer: LogWriter, log_path: Path,

@@ -30,6 +30,14 @@ project's LocalFrame's); without it SITL is told the plant's metres as they are.
 ``on_frame(record)`` (optional) is called after every new frame's step and before its reply is sent:
 whatever it does happens inside the same SITL frame (a gateway stepping in lockstep with the
 firmware hooks here).
+
+**Held at the start** (``held=True``): while the firmware boots, its EKF converges and it is armed
+(about 41 s of SITL time), the plant does not move and SITL is told it lies at rest where it starts
+(zero velocity, rates and accelerations, its initial heading): SITL's clock runs, the plant's does not,
+and ``on_frame`` is not called. ``release()`` then starts a fresh plant from ``make_plant`` (its
+initial state, speed included, as plain lockstep starts it) whose own clock starts at 0; SITL's
+timestamps go on from where the hold left them (``held_s`` later), so SITL's clock never steps back.
+The plant's time is the route's clock: ``timestamp_s − held_s``.
 """
 from __future__ import annotations
 
@@ -63,7 +71,8 @@ class LockstepPhysics:
 
     def __init__(self, make_plant: Callable[[], BlueLadyPlant], outputs: ServoOutputs,
                  on_frame: Callable[[FrameRecord], None] | None = None,
-                 position_for_sitl: Callable[[float, float], tuple[float, float]] | None = None) -> None:
+                 position_for_sitl: Callable[[float, float], tuple[float, float]] | None = None,
+                 held: bool = False) -> None:
         self._make_plant = make_plant
         self.position_for_sitl = position_for_sitl
         self.outputs = outputs
@@ -74,11 +83,30 @@ class LockstepPhysics:
         self._last_reply = b""
         self.latest: FrameRecord | None = None
         self.frames = self.resends = self.restarts = self.skipped_frames = 0
+        self.held = held
+        self._release_requested = False
+        self.held_s = 0.0
+        """SITL seconds the plant was held at rest before its release (module docstring)."""
 
     @property
     def timestamp_s(self) -> float:
-        """The time SITL is told (s since this plant started)."""
+        """The time SITL is told (s since SITL started: the hold, then the plant's own time)."""
+        return self.held_s + self.plant.t_s - self._start_t_s
+
+    @property
+    def plant_time_s(self) -> float:
+        """The plant's own time since its start (s): the route's clock once released."""
         return self.plant.t_s - self._start_t_s
+
+    def release(self) -> None:
+        """End the hold at the next frame (any thread: the stepping thread swaps the plant): a fresh
+        plant from ``make_plant`` sails from then on (module docstring); ``held`` turns False then."""
+        self._release_requested = True
+
+    def _released(self) -> None:
+        self.plant = self._make_plant()
+        self._start_t_s = self.plant.t_s
+        self.held = self._release_requested = False
 
     def classify(self, packet: ServoPacket) -> str:
         """NEW_FRAME, RESEND or RESTART for a packet, by its frame count against the last one."""
@@ -104,10 +132,18 @@ class LockstepPhysics:
         self.restarts += 1
         self.plant = self._make_plant()
         self._start_t_s = self.plant.t_s
+        self.held_s = 0.0
         self._last_count = None
 
     def _step(self, packet: ServoPacket) -> bytes:
-        """Command, advance by 1/frame_rate (s), record, reply."""
+        """Command, advance by 1/frame_rate (s), record, reply; held: only SITL's clock advances."""
+        if self.held and self._release_requested:
+            self._released()
+        if self.held:
+            self.held_s += 1.0 / packet.frame_rate_hz
+            self.frames += 1
+            self._last_reply = state_reply(self.rest_state())
+            return self._last_reply
         rudder_cmd_deg, propeller_cmd = self.outputs.commands(packet)
         self.plant.set_command(rudder_cmd_deg, propeller_cmd)
         self.plant.advance(1.0 / packet.frame_rate_hz)
@@ -133,3 +169,11 @@ class LockstepPhysics:
             north_m, east_m = self.position_for_sitl(north_m, east_m)
         return sitl_state(self.timestamp_s, north_m, east_m, s.psi_rad, s.u_m_s, s.v_m_s, s.r_rad_s,
                           derivative[3], derivative[4])
+
+    def rest_state(self) -> SitlState:
+        """The plant where it lies, at rest (the hold's reply): no velocity, rate or acceleration."""
+        s = self.plant.state
+        north_m, east_m = s.north_m, s.east_m
+        if self.position_for_sitl is not None:
+            north_m, east_m = self.position_for_sitl(north_m, east_m)
+        return sitl_state(self.timestamp_s, north_m, east_m, s.psi_rad, 0.0, 0.0, 0.0, 0.0, 0.0)
