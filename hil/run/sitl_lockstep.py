@@ -58,12 +58,24 @@ from hil.run.lockstep import (
     truth_record,
 )
 from hil.run.result import RunResult
-from hil.run.sitl_session import DEFAULT_RATE_HZ, DEFAULT_SPEEDUP, FirmwareError, FirmwareSession
+from hil.run.sitl_session import (
+    DEFAULT_RATE_HZ,
+    DEFAULT_SPEEDUP,
+    FEEDBACK_RATE_HZ,
+    FirmwareError,
+    FirmwareSession,
+)
 from hil.run.tick import run_tick
 from sim.sitl.physics import FrameRecord
 
 WALL_MARGIN_S = 600.0
 """The run's wall-clock bound beyond its duration (as if SITL ran no faster than real time)."""
+
+FEEDBACK_LATE_S = 1.5 / FEEDBACK_RATE_HZ
+"""SERVO_OUTPUT_RAW older than this (SITL s) at a tick: the frame waits for the link to read the next."""
+SYNC_WAIT_S = 0.25
+"""Longest wall-clock hold of a frame for the link's thread (to send a command, read feedback)."""
+SYNC_POLL_S = 0.0002
 
 ControlMap = Callable[[FrameRecord, Record], Record]
 """For a controller that is the firmware's own (ardupilot-auto): the tick's /control record made
@@ -112,7 +124,12 @@ class FrameTicks:
 
     def _feedback(self, t_tick: float) -> ActuatorState | None:
         """The link's newest feedback if new, on the route's clock within (last tick, t_tick]."""
-        state = self.session.link.latest_state()
+        link = self.session.link
+        health = link.health()
+        if health.feedback_age_s is not None and health.feedback_age_s > FEEDBACK_LATE_S:
+            sent = link.counts["feedback_in"]
+            _wait_briefly(lambda: link.counts["feedback_in"] > sent)
+        state = link.latest_state()
         if state is None or state is self._link_state:
             return None
         self._link_state = state
@@ -133,7 +150,7 @@ class FrameTicks:
         exec_s = time.perf_counter() - exec_start
         command = result.command if self.wire is None else self.wire.command(t_tick, result.command)
         if command is not None and self.steer:
-            self.session.link.send_command(command.rudder_cmd_deg, command.propeller_cmd)
+            self._send(command.rudder_cmd_deg, command.propeller_cmd)
         if self.control_map is not None:
             tick_records = [self.control_map(record, r) if r.topic == "/control" else r
                             for r in tick_records]
@@ -150,6 +167,24 @@ class FrameTicks:
             self.finished = result.finished
             self.done.set()
         self.tick += 1
+
+
+    def _send(self, rudder_cmd_deg: float, propeller_cmd: float) -> None:
+        """The command to the link, and the frame held until the link's thread has sent it."""
+        counts = self.session.link.counts
+        before = counts["commands_applied"] + counts["commands_not_applied"]
+        self.session.link.send_command(rudder_cmd_deg, propeller_cmd)
+        _wait_briefly(lambda: counts["commands_applied"] + counts["commands_not_applied"] > before)
+
+
+def _wait_briefly(condition: Callable[[], bool], bound_s: float = SYNC_WAIT_S) -> bool:
+    """Poll condition for at most bound_s of wall time (the frame, and so SITL, waits meanwhile)."""
+    deadline = time.perf_counter() + bound_s
+    while not condition():
+        if time.perf_counter() > deadline:
+            return False
+        time.sleep(SYNC_POLL_S)
+    return True
 
 
 def run_sitl_lockstep(mission: Mission, log_path: str | Path, duration_s: float | None = None,
