@@ -1,6 +1,7 @@
 """Cases as Dask tasks: a LocalCluster of worker processes, or any running Dask scheduler.
 
-One case is one lockstep run (hil.run.lockstep.run_lockstep) of the case's mission, read from its
+One case is one lockstep run (hil.run.lockstep.run_lockstep; with the ``autopilot`` "ardupilot",
+hil.run.sitl_lockstep's, the firmware on an instance of its own) of the case's mission, read from its
 TOML text by the same strict reader as `hil sim` reads a file, with the mission's own seed; then its
 summary (hil.report.run_report.summarize) from the log the run wrote. The simulation is
 deterministic in (mission, seed): the same case gives the same bits alone, in a batch, on one worker
@@ -25,6 +26,7 @@ import tomllib
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +51,7 @@ class CaseTask:
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     log_writer: str = "inline"  # "inline" (McapLog in the worker) or "process" (LogProcess)
     faults: Any = None          # hil.config.faults.FaultPlan injected on the case's wires, or None
+    autopilot: str = "standin"  # "ardupilot": the firmware in the loop (hil.run.sitl_lockstep)
 
 
 def one_line(exc: BaseException) -> str:
@@ -95,9 +98,12 @@ def _run_case(task: CaseTask, start: float, cpu_start: float) -> dict[str, Any]:
 
         injector = FaultInjector(task.faults, mission.frame)
         wires = {"sentence_filter": injector.sentence_filter, "actuator_wire": injector.wire()}
+    sail = run_lockstep
+    if task.autopilot == "ardupilot":  # one firmware per case, on an instance of its own
+        sail = partial(firmware_lockstep(mission), private_network=False)
     with _log_file(task.log_path) as log_path:
-        result = run_lockstep(mission, log_path, duration_s=task.duration_s,
-                              metadata=task.metadata, log_writer=writer, **wires)
+        result = sail(mission, log_path, duration_s=task.duration_s,
+                      metadata=task.metadata, log_writer=writer, **wires)
         ran = time.perf_counter()
         summary = case_summary(load_run(log_path))
     done = time.perf_counter()
@@ -110,6 +116,19 @@ def _run_case(task: CaseTask, start: float, cpu_start: float) -> dict[str, Any]:
                        "setup_s": ran - start - result.wall_seconds,
                        "cpu_s": time.process_time() - cpu_start},  # this process's CPU only
             "log": task.log_path, "error": None}
+
+
+def firmware_lockstep(mission: Any) -> Callable[..., Any]:
+    """The lockstep with the firmware in the loop for the mission's controller: its own navigation
+    (hil.run.sitl_auto) or the gateway steering in MANUAL (hil.run.sitl_lockstep)."""
+    from hil.config.mission import FIRMWARE_CONTROLLERS
+    from hil.run.sitl_lockstep import run_sitl_lockstep
+
+    if mission.controller in FIRMWARE_CONTROLLERS:
+        from hil.run.sitl_auto import run_sitl_auto
+
+        return run_sitl_auto
+    return run_sitl_lockstep
 
 
 @contextmanager

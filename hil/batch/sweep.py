@@ -18,6 +18,11 @@ with its axes' values put in, read by the same strict reader as a mission file
 runs, with one line naming the sweep file, the axis and the reason. The case's mission is also kept
 as TOML text (``Case.mission_text``): `hil sim` on that text sails the same case.
 
+The ``autopilot`` axis is not a mission field either: "standin" (plain lockstep) or "ardupilot"
+(ArduPilot Rover SITL in the loop, one firmware per case, hil.run.sitl_lockstep); a case whose
+controller is the firmware's own ("ardupilot-auto") sails on the firmware without it
+(``case_autopilot``).
+
 The ``faults`` axis is not a mission field: its values are fault files (hil/config/faults.py; a
 path relative to the sweep file, or "" for none), injected on the case's wires as `hil sim --faults`
 does. Each file is read and checked with the sweep; the plan travels with the case (``Case.faults``),
@@ -50,6 +55,8 @@ ALIASES = {
 }
 """Short axis names for the usual questions, and the mission field each one sets."""
 
+AUTOPILOT = "autopilot"  # the autopilot board of a case (not a mission field): see case_autopilot
+AUTOPILOTS = ("standin", "ardupilot")
 SET_SPEED = "set_speed_m_s"  # every leg's u_z: route.leg_speeds_m_s = [v] * legs
 SEED_PATH = "sim.seed"
 FAULTS = "faults"  # a fault file per case (not a mission field)
@@ -63,6 +70,7 @@ class Case:
     mission_text: str
     seed: int
     faults: FaultPlan | None = None   # the case's fault file, read (None: no faults)
+    autopilot: str = "standin"        # "ardupilot": the firmware in the loop (hil.run.sitl_lockstep)
 
     @property
     def name(self) -> str:
@@ -88,8 +96,8 @@ def field_path(axis: str) -> str:
 def set_field(data: dict[str, Any], axis: str, value: Any) -> None:
     """Put value at the axis' dotted path in a mission's TOML table (in place), making the tables
     on the way. ValueError (the reason) when the path runs through something that is not a table."""
-    if axis == FAULTS:
-        return  # not a mission field: see fault_plan
+    if axis in (FAULTS, AUTOPILOT):
+        return  # not a mission field: see fault_plan, case_autopilot
     if axis == SET_SPEED:
         legs = len(data.get("route", {}).get("leg_speeds_m_s", []))
         data.setdefault("route", {})["leg_speeds_m_s"] = [value] * max(legs, 1)
@@ -155,8 +163,9 @@ def load_sweep(path: str | Path) -> Sweep:
     for index, (where, case_axes) in enumerate(product + explicit):
         mission = _check(base, base_text, mission_path, case_axes, path, where)
         faults = fault_plan(case_axes.get(FAULTS, ""), path, f"{where}.{FAULTS}", plans)
+        autopilot = case_autopilot(case_axes, mission, path, where)
         cases.append(Case(index, case_axes, mission_toml(base, case_axes, path, index),
-                          mission.sim.seed, faults))
+                          mission.sim.seed, faults, autopilot))
     return Sweep(path, text, mission_path, duration_s, axis_names, group_by, tuple(cases))
 
 
@@ -168,6 +177,32 @@ def mission_toml(base: dict[str, Any], axes: dict[str, Any], sweep_path: Path, i
         header += (f"# sail it with its faults: hil sim THIS.toml --faults "
                    f"{sweep_path.parent / axes[FAULTS]}\n")
     return header + tomli_w.dumps(case_mission(base, axes))
+
+
+def case_autopilot(axes: dict[str, Any], mission: Mission, sweep_path: Path, where: str) -> str:
+    """The case's autopilot board: its ``autopilot`` axis ("standin", the stand-in vehicle of plain
+    lockstep, or "ardupilot", ArduPilot Rover SITL in the loop: one firmware per case on an
+    instance of its own), else "ardupilot" for a controller that is the firmware's own navigation
+    and "standin" for the others. ConfigError for another value, a firmware controller on the
+    stand-in, or "ardupilot" without ``ARDUPILOT_SITL`` (checked before anything sails)."""
+    from hil.config.mission import FIRMWARE_CONTROLLERS
+    from sim.sitl.firmware import FirmwareNotFound, firmware_path
+
+    firmware_controller = mission.controller in FIRMWARE_CONTROLLERS
+    value = axes.get(AUTOPILOT, "ardupilot" if firmware_controller else "standin")
+    if value not in AUTOPILOTS:
+        raise ConfigError(sweep_path, f"{where}.{AUTOPILOT}",
+                          f"must be one of {', '.join(AUTOPILOTS)}, got {value!r}")
+    if firmware_controller and value != "ardupilot":
+        raise ConfigError(sweep_path, f"{where}.{AUTOPILOT}",
+                          f"controller {mission.controller!r} is the firmware's own navigation: it "
+                          "needs autopilot \"ardupilot\"")
+    if value == "ardupilot":
+        try:
+            firmware_path()
+        except FirmwareNotFound as exc:
+            raise ConfigError(sweep_path, f"{where}.{AUTOPILOT}", str(exc)) from None
+    return value
 
 
 def fault_plan(value: Any, sweep_path: Path, where: str,

@@ -51,7 +51,7 @@ def case_tasks(sweep: Sweep, logs_dir: Path | None, log_writer: str = "inline") 
             mission_path, log_path = Path(f"{sweep.path}#{case.name}"), None
         tasks.append(CaseTask(case.index, case.axes, case.seed, case.mission_text,
                               str(mission_path), sweep.duration_s, log_path,
-                              case_metadata(sweep, case), log_writer, case.faults))
+                              case_metadata(sweep, case), log_writer, case.faults, case.autopilot))
     return tasks
 
 

@@ -108,11 +108,16 @@ def check_autopilot(args: argparse.Namespace, mission) -> bool:
 def run_with_firmware(mission, log_path: Path, duration_s: float | None, wires: dict):
     """The lockstep with the firmware in the loop (hil.run.sitl_lockstep, or hil.run.sitl_auto for
     the firmware's own navigation); a firmware failure is one line."""
+    from hil.config.mission import FIRMWARE_CONTROLLERS
     from hil.run.sitl_lockstep import run_sitl_lockstep
     from hil.run.sitl_session import FirmwareError
 
+    sail = run_sitl_lockstep
+    if mission.controller in FIRMWARE_CONTROLLERS:
+        from hil.run.sitl_auto import run_sitl_auto
+        sail = run_sitl_auto
     try:
-        return run_sitl_lockstep(mission, log_path, duration_s=duration_s, **wires)
+        return sail(mission, log_path, duration_s=duration_s, **wires)
     except FirmwareError as exc:
         raise UsageError(f"--autopilot ardupilot: {exc}") from None
 

@@ -37,7 +37,7 @@ from collections import deque
 from collections.abc import Callable
 from contextlib import ExitStack
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from hil.base.samples import ActuatorState
 from hil.config.mission import Mission
@@ -193,24 +193,28 @@ def run_sitl_lockstep(mission: Mission, log_path: str | Path, duration_s: float 
                       metadata: dict[str, dict[str, str]] | None = None,
                       log_writer: LogWriter = LogProcess, actuator_wire: ActuatorWire | None = None,
                       speedup: float = DEFAULT_SPEEDUP, rate_hz: int | None = DEFAULT_RATE_HZ,
-                      private_network: bool = True) -> RunResult:
+                      private_network: bool = True, navigation: Navigation | None = None) -> RunResult:
     """Sail the mission with the firmware in the loop (module docstring) until it finishes or
     duration_s (default: the mission's max_duration_s) of the route's clock; arguments as
-    hil.run.lockstep.run_lockstep's. FirmwareNotFound without ``ARDUPILOT_SITL``; FirmwareError
-    (one line) if the firmware fails."""
+    hil.run.lockstep.run_lockstep's; ``navigation``: the firmware steers by its own (the gateway's
+    step estimates and guides, its command is not sent). FirmwareNotFound without
+    ``ARDUPILOT_SITL``; FirmwareError (one line) if the firmware fails."""
     duration_s = mission.max_duration_s if duration_s is None else duration_s
     epoch_ns = round(mission.sim.start_utc.timestamp() * 1e9)
     meta = run_metadata(mission, "sim-ardupilot", epoch_ns, metadata)
     meta["run"]["seed"] = str(mission.sim.seed)
-    meta["sitl"] = {"speedup": repr(speedup), "sim_rate_hz": repr(rate_hz), "mode": "MANUAL"}
+    meta["sitl"] = {"speedup": repr(speedup), "sim_rate_hz": repr(rate_hz),
+                    "mode": "MANUAL" if navigation is None else "AUTO"}
     wall_start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="hil-sitl-") as scratch, ExitStack() as stack:
         log = _open_log(stack, log_writer, Path(log_path), meta, epoch_ns, None)
         ticks = FrameTicks(mission, _SimulatedWorld(mission, sentence_filter), log, duration_s,
-                           actuator_wire=actuator_wire, progress=progress)
-        sail_with_firmware(ticks, FirmwareSession(mission, Path(scratch), on_frame=ticks,
-                                                  on_event=ticks.event, speedup=speedup,
-                                                  rate_hz=rate_hz, private_network=private_network))
+                           actuator_wire=actuator_wire, progress=progress, steer=navigation is None,
+                           control_map=None if navigation is None else navigation.control)
+        session = FirmwareSession(mission, Path(scratch), on_frame=ticks, on_event=ticks.event,
+                                  speedup=speedup, rate_hz=rate_hz, private_network=private_network,
+                                  manual=navigation is None)
+        sail_with_firmware(ticks, session, navigation)
         final_records, no_fix_reason = ticks.intake.finish(ticks.t_tick, ticks.gateway.plausibility)
         log.write_records(final_records)
     gateway = ticks.gateway
@@ -223,17 +227,32 @@ def run_sitl_lockstep(mission: Mission, log_path: str | Path, duration_s: float 
                      plausibility=gateway.plausibility.counts(), no_fix_reason=no_fix_reason)
 
 
+class Navigation(Protocol):
+    """The firmware's own navigation (hil.run.sitl_auto): what is done before the plant is released
+    (the route uploaded, armed) and after (AUTO engaged), and the tick's /control from the frame."""
+
+    def before_release(self, session: FirmwareSession) -> None: ...
+
+    def after_release(self, session: FirmwareSession) -> None: ...
+
+    def control(self, record: FrameRecord, control: Record) -> Record: ...
+
+
 def sail_with_firmware(ticks: FrameTicks, session: FirmwareSession,
-                       before_release: Callable[[FirmwareSession], None] | None = None) -> None:
+                       navigation: Navigation | None = None) -> None:
     """Start the session, wait for the firmware's start, sail until ``ticks.done``, close the
     session (the link's stop, ardurover, the physics) and log the events of its end at the last
-    tick's time. ``before_release``: what to do once the firmware is ready, before the plant sails
-    (a mission upload). Raises a tick's error or FirmwareError."""
+    tick's time. Raises a tick's error or FirmwareError."""
     ticks.session = session
     try:
         with session:
             try:
-                session.wait_ready() if before_release is None else _ready_with(session, before_release)
+                if navigation is not None:
+                    session.wait_for(session.ready, "the firmware's EKF")
+                    navigation.before_release(session)
+                session.wait_ready()
+                if navigation is not None:
+                    navigation.after_release(session)
                 session.wait_for(ticks.done.is_set, "end of the route",
                                  ticks.duration_s + WALL_MARGIN_S)
             finally:
@@ -245,9 +264,3 @@ def sail_with_firmware(ticks: FrameTicks, session: FirmwareSession,
     if ticks.error is not None:
         raise FirmwareError(f"the gateway's tick failed in the firmware's frame: {ticks.error!r}") \
             from ticks.error
-
-
-def _ready_with(session: FirmwareSession, before_release: Callable[[FirmwareSession], None]) -> None:
-    session.wait_for(session.ready, "EKF and arming from the firmware")
-    before_release(session)
-    session.wait_ready()

@@ -93,7 +93,10 @@ class FirmwareSession:
         self.link = MavlinkActuatorLink(
             f"tcp:127.0.0.1:{self.sitl.mavlink_port}", self.outputs.calibration, self._message,
             self._on_event, clock=self.sitl_time_s, vehicle="ardupilot-rover",
-            feedback_rate_hz=FEEDBACK_RATE_HZ, request_mode=manual, request_arm=True)
+            feedback_rate_hz=FEEDBACK_RATE_HZ, request_mode=manual, request_arm=manual)
+        # the firmware's own navigation: the link listens (feedback, heartbeats) and never commands,
+        # so neither AUTO nor the arming it does not ask for is an alarm
+        self.link.expect_control = manual
 
     # -- clocks ------------------------------------------------------------------------------------
     def sitl_time_s(self) -> float:
@@ -103,6 +106,10 @@ class FirmwareSession:
     def route_time_s(self, sitl_s: float) -> float:
         """A time on SITL's clock as the route's (s since the plant's release)."""
         return sitl_s - self.physics.held_s
+
+    def event(self, level: str, name: str, message: str) -> None:
+        """An event of the session (for the run's log, through ``on_event``)."""
+        self._on_event(level, name, message)
 
     # -- start and stop ----------------------------------------------------------------------------
     def start(self) -> FirmwareSession:
@@ -160,10 +167,12 @@ class FirmwareSession:
             time.sleep(0.02)
 
     def ready(self) -> bool:
-        """EKF using our position, armed, and in MANUAL when the gateway steers."""
+        """EKF using our position; when the gateway steers, armed in MANUAL too (the firmware's own
+        navigation arms with its mission, hil.run.sitl_auto)."""
+        if self.ekf_ready_s is None:
+            return False
         health = self.link.health()
-        in_mode = health.mode == "MANUAL" if self.manual else True
-        return self.ekf_ready_s is not None and bool(health.armed) and in_mode
+        return not self.manual or (bool(health.armed) and health.mode == "MANUAL")
 
     def wait_ready(self) -> None:
         """Wait for the firmware's start, then release the plant (module docstring)."""
@@ -172,5 +181,6 @@ class FirmwareSession:
         self.wait_for(lambda: not self.physics.held, "the plant's release")
         self.released_at_s = self.physics.held_s
         self._on_event("info", "sitl.released",
-                       f"firmware ready (EKF at {self.ekf_ready_s:.1f} s, armed); the plant sails from "
-                       f"{self.released_at_s:.1f} s of SITL time (the route's t = 0)")
+                       f"firmware ready (SITL instance {self.instance}, EKF at {self.ekf_ready_s:.1f} s,"
+                       f" armed); the plant sails from {self.released_at_s:.1f} s of SITL time (the "
+                       "route's t = 0)")
