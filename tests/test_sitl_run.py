@@ -202,3 +202,61 @@ def test_no_ardurover_outlives_a_normal_end(tmp_path):
     assert process.returncode == 0, err[-2000:]
     assert children and not any(alive(pid) for pid in children)
     assert json.loads(out)["sim_seconds"] == pytest.approx(5.0)
+
+
+# --- hil run --sim --autopilot ardupilot: real time ----------------------------------------------
+
+def test_real_time_with_the_firmware_needs_sim_and_the_variable(tmp_path):
+    done = hil("run", "--sim", "--autopilot", "ardupilot", "--logs-dir", str(tmp_path),
+               env=without_firmware())
+    assert done.returncode == 2 and done.stderr.count("\n") == 1
+    assert ENVIRONMENT_VARIABLE in done.stderr and "Traceback" not in done.stderr
+    devices = tmp_path / "devices.toml"
+    devices.write_text("")
+    done = hil("run", "silm-3leg", "--devices", str(devices), "--autopilot", "ardupilot",
+               env=without_firmware())
+    assert done.returncode == 2 and "needs --sim" in done.stderr and done.stderr.count("\n") == 1
+
+
+def grandchildren_ardurover(parent_pid: int) -> list[int]:
+    """ardurover processes started by a child of parent_pid (hil run's stand-in subprocess)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except OSError:
+                continue
+            if ppid == parent_pid:
+                found += ardurover_children(int(entry.name))
+    return found
+
+
+@needs_firmware
+def test_hil_run_sim_with_the_firmware_sails_in_real_time_and_leaves_no_ardurover(tmp_path):
+    process = subprocess.Popen([*HIL, "run", "--sim", "--autopilot", "ardupilot", "--duration", "20",
+                                "--json", "--no-plots", "--no-status", "--log", str(tmp_path / "rt.mcap")],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    firmware: list[int] = []
+    wait_until(lambda: firmware.extend(grandchildren_ardurover(process.pid)) or firmware
+               or process.poll() is not None, "the stand-ins' ardurover", timeout_s=120.0)
+    out, err = process.communicate(timeout=900)
+    assert process.returncode == 0, err[-2000:]
+    summary = json.loads(out)
+    assert summary["stopped_by"] == "duration" and summary["loop"]["ticks"] >= 150
+    assert summary["standins"]["sitl_instance"] >= 1 and summary["standins"]["frames"] > 1000
+    assert summary["indices_truth"] is not None and summary["alarms"] == []
+    assert firmware and not any(alive(pid) for pid in firmware)
+
+
+@needs_firmware
+def test_a_killed_real_time_gateway_leaves_no_ardurover(tmp_path):
+    process = subprocess.Popen([*HIL, "run", "--sim", "--autopilot", "ardupilot", "--json",
+                                "--no-plots", "--no-status", "--log", str(tmp_path / "rt.mcap")],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    firmware: list[int] = []
+    wait_until(lambda: firmware.extend(grandchildren_ardurover(process.pid)) or firmware,
+               "the stand-ins' ardurover", timeout_s=120.0)
+    process.kill()
+    process.communicate(timeout=60)
+    wait_until(lambda: not any(alive(pid) for pid in firmware), "ardurover gone", timeout_s=120.0)

@@ -46,6 +46,8 @@ if TYPE_CHECKING:
 
 STANDIN_READY_TIMEOUT_S = 30.0
 """Longest wait for the stand-in subprocess to open its endpoints (interpreter start included)."""
+FIRMWARE_READY_TIMEOUT_S = 300.0
+"""With --autopilot ardupilot: the firmware's start (its EKF takes about 41 s of real time)."""
 STANDIN_STOP_TIMEOUT_S = 10.0
 STANDIN_BAUD = 38400
 EXIT_SIGNAL_BASE = 128
@@ -76,6 +78,9 @@ def register(commands: argparse._SubParsersAction) -> None:
                      help="with --sim: check the stand-ins first too (their boat drifts meanwhile)")
     run.add_argument("--faults", metavar="FILE",
                      help="with --sim: the stand-ins inject the faults of this TOML file")
+    run.add_argument("--autopilot", choices=("standin", "ardupilot"), default="standin",
+                     help="with --sim: the actuator board, the stand-in vehicle (default) or ArduPilot "
+                          "Rover SITL on the stand-ins' plant (ARDUPILOT_SITL; docs/ardupilot.md)")
     run.add_argument("--live", nargs="?", const=live_address(LIVE_DEFAULT), type=live_address,
                      metavar="[HOST:]PORT",
                      help="serve the log's channels live over the Foxglove WebSocket protocol "
@@ -91,6 +96,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     devices.add_argument("--duration", type=positive_seconds, help="stop after S seconds")
     devices.add_argument("--json", action="store_true", help="print JSON lines (ready, summary)")
     devices.add_argument("--faults", metavar="FILE", help="inject the faults of this TOML file")
+    devices.add_argument("--autopilot", choices=("standin", "ardupilot"), default="standin",
+                         help="ardupilot: ArduPilot Rover SITL steps the plant and is the board "
+                              "(the DGPS and gyro stand-ins read its plant)")
     devices.add_argument("--until-stdin-closes", action="store_true",
                          help="also stop when standard input closes (a parent process ended)")
     devices.set_defaults(func=cmd_devices, parser=devices)
@@ -118,6 +126,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.faults and not args.sim:
         args.parser.error("--faults needs --sim (faults are injected by the stand-in devices)")
     mission = load_mission(args.mission)
+    check_run_autopilot(args, mission)
     if args.faults:
         from hil.config.faults import load_faults
         load_faults(args.faults)  # a bad file: one line and status 2 here, not in the stand-in
@@ -132,7 +141,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             truth_log = log_path.with_name(log_path.stem + "-truth.mcap")
             print("hil: starting the stand-in devices ...", file=sys.stderr, flush=True)
             try:
-                standins = StandinProcess(mission, truth_log, args.duration, args.faults)
+                standins = StandinProcess(mission, truth_log, args.duration, args.faults,
+                                          args.autopilot)
             except RuntimeError as exc:
                 print(f"hil: error: {exc}", file=sys.stderr)
                 return 1
@@ -147,6 +157,27 @@ def cmd_run(args: argparse.Namespace) -> int:
     finally:
         standin_summary = standins.close() if standins is not None else None
     return finish_run(args, result, truth_log, live_port, standin_summary, wall_start)
+
+
+def check_run_autopilot(args: argparse.Namespace, mission: Any) -> None:
+    """--autopilot ardupilot needs --sim and ARDUPILOT_SITL; the firmware's own navigation runs in
+    lockstep only (`hil sim --autopilot ardupilot`). UsageError, one line, otherwise."""
+    from hil.cli.common import UsageError
+    from hil.config.mission import FIRMWARE_CONTROLLERS
+
+    if mission.controller in FIRMWARE_CONTROLLERS:
+        raise UsageError(f"controller {mission.controller!r} is the firmware's own navigation: sail it "
+                         "with `hil sim --autopilot ardupilot`")
+    if args.autopilot != "ardupilot":
+        return
+    if not args.sim:
+        args.parser.error("--autopilot ardupilot needs --sim (the firmware on the stand-ins' plant)")
+    from sim.sitl.firmware import FirmwareNotFound, firmware_path
+
+    try:
+        firmware_path()
+    except FirmwareNotFound as exc:
+        raise UsageError(f"--autopilot ardupilot: {exc}") from None
 
 
 def preflight_before_run(mission: Any, devices: Any, log_path: Path,
@@ -308,7 +339,7 @@ class StandinProcess:
     """
 
     def __init__(self, mission: Any, truth_log: Path, duration_s: float | None,
-                 faults: str | None = None) -> None:
+                 faults: str | None = None, autopilot: str = "standin") -> None:
         from hil.config.devices import devices_toml
 
         self.workdir = Path(tempfile.mkdtemp(prefix="hil-sim-"))
@@ -326,16 +357,21 @@ class StandinProcess:
             command += ["--faults", str(Path(faults).resolve())]
         if duration_s is not None:  # a safety net only: close() ends it first
             command += ["--duration", repr(duration_s + 60.0)]
+        if autopilot == "ardupilot":  # the firmware boots and its EKF converges in real time first
+            command += ["--autopilot", "ardupilot"]
         self._process = subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                          text=True, start_new_session=True)
         try:
-            ready = self._read_line(STANDIN_READY_TIMEOUT_S)
+            ready = self._read_line(STANDIN_READY_TIMEOUT_S if autopilot == "standin"
+                                    else FIRMWARE_READY_TIMEOUT_S)
             if not ready.get("ready"):
                 raise RuntimeError(f"stand-in devices did not start: {ready}")
         except BaseException:
             self.close()
             raise
         self.served: dict[str, Any] = ready["served"]
+        if autopilot == "ardupilot":  # the firmware's port is known only now
+            self.devices_path.write_text(ready["gateway_devices_toml"])
 
     def _read_line(self, timeout_s: float) -> dict[str, Any]:
         deadline = time.monotonic() + timeout_s
@@ -385,13 +421,16 @@ def cmd_devices(args: argparse.Namespace) -> int:
     from hil.run.standins import StandinDevices, default_plan, plan_from_devices
 
     mission = load_mission(args.mission)
-    plan = (plan_from_devices(load_devices(args.devices), args.only) if args.devices
-            else default_plan(args.only))
+    only = args.only if args.autopilot == "standin" else tuple(n for n in args.only if n != "actuators")
+    plan = (plan_from_devices(load_devices(args.devices), only) if args.devices
+            else default_plan(only))
     faults = None
     if args.faults:
         from hil.config.faults import load_faults
         from hil.run.faults import FaultInjector
         faults = FaultInjector(load_faults(args.faults), mission.frame)
+    if args.autopilot == "ardupilot":
+        return firmware_devices(args, mission, plan, faults)
     standins = StandinDevices(mission, plan, truth_log=args.truth_log, faults=faults)
     try:
         served = standins.start()
@@ -408,6 +447,41 @@ def cmd_devices(args: argparse.Namespace) -> int:
     finally:
         summary = standins.close()
     print(json.dumps({"summary": summary}) if args.json else format_standin_summary(summary),
+          flush=True)
+    return 0
+
+
+def firmware_devices(args: argparse.Namespace, mission: Any, plan: Any, faults: Any) -> int:
+    """``hil devices --autopilot ardupilot``: the DGPS and gyro stand-ins on the plant ArduPilot SITL
+    steps in real time (hil.run.sitl_standins); ready once the firmware is armed in MANUAL."""
+    from hil.cli.common import UsageError
+    from hil.run.signals import stop_on_signals
+    from hil.run.sitl_session import FirmwareError
+    from hil.run.sitl_standins import FirmwareStandins
+    from sim.sitl.firmware import FirmwareNotFound
+
+    workdir = Path(tempfile.mkdtemp(prefix="hil-devices-sitl-"))
+    try:
+        standins = FirmwareStandins(mission, plan, workdir, truth_log=args.truth_log, faults=faults)
+    except FirmwareNotFound as exc:
+        raise UsageError(f"--autopilot ardupilot: {exc}") from None
+    try:
+        served = standins.start()
+        gateway_toml = standins.gateway_devices_toml()
+        print(json.dumps({"ready": True, "served": served, "gateway_devices_toml": gateway_toml})
+              if args.json else format_served(served, gateway_toml), flush=True)
+        if args.until_stdin_closes:
+            threading.Thread(target=_stop_at_eof, args=(standins,), daemon=True).start()
+        with stop_on_signals(lambda _name: standins.stop()):
+            standins.run(args.duration)
+    except FirmwareError as exc:
+        print(f"hil: error: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        summary = standins.close()
+        shutil.rmtree(workdir, ignore_errors=True)
+    print(json.dumps({"summary": summary}) if args.json else
+          f"sailed {summary['plant_seconds']:.1f} s on ArduPilot SITL instance {summary['sitl_instance']}",
           flush=True)
     return 0
 

@@ -67,7 +67,7 @@ class FirmwareSession:
                  on_event: Callable[[str, str, str], None] | None = None,
                  speedup: float = DEFAULT_SPEEDUP, rate_hz: int | None = DEFAULT_RATE_HZ,
                  private_network: bool = True, parameter_files: tuple[Path, ...] = (BLUE_LADY_PARM,),
-                 manual: bool = True) -> None:
+                 manual: bool = True, system_id: int = 255) -> None:
         self.mission = mission
         self.scratch_dir = Path(scratch_dir)
         self._on_message = on_message
@@ -93,7 +93,8 @@ class FirmwareSession:
         self.link = MavlinkActuatorLink(
             f"tcp:127.0.0.1:{self.sitl.mavlink_port}", self.outputs.calibration, self._message,
             self._on_event, clock=self.sitl_time_s, vehicle="ardupilot-rover",
-            feedback_rate_hz=FEEDBACK_RATE_HZ, request_mode=manual, request_arm=manual)
+            feedback_rate_hz=FEEDBACK_RATE_HZ, request_mode=manual, request_arm=manual,
+            system_id=system_id)
         # the firmware's own navigation: the link listens (feedback, heartbeats) and never commands,
         # so neither AUTO nor the arming it does not ask for is an alarm
         self.link.expect_control = manual
