@@ -465,14 +465,14 @@ def firmware_devices(args: argparse.Namespace, mission: Any, plan: Any, faults: 
         standins = FirmwareStandins(mission, plan, workdir, truth_log=args.truth_log, faults=faults)
     except FirmwareNotFound as exc:
         raise UsageError(f"--autopilot ardupilot: {exc}") from None
+    if args.until_stdin_closes:  # from the start: the firmware's start takes its 42 s
+        threading.Thread(target=_stop_at_eof, args=(standins,), daemon=True).start()
     try:
-        served = standins.start()
-        gateway_toml = standins.gateway_devices_toml()
-        print(json.dumps({"ready": True, "served": served, "gateway_devices_toml": gateway_toml})
-              if args.json else format_served(served, gateway_toml), flush=True)
-        if args.until_stdin_closes:
-            threading.Thread(target=_stop_at_eof, args=(standins,), daemon=True).start()
         with stop_on_signals(lambda _name: standins.stop()):
+            served = standins.start()
+            gateway_toml = standins.gateway_devices_toml()
+            print(json.dumps({"ready": True, "served": served, "gateway_devices_toml": gateway_toml})
+                  if args.json else format_served(served, gateway_toml), flush=True)
             standins.run(args.duration)
     except FirmwareError as exc:
         print(f"hil: error: {exc}", file=sys.stderr)

@@ -45,7 +45,7 @@ from hil.run.boat import epoch_ns_at
 from hil.run.faults import FaultInjector
 from hil.run.lockstep import truth_record
 from hil.run.realtime import AsyncLogWriter
-from hil.run.sitl_session import FirmwareSession
+from hil.run.sitl_session import FirmwareError, FirmwareSession
 from hil.run.standins import StandinPlan, build_sensors, check_budgets
 from sim.sitl.physics import FrameRecord
 
@@ -82,7 +82,10 @@ class FirmwareStandins:
         for stream in self.plan.nmea:
             self._streams[stream.name] = LineWriter.new_pty(stream.link)
         self.session.start()
-        self.session.wait_for(self.session.ready, "EKF, arming and MANUAL from the firmware")
+        self.session.wait_for(lambda: self.session.ready() or self._stop.is_set(),
+                              "EKF, arming and MANUAL from the firmware")
+        if self._stop.is_set():
+            raise FirmwareError("stopped before the firmware was ready")
         self._t0 = time.monotonic()
         epoch_ns = epoch_ns_at(self._t0)
         self._sensors = build_sensors(self.mission, datetime.fromtimestamp(epoch_ns / 1e9, tz=UTC))
