@@ -24,7 +24,9 @@ firmware boots, its EKF converges (about 41 s of SITL time) and it is armed in M
 is released with the mission's initial state and the route's clock starts at 0.
 
 The log has plain lockstep's topics: the step's records (``/actuators/state`` is the firmware's servo
-output feedback read through the SERVOn calibration: what the plant was commanded), ``/sim/truth``,
+output feedback read through the SERVOn calibration: what the plant was commanded; when the firmware
+steers by its own navigation it is logged beside the step, not handed to it, whose rudder command
+it does not follow), ``/sim/truth``,
 ``/sim/truth/pose``, ``/loop`` each tick, and on ``/events`` the link's and the session's events
 (``mavlink.*``, ``sitl.*``) at the tick after they happened (at t = 0 for those of the start).
 """
@@ -141,8 +143,12 @@ class FrameTicks:
         """One tick as lockstep's (hil.run.lockstep._ticks), its command to the firmware."""
         arrivals: list[Any] = self.world.arrivals(t_tick)
         feedback = self._feedback(t_tick)
-        if feedback is not None:
+        feedback_record = None
+        if feedback is not None and self.steer:
             arrivals.append(feedback)
+        elif feedback is not None:  # the firmware steers: its outputs are logged, not the step's
+            feedback_record = Record("/actuators/state", feedback.t_s, {
+                "rudder_deg": feedback.rudder_deg, "propeller": feedback.propeller})
         observe_link_alarms(self.gateway.observe, self.session.link.active_alarms())
         records = [event(t_tick, *self._events.popleft()) for _ in range(len(self._events))]
         exec_start = time.perf_counter()
@@ -155,6 +161,8 @@ class FrameTicks:
             tick_records = [self.control_map(record, r) if r.topic == "/control" else r
                             for r in tick_records]
         truth = record.truth
+        if feedback_record is not None:
+            records.append(feedback_record)
         records += tick_records
         records += [truth_record(truth, t_tick), truth_pose_record(truth, t_tick),
                     Record("/loop", t_tick, {"tick": self.tick, "latency_s": 0.0, "exec_s": exec_s,
