@@ -260,3 +260,17 @@ def test_a_killed_real_time_gateway_leaves_no_ardurover(tmp_path):
     process.kill()
     process.communicate(timeout=60)
     wait_until(lambda: not any(alive(pid) for pid in firmware), "ardurover gone", timeout_s=120.0)
+
+
+@needs_firmware
+def test_a_fault_file_acts_through_the_firmware_as_in_plain_lockstep(tmp_path):
+    faults = tmp_path / "gyro.toml"
+    faults.write_text('[[fault]]\nkind = "gyro_dropout"\nstart_s = 20.0\nduration_s = 5.0\n')
+    names = {}
+    for which, extra in (("firmware", ["--autopilot", "ardupilot"]), ("standin", [])):
+        done = hil("sim", *extra, "--duration", "40", "--faults", str(faults), "--json", "--no-plots",
+                   "--log", str(tmp_path / f"{which}.mcap"))
+        assert done.returncode == 0, done.stderr[-2000:]
+        names[which] = [alarm["name"] for alarm in json.loads(done.stdout)["alarms"]]
+    assert "alarm.heading.missing" in names["firmware"]
+    assert names["firmware"] == names["standin"]

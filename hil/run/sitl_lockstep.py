@@ -10,7 +10,8 @@ Timing model. SITL sends a servo packet per physics frame (SIM_RATE_HZ of its ti
 the reply (sim.sitl.physics): each frame steps the plant by one frame period with the rudder and
 propeller the firmware's servo outputs command (SERVOn calibration, sim.sitl.outputs). After each
 step (``on_frame``, on the physics thread, inside the frame: SITL waits) the simulated DGPS and gyro
-are polled at the plant's truth, as plain lockstep polls them after each plant step
+are polled at the plant's truth at the first frame at or after each multiple of the mission's
+plant_step_s and at each tick, as plain lockstep polls them after each of its plant steps
 (hil.run.lockstep, same sensors, same seeds). At the first frame at or after each tick time
 t_k = k / rate_hz of the plant's clock, the tick runs exactly as lockstep's: the sentences emitted
 since the last tick, the firmware's newest SERVO_OUTPUT_RAW (the link's feedback, stamped on the
@@ -32,6 +33,7 @@ it does not follow), ``/sim/truth``,
 """
 from __future__ import annotations
 
+import math
 import tempfile
 import threading
 import time
@@ -105,6 +107,8 @@ class FrameTicks:
         self.error: BaseException | None = None
         self._events: deque[tuple[str, str, str]] = deque()
         self._link_state: ActuatorState | None = None
+        self._poll_s = mission.sim.plant_step_s   # the sensors polled as often as plain lockstep's
+        self._next_poll_s = 0.0
         self._last_tick_s = -1.0
 
     def event(self, level: str, name: str, message: str) -> None:
@@ -116,9 +120,12 @@ class FrameTicks:
             return
         try:
             truth = record.truth
-            self.world.sample(truth)
             t_tick = quantize_s(self.tick * self.dt_s)
-            if truth.t_s >= t_tick - 1e-9:
+            tick_due = truth.t_s >= t_tick - 1e-9
+            if tick_due or truth.t_s >= self._next_poll_s - 1e-9:
+                self.world.sample(truth)
+                self._next_poll_s = (math.floor(truth.t_s / self._poll_s + 1e-6) + 1) * self._poll_s
+            if tick_due:
                 self._tick(t_tick, record)
         except BaseException as error:  # noqa: BLE001 - handed to the run's thread, which raises it
             self.error = error
