@@ -274,3 +274,36 @@ def test_a_fault_file_acts_through_the_firmware_as_in_plain_lockstep(tmp_path):
         names[which] = [alarm["name"] for alarm in json.loads(done.stdout)["alarms"]]
     assert "alarm.heading.missing" in names["firmware"]
     assert names["firmware"] == names["standin"]
+
+
+# --- controller = "ardupilot-auto": the firmware's own navigation ----------------------------------
+
+@pytest.fixture(scope="module")
+def auto_run(tmp_path_factory) -> dict:
+    """The bundled route under ArduPilot's AUTO (whole route), its summary and log."""
+    log = tmp_path_factory.mktemp("sitl-auto") / "auto.mcap"
+    done = hil("sim", "--autopilot", "ardupilot", "--controller", "ardupilot-auto", "--json",
+               "--no-plots", "--log", str(log))
+    assert done.returncode == 0, done.stderr[-3000:]
+    return json.loads(done.stdout)
+
+
+@needs_firmware
+def test_under_ardupilot_auto_the_firmware_steers_and_the_log_holds_its_commands(auto_run):
+    names = [message["name"] for _topic, _t, message in read_messages(auto_run["log"], ["/events"])]
+    assert "sitl.mission_uploaded" in names and "sitl.auto" in names
+    control, state = rudders(auto_run["log"])
+    assert {message["controller"] for _topic, _t, message in read_messages(auto_run["log"], ["/control"])} \
+        == {"ardupilot-auto"}
+    assert max(abs(rudder) for _t, rudder in control) > 1.0      # the firmware's rudder, not zero
+    assert len(state) > 0.9 * auto_run["sim_seconds"] * 10
+    assert not [alarm for alarm in auto_run["alarms"] if alarm["name"].startswith("alarm.actuator")]
+
+
+@needs_firmware
+def test_ardupilot_auto_sails_the_bundled_route_to_its_last_waypoint_and_hil_report_reads_it(auto_run):
+    assert auto_run["finished"] and auto_run["legs_completed"] == auto_run["legs_total"] == 3
+    done = hil("report", auto_run["log"], "--json", "--no-plots")
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    assert set(TABLE_7) <= set(report["indices"]) and report["indices"]["rudder_travel_deg_min"] > 0

@@ -10,8 +10,8 @@ sensors); what differs:
 
 - before the plant is released (the firmware's EKF ready, the plant at rest): the route goes up as a
   MAVLink mission on the firmware's second serial port (serial1, tcp 5762 + 10·instance) with
-  drivers.mavlink_mission: WP_RADIUS from the circles of acceptance, WP_SPEED and
-  DO_CHANGE_SPEED per leg; the board is armed;
+  hil.run.sitl_mission: WP_RADIUS from the circles of acceptance, WP_SPEED and DO_CHANGE_SPEED
+  per leg; the board is armed;
 - once released: AUTO (custom mode 10) engaged; the firmware steers from the route's t ≈ 0;
 - each tick: the step runs as for any controller (its estimate, guidance, leg switches, alarms, the
   end of the route by our circles, so ``legs_completed`` means what it means for LQG); its command
@@ -27,6 +27,7 @@ from typing import Any
 from hil.config.mission import Mission
 from hil.core.records import Record
 from hil.run.sitl_lockstep import run_sitl_lockstep
+from hil.run.sitl_mission import AUTO_MODE, MinimalMission, MissionError, mission_items, mission_parameters
 from hil.run.sitl_session import FirmwareError, FirmwareSession
 from sim.sitl.physics import FrameRecord
 
@@ -40,16 +41,14 @@ class AutoNavigation:
     """The route as the firmware's mission, AUTO after the release (module docstring)."""
 
     def __init__(self, mission: Mission) -> None:
-        from drivers.mavlink_mission import route_mission
-
         self.mission = mission
-        self.route = route_mission(mission.route, mission.frame)
+        self.parameters = mission_parameters(mission.route)
+        self.items = mission_items(mission.route, mission.frame)
         self._conn: Any = None
-        self._board: Any = None
+        self._board: MinimalMission | None = None
 
     def before_release(self, session: FirmwareSession) -> None:
         """Connect on serial1, set WP_RADIUS and WP_SPEED, upload the route, arm."""
-        from drivers.mavlink_mission import MissionError, MissionLink
         from drivers.mavlink_transport import mavutil
 
         self._conn = mavutil.mavlink_connection(
@@ -57,23 +56,21 @@ class AutoNavigation:
             source_component=190, retries=600)
         if self._conn.wait_heartbeat(timeout=MISSION_WAIT_S) is None:
             raise FirmwareError("no heartbeat on the firmware's serial1 for the mission upload")
-        self._board = MissionLink(self._conn)
+        self._board = MinimalMission(self._conn, wait_s=MISSION_WAIT_S)
         try:
-            self._board.set_parameters(self.route.parameters())
-            self._board.upload(self.route.items)
-            self._board.arm(MISSION_WAIT_S)
+            self._board.set_parameters(self.parameters)
+            self._board.upload(self.items)
+            self._board.arm()
         except MissionError as exc:
             raise FirmwareError(f"mission upload: {exc}") from None
         session.event("info", "sitl.mission_uploaded",
-                           f"route uploaded as {len(self.route.items)} mission items "
-                           f"({', '.join(f'{k} {v:g}' for k, v in self.route.parameters().items())}); armed")
+                      f"route uploaded as {len(self.items)} mission items "
+                      f"({', '.join(f'{k} {v:g}' for k, v in self.parameters.items())}); armed")
 
     def after_release(self, session: FirmwareSession) -> None:
         """AUTO: the firmware sails the route from here."""
-        from drivers.mavlink_mission import AUTO_MODE, MissionError
-
         try:
-            self._board.set_mode(AUTO_MODE, MISSION_WAIT_S)
+            self._board.set_mode(AUTO_MODE)
         except MissionError as exc:
             raise FirmwareError(f"AUTO: {exc}") from None
         finally:
