@@ -271,9 +271,12 @@ def test_a_fault_file_acts_through_the_firmware_as_in_plain_lockstep(tmp_path):
         done = hil("sim", *extra, "--duration", "40", "--faults", str(faults), "--json", "--no-plots",
                    "--log", str(tmp_path / f"{which}.mcap"))
         assert done.returncode == 0, done.stderr[-2000:]
-        names[which] = [alarm["name"] for alarm in json.loads(done.stdout)["alarms"]]
-    assert "alarm.heading.missing" in names["firmware"]
+        names[which] = [alarm["name"] for alarm in json.loads(done.stdout)["alarms"]
+                        if alarm["name"].startswith("alarm.heading")]
+    # the same heading alarms, raised and cleared (the firmware's feedback can add
+    # actuator.not_following after the rudder steps that follow: docs/ardupilot.md)
     assert names["firmware"] == names["standin"]
+    assert {"alarm.heading.missing", "alarm.heading.missing.cleared"} <= set(names["firmware"])
 
 
 # --- controller = "ardupilot-auto": the firmware's own navigation ----------------------------------
