@@ -10,7 +10,7 @@ sensors); what differs:
 
 - before the plant is released (the firmware's EKF ready, the plant at rest): the route goes up as a
   MAVLink mission on the firmware's second serial port (serial1, tcp 5762 + 10·instance) with
-  hil.run.sitl_mission: WP_RADIUS from the circles of acceptance, WP_SPEED and DO_CHANGE_SPEED
+  drivers.mavlink_mission: WP_RADIUS from the circles of acceptance, WP_SPEED and DO_CHANGE_SPEED
   per leg; the board is armed;
 - once released: AUTO (custom mode 10) engaged; the firmware steers from the route's t ≈ 0;
 - each tick: the step runs as for any controller (its estimate, guidance, leg switches, alarms, the
@@ -19,15 +19,21 @@ sensors); what differs:
   ``/control`` holds what the plant received in the tick's frame: the firmware's rudder and
   propeller through the SERVOn calibration, controller "ardupilot-auto". ``hil report`` then gives
   Table 7 and the hardware indices of ArduPilot's track-keeping on our ship.
+
+The estimate is the gateway's own (its filter on the simulated DGPS and gyro), as for every other
+controller, so the indices of AUTO and of LQG are judged alike; hil.run.firmware_records (the
+firmware's EKF and mission progress as the records) is the other choice, for a run without the
+step, and is not used here.
 """
 from __future__ import annotations
 
 from typing import Any
 
+from drivers.mavlink_mission import AUTO_MODE, MissionError, MissionLink, route_mission
+from drivers.mavlink_transport import mavutil
 from hil.config.mission import Mission
 from hil.core.records import Record
 from hil.run.sitl_lockstep import run_sitl_lockstep
-from hil.run.sitl_mission import AUTO_MODE, MinimalMission, MissionError, mission_items, mission_parameters
 from hil.run.sitl_session import FirmwareError, FirmwareSession
 from sim.sitl.physics import FrameRecord
 
@@ -42,35 +48,33 @@ class AutoNavigation:
 
     def __init__(self, mission: Mission) -> None:
         self.mission = mission
-        self.parameters = mission_parameters(mission.route)
-        self.items = mission_items(mission.route, mission.frame)
+        self.route = route_mission(mission.route, mission.frame)
         self._conn: Any = None
-        self._board: MinimalMission | None = None
+        self._board: MissionLink | None = None
 
     def before_release(self, session: FirmwareSession) -> None:
         """Connect on serial1, set WP_RADIUS and WP_SPEED, upload the route, arm."""
-        from drivers.mavlink_transport import mavutil
-
         self._conn = mavutil.mavlink_connection(
             f"tcp:127.0.0.1:{session.sitl.mavlink_port + SERIAL1_OFFSET}", source_system=255,
             source_component=190, retries=600)
         if self._conn.wait_heartbeat(timeout=MISSION_WAIT_S) is None:
             raise FirmwareError("no heartbeat on the firmware's serial1 for the mission upload")
-        self._board = MinimalMission(self._conn, wait_s=MISSION_WAIT_S)
+        self._board = MissionLink(self._conn)
+        parameters = self.route.parameters()
         try:
-            self._board.set_parameters(self.parameters)
-            self._board.upload(self.items)
-            self._board.arm()
+            self._board.set_parameters(parameters)
+            self._board.upload(self.route.items)
+            self._board.arm(MISSION_WAIT_S)
         except MissionError as exc:
             raise FirmwareError(f"mission upload: {exc}") from None
         session.event("info", "sitl.mission_uploaded",
-                      f"route uploaded as {len(self.items)} mission items "
-                      f"({', '.join(f'{k} {v:g}' for k, v in self.parameters.items())}); armed")
+                      f"route uploaded as {len(self.route.items)} mission items "
+                      f"({', '.join(f'{k} {v:g}' for k, v in parameters.items())}); armed")
 
     def after_release(self, session: FirmwareSession) -> None:
         """AUTO: the firmware sails the route from here."""
         try:
-            self._board.set_mode(AUTO_MODE)
+            self._board.set_mode(AUTO_MODE, MISSION_WAIT_S)
         except MissionError as exc:
             raise FirmwareError(f"AUTO: {exc}") from None
         finally:
