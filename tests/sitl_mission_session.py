@@ -156,8 +156,11 @@ class Telemetry:
         self.messages.append(fields)
 
 
-def sail_auto(session: Session, route: Route, parameters: dict[str, float] | None = None) -> dict:
-    """The AUTO mission of the module docstring on a started session: its record."""
+def sail_auto(session: Session, route: Route, parameters: dict[str, float] | None = None,
+              max_sitl_s: float | None = None) -> dict:
+    """The AUTO mission of the module docstring on a started session: its record. ``max_sitl_s``:
+    stop after that much SITL time in AUTO even if the mission is not complete (a boat that cannot
+    turn may circle for ever)."""
     telemetry = Telemetry(session)
     mission = route_mission(route, FRAME)
     progress = MissionProgress(mission)
@@ -176,9 +179,14 @@ def sail_auto(session: Session, route: Route, parameters: dict[str, float] | Non
     link.set_mode(AUTO_MODE)
     auto_s = session.sitl_s
     deadline = time.monotonic() + SAIL_WAIT_S
-    while not progress.complete and time.monotonic() < deadline:
+    end_s = math.inf if max_sitl_s is None else auto_s + max_sitl_s
+    next_note = time.monotonic() + 30.0
+    while not progress.complete and time.monotonic() < deadline and session.sitl_s < end_s:
         session.check("sailing the mission")
         link._read(time.monotonic() + 0.5)
+        if time.monotonic() > next_note:             # a long run says how far it is
+            print(f"SITL {session.sitl_s:.0f} s, leg {progress.active_leg}", file=sys.stderr, flush=True)
+            next_note = time.monotonic() + 30.0
     return {"ekf_using_gps_s": ekf_s, "auto_at_s": auto_s, "complete_at_s": session.sitl_s,
             "complete": progress.complete, "completed_text": progress.completed_text,
             "waypoints_reached": progress.waypoints_reached,
