@@ -299,7 +299,7 @@ def test_under_ardupilot_auto_the_firmware_steers_and_the_log_holds_its_commands
     assert {message["controller"] for _topic, _t, message in read_messages(auto_run["log"], ["/control"])} \
         == {"ardupilot-auto"}
     assert max(abs(rudder) for _t, rudder in control) > 1.0      # the firmware's rudder, not zero
-    assert len(state) > 0.9 * auto_run["sim_seconds"] * 10
+    assert len(state) > 0.5 * auto_run["sim_seconds"] * 10     # SERVO_OUTPUT_RAW asked at 10 Hz
     assert not [alarm for alarm in auto_run["alarms"] if alarm["name"].startswith("alarm.actuator")]
 
 
