@@ -184,10 +184,10 @@ def start_hil_sim(tmp_path: Path) -> tuple[subprocess.Popen, int]:
 def test_no_ardurover_outlives_a_killed_or_interrupted_hil(tmp_path, how):
     process, firmware_pid = start_hil_sim(tmp_path)
     os.kill(process.pid, how)
-    process.communicate(timeout=120)
+    _out, err = process.communicate(timeout=120)
     wait_until(lambda: not alive(firmware_pid), "ardurover gone", timeout_s=60.0)
     if how == signal.SIGINT:
-        assert process.returncode == 130
+        assert process.returncode == 130, err[-2000:]
 
 
 @needs_firmware
