@@ -35,6 +35,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     if args.controller:
         mission = mission.with_controller(args.controller)
+    firmware = check_autopilot(args, mission)
     log_path = (check_output_file(args.log, "--log") if args.log else
                 default_log_path(mission.name, check_output_dir(args.logs_dir, "--logs-dir")))
     if not args.no_plots:
@@ -44,7 +45,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     with ExitStack() as stack:
         # the figures' process imports matplotlib on the other core while the run goes
         plotter = None if args.no_plots else stack.enter_context(PlotProcess())
-        result, summary, run = sail_and_summarize(args, mission, log_path)
+        result, summary, run = sail_and_summarize(args, mission, log_path, firmware)
         drawing = plotter is not None and summary["indices"] is not None
         if drawing:
             plotter.draw(run)
@@ -66,8 +67,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
     return EXIT_NO_FIX if result.no_fix_reason else EXIT_PLOT_FAILED if failures else 0
 
 
-def sail_and_summarize(args: argparse.Namespace, mission, log_path: Path):
-    """Sail the mission (faults, live view and pace as the options say); (the RunResult, the
+def sail_and_summarize(args: argparse.Namespace, mission, log_path: Path, firmware: bool = False):
+    """Sail the mission (faults, live view and pace as the options say; with the firmware in the
+    loop if firmware, check_autopilot); (the RunResult, the
     summary of `hil sim --json` without its plots, the RunData it was made from: the records the
     run logged, kept as it went by a RunRecorder, not read back from the log)."""
     from hil.log.logprocess import LogProcess
@@ -86,8 +88,12 @@ def sail_and_summarize(args: argparse.Namespace, mission, log_path: Path):
     pace = args.pace if args.pace is not None else (1.0 if args.live is not None else None)
     recorder = RunRecorder()
     try:
-        result = run_lockstep(mission, log_path, duration_s=args.duration, live=args.live, pace=pace,
-                              log_writer=recorder.writer(LogProcess), **wires)
+        if firmware:
+            result = run_with_firmware(mission, log_path, args.duration,
+                                       dict(wires, log_writer=recorder.writer(LogProcess)))
+        else:
+            result = run_lockstep(mission, log_path, duration_s=args.duration, live=args.live,
+                                  pace=pace, log_writer=recorder.writer(LogProcess), **wires)
     except live_errors(args.live) as exc:
         raise UsageError(f"--live: {exc}") from None
     run = recorder.run_data(route=mission.route)
@@ -123,6 +129,48 @@ def live_errors(live: tuple[str, int] | None) -> tuple[type[Exception], ...]:
     from hil.log.live import LiveError
 
     return (LiveError,)
+
+
+def check_autopilot(args: argparse.Namespace, mission) -> bool:
+    """True to sail with the firmware in the loop (--autopilot ardupilot); UsageError (one line)
+    without ARDUPILOT_SITL, for a firmware controller without the firmware, or for options the
+    firmware's own pace excludes."""
+    from hil.config.mission import FIRMWARE_CONTROLLERS
+
+    if args.autopilot != "ardupilot":
+        if mission.controller in FIRMWARE_CONTROLLERS:
+            raise UsageError(f"controller {mission.controller!r} is the firmware's own navigation: "
+                             "it needs --autopilot ardupilot")
+        return False
+    from sim.sitl.firmware import FirmwareNotFound, firmware_path
+
+    try:
+        firmware_path()
+    except FirmwareNotFound as exc:
+        raise UsageError(f"--autopilot ardupilot: {exc}") from None
+    for option in ("live", "pace"):
+        if getattr(args, option) is not None:
+            raise UsageError(f"--{option} cannot be used with --autopilot ardupilot (the firmware "
+                             "sets the pace)")
+    return True
+
+
+def run_with_firmware(mission, log_path: Path, duration_s: float | None, options: dict):
+    """The lockstep with the firmware in the loop (hil.run.sitl_lockstep, or hil.run.sitl_auto for
+    the firmware's own navigation), options as theirs (wires, log_writer); a firmware failure is
+    one line."""
+    from hil.config.mission import FIRMWARE_CONTROLLERS
+    from hil.run.sitl_lockstep import run_sitl_lockstep
+    from hil.run.sitl_session import FirmwareError
+
+    sail = run_sitl_lockstep
+    if mission.controller in FIRMWARE_CONTROLLERS:
+        from hil.run.sitl_auto import run_sitl_auto
+        sail = run_sitl_auto
+    try:
+        return sail(mission, log_path, duration_s=duration_s, **options)
+    except FirmwareError as exc:
+        raise UsageError(f"--autopilot ardupilot: {exc}") from None
 
 
 def warn_route_problems(mission) -> None:
@@ -168,8 +216,12 @@ def register(commands: argparse._SubParsersAction) -> None:
     """Add ``sim`` and ``report`` to the `hil` command's subparsers."""
     sim = commands.add_parser("sim", help="sail a mission on the simulated boat in lockstep")
     sim.add_argument("mission", nargs="?", help="mission TOML (default: the bundled silm-3leg)")
-    sim.add_argument("--controller", choices=("lqg", "pdpi", "track-pilot"),
-                     help="override the mission's controller")
+    sim.add_argument("--controller", choices=("lqg", "pdpi", "track-pilot", "ardupilot-auto"),
+                     help="override the mission's controller (ardupilot-auto: the firmware's own "
+                          "navigation in AUTO, with --autopilot ardupilot)")
+    sim.add_argument("--autopilot", choices=("standin", "ardupilot"), default="standin",
+                     help="the autopilot board: the stand-in vehicle (default) or ArduPilot Rover "
+                          "SITL in the loop (the binary named by ARDUPILOT_SITL; docs/ardupilot.md)")
     sim.add_argument("--duration", type=positive_seconds, help="stop after S simulated seconds")
     sim.add_argument("--json", action="store_true", help="print one JSON summary object")
     sim.add_argument("--log", help="log path (default: logs/<mission>-<UTC time>.mcap)")
