@@ -245,10 +245,13 @@ def test_the_firmware_takes_the_mission_and_sails_it_to_the_last_waypoint(short_
 @needs_firmware
 @pytest.mark.realtime
 def test_the_speed_change_after_waypoint_one_is_sailed(short_route):
-    def mean_u(leg: int) -> float:
-        speeds = [r["u"] for r in short_route["truth"] if r["leg"] == leg
-                  and r["t"] > short_route["auto_at_s"] + 60.0]
-        return sum(speeds) / len(speeds)
+    def speeds(leg: int) -> list[float]:
+        return [r["u"] for r in short_route["truth"] if r["leg"] == leg
+                and r["t"] > short_route["auto_at_s"] + 60.0]
     assert "speed: 0.8 m/s" in short_route["statustext"]
-    assert mean_u(0) == pytest.approx(0.5, abs=0.15)
-    assert mean_u(1) == pytest.approx(0.8, abs=0.15)
+    # the hull gains speed at ATC_ACCEL_MAX (0.008 m/s/s) and the last leg ends in a stop at the
+    # same rate, so leg 1's mean is not its set speed; Rover's throttle, proportional to the speed
+    # asked, overshoots it (0.90 m/s measured: the hull's propeller curve does not pass through 0)
+    assert sum(speeds(0)) / len(speeds(0)) == pytest.approx(0.5, abs=0.15)
+    assert max(speeds(0)) < 0.7
+    assert 0.75 <= max(speeds(1)) <= 1.0
