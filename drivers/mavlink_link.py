@@ -502,7 +502,8 @@ class MavlinkActuatorLink:
         self._stopping.set()
         self._wake()
         for thread in (self._thread, self._watch_thread):
-            if thread is not None:
+            # a Ctrl-C between a thread's construction and its start leaves one never started
+            if thread is not None and thread.ident is not None:
                 thread.join(timeout_s)
         self._wake_r.close()
         self._wake_w.close()

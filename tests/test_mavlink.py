@@ -271,6 +271,28 @@ def test_the_link_speaks_mavlink_2_on_the_wire():
         assert msg.get_type() in ("HEARTBEAT", "RC_CHANNELS_OVERRIDE")
 
 
+def test_a_ctrl_c_between_the_links_two_thread_starts_still_stops_it_cleanly(monkeypatch):
+    """Seen with `hil sim --autopilot ardupilot` and SIGINT: KeyboardInterrupt after the I/O thread
+    started and before the timer thread did; the session's close then stopped the link."""
+    starts = []
+    real_start = threading.Thread.start
+
+    def start_then_interrupt(thread):
+        if starts:
+            raise KeyboardInterrupt
+        starts.append(thread)
+        real_start(thread)
+
+    link = MavlinkActuatorLink(f"udpout:127.0.0.1:{free_port(socket.SOCK_DGRAM)}", ActuatorCalibration(),
+                               lambda *a: None, lambda *a: None)
+    monkeypatch.setattr(threading.Thread, "start", start_then_interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        link.start()
+    monkeypatch.undo()
+    link.stop(timeout_s=DEADLINE_S)  # no "cannot join thread before it is started"
+    assert not starts[0].is_alive()
+
+
 def test_standin_watchdog_stops_the_boat_after_half_a_second_of_silence(rig):
     port = free_port(socket.SOCK_DGRAM)
     cal, vehicle_side = ActuatorCalibration(), LinkRecorder()
