@@ -41,6 +41,7 @@ from hil.base.frames import wrap_deg
 from sim.actuators import ActuatorConfig, steady_state_propeller
 from sim.blue_lady import BLUE_LADY, HullParameters, hull_terms, relative_accelerations
 from sim.environment import Environment, wind_velocity_ned
+from sim.plant_rhs import constant_derivative
 from sim.truth import Truth
 from sim.weather import Weather
 
@@ -92,6 +93,10 @@ class BlueLadyPlant:
         self._propeller_target = initial.propeller
         self.set_command(initial.rudder_deg, initial.propeller)
         self._full_step_decays = self._propeller_decays(step_s)
+        self._rudder_rate_rad_s = math.radians(actuators.rudder_rate_deg_s)
+        # without wind or random weather the right-hand side runs on bound constants (same floats)
+        self._derivative = None if self._weather is not None or self._has_wind else constant_derivative(
+            hull, self._terms, actuators.propulsion, self._current_north, self._current_east)
 
     @property
     def weather(self) -> Weather | None:
@@ -201,7 +206,7 @@ class BlueLadyPlant:
         """One RK4 step of length h with the actuators on their closed-form trajectories."""
         rudder0 = self._rudder
         rudder_error = self._rudder_target - rudder0
-        rate = math.radians(self.actuators.rudder_rate_deg_s)
+        rate = self._rudder_rate_rad_s
         half_move = min(max(rudder_error, -0.5 * rate * h), 0.5 * rate * h)
         full_move = min(max(rudder_error, -rate * h), rate * h)
         rudder_mid, rudder_end = rudder0 + half_move, rudder0 + full_move
@@ -210,22 +215,23 @@ class BlueLadyPlant:
         propeller_mid = target + (propeller0 - target) * decays[0]
         propeller_end = target + (propeller0 - target) * decays[1]
 
+        derivative = self._derivative or self.state_derivative
         x0, y0, p0, u0, v0, r0 = self._north, self._east, self._psi, self._u, self._v, self._r
-        k1 = self.state_derivative(p0, u0, v0, r0, rudder0, propeller0)
+        a0, a1, a2, a3, a4, a5 = derivative(p0, u0, v0, r0, rudder0, propeller0)
         half = 0.5 * h
-        k2 = self.state_derivative(p0 + half * k1[2], u0 + half * k1[3], v0 + half * k1[4], r0 + half * k1[5],
-                               rudder_mid, propeller_mid)
-        k3 = self.state_derivative(p0 + half * k2[2], u0 + half * k2[3], v0 + half * k2[4], r0 + half * k2[5],
-                               rudder_mid, propeller_mid)
-        k4 = self.state_derivative(p0 + h * k3[2], u0 + h * k3[3], v0 + h * k3[4], r0 + h * k3[5],
-                               rudder_end, propeller_end)
+        b0, b1, b2, b3, b4, b5 = derivative(p0 + half * a2, u0 + half * a3, v0 + half * a4,
+                                            r0 + half * a5, rudder_mid, propeller_mid)
+        c0, c1, c2, c3, c4, c5 = derivative(p0 + half * b2, u0 + half * b3, v0 + half * b4,
+                                            r0 + half * b5, rudder_mid, propeller_mid)
+        d0, d1, d2, d3, d4, d5 = derivative(p0 + h * c2, u0 + h * c3, v0 + h * c4, r0 + h * c5,
+                                            rudder_end, propeller_end)
         sixth = h / 6.0
-        self._north = x0 + sixth * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-        self._east = y0 + sixth * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-        self._psi = p0 + sixth * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
-        self._u = u0 + sixth * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
-        self._v = v0 + sixth * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
-        self._r = r0 + sixth * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
+        self._north = x0 + sixth * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+        self._east = y0 + sixth * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+        self._psi = p0 + sixth * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+        self._u = u0 + sixth * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+        self._v = v0 + sixth * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
+        self._r = r0 + sixth * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
         self._rudder, self._propeller = rudder_end, propeller_end
         if self._weather is not None:
             self._weather.advance(h)

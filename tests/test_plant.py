@@ -271,3 +271,18 @@ def test_the_plant_stays_on_python_floats_in_the_lake_weather():
     values = [getattr(held, field.name) for held in (plant.weather.sample, plant.state, plant.truth())
               for field in dataclasses.fields(held)]
     assert {type(value) for value in values} == {float}
+
+
+@pytest.mark.parametrize("current_speed_m_s", [0.0, 0.2])
+def test_the_bound_right_hand_side_gives_state_derivative_bit_for_bit(current_speed_m_s):
+    # the RK4 runs sim.plant_rhs's closure without wind or weather: the same floats, not close ones
+    environment = Environment(current_speed_m_s=current_speed_m_s, current_to_deg=200.0)
+    plant = BlueLadyPlant(environment=environment)
+    assert plant._derivative is not None
+    rng = np.random.default_rng(11)
+    for _ in range(500):
+        psi, u, v, r, rudder = rng.uniform([-4.0, -0.5, -0.3, -0.05, -0.6], [4.0, 1.5, 0.3, 0.05, 0.6])
+        propeller = rng.choice([rng.uniform(0.0, 600.0), 84.8])
+        args = (float(psi), float(u), float(v), float(r), float(rudder), float(propeller))
+        assert plant._derivative(*args) == plant.state_derivative(*args)
+    assert BlueLadyPlant(environment=Environment(wind_speed_m_s=3.0))._derivative is None
