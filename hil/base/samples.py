@@ -8,7 +8,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from hil.base.quick_init import quick_init
 
+
+@quick_init
 @dataclass(frozen=True, slots=True)
 class PositionFix:
     """A position fix (GGA). quality (GGA's fix quality, carried so the step can grade the fix):
@@ -25,6 +28,7 @@ class PositionFix:
     geoid_separation_m: float | None = None  # geoid above the WGS-84 ellipsoid, m; None if empty
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class PositionSigma:
     """Position error statistics (GST): 1-σ of latitude, longitude (and altitude) error, metres."""
@@ -35,6 +39,7 @@ class PositionSigma:
     sigma_alt_m: float | None = None  # 1-σ of altitude error, m; None when the field is empty
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class CourseSpeed:
     """Recommended minimum data (RMC): validity, speed and course over ground (None when the
@@ -48,6 +53,7 @@ class CourseSpeed:
     utc_s: float | None
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class Heading:
     """True heading (HDT, THS) in degrees clockwise from north; mode is THS's mode indicator
@@ -57,6 +63,7 @@ class Heading:
     mode: str
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class RateOfTurn:
     """Rate of turn (ROT) in degrees per second, positive turning to starboard."""
@@ -64,6 +71,7 @@ class RateOfTurn:
     rate_of_turn_deg_s: float
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class ActuatorState:
     """Actual rudder angle (deg, + turns bow to port) and propeller speed (paper's units)."""
@@ -72,6 +80,7 @@ class ActuatorState:
     propeller: float
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class SensorInvalid:
     """A sensor's own report that it has no valid value: reason "no fix" (GGA quality 0, RMC status
@@ -82,6 +91,7 @@ class SensorInvalid:
     reason: str
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class ActuatorCommand:
     """What the gateway asks of the actuators each tick."""

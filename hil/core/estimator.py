@@ -32,6 +32,7 @@ from functools import lru_cache
 import numpy as np
 
 from hil.base.frames import wrap_deg
+from hil.base.quick_init import quick_init
 
 # filterpy and scipy are imported where they are used: filterpy's package imports all of it, with
 # scipy.stats (half a second), and the paper's filter at its own interval needs neither
@@ -53,6 +54,7 @@ measurement interval other than 0.1 s; at 0.1 s the printed L is used as is.
 """
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class Estimate:
     """Estimated state: local north/east (m), heading ψ (deg, (−180, 180]), surge u and sway v

@@ -23,6 +23,7 @@ import math
 from dataclasses import dataclass
 
 from hil.base.frames import along_track_m, course_deg, cross_track_m
+from hil.base.quick_init import quick_init
 
 
 @dataclass(frozen=True)
@@ -71,6 +72,7 @@ class Route:
         return course_deg(n0, e0, n1, e1)
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class GuidanceOutput:
     """Guidance for one sample. leg: index of the leg sailed (from 0); psi_k_deg: its course (eq. 4);

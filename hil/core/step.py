@@ -14,6 +14,7 @@ from operator import attrgetter
 from typing import TYPE_CHECKING
 
 from hil.base.frames import wrap_deg
+from hil.base.quick_init import quick_init
 from hil.base.samples import (
     ActuatorCommand,
     ActuatorState,
@@ -59,6 +60,7 @@ THS_PREFERRED_S = 1.0
 _ARRIVAL = attrgetter("t_s")  # a tick takes its samples in time order (stable for equal times)
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class StepResult:
     command: ActuatorCommand

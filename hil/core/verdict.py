@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import StrEnum
 
+from hil.base.quick_init import quick_init
+
 
 class Reason(StrEnum):
     """Why a sample is not usable; the value is the key of ``GateState.refused`` and of the
@@ -23,6 +25,7 @@ class Reason(StrEnum):
     FROZEN = "frozen"      # a heading unchanged while the rate of turn says the boat turns
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class Verdict:
     """usable: the filter takes the sample; reason and text say why not (None, "" when usable);
