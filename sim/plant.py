@@ -150,16 +150,16 @@ class BlueLadyPlant:
 
     def truth(self) -> Truth:
         """True state for sensors and log: ψ in degrees wrapped, r in deg/s, SOG/COG including current."""
-        c, s = math.cos(self._psi), math.sin(self._psi)
-        north_rate = c * self._u - s * self._v
-        east_rate = s * self._u + c * self._v
+        psi, u, v = self._psi, self._u, self._v
+        c, s = math.cos(psi), math.sin(psi)
+        north_rate = c * u - s * v
+        east_rate = s * u + c * v
         speed = math.hypot(north_rate, east_rate)
-        psi_deg = wrap_deg(math.degrees(self._psi))
+        psi_deg = wrap_deg(math.degrees(psi))
         course = wrap_deg(math.degrees(math.atan2(east_rate, north_rate))) if speed > 1e-9 else psi_deg
-        return Truth(t_s=self._t, north_m=self._north, east_m=self._east, psi_deg=psi_deg,
-                     u_m_s=self._u, v_m_s=self._v, r_deg_s=math.degrees(self._r),
-                     speed_over_ground_m_s=speed, course_over_ground_deg=course,
-                     rudder_deg=math.degrees(self._rudder), propeller=self._propeller)
+        # Truth's fields by position (t_s, north, east, psi, u, v, r, SOG, COG, rudder, propeller)
+        return Truth(self._t, self._north, self._east, psi_deg, u, v, math.degrees(self._r), speed,
+                     course, math.degrees(self._rudder), self._propeller)
 
     def _propeller_decays(self, h: float) -> tuple[float, float]:
         """(e^{−h/2T}, e^{−h/T}) of the propeller lag over a step h."""

@@ -160,3 +160,16 @@ def test_mavlink_bodies_validate_against_their_schema():
     with pytest.raises(jsonschema.ValidationError):  # the schema is strict enough to fail
         jsonschema.validate({"mavpackettype": "SERVO_OUTPUT_RAW", "servo1_raw": 70000},
                             message_schema("SERVO_OUTPUT_RAW"))
+
+
+def test_frame_transform_gives_the_frames_conversion_bit_for_bit():
+    # frame_transform writes enu_position and enu_quaternion out: the same floats (and signs of zero)
+    for psi_deg in [-180.0, -179.99, -90.0, -0.0, 0.0, 1e-12, 45.0, 89.999, 90.0, 180.0, 270.0,
+                    359.99, 360.0, 725.5, -3.0e-9, 123.456789, -91.0]:
+        body = frame_transform("base_link", 12.5, -3.25, psi_deg)
+        x, y, z = enu_position(12.5, -3.25)
+        assert body["translation"] == {"x": x, "y": y, "z": z}
+        rotation = list(body["rotation"].values())
+        expected = list(enu_quaternion(psi_deg))
+        assert rotation == expected
+        assert [math.copysign(1.0, v) for v in rotation] == [math.copysign(1.0, v) for v in expected]

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from hil.base.frames import enu_covariance, enu_position, enu_quaternion
+from hil.base.frames import enu_covariance
 from hil.base.samples import PositionFix, PositionSigma
 
 MAP_FRAME = "map"
@@ -50,8 +50,13 @@ def estimate_fix(lat_deg: float, lon_deg: float, altitude_m: float, psi_deg: flo
 
 def frame_transform(child_frame_id: str, north_m: float, east_m: float, psi_deg: float) -> dict:
     """foxglove.FrameTransform body: map → child at local (north, east) with heading ψ (deg)."""
-    x, y, z = enu_position(north_m, east_m)
-    qx, qy, qz, qw = enu_quaternion(psi_deg)
+    # enu_position and enu_quaternion (hil/base/frames.py) written out, the same operations: two
+    # poses a tick, five calls each (tests/test_map_messages.py holds the two to the same floats)
+    yaw_deg = math.degrees(math.pi / 2.0 - math.radians(psi_deg))
+    wrapped_deg = math.fmod(yaw_deg + 180.0, 360.0)  # wrap_deg
+    if wrapped_deg <= 0.0:
+        wrapped_deg += 360.0
+    half = math.radians(wrapped_deg - 180.0) / 2.0
     return {"parent_frame_id": MAP_FRAME, "child_frame_id": child_frame_id,
-            "translation": {"x": x, "y": y, "z": z},
-            "rotation": {"x": qx, "y": qy, "z": qz, "w": qw}}
+            "translation": {"x": east_m, "y": north_m, "z": 0.0},
+            "rotation": {"x": 0.0, "y": 0.0, "z": math.sin(half), "w": math.cos(half)}}

@@ -5,6 +5,7 @@ boat); the log maps them to epoch nanoseconds. See hil/log/contract.py for the t
 """
 from __future__ import annotations
 
+from functools import partial
 from typing import Any, NamedTuple
 
 
@@ -25,6 +26,12 @@ class Record(NamedTuple):
     topic: str
     t_s: float
     message: dict[str, Any]
+
+
+make_record = partial(tuple.__new__, Record)
+"""make_record((topic, t_s, message)) is Record(topic, t_s, message) built without the call of
+NamedTuple's Python ``__new__``: a third fewer instructions (callgrind) for the records every tick
+makes (the estimate, the control, the truth, each sentence's raw text)."""
 
 
 def event(t_s: float, level: str, name: str, message: str) -> Record:

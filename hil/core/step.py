@@ -39,7 +39,7 @@ from hil.core.map_messages import (
     location_fix,
 )
 from hil.core.plausibility import Plausibility
-from hil.core.records import Record, event
+from hil.core.records import Record, event, make_record
 from hil.core.route_map import route_geojson
 from hil.core.track_pilot import TrackPilot
 from hil.core.trials import make_manoeuvre
@@ -144,8 +144,8 @@ class Gateway:
         elif isinstance(sample, SensorInvalid):
             self._sensor_invalid(sample)
         elif isinstance(sample, ActuatorState):
-            records.append(Record("/actuators/state", sample.t_s,
-                                  {"rudder_deg": sample.rudder_deg, "propeller": sample.propeller}))
+            records.append(make_record(("/actuators/state", sample.t_s, {
+                "rudder_deg": sample.rudder_deg, "propeller": sample.propeller})))
             self.alarms.actuator_feedback(sample.t_s, sample.rudder_deg)
         elif isinstance(sample, CourseSpeed):
             pass  # validity already judged by the decoder; SOG/COG are logged raw on /dgps/nmea
@@ -165,7 +165,7 @@ class Gateway:
         north_m, east_m = verdict.local_m
         sigma = self._sigma if (self._sigma is not None
                                 and fix.t_s - self._sigma.t_s <= SIGMA_MAX_AGE_S) else None
-        records.append(Record("/dgps/fix", fix.t_s, location_fix(fix, sigma)))
+        records.append(make_record(("/dgps/fix", fix.t_s, location_fix(fix, sigma))))
         self._altitude_m = ellipsoidal_altitude_m(fix)
         self.estimator.update_position(fix.t_s, north_m, east_m,
                                        sigma.sigma_lat_m if sigma else None,
@@ -185,7 +185,7 @@ class Gateway:
         message = {"heading_deg": heading.heading_deg}
         if self._rate_of_turn_deg_s is not None:  # omitted until a first ROT (no null in the log)
             message["rate_of_turn_deg_s"] = self._rate_of_turn_deg_s
-        records.append(Record("/gyro/heading", heading.t_s, message))
+        records.append(make_record(("/gyro/heading", heading.t_s, message)))
         self.estimator.update_heading(heading.t_s, heading.heading_deg)
         self._last_heading_s = heading.t_s
 
@@ -306,19 +306,19 @@ class Gateway:
         """/estimate, /estimate/fix, /estimate/pose and /guidance of the tick."""
         lat_deg, lon_deg = self.frame.to_geodetic(estimate.north_m, estimate.east_m)
         return [
-            Record("/estimate", t_s, {
+            make_record(("/estimate", t_s, {
                 "x_m": estimate.north_m, "y_m": estimate.east_m, "psi_deg": estimate.psi_deg,
-                "u_m_s": estimate.u_m_s, "v_m_s": estimate.v_m_s, "r_deg_s": estimate.r_deg_s}),
-            Record("/estimate/fix", t_s,
-                   estimate_fix(lat_deg, lon_deg, self._altitude_m, estimate.psi_deg)),
-            Record("/estimate/pose", t_s, frame_transform(
-                BODY_FRAME, estimate.north_m, estimate.east_m, estimate.psi_deg)),
-            Record("/guidance", t_s, {
+                "u_m_s": estimate.u_m_s, "v_m_s": estimate.v_m_s, "r_deg_s": estimate.r_deg_s})),
+            make_record(("/estimate/fix", t_s,
+                         estimate_fix(lat_deg, lon_deg, self._altitude_m, estimate.psi_deg))),
+            make_record(("/estimate/pose", t_s, frame_transform(
+                BODY_FRAME, estimate.north_m, estimate.east_m, estimate.psi_deg))),
+            make_record(("/guidance", t_s, {
                 "leg": guidance.leg, "psi_k_deg": guidance.psi_k_deg,
                 "cross_track_m": guidance.cross_track_m,
                 "cross_track_integral_m_s": self.track.cross_track_integral_m_s,
                 "speed_set_m_s": guidance.speed_set_m_s,
-                "distance_to_waypoint_m": guidance.distance_to_waypoint_m}),
+                "distance_to_waypoint_m": guidance.distance_to_waypoint_m})),
         ]
 
     def _manoeuvre_command(self, t_s: float, estimate, records: list[Record]) -> ActuatorCommand:
@@ -360,7 +360,7 @@ class Gateway:
         return Record("/route", t_s, {"geojson": route_geojson(self.mission.route, self.frame, active_leg)})
 
     def _control_records(self, t_s: float, command: ActuatorCommand) -> list[Record]:
-        return [Record("/control", t_s, {"controller": self.mission.controller,
-                                         "rudder_cmd_deg": command.rudder_cmd_deg,
-                                         "propeller_cmd": command.propeller_cmd})]
+        return [make_record(("/control", t_s, {"controller": self.mission.controller,
+                                                "rudder_cmd_deg": command.rudder_cmd_deg,
+                                                "propeller_cmd": command.propeller_cmd}))]
 

@@ -36,7 +36,7 @@ from drivers.nmea import CHECKSUM_REASONS, FRAME_REASONS, INVALID, NO_FIX, SENTE
 from hil.base.samples import Sample, SensorInvalid
 from hil.config.devices import DEFAULT_ROLES, NMEA_SOURCES
 from hil.core.plausibility import EventLimiter, Plausibility
-from hil.core.records import Record, event
+from hil.core.records import Record, event, make_record
 
 SOURCES = NMEA_SOURCES
 CATEGORIES = ("used", "unused", "wrong_port", "rejected", "non_nmea")
@@ -66,7 +66,7 @@ class Intake:
         of no valid value (no fix, invalid) is logged as a rejection and handed on as a
         SensorInvalid sample, so the alarms hear it at once."""
         decoded = self.decoders[source].decode(line, t_s)
-        records = [Record(f"/{source}/nmea", t_s, {"sentence": decoded.raw})]
+        records = [make_record((f"/{source}/nmea", t_s, {"sentence": decoded.raw}))]
         sentence, error = decoded.talker_sentence, decoded.error
         sentence_type = decoded.sentence_type
         if (sentence_type in SENTENCE_TYPES and sentence_type not in self.roles[source]

@@ -27,7 +27,7 @@ import numpy as np
 from hil.base.samples import ActuatorCommand, ActuatorState
 from hil.config.mission import Mission
 from hil.core.map_messages import TRUTH_BODY_FRAME, frame_transform
-from hil.core.records import Record, quantize_s
+from hil.core.records import Record, make_record, quantize_s
 from hil.core.step import Gateway
 from hil.log.contract import LOCKSTEP_TOPICS
 from hil.log.logprocess import LogProcess
@@ -45,16 +45,16 @@ def truth_record(truth: Truth, t_s: float | None = None) -> Record:
     """/sim/truth at t_s, the quantized tick the truth belongs to (default: the plant's own time,
     quantized). Lockstep passes its tick: the plant's clock is a sum of float steps and can lie a
     nanosecond before the tick after rounding."""
-    return Record("/sim/truth", quantize_s(truth.t_s if t_s is None else t_s), {
+    return make_record(("/sim/truth", quantize_s(truth.t_s if t_s is None else t_s), {
         "x_m": truth.north_m, "y_m": truth.east_m, "psi_deg": truth.psi_deg,
-        "u_m_s": truth.u_m_s, "v_m_s": truth.v_m_s, "r_deg_s": truth.r_deg_s})
+        "u_m_s": truth.u_m_s, "v_m_s": truth.v_m_s, "r_deg_s": truth.r_deg_s}))
 
 
 def truth_pose_record(truth: Truth, t_s: float | None = None) -> Record:
     """/sim/truth/pose: the true pose as foxglove.FrameTransform map → truth/base_link, at t_s as
     truth_record stamps it."""
-    return Record("/sim/truth/pose", quantize_s(truth.t_s if t_s is None else t_s),
-                  frame_transform(TRUTH_BODY_FRAME, truth.north_m, truth.east_m, truth.psi_deg))
+    return make_record(("/sim/truth/pose", quantize_s(truth.t_s if t_s is None else t_s),
+                        frame_transform(TRUTH_BODY_FRAME, truth.north_m, truth.east_m, truth.psi_deg)))
 
 
 SentenceFilter = Callable[[Sentence], list[Sentence]]
@@ -158,8 +158,31 @@ class _SimulatedWorld:
         plant = self.plant
         while plant.t_s < t_s - 1e-9:
             plant.advance(min(self._plant_step_s, t_s - plant.t_s))
-            self.truth = plant.truth()
-            self._in_flight.extend(poll_sensors(self._sensors, self.truth, self._filter))
+            if plant.t_s < t_s - 1e-9:  # a step inside the tick: its truth only if a sensor reads it
+                truth: Truth | _TruthOnDemand = _TruthOnDemand(plant)
+            else:
+                truth = self.truth = plant.truth()
+            self._in_flight.extend(poll_sensors(self._sensors, truth, self._filter))
+
+
+class _TruthOnDemand:
+    """The plant's truth now, built only when a sensor reads more than its time t_s (s). Between
+    the ticks the sensors mostly only hand out what is due (their sample instants fall on the
+    ticks), so the plant's truth() after such a step was mostly thrown away. It is read at once,
+    before the plant moves on, so what it gives is the truth() of that step."""
+
+    __slots__ = ("t_s", "_plant", "_truth")
+
+    def __init__(self, plant: BlueLadyPlant) -> None:
+        self.t_s = plant.t_s
+        self._plant = plant
+        self._truth: Truth | None = None
+
+    def __getattr__(self, name: str) -> float:
+        truth = self._truth
+        if truth is None:
+            truth = self._truth = self._plant.truth()
+        return getattr(truth, name)
 
 
 def _open_log(stack: ExitStack, log_writer: LogWriter, log_path: Path,
@@ -232,8 +255,8 @@ def _ticks(mission: Mission, duration_s: float, world: _SimulatedWorld, gateway:
             world.plant.set_command(command.rudder_cmd_deg, command.propeller_cmd)
         tick_records.append(truth_record(truth, t_tick))
         tick_records.append(truth_pose_record(truth, t_tick))
-        tick_records.append(Record("/loop", t_tick, {"tick": tick, "latency_s": 0.0,
-                                                     "exec_s": exec_s, "overrun": False}))
+        tick_records.append(make_record(("/loop", t_tick, {"tick": tick, "latency_s": 0.0,
+                                                           "exec_s": exec_s, "overrun": False})))
         log.write_records(tick_records)  # once a tick, in the order made
         if progress is not None:
             progress(t_tick)
