@@ -136,6 +136,9 @@ class GyroConfig:
         _check_outages(self.outages)
 
 
+_NONE_DUE = ()
+
+
 class _Schedule:
     """Sample instants k / rate_hz; the first poll starts at the first instant not yet past."""
 
@@ -144,11 +147,13 @@ class _Schedule:
         self._next_index: int | None = None
         self._next_s = math.inf  # next_index / rate_hz, kept so a poll between samples costs one compare
 
-    def due(self, t_s: float) -> list[float]:
+    def due(self, t_s: float) -> list[float] | tuple[()]:
         """Sample instants reached by t_s and not yet taken, in order."""
         if self._next_index is None:
             self._next_index = max(0, math.ceil(t_s * self._rate_hz - _SCHEDULE_TOLERANCE_S))
             self._next_s = self._next_index / self._rate_hz
+        if self._next_s > t_s + _SCHEDULE_TOLERANCE_S:
+            return _NONE_DUE  # most polls fall between samples: no list to build
         instants = []
         while self._next_s <= t_s + _SCHEDULE_TOLERANCE_S:
             instants.append(self._next_s)

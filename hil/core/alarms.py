@@ -443,10 +443,15 @@ class AlarmMatrix:
             self.heading_invalid(t_s, verdict.text)
             return
         self._last_heading_rx_s = t_s
-        self._set(t_s, "heading.frozen", verdict.reason is Reason.FROZEN,
-                  verdict.text if verdict.reason is Reason.FROZEN else "the heading changes again")
-        self._set(t_s, "heading.missing", False, "headings again")
-        if verdict.usable:
+        # _set of an alarm to False that is not active does nothing: not called (every heading)
+        active = self.active
+        if verdict.reason is Reason.FROZEN:
+            self._set(t_s, "heading.frozen", True, verdict.text)
+        elif "heading.frozen" in active:
+            self._set(t_s, "heading.frozen", False, "the heading changes again")
+        if "heading.missing" in active:
+            self._set(t_s, "heading.missing", False, "headings again")
+        if verdict.usable and "heading.invalid" in active:
             self._set(t_s, "heading.invalid", False, "valid headings again")
 
     def heading_invalid(self, t_s: float, cause: str = "THS mode V") -> None:
@@ -476,7 +481,8 @@ class AlarmMatrix:
                           f"expected for {t_s - self._mismatch_since_s:.1f} s")
         else:
             self._mismatch_since_s = None
-            self._set(t_s, NOT_FOLLOWING, False, "the rudder follows again")
+            if NOT_FOLLOWING in self.active:
+                self._set(t_s, NOT_FOLLOWING, False, "the rudder follows again")
 
     def command(self, rudder_cmd_deg: float) -> None:
         """The rudder command sent this tick (what the gear should now follow)."""

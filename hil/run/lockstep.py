@@ -15,6 +15,7 @@ F × real time has passed since the start (F = 1: real time), so a viewer can fo
 """
 from __future__ import annotations
 
+import dataclasses
 import gc
 import time
 from collections.abc import Callable
@@ -169,7 +170,8 @@ class _TruthOnDemand:
     """The plant's truth now, built only when a sensor reads more than its time t_s (s). Between
     the ticks the sensors mostly only hand out what is due (their sample instants fall on the
     ticks), so the plant's truth() after such a step was mostly thrown away. It is read at once,
-    before the plant moves on, so what it gives is the truth() of that step."""
+    before the plant moves on, so what it gives is the truth() of that step. (Each field but t_s
+    is a property: a __getattr__ would slow every read of t_s too.)"""
 
     __slots__ = ("t_s", "_plant", "_truth")
 
@@ -178,11 +180,19 @@ class _TruthOnDemand:
         self._plant = plant
         self._truth: Truth | None = None
 
-    def __getattr__(self, name: str) -> float:
-        truth = self._truth
-        if truth is None:
-            truth = self._truth = self._plant.truth()
-        return getattr(truth, name)
+    def _built(self) -> Truth:
+        if self._truth is None:
+            self._truth = self._plant.truth()
+        return self._truth
+
+
+def _on_demand(name: str) -> property:
+    return property(lambda self: getattr(self._built(), name), doc=f"Truth.{name}")
+
+
+for _field in dataclasses.fields(Truth):
+    if _field.name != "t_s":
+        setattr(_TruthOnDemand, _field.name, _on_demand(_field.name))
 
 
 def _open_log(stack: ExitStack, log_writer: LogWriter, log_path: Path,
