@@ -154,6 +154,11 @@ class Decoded(NamedTuple):
         return self.talker_sentence[2:]
 
 
+_decoded = partial(tuple.__new__, Decoded)
+"""_decoded((raw, talker_sentence, sample, error)): a Decoded without the call of NamedTuple's
+Python __new__ (a third fewer instructions; a direct read's, one per sentence)."""
+
+
 class NmeaDecoder:
     """Decode NMEA 0183 sentences into samples; ``counts``: "accepted" and one key per reason.
 
@@ -186,7 +191,7 @@ class NmeaDecoder:
                 sample = read_direct(raw, data, t_s)
                 if sample is not None:
                     self.counts["accepted"] += 1
-                    return Decoded(raw, raw[1:6], sample, None)
+                    return _decoded((raw, raw[1:6], sample, None))
             raw = data[:MAX_RAW_CHARS].decode("ascii", errors="backslashreplace")
             talker_sentence, payload = _checked_frame(data)
             sample = _to_sample(data, talker_sentence, payload, t_s)

@@ -44,6 +44,8 @@ DIAGNOSTICS_INTERVAL_S = 1.0
 """/diagnostics at most once per this many seconds of the run clock."""
 NO_FIX_REPORT_S = 60.0
 """A run without a usable DGPS fix this long says so (error event gateway.no_fix)."""
+_RAW_TOPICS = {source: f"/{source}/nmea" for source in SOURCES}
+"""The raw sentences' topic by source (one per sentence received)."""
 
 
 class Intake:
@@ -66,7 +68,7 @@ class Intake:
         of no valid value (no fix, invalid) is logged as a rejection and handed on as a
         SensorInvalid sample, so the alarms hear it at once."""
         decoded = self.decoders[source].decode(line, t_s)
-        records = [make_record((f"/{source}/nmea", t_s, {"sentence": decoded.raw}))]
+        records = [make_record((_RAW_TOPICS[source], t_s, {"sentence": decoded.raw}))]
         sentence, error = decoded.talker_sentence, decoded.error
         sentence_type = decoded.sentence_type
         if (sentence_type in SENTENCE_TYPES and sentence_type not in self.roles[source]
