@@ -27,7 +27,9 @@ def constant_derivative(hull: HullParameters, terms: HullTerms, model: Propulsio
     cos, sin = math.cos, math.sin
     cn, ce = current_north_m_s, current_east_m_s
     zero_thrust, thrust_nn, thrust_nu = model.zero_thrust_propeller, model.thrust_nn, model.thrust_nu
-    design_speed, y_delta, n_delta = model.design_speed_m_s, model.rudder_y_delta, model.rudder_n_delta
+    # the force coefficients negated once: -y_delta * lift is (-y_delta) * lift, the same product
+    design_speed, minus_y_delta, minus_n_delta = (model.design_speed_m_s, -model.rudder_y_delta,
+                                                  -model.rudder_n_delta)
     m, x_g, y_vdot, y_rdot, x_uu = hull.m, hull.x_G, hull.Y_vdot, hull.Y_rdot, hull.X_uu
     y_uv, y_vv, y_rv, y_ur, y_vr, y_rr = hull.Y_uv, hull.Y_vv, hull.Y_rv, hull.Y_ur, hull.Y_vr, hull.Y_rr
     n_uv, n_vv, n_rv, n_ur, n_vr, n_rr = hull.N_uv, hull.N_vv, hull.N_rv, hull.N_ur, hull.N_vr, hull.N_rr
@@ -37,13 +39,14 @@ def constant_derivative(hull: HullParameters, terms: HullTerms, model: Propulsio
                    ) -> tuple[float, float, float, float, float, float]:
         c, s = cos(psi), sin(psi)
         u_c = c * cn + s * ce
-        v_c = -s * cn + c * ce
+        v_c = c * ce - s * cn  # = -s * cn + c * ce: IEEE addition commutes, a - b is a + (-b)
         u_r = u - u_c
         shifted = propeller - zero_thrust
-        thrust = thrust_nn * shifted * abs(shifted) - thrust_nu * abs(shifted) * u_r
+        abs_shifted = abs(shifted)
+        thrust = thrust_nn * shifted * abs_shifted - thrust_nu * abs_shifted * u_r
         ratio = u_r / design_speed
         lift = rudder * ratio * abs(ratio)
-        tau_y, tau_n = -y_delta * lift, -n_delta * lift
+        tau_y, tau_n = minus_y_delta * lift, minus_n_delta * lift
         # relative_accelerations(terms, hull, u_r, v - v_c, r, thrust, tau_y, tau_n) written out
         v_r = v - v_c
         au, av, ar = abs(u_r), abs(v_r), abs(r)

@@ -280,9 +280,13 @@ def test_the_bound_right_hand_side_gives_state_derivative_bit_for_bit(current_sp
     plant = BlueLadyPlant(environment=environment)
     assert plant._derivative is not None
     rng = np.random.default_rng(11)
-    for _ in range(500):
-        psi, u, v, r, rudder = rng.uniform([-4.0, -0.5, -0.3, -0.05, -0.6], [4.0, 1.5, 0.3, 0.05, 0.6])
-        propeller = rng.choice([rng.uniform(0.0, 600.0), 84.8])
-        args = (float(psi), float(u), float(v), float(r), float(rudder), float(propeller))
-        assert plant._derivative(*args) == plant.state_derivative(*args)
+    zero_thrust = plant.actuators.propulsion.zero_thrust_propeller
+    for i in range(600):
+        values = rng.uniform([-4.0, -0.5, -0.3, -0.05, -0.6, 0.0], [4.0, 1.5, 0.3, 0.05, 0.6, 600.0])
+        args = [float(x) for x in values]
+        if i % 3:  # at rest, straight, midships, zero thrust: where a sign of zero could differ
+            for k in rng.choice(6, size=int(rng.integers(1, 6)), replace=False):
+                args[k] = zero_thrust if k == 5 else float(rng.choice([0.0, -0.0]))
+        fast = plant._derivative(*args)
+        assert [x.hex() for x in fast] == [x.hex() for x in plant.state_derivative(*args)], args
     assert BlueLadyPlant(environment=Environment(wind_speed_m_s=3.0))._derivative is None
