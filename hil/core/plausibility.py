@@ -401,7 +401,9 @@ class Plausibility:
              reinitialise: bool = False) -> Verdict:
         state.used += 1
         state.consecutive = 0
-        return Verdict(True, reinitialise=reinitialise, local_m=local_m)
+        if local_m is None and not reinitialise:
+            return USABLE  # the same value (a heading's, every tick), not built again
+        return Verdict(True, None, "", reinitialise, local_m)
 
     def _not_usable(self, state: GateState, sensor: str, reason: Reason, sample: Sample,
                     value: object, seen: set, records: list[Record], first_level: str,

@@ -287,9 +287,9 @@ class Gateway:
         elif self.manoeuvre is not None:
             command = self._manoeuvre_command(t_s, estimate, records)
         else:
-            command = ActuatorCommand(
-                rudder_cmd_deg=self.track.update(self.dt_s, estimate, guidance),
-                propeller_cmd=self.speed.update(self.dt_s, estimate.u_m_s, guidance.speed_set_m_s))
+            command = ActuatorCommand(  # rudder_cmd_deg, propeller_cmd (positional: every tick)
+                self.track.update(self.dt_s, estimate, guidance),
+                self.speed.update(self.dt_s, estimate.u_m_s, guidance.speed_set_m_s))
         if not self.finished:
             command = self._bounded(command)
             if mode in (NORMAL, DEAD_RECKONING) and self.manoeuvre is None:  # a trial leaves the route
