@@ -271,3 +271,22 @@ def test_the_plant_stays_on_python_floats_in_the_lake_weather():
     values = [getattr(held, field.name) for held in (plant.weather.sample, plant.state, plant.truth())
               for field in dataclasses.fields(held)]
     assert {type(value) for value in values} == {float}
+
+
+@pytest.mark.parametrize("current_speed_m_s", [0.0, 0.2])
+def test_the_bound_right_hand_side_gives_state_derivative_bit_for_bit(current_speed_m_s):
+    # the RK4 runs sim.plant_rhs's closure without wind or weather: the same floats, not close ones
+    environment = Environment(current_speed_m_s=current_speed_m_s, current_to_deg=200.0)
+    plant = BlueLadyPlant(environment=environment)
+    assert plant._derivative is not None
+    rng = np.random.default_rng(11)
+    zero_thrust = plant.actuators.propulsion.zero_thrust_propeller
+    for i in range(600):
+        values = rng.uniform([-4.0, -0.5, -0.3, -0.05, -0.6, 0.0], [4.0, 1.5, 0.3, 0.05, 0.6, 600.0])
+        args = [float(x) for x in values]
+        if i % 3:  # at rest, straight, midships, zero thrust: where a sign of zero could differ
+            for k in rng.choice(6, size=int(rng.integers(1, 6)), replace=False):
+                args[k] = zero_thrust if k == 5 else float(rng.choice([0.0, -0.0]))
+        fast = plant._derivative(*args)
+        assert [x.hex() for x in fast] == [x.hex() for x in plant.state_derivative(*args)], args
+    assert BlueLadyPlant(environment=Environment(wind_speed_m_s=3.0))._derivative is None

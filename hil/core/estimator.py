@@ -32,6 +32,7 @@ from functools import lru_cache
 import numpy as np
 
 from hil.base.frames import wrap_deg
+from hil.base.quick_init import quick_init
 
 # filterpy and scipy are imported where they are used: filterpy's package imports all of it, with
 # scipy.stats (half a second), and the paper's filter at its own interval needs neither
@@ -53,6 +54,7 @@ measurement interval other than 0.1 s; at 0.1 s the printed L is used as is.
 """
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class Estimate:
     """Estimated state: local north/east (m), heading ψ (deg, (−180, 180]), surge u and sway v
@@ -146,9 +148,13 @@ class _Axis:
 
     def predict(self, dt_s: float) -> None:
         if self.initialised:
-            self.position += self.rate * dt_s
-            if self.angle:
-                self.position = wrap_deg(self.position)
+            position = self.position + self.rate * dt_s
+            if self.angle:  # wrap_deg written out: three axes, about three predictions a tick
+                position = math.fmod(position + 180.0, 360.0)
+                if position <= 0.0:
+                    position += 360.0
+                position -= 180.0
+            self.position = position
 
     def _learn_interval(self, t_s: float) -> None:
         if t_s <= self._last_t_s:
