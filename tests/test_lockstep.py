@@ -17,8 +17,9 @@ from hil.log.mcaplog import read_messages
 from hil.report.run_report import load_run, summarize
 from hil.run.lockstep import run_lockstep
 
-# every topic of the contract but the MAVLink traffic, which only a run over real transports has
-CONTRACT_TOPICS = set(SCHEMAS) - {"/mavlink/in", "/mavlink/out"}
+# every topic of the contract but the MAVLink traffic, which only a run over real transports has,
+# and the firmware's estimate, which only a run with the firmware in the loop has
+CONTRACT_TOPICS = set(SCHEMAS) - {"/mavlink/in", "/mavlink/out", "/firmware/estimate"}
 
 
 @pytest.mark.parametrize("controller", ["lqg", "pdpi"])

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import bisect
 import json
+import math
 import os
 import signal
 import subprocess
@@ -301,6 +302,39 @@ def test_under_ardupilot_auto_the_firmware_steers_and_the_log_holds_its_commands
     assert max(abs(rudder) for _t, rudder in control) > 1.0      # the firmware's rudder, not zero
     assert len(state) > 0.5 * auto_run["sim_seconds"] * 10     # SERVO_OUTPUT_RAW asked at 10 Hz
     assert not [alarm for alarm in auto_run["alarms"] if alarm["name"].startswith("alarm.actuator")]
+
+
+SETTLE_S = 20.0
+"""Route time after which the firmware's EKF has followed the plant's release (s)."""
+
+
+def firmware_against_truth(log: str) -> list[tuple[float, float, float, float]]:
+    """Per /firmware/estimate record: its distance from /sim/truth (m) at the nearest tick, the
+    difference of ψ (deg, wrapped) and of u (m/s), and its time (s of the route)."""
+    truth = [(t, message) for _topic, t, message in read_messages(log, ["/sim/truth"])]
+    times = [t for t, _message in truth]
+    differences = []
+    for _topic, t, firmware in read_messages(log, ["/firmware/estimate"]):
+        i = min(bisect.bisect_left(times, t), len(times) - 1)
+        i = min((i - 1, i), key=lambda j: abs(times[j] - t)) if i > 0 else i
+        actual = truth[i][1]
+        differences.append((math.hypot(firmware["x_m"] - actual["x_m"], firmware["y_m"] - actual["y_m"]),
+                            abs((firmware["psi_deg"] - actual["psi_deg"] + 180.0) % 360.0 - 180.0),
+                            abs(firmware["u_m_s"] - actual["u_m_s"]), (t - times[0]) / 1e9))
+    return differences
+
+
+@needs_firmware
+def test_the_auto_log_holds_the_firmwares_own_estimate_within_metres_and_degrees_of_the_truth(auto_run):
+    differences = firmware_against_truth(auto_run["log"])
+    # Rover streams GLOBAL_POSITION_INT and ATTITUDE to serial0 at about 1 Hz (its SR0_ defaults)
+    assert len(differences) > 0.5 * auto_run["sim_seconds"]
+    assert max(d[0] for d in differences) < 3.0, max(differences)
+    assert max(d[1] for d in differences) < 5.0, max(differences, key=lambda d: d[1])
+    # the plant is released at its initial speed (0.8 m/s) from rest: the EKF's velocity takes
+    # some 10 s to follow (measured: 0.6 m/s at 2 s, 1.19 at 4 s, within 0.03 at 11 s)
+    settled = [d for d in differences if d[3] > SETTLE_S]
+    assert max(d[2] for d in settled) < 0.3, max(settled, key=lambda d: d[2])
 
 
 @needs_firmware

@@ -56,6 +56,8 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     "/control": _object("hil.Control", controller=STRING, rudder_cmd_deg=NUMBER, propeller_cmd=NUMBER),
     "/actuators/state": _object("hil.ActuatorState", rudder_deg=NUMBER, propeller=NUMBER),
     "/sim/truth": _object("hil.Truth", **_STATE),
+    # the firmware's own EKF (ArduPilot in the loop: hil.run.firmware_records)
+    "/firmware/estimate": _object("hil.FirmwareEstimate", **_STATE),
     "/loop": _object("hil.LoopTick", tick=INTEGER, latency_s=NUMBER, exec_s=NUMBER, overrun=BOOLEAN),
     # foxglove.Log; an observation made outside the step (hil.core.alarms.observation_event) is a
     # record named by its alarm with the field "observed" (true: appeared, message its cause; false:
@@ -85,10 +87,12 @@ from the dialect's field definitions (drivers/mavlink_schema.py)."""
 
 SIM_ONLY_TOPICS = frozenset({"/sim/truth", "/sim/truth/pose"})
 MAVLINK_TOPICS = frozenset({"/mavlink/in", "/mavlink/out"})
-LOCKSTEP_TOPICS = tuple(topic for topic in SCHEMAS if topic not in MAVLINK_TOPICS)
+FIRMWARE_TOPICS = frozenset({"/firmware/estimate"})
+"""Written only with ArduPilot SITL in the loop (hil sim --autopilot ardupilot)."""
+LOCKSTEP_TOPICS = tuple(topic for topic in SCHEMAS if topic not in MAVLINK_TOPICS | FIRMWARE_TOPICS)
 """What a lockstep run writes (no actuator link); a run on devices writes the others but the
-simulated truth, and the per-type MAVLink topics."""
-DEVICE_RUN_TOPICS = tuple(topic for topic in SCHEMAS if topic not in SIM_ONLY_TOPICS)
+simulated truth and the firmware's estimate, and the per-type MAVLink topics."""
+DEVICE_RUN_TOPICS = tuple(topic for topic in SCHEMAS if topic not in SIM_ONLY_TOPICS | FIRMWARE_TOPICS)
 
 
 def schema_for(topic: str) -> dict[str, Any]:

@@ -21,9 +21,8 @@ sensors); what differs:
   Table 7 and the hardware indices of ArduPilot's track-keeping on our ship.
 
 The estimate is the gateway's own (its filter on the simulated DGPS and gyro), as for every other
-controller, so the indices of AUTO and of LQG are judged alike; hil.run.firmware_records (the
-firmware's EKF and mission progress as the records) is the other choice, for a run without the
-step, and is not used here.
+controller, so the indices of AUTO and of LQG are judged alike; the firmware's own EKF, on which it
+navigates, is logged beside it as ``/firmware/estimate`` (hil.run.firmware_records, as in MANUAL).
 """
 from __future__ import annotations
 

@@ -28,7 +28,9 @@ The log has plain lockstep's topics: the step's records (``/actuators/state`` is
 output feedback read through the SERVOn calibration: what the plant was commanded; when the firmware
 steers by its own navigation it is logged beside the step, not handed to it, whose rudder command
 it does not follow), ``/sim/truth``,
-``/sim/truth/pose``, ``/loop`` each tick, and on ``/events`` the link's and the session's events
+``/sim/truth/pose``, ``/loop`` each tick, the firmware's own EKF as ``/firmware/estimate`` (from
+the GLOBAL_POSITION_INT and ATTITUDE it sends the link, hil.run.firmware_records), and on
+``/events`` the link's and the session's events
 (``mavlink.*``, ``sitl.*``) at the tick after they happened (at t = 0 for those of the start).
 """
 from __future__ import annotations
@@ -50,6 +52,7 @@ from hil.core.step import Gateway
 from hil.log.logprocess import LogProcess
 from hil.log.runmeta import run_metadata
 from hil.run.arrivals import after
+from hil.run.firmware_records import FirmwareEstimates
 from hil.run.intake import Intake
 from hil.run.link_alarms import observe_link_alarms
 from hil.run.lockstep import (
@@ -97,6 +100,7 @@ class FrameTicks:
                  progress: Callable[[float], None] | None = None) -> None:
         self.mission, self.world, self.log = mission, world, log
         self.gateway, self.intake = Gateway(mission), Intake()
+        self.firmware = FirmwareEstimates(mission.frame)   # the session's on_message feeds it
         self.session: FirmwareSession | None = None
         self.duration_s, self.dt_s = duration_s, 1.0 / mission.rate_hz
         self.wire, self.steer, self.control_map, self.progress = actuator_wire, steer, control_map, progress
@@ -170,6 +174,9 @@ class FrameTicks:
         truth = record.truth
         if feedback_record is not None:
             records.append(feedback_record)
+        firmware_record = self.firmware.record(t_tick, self._last_tick_s, self.session.route_time_s)
+        if firmware_record is not None:
+            records.append(firmware_record)
         records += tick_records
         records += [truth_record(truth, t_tick), truth_pose_record(truth, t_tick),
                     Record("/loop", t_tick, {"tick": self.tick, "latency_s": 0.0, "exec_s": exec_s,
@@ -227,6 +234,7 @@ def run_sitl_lockstep(mission: Mission, log_path: str | Path, duration_s: float 
                            actuator_wire=actuator_wire, progress=progress, steer=navigation is None,
                            control_map=None if navigation is None else navigation.control)
         session = FirmwareSession(mission, Path(scratch), on_frame=ticks, on_event=ticks.event,
+                                  on_message=ticks.firmware.observe,
                                   speedup=speedup, rate_hz=rate_hz, private_network=private_network,
                                   manual=navigation is None)
         sail_with_firmware(ticks, session, navigation)
