@@ -29,7 +29,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from hil.base.frames import LocalFrame, wrap_deg
+from hil.base.frames import LocalFrame, ground_to_body_m_s, wrap_deg
 
 POSITION_FIELDS = ("lat", "lon", "vx", "vy", "time_boot_ms")
 ATTITUDE_FIELDS = ("yaw", "yawspeed", "time_boot_ms")
@@ -82,9 +82,7 @@ class FirmwareTelemetry:
             return None
         north_m, east_m = self.frame.to_local(position["lat"] / 1e7, position["lon"] / 1e7)
         psi_rad = attitude["yaw"]
-        v_north, v_east = position["vx"] / 100.0, position["vy"] / 100.0
-        c, s = math.cos(psi_rad), math.sin(psi_rad)
-        return FirmwareEstimate(north_m, east_m, wrap_deg(math.degrees(psi_rad)),
-                                c * v_north + s * v_east, -s * v_north + c * v_east,
+        u_m_s, v_m_s = ground_to_body_m_s(psi_rad, position["vx"] / 100.0, position["vy"] / 100.0)
+        return FirmwareEstimate(north_m, east_m, wrap_deg(math.degrees(psi_rad)), u_m_s, v_m_s,
                                 math.degrees(attitude["yawspeed"]),
                                 max(position["time_boot_ms"], attitude["time_boot_ms"]))

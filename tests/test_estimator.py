@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_are, solve_discrete_lyapunov
 
-from hil.base.frames import wrap_deg
+from hil.base.frames import ground_to_body_m_s, rotation_body_to_ned, wrap_deg
 from hil.core.estimator import (
     PAPER_GAIN,
     PAPER_NOISE_RATIO_PER_S3,
@@ -356,3 +356,16 @@ def test_filterpy_heading_innovation_is_wrapped() -> None:
     e = est.estimate()
     assert e.r_deg_s > 0.0
     assert abs(wrap_deg(e.psi_deg - 179.0)) < 2.0
+
+
+@pytest.mark.parametrize("psi_deg", [-170.0, -90.0, -12.5, 0.0, 33.0, 90.0, 179.0])
+def test_ground_to_body_is_the_transpose_of_the_frames_rotation(psi_deg):
+    psi_rad = math.radians(psi_deg)
+    u_m_s, v_m_s = ground_to_body_m_s(psi_rad, 0.7, -0.3)
+    expected = rotation_body_to_ned(psi_rad).T @ np.array([0.7, -0.3, 0.0])
+    assert (u_m_s, v_m_s) == pytest.approx(tuple(expected[:2]), abs=1e-15)
+
+
+def test_ground_to_body_signs_heading_east():
+    assert ground_to_body_m_s(math.radians(90.0), 0.0, 1.0) == pytest.approx((1.0, 0.0))   # ahead
+    assert ground_to_body_m_s(math.radians(90.0), -1.0, 0.0) == pytest.approx((0.0, 1.0))  # to starboard

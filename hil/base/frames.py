@@ -39,6 +39,13 @@ def rotation_body_to_ned(psi_rad: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+def ground_to_body_m_s(psi_rad: float, north_m_s: float, east_m_s: float) -> tuple[float, float]:
+    """[u, v] = R(ψ)ᵀ [ẋ_north, ẏ_east] (m/s): a velocity over ground in the body frame (surge,
+    sway + to starboard), written out (a numpy product per call was a tenth of the step)."""
+    cos_psi, sin_psi = math.cos(psi_rad), math.sin(psi_rad)
+    return cos_psi * north_m_s + sin_psi * east_m_s, -sin_psi * north_m_s + cos_psi * east_m_s
+
+
 def cross_track_m(north_m: float, east_m: float, start_north_m: float, start_east_m: float,
                   course_deg: float) -> float:
     """Cross-track error of a point from the leg through (start) with course ψ_k; + to starboard.

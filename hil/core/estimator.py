@@ -31,7 +31,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from hil.base.frames import wrap_deg
+from hil.base.frames import ground_to_body_m_s, wrap_deg
 from hil.base.quick_init import quick_init
 
 # filterpy and scipy are imported where they are used: filterpy's package imports all of it, with
@@ -69,11 +69,8 @@ class Estimate:
 
 def body_estimate(north_m: float, east_m: float, psi_deg: float, north_rate_m_s: float,
                   east_rate_m_s: float, psi_rate_deg_s: float) -> Estimate:
-    """Eq. 48: [u, v, r] = R(ψ)ᵀ [ẋ, ẏ, ψ̇], written out (R of hil.base.frames.rotation_body_to_ned;
-    a 3×3 numpy product per call was a tenth of the step)."""
-    cos_psi, sin_psi = math.cos(math.radians(psi_deg)), math.sin(math.radians(psi_deg))
-    u_m_s = cos_psi * north_rate_m_s + sin_psi * east_rate_m_s
-    v_m_s = -sin_psi * north_rate_m_s + cos_psi * east_rate_m_s
+    """Eq. 48: [u, v, r] = R(ψ)ᵀ [ẋ, ẏ, ψ̇] (hil.base.frames.ground_to_body_m_s for u, v)."""
+    u_m_s, v_m_s = ground_to_body_m_s(math.radians(psi_deg), north_rate_m_s, east_rate_m_s)
     return Estimate(north_m, east_m, wrap_deg(psi_deg), u_m_s, v_m_s, psi_rate_deg_s)
 
 
