@@ -234,6 +234,7 @@ def grandchildren_ardurover(parent_pid: int) -> list[int]:
 
 
 @needs_firmware
+@pytest.mark.realtime  # the wall clock: with the other real-time tests, not beside them
 def test_hil_run_sim_with_the_firmware_sails_in_real_time_and_leaves_no_ardurover(tmp_path):
     process = subprocess.Popen([*HIL, "run", "--sim", "--autopilot", "ardupilot", "--duration", "20",
                                 "--json", "--no-plots", "--no-status", "--log", str(tmp_path / "rt.mcap")],
@@ -251,6 +252,7 @@ def test_hil_run_sim_with_the_firmware_sails_in_real_time_and_leaves_no_ardurove
 
 
 @needs_firmware
+@pytest.mark.realtime  # the wall clock: with the other real-time tests, not beside them
 def test_a_killed_real_time_gateway_leaves_no_ardurover(tmp_path):
     process = subprocess.Popen([*HIL, "run", "--sim", "--autopilot", "ardupilot", "--json",
                                 "--no-plots", "--no-status", "--log", str(tmp_path / "rt.mcap")],
