@@ -40,10 +40,7 @@ from pathlib import Path
 
 GROUPS = ("plant", "sensors", "decode", "intake", "step", "log hand-off", "loop")
 
-WRAPPED = r"""
-import json, resource, sys, time
-from pathlib import Path
-tree, seconds, repeats, log_dir = sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+RUN_IMPORTS = r"""
 sys.path[:0] = [tree, tree + "/tests/bench"]
 from bench_lockstep import long_mission
 import hil.run.lockstep as lockstep
@@ -53,7 +50,20 @@ import drivers.nmea as nmea
 import sim.plant as plant
 import sim.sensors as sensors
 import hil.core.step as step
-totals = {}
+HOOKED = [(plant.BlueLadyPlant, "advance", "plant"), (plant.BlueLadyPlant, "truth", "plant"),
+          (sensors.DgpsSim, "poll", "sensors"), (sensors.GyroSim, "poll", "sensors"),
+          (nmea.NmeaDecoder, "decode", "decode"), (intake.Intake, "receive", "intake"),
+          (intake.Intake, "after_tick", "intake"), (step.Gateway, "step", "step"),
+          (logprocess.LogProcess, "write_records", "log hand-off")]
+"""
+"""The lines both runs below start with: the long mission, the modules whose methods are timed
+or counted, and those methods with their groups."""
+
+WRAPPED = r"""
+import json, resource, sys, time
+from pathlib import Path
+tree, seconds, repeats, log_dir = sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+""" + RUN_IMPORTS + r"""totals = {}
 stack = []
 def wrap(owner, name, group):
     original = getattr(owner, name)
@@ -69,15 +79,8 @@ def wrap(owner, name, group):
             if stack:
                 stack[-1] += elapsed
     setattr(owner, name, timed)
-wrap(plant.BlueLadyPlant, "advance", "plant")
-wrap(plant.BlueLadyPlant, "truth", "plant")
-wrap(sensors.DgpsSim, "poll", "sensors")
-wrap(sensors.GyroSim, "poll", "sensors")
-wrap(nmea.NmeaDecoder, "decode", "decode")
-wrap(intake.Intake, "receive", "intake")
-wrap(intake.Intake, "after_tick", "intake")
-wrap(step.Gateway, "step", "step")
-wrap(logprocess.LogProcess, "write_records", "log hand-off")
+for hooked in HOOKED:
+    wrap(*hooked)
 # the timer's own cost per call, taken off each group by its number of calls
 calls = {}
 def counting(group):
@@ -141,16 +144,7 @@ COUNTED = r"""
 import contextvars, itertools, operator, sys
 from pathlib import Path
 tree, seconds, log_path = sys.argv[1], float(sys.argv[2]), sys.argv[3]
-sys.path[:0] = [tree, tree + "/tests/bench"]
-from bench_lockstep import long_mission
-import hil.run.lockstep as lockstep
-import hil.log.logprocess as logprocess
-import hil.run.intake as intake
-import drivers.nmea as nmea
-import sim.plant as plant
-import sim.sensors as sensors
-import hil.core.step as step
-context = contextvars.copy_context()
+""" + RUN_IMPORTS + r"""context = contextvars.copy_context()
 TRAMPOLINES = {
     "plant": lambda f, a, k: operator.call(f, *a, **k),
     "sensors": lambda f, a, k: context.run(f, *a, **k),
@@ -166,15 +160,8 @@ def through_filter(f, a, k):
 def through(owner, name, group):
     original, trampoline = getattr(owner, name), TRAMPOLINES[group]
     setattr(owner, name, lambda *a, **k: trampoline(original, a, k))
-through(plant.BlueLadyPlant, "advance", "plant")
-through(plant.BlueLadyPlant, "truth", "plant")
-through(sensors.DgpsSim, "poll", "sensors")
-through(sensors.GyroSim, "poll", "sensors")
-through(nmea.NmeaDecoder, "decode", "decode")
-through(intake.Intake, "receive", "intake")
-through(intake.Intake, "after_tick", "intake")
-through(step.Gateway, "step", "step")
-through(logprocess.LogProcess, "write_records", "log hand-off")
+for hooked in HOOKED:
+    through(*hooked)
 lockstep.run_lockstep(long_mission("lqg", "paper"), Path(log_path), duration_s=seconds)
 """
 SYMBOLS = {"plant": "_operator_call", "sensors": "context_run", "decode": "sys_call_tracing",
