@@ -19,8 +19,16 @@ import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+# The suite's generated cases are the same on every run (a seed derived from each test), so that
+# a clean clone passes or fails the same way twice; a new counterexample is found by exploring on
+# purpose (HYPOTHESIS_PROFILE=explore, or tests/bench/fuzz_inputs.py), then kept as a plain test.
+settings.register_profile("suite", derandomize=True, database=None)
+settings.register_profile("explore")
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "suite"))
 
 REALTIME_GROUP = "realtime"
 DEFAULT_RUNS_GROUP = "default-runs"

@@ -25,7 +25,7 @@ from hypothesis import strategies as st
 from pynmeagps import NMEAReader, NMEATypeError
 from pynmeagps.nmeatypes_core import GET
 
-from drivers.nmea import _TO_SAMPLE, NmeaDecoder, _Rejected
+from drivers.nmea import _TO_SAMPLE, SAMPLE_FIELDS, NmeaDecoder, _Rejected
 from drivers.nmea_direct import nmea_checksum, read_direct
 from hil.base.frames import LocalFrame
 from sim.sensors import DgpsConfig, DgpsSim, GyroConfig, GyroSim
@@ -50,15 +50,30 @@ def direct(line: bytes):
 
 
 def pynmeagps_sample(line: bytes):
-    """The sample the decoder's rules make of pynmeagps's own parse of the line (None: refused)."""
+    """The sample the decoder's rules make of pynmeagps's own parse of the line (None: refused).
+
+    One of those rules (drivers.nmea SAMPLE_FIELDS): a field the sample does not need never
+    refuses a sentence. Where pynmeagps cannot type the line, it parses the line again with only
+    those fields emptied, as the decoder reads it."""
     data = line.removesuffix(b"\n").removesuffix(b"\r")
     text = data.decode("ascii")
     header, _, payload = text[1:text.index("*")].partition(",")
+    fields = payload.split(",")
     try:
-        message = NMEAReader.parse(data, msgmode=GET, validate=0)
-        return _TO_SAMPLE[header[2:]](message, payload.split(","), T_S)
+        try:
+            message = NMEAReader.parse(data, msgmode=GET, validate=0)
+        except NMEATypeError:
+            message = NMEAReader.parse(sample_fields_only(header, fields), msgmode=GET, validate=0)
+        return _TO_SAMPLE[header[2:]](message, fields, T_S)
     except (NMEATypeError, _Rejected):
         return None
+
+
+def sample_fields_only(header: str, fields: list[str]) -> bytes:
+    """The sentence with every field its sample does not need emptied, and its checksum."""
+    needed = SAMPLE_FIELDS[header[2:]]
+    body = f"{header},{','.join(text if i in needed else '' for i, text in enumerate(fields))}".encode()
+    return b"$" + body + b"*%02X" % nmea_checksum(body)
 
 
 def assert_same_decoding(lines: list[bytes]) -> int:
@@ -176,3 +191,14 @@ def test_the_checksum_is_the_xor_of_the_bytes():
         body = bytes(rng.randrange(256) for _ in range(length))
         assert nmea_checksum(body) == reduce(xor, body, 0), length
     assert nmea_checksum(b"GPGGA") == 0x56   # G ^ P ^ G ^ G ^ A
+
+
+def test_a_station_id_pynmeagps_cannot_type_refuses_neither_path():
+    """Found by the generated test: GGA's DGPS station id "x" makes pynmeagps refuse the line; the
+    sample does not need it, so both paths decode it, to the fix pynmeagps reads from the rest."""
+    body = b"GPGGA,100000.50,5336.07407,N,01936.07407,E,2,0,0,100.3,M,29.0,M,1.0,x"
+    line = b"$" + body + b"*%02X\r\n" % nmea_checksum(body)
+    with pytest.raises(NMEATypeError):
+        NMEAReader.parse(line.rstrip(), msgmode=GET, validate=0)
+    assert assert_same_decoding([line]) == 1
+    assert direct(line).quality == 2 and direct(line).altitude_msl_m == 100.3
