@@ -1,11 +1,18 @@
 VENV ?= .venv
+# The interpreter the venv is made from (`make PYTHON=/path/to/python3 demo` to choose): by default
+# the distribution's own /usr/bin/python3 when it is 3.11 or newer, else the first python3 on PATH.
+# Debian and Ubuntu build theirs with PGO and LTO; a pyenv or source build without
+# --enable-optimizations (the one first on this project's machine's PATH) runs the lockstep loop
+# about 1.4 times slower (docs/benchmarks.md, "The interpreter").
+PYTHON ?= $(shell /usr/bin/python3 -c 'import sys; sys.exit(sys.version_info < (3, 11))' 2>/dev/null \
+	&& echo /usr/bin/python3 || echo python3)
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
 .PHONY: demo test bench clean
 
 $(STAMP): pyproject.toml
-	python3 -m venv $(VENV)
+	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test]'
 	# MAVProxy is the tests' outside MAVLink peer; headless it needs only pymavlink, pyserial, numpy,

@@ -46,9 +46,14 @@ def truth_record(truth: Truth, t_s: float | None = None) -> Record:
     """/sim/truth at t_s, the quantized tick the truth belongs to (default: the plant's own time,
     quantized). Lockstep passes its tick: the plant's clock is a sum of float steps and can lie a
     nanosecond before the tick after rounding."""
-    return make_record(("/sim/truth", quantize_s(truth.t_s if t_s is None else t_s), {
-        "x_m": truth.north_m, "y_m": truth.east_m, "psi_deg": truth.psi_deg,
-        "u_m_s": truth.u_m_s, "v_m_s": truth.v_m_s, "r_deg_s": truth.r_deg_s}))
+    return make_record(("/sim/truth", quantize_s(truth.t_s if t_s is None else t_s),
+                        truth_message(truth)))
+
+
+def truth_message(truth: Truth) -> dict[str, float]:
+    """/sim/truth's message: the true pose (m, deg) and velocities (m/s, deg/s)."""
+    return {"x_m": truth.north_m, "y_m": truth.east_m, "psi_deg": truth.psi_deg,
+            "u_m_s": truth.u_m_s, "v_m_s": truth.v_m_s, "r_deg_s": truth.r_deg_s}
 
 
 def truth_pose_record(truth: Truth, t_s: float | None = None) -> Record:
@@ -77,7 +82,8 @@ class ActuatorWire(Protocol):
 def poll_sensors(sensors, truth: Truth, sentence_filter: SentenceFilter | None = None) -> list[Sentence]:
     """Sentences the sensors emit up to truth.t_s: (emission time on the run clock, source, bytes),
     passed through sentence_filter when one is given."""
-    emitted = [(quantize_s(t_s), source, line) for source, sensor in sensors
+    # quantize_s written out: this runs after every plant step
+    emitted = [(round(t_s * 1e9) / 1e9, source, line) for source, sensor in sensors
                for t_s, line in sensor.poll(truth)]
     if sentence_filter is None:
         return emitted
@@ -156,14 +162,18 @@ class _SimulatedWorld:
 
     def advance_to(self, t_s: float) -> None:
         """Integrate the plant up to t_s (s), polling the sensors after each plant step."""
-        plant = self.plant
-        while plant.t_s < t_s - 1e-9:
-            plant.advance(min(self._plant_step_s, t_s - plant.t_s))
-            if plant.t_s < t_s - 1e-9:  # a step inside the tick: its truth only if a sensor reads it
+        plant, step_s, sensors, sentence_filter = (self.plant, self._plant_step_s, self._sensors,
+                                                   self._filter)
+        last_step_s = t_s - 1e-9
+        plant_t_s = plant.t_s
+        while plant_t_s < last_step_s:
+            plant.advance(min(step_s, t_s - plant_t_s))
+            plant_t_s = plant.t_s
+            if plant_t_s < last_step_s:  # a step inside the tick: its truth only if a sensor reads it
                 truth: Truth | _TruthOnDemand = _TruthOnDemand(plant)
             else:
                 truth = self.truth = plant.truth()
-            self._in_flight.extend(poll_sensors(self._sensors, truth, self._filter))
+            self._in_flight += poll_sensors(sensors, truth, sentence_filter)
 
 
     def sample(self, truth: Truth) -> None:
@@ -270,10 +280,13 @@ def _ticks(mission: Mission, duration_s: float, world: _SimulatedWorld, gateway:
                    else actuator_wire.command(t_tick, result.command))
         if command is not None:
             world.plant.set_command(command.rudder_cmd_deg, command.propeller_cmd)
-        tick_records.append(truth_record(truth, t_tick))
-        tick_records.append(truth_pose_record(truth, t_tick))
-        tick_records.append(make_record(("/loop", t_tick, {"tick": tick, "latency_s": 0.0,
-                                                           "exec_s": exec_s, "overrun": False})))
+        # t_tick is quantized already: the truth's records stamped with it directly
+        tick_records += (
+            make_record(("/sim/truth", t_tick, truth_message(truth))),
+            make_record(("/sim/truth/pose", t_tick, frame_transform(
+                TRUTH_BODY_FRAME, truth.north_m, truth.east_m, truth.psi_deg))),
+            make_record(("/loop", t_tick, {"tick": tick, "latency_s": 0.0, "exec_s": exec_s,
+                                           "overrun": False})))
         log.write_records(tick_records)  # once a tick, in the order made
         if progress is not None:
             progress(t_tick)

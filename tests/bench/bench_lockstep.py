@@ -15,12 +15,14 @@ between runs at the same loop time.
 Prints markdown tables.
 
     .venv/bin/python tests/bench/bench_lockstep.py --trees OLD_TREE NEW_TREE [--minutes 30] [--repeats 5]
+        [--pythons OLD_PYTHON NEW_PYTHON]
 
 Two source trees against each other instead (e.g. /work/baseline and this one): each repeat sails
 the long mission with full logging (LQG, then PDPI, paper's estimator) in a fresh interpreter with
 each tree's own code, the trees' order alternating from one repeat to the next, so the machine's
 drift falls on both; the median and the best speed-up of each tree, and the median of the
-per-repeat ratios new/old.
+per-repeat ratios new/old. --pythons: the interpreter each side is sailed with (default: this
+one); the same tree twice with two interpreters measures what the interpreter's build is worth.
 """
 from __future__ import annotations
 
@@ -120,30 +122,37 @@ print(json.dumps(result.run_seconds / result.wall_seconds))
 """One lockstep run with a tree's own code: its speed-up (simulated s / wall s, full logging)."""
 
 
-def sail_tree(tree: str, controller: str, duration_s: float, log_path: Path) -> float:
-    done = subprocess.run([sys.executable, "-c", SAIL, tree, controller, str(duration_s),
+def sail_tree(tree: str, controller: str, duration_s: float, log_path: Path,
+              python: str = sys.executable) -> float:
+    done = subprocess.run([python, "-c", SAIL, tree, controller, str(duration_s),
                            str(log_path)], capture_output=True, text=True, check=True)
     return json.loads(done.stdout.splitlines()[-1])
 
 
-def compare_trees(old: str, new: str, duration_s: float, repeats: int) -> None:
-    """Interleaved runs of two trees, medians and the ratio new/old (see the module docstring)."""
+def compare_trees(old: str, new: str, duration_s: float, repeats: int,
+                  pythons: tuple[str, str] = (sys.executable, sys.executable)) -> None:
+    """Interleaved runs of two trees, medians and the ratio new/old (see the module docstring);
+    pythons: the interpreter each tree is sailed with (its log writer child runs on the same), so
+    that one tree given twice with two interpreters compares the interpreters."""
     loop_before_s = python_loop_s()
-    speedups = {(tree, c): [] for tree in (old, new) for c in ("lqg", "pdpi")}
+    sides = {"old": (old, pythons[0]), "new": (new, pythons[1])}
+    speedups = {(side, c): [] for side in sides for c in ("lqg", "pdpi")}
     with tempfile.TemporaryDirectory() as tmp:
         for repeat in range(repeats):
-            for tree in ((old, new) if repeat % 2 == 0 else (new, old)):
+            for side in (("old", "new") if repeat % 2 == 0 else ("new", "old")):
+                tree, python = sides[side]
                 for controller in ("lqg", "pdpi"):
-                    speedups[tree, controller].append(
-                        sail_tree(tree, controller, duration_s, Path(tmp, "run.mcap")))
+                    speedups[side, controller].append(sail_tree(
+                        tree, controller, duration_s, Path(tmp, "run.mcap"), python))
     print(f"{duration_s:.0f} s simulated with full logging, {repeats} interleaved repeats")
-    print("| tree | controller | speed-up median | best | all |")
-    print("|---|---|---:|---:|---|")
-    for (tree, controller), runs in speedups.items():
-        print(f"| {tree} | {controller} | {statistics.median(runs):.0f} | {max(runs):.0f} | "
-              f"{', '.join(f'{x:.0f}' for x in runs)} |")
+    print("| side | tree | interpreter | controller | speed-up median | best | all |")
+    print("|---|---|---|---|---:|---:|---|")
+    for (side, controller), runs in speedups.items():
+        tree, python = sides[side]
+        print(f"| {side} | {tree} | {python} | {controller} | {statistics.median(runs):.0f} | "
+              f"{max(runs):.0f} | {', '.join(f'{x:.0f}' for x in runs)} |")
     for controller in ("lqg", "pdpi"):
-        ratios = [b / a for a, b in zip(speedups[old, controller], speedups[new, controller])]
+        ratios = [b / a for a, b in zip(speedups["old", controller], speedups["new", controller])]
         print(f"\n{controller}: new/old per repeat, median {statistics.median(ratios):.2f} "
               f"({', '.join(f'{x:.2f}' for x in ratios)})")
     print(f"\nMachine speed (python_loop_s, lower is faster): {loop_before_s:.3f} s before, "
@@ -158,10 +167,14 @@ def main() -> None:
                              "median and the best are shown, the order interleaved")
     parser.add_argument("--trees", nargs=2, metavar=("OLD", "NEW"),
                         help="compare two source trees instead, interleaved (module docstring)")
+    parser.add_argument("--pythons", nargs=2, metavar=("OLD_PYTHON", "NEW_PYTHON"),
+                        default=(sys.executable, sys.executable),
+                        help="with --trees: the interpreter of each (default: this one for both); "
+                             "the same tree twice with two interpreters compares the interpreters")
     args = parser.parse_args()
     duration_s = args.minutes * 60.0
     if args.trees:
-        compare_trees(*args.trees, duration_s, args.repeats)
+        compare_trees(*args.trees, duration_s, args.repeats, tuple(args.pythons))
         return
     loop_before_s = python_loop_s()
     configurations = (("lqg", "paper"), ("pdpi", "paper"), ("lqg", "filterpy"))
