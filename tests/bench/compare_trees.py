@@ -1,12 +1,14 @@
 """Benchmark helper (not a test): do two source trees sail the same lockstep run, message for message?
 
-    .venv/bin/python tests/bench/compare_trees.py OLD_TREE NEW_TREE [lqg|pdpi]
+    .venv/bin/python tests/bench/compare_trees.py OLD_TREE NEW_TREE [lqg|pdpi] [OLD_PYTHON NEW_PYTHON]
 
 For changes made for speed that must not change a bit (OLD_TREE e.g. a `git worktree` of main).
 Each tree's own code sails a 300 s lockstep of tests/bench/bench_lockstep.py's long mission with
 full logging, twice: plain, and with wind, current, gusts, waves and a DGPS and a gyro outage. Every
 message of every topic is compared (the /loop topic's wall-clock exec_s excepted), and the run's
-summary. Exit status 0 when both runs are identical in both trees.
+summary. Exit status 0 when both runs are identical in both trees. OLD_PYTHON, NEW_PYTHON: the
+interpreter of each tree (default: this one for both), to check that another interpreter's build
+sails the same bits.
 """
 from __future__ import annotations
 
@@ -49,8 +51,9 @@ print(json.dumps({"summary": [result.ticks, result.finished, result.legs_complet
 """The run, with the tree's own code (a fresh interpreter per tree): its summary and messages."""
 
 
-def sail(tree: str, controller: str, variant: str, directory: Path) -> dict:
-    done = subprocess.run([sys.executable, "-c", SAIL, tree, controller, variant,
+def sail(tree: str, controller: str, variant: str, directory: Path,
+         python: str = sys.executable) -> dict:
+    done = subprocess.run([python, "-c", SAIL, tree, controller, variant,
                            str(directory / f"{variant}.mcap")],
                           capture_output=True, text=True, cwd=directory)
     if done.returncode != 0:
@@ -75,11 +78,12 @@ def first_difference(old: dict, new: dict) -> str | None:
 def main() -> int:
     old_tree, new_tree = sys.argv[1], sys.argv[2]
     controller = sys.argv[3] if len(sys.argv) > 3 else "lqg"
+    old_python, new_python = sys.argv[4:6] if len(sys.argv) > 5 else (sys.executable,) * 2
     same = True
     with tempfile.TemporaryDirectory() as tmp:
         for variant in ("plain", "weather"):
-            old = sail(old_tree, controller, variant, Path(tmp))
-            new = sail(new_tree, controller, variant, Path(tmp))
+            old = sail(old_tree, controller, variant, Path(tmp), old_python)
+            new = sail(new_tree, controller, variant, Path(tmp), new_python)
             difference = first_difference(old, new)
             print(f"{variant}: {len(old['messages'])} / {len(new['messages'])} messages, identical: "
                   f"{difference is None}" + (f"\n  first difference: {difference}" if difference else ""))
