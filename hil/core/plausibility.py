@@ -251,21 +251,27 @@ class Plausibility:
         while the filter has none.
         """
         if isinstance(sample, PositionFix):
-            return self._fix(sample, predicted_north_east, records)
+            return self.judge_fix(sample, predicted_north_east, records)
         if isinstance(sample, Heading):
-            return self._heading(sample, records)
+            return self.judge_heading(sample, records)
         if isinstance(sample, RateOfTurn):
-            return self._rate_of_turn(sample, records)
+            return self.judge_rate_of_turn(sample, records)
         if isinstance(sample, PositionSigma):
-            sigmas = (sample.sigma_lat_m, sample.sigma_lon_m)
-            if not all(math.isfinite(s) and s >= 0.0 for s in sigmas):
-                return self._refuse(self.dgps, "dgps", Reason.VALUE, sample.t_s, "error",
-                                    f"position sigma not a finite non-negative number {sigmas}",
-                                    records)
-            self._sigma_m = max(sigmas)
+            return self.judge_sigma(sample, records)
         return USABLE
 
-    def _rate_of_turn(self, sample: RateOfTurn, records: list[Record]) -> Verdict:
+    # judge() of each kind of sample, for a caller that knows the kind (the step, every tick)
+    def judge_sigma(self, sample: PositionSigma, records: list[Record]) -> Verdict:
+        """A GST's sigmas (m) set the fix gate's σ_fix; not finite or negative ones are refused."""
+        sigmas = (sample.sigma_lat_m, sample.sigma_lon_m)
+        if not all(math.isfinite(s) and s >= 0.0 for s in sigmas):
+            return self._refuse(self.dgps, "dgps", Reason.VALUE, sample.t_s, "error",
+                                f"position sigma not a finite non-negative number {sigmas}",
+                                records)
+        self._sigma_m = max(sigmas)
+        return USABLE
+
+    def judge_rate_of_turn(self, sample: RateOfTurn, records: list[Record]) -> Verdict:
         """The rate is logged beside the heading and judges a frozen one; it is not a filter input."""
         rate = sample.rate_of_turn_deg_s
         if not math.isfinite(rate):
@@ -278,8 +284,8 @@ class Plausibility:
         self.frozen.rate_deg_s = rate
         return USABLE
 
-    def _fix(self, fix: PositionFix, predicted: tuple[float, float] | None,
-             records: list[Record]) -> Verdict:
+    def judge_fix(self, fix: PositionFix, predicted: tuple[float, float] | None,
+                  records: list[Record]) -> Verdict:
         settings, t_s = self.settings, fix.t_s
         if not (math.isfinite(fix.lat_deg) and math.isfinite(fix.lon_deg)):
             return self._refuse(self.dgps, "dgps", Reason.VALUE, t_s, "error",
@@ -349,7 +355,7 @@ class Plausibility:
                    <= self.settings.max_speed_m_s * (b[0] - a[0]) + self.settings.consistency_m
                    for a, b in zip(recent, recent[1:]))
 
-    def _heading(self, heading: Heading, records: list[Record]) -> Verdict:
+    def judge_heading(self, heading: Heading, records: list[Record]) -> Verdict:
         settings, t_s, psi = self.settings, heading.t_s, heading.heading_deg
         if not math.isfinite(psi):
             return self._refuse(self.gyro, "gyro", Reason.VALUE, t_s, "error",
@@ -362,9 +368,11 @@ class Plausibility:
                 "warning" if mode is not None and mode.of_the_boat else "error",
                 f"gyro reports THS {name}: its headings are not used for steering",
                 f"THS {name} is not used for steering")
-        if self._last_heading is not None:
-            allowed_deg = self._turn_allowed_deg(t_s - self._last_heading[0])
-            change_deg = wrap_deg(psi - self._last_heading[1])
+        last = self._last_heading
+        if last is not None:
+            # _turn_allowed_deg written out (every heading, ten a second)
+            allowed_deg = settings.heading_noise_deg + settings.max_yaw_rate_deg_s * max(0.0, t_s - last[0])
+            change_deg = wrap_deg(psi - last[1])
             if abs(change_deg) > allowed_deg:
                 self._refused_headings.append((t_s, psi))
                 if self._consistent_headings():
@@ -383,7 +391,10 @@ class Plausibility:
             return self._refuse(self.gyro, "gyro", Reason.FROZEN, t_s, "warning", frozen, records)
         self._refused_headings.clear()
         self._last_heading = (t_s, psi)
-        return self._use(self.gyro)
+        gyro = self.gyro  # _use(self.gyro) written out
+        gyro.used += 1
+        gyro.consecutive = 0
+        return USABLE
 
     def _turn_allowed_deg(self, dt_s: float) -> float:
         return self.settings.heading_noise_deg + self.settings.max_yaw_rate_deg_s * max(0.0, dt_s)
