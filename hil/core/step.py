@@ -8,13 +8,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from operator import attrgetter
 from typing import TYPE_CHECKING
 
 from hil.base.frames import wrap_deg
-from hil.base.quick_init import quick_init
 from hil.base.samples import (
     ActuatorCommand,
     ActuatorState,
@@ -60,8 +59,11 @@ THS_PREFERRED_S = 1.0
 _ARRIVAL = attrgetter("t_s")  # a tick takes its samples in time order (stable for equal times)
 
 
-@quick_init
-@dataclass(frozen=True, slots=True)
+def _take_course_speed(sample: CourseSpeed, records: list[Record]) -> None:
+    """Validity already judged by the decoder; SOG/COG are logged raw on /dgps/nmea."""
+
+
+@dataclass(slots=True)  # not frozen, as hil.core.estimator.Estimate (built every tick)
 class StepResult:
     command: ActuatorCommand
     records: list[Record]
@@ -125,37 +127,50 @@ class Gateway:
         self._route_written = False
         self._route_leg: int | None = None  # the active leg /route last showed
         self._altitude_m = 0.0  # of the last fix, for the estimate's LocationFix
+        self._takers = self._takers_by_type()
+        self._pilot = self.track if isinstance(self.track, TrackPilot) else None
 
     # -- samples -------------------------------------------------------------------------------
     # Each fix and heading gets one verdict from the gates (hil.core.verdict); the alarm matrix
     # hears that verdict, and the filter takes the sample exactly when it is usable.
     def _take(self, sample: Sample, records: list[Record]) -> None:
-        if isinstance(sample, PositionFix):
-            self._take_fix(sample, records)
-        elif isinstance(sample, Heading):
-            if not self._same_gyro_sample(sample):
-                self._take_heading(sample, records)
-        elif isinstance(sample, RateOfTurn):
-            if self.plausibility.judge(sample, None, records).usable:
-                self._rate_of_turn_deg_s = sample.rate_of_turn_deg_s
-        elif isinstance(sample, PositionSigma):
-            if self.plausibility.judge(sample, None, records).usable:
-                self._sigma = sample
-        elif isinstance(sample, SensorInvalid):
-            self._sensor_invalid(sample)
-        elif isinstance(sample, ActuatorState):
-            records.append(make_record(("/actuators/state", sample.t_s, {
-                "rudder_deg": sample.rudder_deg, "propeller": sample.propeller})))
-            self.alarms.actuator_feedback(sample.t_s, sample.rudder_deg)
-        elif isinstance(sample, CourseSpeed):
-            pass  # validity already judged by the decoder; SOG/COG are logged raw on /dgps/nmea
+        """Any sample, by its kind (the tick itself looks the taker up by type: ``_takers``)."""
+        for kind, taker in self._takers.items():
+            if isinstance(sample, kind):
+                taker(sample, records)
+                return
+
+    def _takers_by_type(self) -> dict[type, Callable[[Sample, list[Record]], None]]:
+        """The method that takes each kind of sample: a tick takes about three samples, and a
+        lookup by type is a fraction of the chain of isinstance tests it replaces."""
+        return {PositionFix: self._take_fix, Heading: self._take_gyro_heading,
+                RateOfTurn: self._take_rate_of_turn, PositionSigma: self._take_sigma,
+                SensorInvalid: self._sensor_invalid, ActuatorState: self._take_actuator_state,
+                CourseSpeed: _take_course_speed}
+
+    def _take_gyro_heading(self, heading: Heading, records: list[Record]) -> None:
+        if not self._same_gyro_sample(heading):
+            self._take_heading(heading, records)
+
+    def _take_rate_of_turn(self, sample: RateOfTurn, records: list[Record]) -> None:
+        if self.plausibility.judge_rate_of_turn(sample, records).usable:
+            self._rate_of_turn_deg_s = sample.rate_of_turn_deg_s
+
+    def _take_sigma(self, sample: PositionSigma, records: list[Record]) -> None:
+        if self.plausibility.judge_sigma(sample, records).usable:
+            self._sigma = sample
+
+    def _take_actuator_state(self, sample: ActuatorState, records: list[Record]) -> None:
+        records.append(make_record(("/actuators/state", sample.t_s, {
+            "rudder_deg": sample.rudder_deg, "propeller": sample.propeller})))
+        self.alarms.actuator_feedback(sample.t_s, sample.rudder_deg)
 
     def _take_fix(self, fix: PositionFix, records: list[Record]) -> None:
         """The gate compares the fix with the filter predicted to its time (the one prediction)."""
         self.estimator.predict(fix.t_s)
         estimate = self.estimator.estimate()
         predicted = None if estimate is None else (estimate.north_m, estimate.east_m)
-        verdict = self.plausibility.judge(fix, predicted, records)
+        verdict = self.plausibility.judge_fix(fix, predicted, records)
         self.alarms.fix(fix.t_s, fix.quality, verdict)
         if not verdict.usable:
             return  # the filter dead-reckons without it
@@ -173,7 +188,7 @@ class Gateway:
         self._last_fix_s = fix.t_s
 
     def _take_heading(self, heading: Heading, records: list[Record]) -> None:
-        verdict = self.plausibility.judge(heading, None, records)
+        verdict = self.plausibility.judge_heading(heading, records)
         self.alarms.heading(heading.t_s, verdict)
         if not verdict.usable:
             return  # frozen, a jump, or of a mode that does not steer: no measurement of ψ
@@ -189,7 +204,7 @@ class Gateway:
         self.estimator.update_heading(heading.t_s, heading.heading_deg)
         self._last_heading_s = heading.t_s
 
-    def _sensor_invalid(self, sample: SensorInvalid) -> None:
+    def _sensor_invalid(self, sample: SensorInvalid, records: list[Record] | None = None) -> None:
         """A sensor's own report that it has no valid value: the alarms hear it at once."""
         if sample.source == "dgps" and sample.sentence == "GGA":
             self.alarms.no_fix_reported(sample.t_s)
@@ -212,29 +227,35 @@ class Gateway:
     def step(self, t_s: float, samples: Iterable[Sample]) -> StepResult:
         """Advance to tick time t_s with the samples that arrived since the last tick."""
         records: list[Record] = []
+        takers = self._takers
         for sample in sorted(samples, key=_ARRIVAL):
-            self._take(sample, records)
+            taker = takers.get(type(sample))
+            if taker is None:
+                self._take(sample, records)  # a subclass of a sample type
+            else:
+                taker(sample, records)
         self.tick += 1
         if not self._route_written:
             records.append(self._route_record(t_s, None))
             self._route_written = True
         if self.finished:
-            return StepResult(SAFE_COMMAND, records + self._control_records(t_s, SAFE_COMMAND),
-                              None, True, self.mode)
+            records.append(self._control_record(t_s, SAFE_COMMAND))
+            return StepResult(SAFE_COMMAND, records, None, True, self.mode)
         if self._last_fix_s == -math.inf or self._last_heading_s == -math.inf:
             if not self._waiting_reported:
                 records.append(event(t_s, "info", "gateway.waiting",
                                      "waiting for a first position fix and heading"))
                 self._waiting_reported = True
-            return StepResult(SAFE_COMMAND, records + self._control_records(t_s, SAFE_COMMAND),
-                              None, False, self.mode)
-        self.estimator.predict(t_s)
-        estimate = self.estimator.estimate()
+            records.append(self._control_record(t_s, SAFE_COMMAND))
+            return StepResult(SAFE_COMMAND, records, None, False, self.mode)
+        estimator = self.estimator
+        estimator.predict(t_s)
+        estimate = estimator.estimate()
         mode = self._action(t_s, estimate, records)
         guidance = self._guide(t_s, mode, estimate, records)
         command = self._command(t_s, mode, estimate, guidance, records)
-        records += self._estimate_records(t_s, estimate, guidance)
-        records += self._control_records(t_s, command)
+        self._add_estimate_records(t_s, estimate, guidance, records)
+        records.append(self._control_record(t_s, command))
         return StepResult(command, records, guidance, self.finished, mode)
 
     def _action(self, t_s: float, estimate: Estimate, records: list[Record]) -> str:
@@ -297,15 +318,15 @@ class Gateway:
                                   wrap_deg(guidance.psi_k_deg - estimate.psi_deg))
                 records += self.alarms.take_events()
         self.alarms.command(command.rudder_cmd_deg)
-        if isinstance(self.track, TrackPilot):
-            self.track.commanded(command.rudder_cmd_deg)
+        if self._pilot is not None:
+            self._pilot.commanded(command.rudder_cmd_deg)
         return command
 
-    def _estimate_records(self, t_s: float, estimate: Estimate, guidance: GuidanceOutput
-                          ) -> list[Record]:
-        """/estimate, /estimate/fix, /estimate/pose and /guidance of the tick."""
+    def _add_estimate_records(self, t_s: float, estimate: Estimate, guidance: GuidanceOutput,
+                              records: list[Record]) -> None:
+        """/estimate, /estimate/fix, /estimate/pose and /guidance of the tick, appended to records."""
         lat_deg, lon_deg = self.frame.to_geodetic(estimate.north_m, estimate.east_m)
-        return [
+        records += (
             make_record(("/estimate", t_s, {
                 "x_m": estimate.north_m, "y_m": estimate.east_m, "psi_deg": estimate.psi_deg,
                 "u_m_s": estimate.u_m_s, "v_m_s": estimate.v_m_s, "r_deg_s": estimate.r_deg_s})),
@@ -319,7 +340,7 @@ class Gateway:
                 "cross_track_integral_m_s": self.track.cross_track_integral_m_s,
                 "speed_set_m_s": guidance.speed_set_m_s,
                 "distance_to_waypoint_m": guidance.distance_to_waypoint_m})),
-        ]
+        )
 
     def _manoeuvre_command(self, t_s: float, estimate, records: list[Record]) -> ActuatorCommand:
         """A trial's tick: rudder from the manoeuvre, propeller held at f(approach speed)."""
@@ -359,8 +380,8 @@ class Gateway:
         self._route_leg = active_leg
         return Record("/route", t_s, {"geojson": route_geojson(self.mission.route, self.frame, active_leg)})
 
-    def _control_records(self, t_s: float, command: ActuatorCommand) -> list[Record]:
-        return [make_record(("/control", t_s, {"controller": self.mission.controller,
-                                                "rudder_cmd_deg": command.rudder_cmd_deg,
-                                                "propeller_cmd": command.propeller_cmd}))]
+    def _control_record(self, t_s: float, command: ActuatorCommand) -> Record:
+        return make_record(("/control", t_s, {"controller": self.mission.controller,
+                                              "rudder_cmd_deg": command.rudder_cmd_deg,
+                                              "propeller_cmd": command.propeller_cmd}))
 
