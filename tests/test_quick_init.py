@@ -9,7 +9,6 @@ import pytest
 
 from hil.base.quick_init import quick_init
 from hil.base.samples import ActuatorCommand, PositionFix
-from hil.core.estimator import Estimate
 
 
 def test_fields_and_defaults_are_set_in_order():
@@ -23,12 +22,12 @@ def test_fields_and_defaults_are_set_in_order():
 
 
 def test_the_values_stay_frozen_hashable_replaceable_and_picklable():
-    estimate = Estimate(1.0, 2.0, 3.0, 0.5, 0.0, 0.1)
+    fix = PositionFix(1.5, 53.6, 19.5, 2, 9, 0.9, 3600.0)
     with pytest.raises(dataclasses.FrozenInstanceError):
-        estimate.north_m = 5.0
-    assert hash(estimate) == hash(Estimate(1.0, 2.0, 3.0, 0.5, 0.0, 0.1))
-    assert dataclasses.replace(estimate, psi_deg=4.0) == Estimate(1.0, 2.0, 4.0, 0.5, 0.0, 0.1)
-    assert pickle.loads(pickle.dumps(estimate)) == estimate
+        fix.lat_deg = 5.0
+    assert hash(fix) == hash(PositionFix(1.5, 53.6, 19.5, 2, 9, 0.9, 3600.0))
+    assert dataclasses.replace(fix, quality=4) == PositionFix(1.5, 53.6, 19.5, 4, 9, 0.9, 3600.0)
+    assert pickle.loads(pickle.dumps(fix)) == fix
     assert repr(ActuatorCommand(1.0, 2.0)) == "ActuatorCommand(rudder_cmd_deg=1.0, propeller_cmd=2.0)"
     assert ActuatorCommand.__init__.__qualname__ == "ActuatorCommand.__init__"
 

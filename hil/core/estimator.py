@@ -32,7 +32,6 @@ from functools import lru_cache
 import numpy as np
 
 from hil.base.frames import ground_to_body_m_s, wrap_deg
-from hil.base.quick_init import quick_init
 
 # filterpy and scipy are imported where they are used: filterpy's package imports all of it, with
 # scipy.stats (half a second), and the paper's filter at its own interval needs neither
@@ -54,8 +53,10 @@ measurement interval other than 0.1 s; at 0.1 s the printed L is used as is.
 """
 
 
-@quick_init
-@dataclass(frozen=True, slots=True)
+# Not frozen: the step builds an estimate, a guidance output and a result every tick, and a frozen
+# dataclass's __init__ (object.__setattr__, or hil.base.quick_init's slot descriptors) costs about
+# three times a plain slotted one's. Treated as values all the same: nothing changes them once built.
+@dataclass(slots=True)
 class Estimate:
     """Estimated state: local north/east (m), heading ψ (deg, (−180, 180]), surge u and sway v
     (m/s, body frame), yaw rate r (deg/s, + turning to starboard)."""
@@ -244,11 +245,22 @@ class PaperKalman:
         return self._north.initialised and self._psi.initialised
 
     def predict(self, t_s: float) -> None:
-        if self._t_s is not None and t_s > self._t_s:
-            dt = t_s - self._t_s
-            for axis in (self._north, self._east, self._psi):
-                axis.predict(dt)
-        if self._t_s is None or t_s > self._t_s:
+        last_t_s = self._t_s
+        if last_t_s is None:
+            self._t_s = t_s
+        elif t_s > last_t_s:
+            dt = t_s - last_t_s
+            # _Axis.predict of the three axes written out: about three predictions a tick
+            north, east, psi = self._north, self._east, self._psi
+            if north.initialised:
+                north.position = north.position + north.rate * dt
+            if east.initialised:
+                east.position = east.position + east.rate * dt
+            if psi.initialised:
+                position = math.fmod(psi.position + psi.rate * dt + 180.0, 360.0)  # wrap_deg
+                if position <= 0.0:
+                    position += 360.0
+                psi.position = position - 180.0
             self._t_s = t_s
 
     def update_position(self, t_s: float, north_m: float, east_m: float,
@@ -262,10 +274,12 @@ class PaperKalman:
         self._psi.correct(self._t_s, wrap_deg(psi_deg))
 
     def estimate(self) -> Estimate | None:
-        if not self.initialised:
+        north, psi = self._north, self._psi
+        if not (north.initialised and psi.initialised):
             return None
-        return body_estimate(self._north.position, self._east.position, self._psi.position,
-                             self._north.rate, self._east.rate, self._psi.rate)
+        east = self._east
+        return body_estimate(north.position, east.position, psi.position,
+                             north.rate, east.rate, psi.rate)
 
 
 # State order of FilterpyKalman: [x m, ẋ m/s, y m, ẏ m/s, ψ deg, ψ̇ deg/s].
