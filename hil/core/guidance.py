@@ -22,8 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from hil.base.frames import along_track_m, course_deg, cross_track_m
-from hil.base.quick_init import quick_init
+from hil.base.frames import along_track_m, course_deg
 
 
 @dataclass(frozen=True)
@@ -72,8 +71,7 @@ class Route:
         return course_deg(n0, e0, n1, e1)
 
 
-@quick_init
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)  # not frozen, as hil.core.estimator.Estimate (built every tick)
 class GuidanceOutput:
     """Guidance for one sample. leg: index of the leg sailed (from 0); psi_k_deg: its course (eq. 4);
     cross_track_m: + to starboard of the leg; speed_set_m_s: the leg's set speed; distance_to_waypoint_m:
@@ -89,12 +87,30 @@ class GuidanceOutput:
     finished: bool
 
 
+class _Leg:
+    """What guidance needs of one leg, worked out once per route instead of every tick (the same
+    floats: a course's sine and cosine are those ``frames.cross_track_m`` computes)."""
+
+    __slots__ = ("start_n", "start_e", "end_n", "end_e", "end_radius_sq_m2", "course_deg",
+                 "sin_course", "cos_course", "speed_m_s")
+
+    def __init__(self, route: Route, leg: int) -> None:
+        (self.start_n, self.start_e), (self.end_n, self.end_e) = (route.waypoints_m[leg],
+                                                                  route.waypoints_m[leg + 1])
+        self.end_radius_sq_m2 = route.acceptance_radii_m[leg + 1] ** 2
+        self.course_deg = route.leg_course_deg(leg)
+        course_rad = math.radians(self.course_deg)
+        self.sin_course, self.cos_course = math.sin(course_rad), math.cos(course_rad)
+        self.speed_m_s = route.leg_speeds_m_s[leg]
+
+
 class WaypointGuidance:
     """Leg switching on circles of acceptance (eq. 5), optionally also on passing abeam (see module)."""
 
     def __init__(self, route: Route, switch_when_abeam: bool = False) -> None:
         self.route = route
         self.switch_when_abeam = switch_when_abeam
+        self._legs = tuple(_Leg(route, leg) for leg in range(route.legs_total))
         self.reset()
 
     def reset(self) -> None:
@@ -102,35 +118,32 @@ class WaypointGuidance:
         self.finished = False
 
     def _reached(self, north_m: float, east_m: float) -> bool:
-        end_n, end_e = self.route.waypoints_m[self.leg + 1]
-        radius = self.route.acceptance_radii_m[self.leg + 1]
-        if (end_n - north_m) ** 2 + (end_e - east_m) ** 2 <= radius ** 2:
+        leg = self._legs[self.leg]
+        if (leg.end_n - north_m) ** 2 + (leg.end_e - east_m) ** 2 <= leg.end_radius_sq_m2:
             return True
         if self.switch_when_abeam:
-            start_n, start_e = self.route.waypoints_m[self.leg]
-            along = along_track_m(north_m, east_m, start_n, start_e, self.route.leg_course_deg(self.leg))
+            along = along_track_m(north_m, east_m, leg.start_n, leg.start_e, leg.course_deg)
             return along >= self.route.leg_length_m(self.leg)
         return False
 
     def update(self, north_m: float, east_m: float) -> GuidanceOutput:
         """Guidance at the boat's (estimated) position, local metres."""
         switched = False
+        legs = self._legs
         if not self.finished and self._reached(north_m, east_m):
             switched = True
-            if self.leg + 1 == self.route.legs_total:
+            if self.leg + 1 == len(legs):
                 self.finished = True
             else:
                 self.leg += 1
-        start_n, start_e = self.route.waypoints_m[self.leg]
-        end_n, end_e = self.route.waypoints_m[self.leg + 1]
-        course = self.route.leg_course_deg(self.leg)
-        return GuidanceOutput(
-            leg=self.leg,
-            legs_total=self.route.legs_total,
-            psi_k_deg=course,
-            cross_track_m=cross_track_m(north_m, east_m, start_n, start_e, course),
-            speed_set_m_s=self.route.leg_speeds_m_s[self.leg],
-            distance_to_waypoint_m=math.hypot(end_n - north_m, end_e - east_m),
-            switched=switched,
-            finished=self.finished,
+        leg = legs[self.leg]
+        return GuidanceOutput(  # the fields in order: leg, legs_total, psi_k_deg, cross_track_m, ...
+            self.leg,
+            len(legs),
+            leg.course_deg,
+            -(north_m - leg.start_n) * leg.sin_course + (east_m - leg.start_e) * leg.cos_course,
+            leg.speed_m_s,
+            math.hypot(leg.end_n - north_m, leg.end_e - east_m),
+            switched,
+            self.finished,
         )
