@@ -527,7 +527,8 @@ class AlarmMatrix:
     def update(self, t_s: float) -> tuple[Action, list[Record]]:
         """Evaluate the timeouts at tick t_s; return the action and the events since the last tick."""
         s = self.settings
-        self._log_observations(t_s)
+        if self._external or self._observed:  # nothing was ever observed in most runs
+            self._log_observations(t_s)
         if self._last_fix_s == -math.inf:  # timeouts count from the first tick (the step waits
             self._last_fix_s = t_s         # for a first fix and heading before it asks)
         if self._last_heading_rx_s == -math.inf:
@@ -540,18 +541,21 @@ class AlarmMatrix:
                       f"no heading for {t_s - self._last_heading_rx_s:.2f} s")
         stale = (self._last_feedback_s > -math.inf
                  and t_s - self._last_feedback_s > s.actuator_timeout_s + _EPSILON_S)
-        link_cause = self._external.get(LINK_LOST)
+        external, active = self._external, self.active
+        link_cause = external.get(LINK_LOST) if external else None
         if stale or link_cause is not None:
             self._set(t_s, LINK_LOST, True,
                       link_cause if link_cause is not None else
                       f"no actuator feedback for {t_s - self._last_feedback_s:.2f} s")
-        elif LINK_LOST in self.active:
+        elif LINK_LOST in active:
             self._set(t_s, LINK_LOST, False, "feedback again")
-        for name in OBSERVED_ONLY:
-            cause = self._external.get(name)
-            if (cause is not None) != (name in self.active):
-                self._set(t_s, name, cause is not None, cause or "")
-        self._choose_action(t_s)
+        if external or active:  # else no observed alarm to raise or clear
+            for name in OBSERVED_ONLY:
+                cause = external.get(name)
+                if (cause is not None) != (name in active):
+                    self._set(t_s, name, cause is not None, cause or "")
+        if active or self.action != NORMAL or self.awaiting_ack:
+            self._choose_action(t_s)
         records, self._pending = self._pending, []
         return self.action, records
 
