@@ -3,10 +3,11 @@ cross-track sign."""
 from __future__ import annotations
 
 import math
+import random
 
 import pytest
 
-from hil.base.frames import wrap_deg
+from hil.base.frames import cross_track_m, wrap_deg
 from hil.core.guidance import Route, WaypointGuidance
 
 SQUARE = Route(waypoints_m=((0.0, 0.0), (100.0, 0.0), (100.0, 100.0)), acceptance_radii_m=(5.0, 10.0, 10.0),
@@ -138,3 +139,26 @@ def test_distance_to_waypoint() -> None:
                   leg_speeds_m_s=(0.8,))
     assert WaypointGuidance(route).update(0.0, 0.0).distance_to_waypoint_m == pytest.approx(50.0)
     assert WaypointGuidance(route).update(33.0, 44.0).distance_to_waypoint_m == pytest.approx(5.0)
+
+
+def test_each_legs_geometry_worked_out_once_gives_the_frames_floats() -> None:
+    """The tick's cross-track, course and distance come from per-leg values computed with the
+    route; they must be the very floats of frames.cross_track_m, Route.leg_course_deg and hypot."""
+    route = Route(waypoints_m=((0.0, 0.0), (313.7, -41.3), (-77.1, 902.6), (-1200.4, -3.3)),
+                  acceptance_radii_m=(5.0, 5.0, 5.0, 5.0), leg_speeds_m_s=(0.8, 0.6, 1.1))
+    rng = random.Random(24)
+    guidance = WaypointGuidance(route)
+    for leg in range(route.legs_total):
+        guidance.leg = leg
+        (n0, e0), (n1, e1) = route.waypoints_m[leg], route.waypoints_m[leg + 1]
+        course = route.leg_course_deg(leg)
+        for _ in range(200):
+            north_m, east_m = n0 + rng.uniform(-2000.0, 2000.0), e0 + rng.uniform(-2000.0, 2000.0)
+            if math.hypot(n1 - north_m, e1 - east_m) <= 5.0:
+                continue
+            out = guidance.update(north_m, east_m)
+            assert out.leg == leg and not out.switched
+            assert out.psi_k_deg == course
+            assert out.cross_track_m == cross_track_m(north_m, east_m, n0, e0, course)
+            assert out.distance_to_waypoint_m == math.hypot(n1 - north_m, e1 - east_m)
+            assert out.speed_set_m_s == route.leg_speeds_m_s[leg]

@@ -145,6 +145,7 @@ ALARMS = {kind.name: kind for kind in (
 NO_FIX, MISSING = Alarm.POSITION_NO_FIX, Alarm.HEADING_MISSING
 LINK_LOST, NOT_FOLLOWING = Alarm.ACTUATOR_LINK_LOST, Alarm.ACTUATOR_NOT_FOLLOWING
 CROSS_TRACK, COURSE_DIFFERENCE = Alarm.TRACK_CROSS_TRACK, Alarm.TRACK_COURSE_DIFFERENCE
+_VALUE, _JUMP, _MODE, _FROZEN = Reason.VALUE, Reason.JUMP, Reason.MODE, Reason.FROZEN
 
 POSITION_ALARMS = (Alarm.POSITION_NO_FIX, Alarm.POSITION_DEGRADED, Alarm.POSITION_REFUSED)
 EXTERNAL_ALARMS = (Alarm.LOOP_OVERRUN_STREAK, Alarm.LOG_WRITER, Alarm.LOG_FAILED,
@@ -437,15 +438,20 @@ class AlarmMatrix:
     def heading(self, t_s: float, verdict: Verdict) -> None:
         """A heading arrived (HDT or THS) and the gates judged it (verdict). One refused for its
         value or a jump is not heard at all (the heading goes missing by its timeout)."""
-        if verdict.reason in (Reason.VALUE, Reason.JUMP):
+        reason = verdict.reason
+        if reason is None:  # usable: the heading is there (every heading)
+            self._last_heading_rx_s = t_s
+            if not self.active:
+                return  # no alarm to clear
+        elif reason is _VALUE or reason is _JUMP:
             return
-        if verdict.reason is Reason.MODE:
+        elif reason is _MODE:
             self.heading_invalid(t_s, verdict.text)
             return
         self._last_heading_rx_s = t_s
         # _set of an alarm to False that is not active does nothing: not called (every heading)
         active = self.active
-        if verdict.reason is Reason.FROZEN:
+        if reason is _FROZEN:
             self._set(t_s, "heading.frozen", True, verdict.text)
         elif "heading.frozen" in active:
             self._set(t_s, "heading.frozen", False, "the heading changes again")
@@ -492,18 +498,19 @@ class AlarmMatrix:
     def track(self, t_s: float, cross_track_m: float, course_difference_deg: float) -> None:
         """Cross-track error (m) and track course minus heading (deg), once per tick."""
         s = self.settings
+        active = self.active
         if self._cross_track.exceeded(t_s, abs(cross_track_m)):
             self._set(t_s, CROSS_TRACK, True,
                       f"{cross_track_m:+.1f} m off track (limit {s.cross_track_limit_m:g} m), "
                       f"not closing for {s.cross_track_s:g} s")
-        elif abs(cross_track_m) < 0.8 * s.cross_track_limit_m and CROSS_TRACK in self.active:
+        elif CROSS_TRACK in active and abs(cross_track_m) < 0.8 * s.cross_track_limit_m:
             self._set(t_s, CROSS_TRACK, False, f"{cross_track_m:+.1f} m off track")
         if self._course.exceeded(t_s, abs(course_difference_deg)):
             self._set(t_s, COURSE_DIFFERENCE, True,
                       f"heading {course_difference_deg:+.1f}° off the track course (limit "
                       f"{s.course_difference_limit_deg:g}°), not closing for {s.course_difference_s:g} s")
-        elif (abs(course_difference_deg) < 0.8 * s.course_difference_limit_deg
-              and COURSE_DIFFERENCE in self.active):
+        elif (COURSE_DIFFERENCE in active
+              and abs(course_difference_deg) < 0.8 * s.course_difference_limit_deg):
             self._set(t_s, COURSE_DIFFERENCE, False,
                       f"{course_difference_deg:+.1f}° off the track course")
 

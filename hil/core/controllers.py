@@ -152,11 +152,14 @@ class _StateFeedbackTrackController:
                        + k4 * guidance.cross_track_m + k5 * self.cross_track_integral_m_s)
         command = min(max(unsaturated, -self.rudder_limit_deg), self.rudder_limit_deg)
         self.saturated = command != unsaturated
-        saturated_sign = math.copysign(1.0, unsaturated) if self.saturated else 0.0
-        # the integral's effect on δ has the sign of k5 · y
-        self.cross_track_integral_m_s = _conditional_integral(
-            self.cross_track_integral_m_s, guidance.cross_track_m, dt_s,
-            saturated_sign * self._integral_sign, self.integral_limit_m_s)
+        if self.saturated:  # the integral's effect on δ has the sign of k5 · y
+            self.cross_track_integral_m_s = _conditional_integral(
+                self.cross_track_integral_m_s, guidance.cross_track_m, dt_s,
+                math.copysign(1.0, unsaturated) * self._integral_sign, self.integral_limit_m_s)
+        else:  # _conditional_integral when not saturated, written out (every tick)
+            limit = self.integral_limit_m_s
+            self.cross_track_integral_m_s = min(
+                max(self.cross_track_integral_m_s + guidance.cross_track_m * dt_s, -limit), limit)
         return command
 
 
@@ -212,13 +215,18 @@ class SpeedController:
         if dt_s < 0.0:
             raise ValueError(f"dt must be >= 0, got {dt_s}")
         error = speed_set_m_s - u_m_s
-        unsaturated = (self.feed_forward(speed_set_m_s) + self.gains.kp * error
-                       + self.gains.ki * self.speed_error_integral_m)
+        gains = self.gains
+        unsaturated = (self.map_a * speed_set_m_s + self.map_b  # feed_forward(speed_set_m_s)
+                       + gains.kp * error + gains.ki * self.speed_error_integral_m)
         low, high = self.limits
         command = min(max(unsaturated, low), high)
         self.saturated = command != unsaturated
-        saturated_sign = math.copysign(1.0, unsaturated - command) if self.saturated else 0.0
-        self.speed_error_integral_m = _conditional_integral(
-            self.speed_error_integral_m, error, dt_s,
-            saturated_sign * math.copysign(1.0, self.gains.ki), self.integral_limit_m)
+        if self.saturated:
+            self.speed_error_integral_m = _conditional_integral(
+                self.speed_error_integral_m, error, dt_s,
+                math.copysign(1.0, unsaturated - command) * math.copysign(1.0, gains.ki),
+                self.integral_limit_m)
+        else:  # as the track controller's
+            limit = self.integral_limit_m
+            self.speed_error_integral_m = min(max(self.speed_error_integral_m + error * dt_s, -limit), limit)
         return command

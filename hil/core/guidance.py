@@ -117,8 +117,7 @@ class WaypointGuidance:
         self.leg = 0
         self.finished = False
 
-    def _reached(self, north_m: float, east_m: float) -> bool:
-        leg = self._legs[self.leg]
+    def _reached(self, leg: _Leg, north_m: float, east_m: float) -> bool:
         if (leg.end_n - north_m) ** 2 + (leg.end_e - east_m) ** 2 <= leg.end_radius_sq_m2:
             return True
         if self.switch_when_abeam:
@@ -130,7 +129,7 @@ class WaypointGuidance:
         """Guidance at the boat's (estimated) position, local metres."""
         switched = False
         legs = self._legs
-        if not self.finished and self._reached(north_m, east_m):
+        if not self.finished and self._reached(legs[self.leg], north_m, east_m):
             switched = True
             if self.leg + 1 == len(legs):
                 self.finished = True

@@ -143,14 +143,35 @@ class Gateway:
     def _takers_by_type(self) -> dict[type, Callable[[Sample, list[Record]], None]]:
         """The method that takes each kind of sample: a tick takes about three samples, and a
         lookup by type is a fraction of the chain of isinstance tests it replaces."""
-        return {PositionFix: self._take_fix, Heading: self._take_gyro_heading,
+        return {PositionFix: self._take_fix, Heading: self._take_heading,
                 RateOfTurn: self._take_rate_of_turn, PositionSigma: self._take_sigma,
                 SensorInvalid: self._sensor_invalid, ActuatorState: self._take_actuator_state,
                 CourseSpeed: _take_course_speed}
 
-    def _take_gyro_heading(self, heading: Heading, records: list[Record]) -> None:
-        if not self._same_gyro_sample(heading):
-            self._take_heading(heading, records)
+    def _take_heading(self, heading: Heading, records: list[Record]) -> None:
+        """A heading, unless it is a gyro sample already taken (HDT beside THS)."""
+        t_s = heading.t_s
+        if t_s == self._last_heading_s:
+            return  # HDT and THS of one gyro sample, stamped by the same read
+        if heading.mode:
+            self._last_ths_s = t_s
+        elif self._last_ths_s is not None and t_s - self._last_ths_s <= THS_PREFERRED_S:
+            return  # the same gyro sample already came as THS, which carries its validity
+        verdict = self.plausibility.judge_heading(heading, records)
+        self.alarms.heading(t_s, verdict)
+        if not verdict.usable:
+            return  # frozen, a jump, or of a mode that does not steer: no measurement of ψ
+        if verdict.reinitialise:
+            estimate = self.estimator.estimate()
+            if estimate is not None:  # onto the new heading, keeping the position
+                self.estimator.reset()
+                self.estimator.update_position(t_s, estimate.north_m, estimate.east_m)
+        message = {"heading_deg": heading.heading_deg}
+        if self._rate_of_turn_deg_s is not None:  # omitted until a first ROT (no null in the log)
+            message["rate_of_turn_deg_s"] = self._rate_of_turn_deg_s
+        records.append(make_record(("/gyro/heading", t_s, message)))
+        self.estimator.update_heading(t_s, heading.heading_deg)
+        self._last_heading_s = t_s
 
     def _take_rate_of_turn(self, sample: RateOfTurn, records: list[Record]) -> None:
         if self.plausibility.judge_rate_of_turn(sample, records).usable:
@@ -187,23 +208,6 @@ class Gateway:
                                        sigma.sigma_lon_m if sigma else None)
         self._last_fix_s = fix.t_s
 
-    def _take_heading(self, heading: Heading, records: list[Record]) -> None:
-        verdict = self.plausibility.judge_heading(heading, records)
-        self.alarms.heading(heading.t_s, verdict)
-        if not verdict.usable:
-            return  # frozen, a jump, or of a mode that does not steer: no measurement of ψ
-        if verdict.reinitialise:
-            estimate = self.estimator.estimate()
-            if estimate is not None:  # onto the new heading, keeping the position
-                self.estimator.reset()
-                self.estimator.update_position(heading.t_s, estimate.north_m, estimate.east_m)
-        message = {"heading_deg": heading.heading_deg}
-        if self._rate_of_turn_deg_s is not None:  # omitted until a first ROT (no null in the log)
-            message["rate_of_turn_deg_s"] = self._rate_of_turn_deg_s
-        records.append(make_record(("/gyro/heading", heading.t_s, message)))
-        self.estimator.update_heading(heading.t_s, heading.heading_deg)
-        self._last_heading_s = heading.t_s
-
     def _sensor_invalid(self, sample: SensorInvalid, records: list[Record] | None = None) -> None:
         """A sensor's own report that it has no valid value: the alarms hear it at once."""
         if sample.source == "dgps" and sample.sentence == "GGA":
@@ -213,15 +217,6 @@ class Gateway:
         elif sample.source == "gyro" and sample.sentence == "ROT":
             self._rate_of_turn_deg_s = None
             self.plausibility.rate_of_turn_lost()
-
-    def _same_gyro_sample(self, sample: Heading) -> bool:
-        if sample.t_s == self._last_heading_s:
-            return True  # HDT and THS of one gyro sample, stamped by the same read
-        if sample.mode:
-            self._last_ths_s = sample.t_s
-        elif self._last_ths_s is not None and sample.t_s - self._last_ths_s <= THS_PREFERRED_S:
-            return True  # the same gyro sample already came as THS, which carries its validity
-        return False
 
     # -- the tick ------------------------------------------------------------------------------
     def step(self, t_s: float, samples: Iterable[Sample]) -> StepResult:
@@ -312,7 +307,9 @@ class Gateway:
                 self.track.update(self.dt_s, estimate, guidance),
                 self.speed.update(self.dt_s, estimate.u_m_s, guidance.speed_set_m_s))
         if not self.finished:
-            command = self._bounded(command)
+            if self._slewing:
+                command = self._slewed(command)
+            self._last_rudder_cmd_deg = command.rudder_cmd_deg
             if mode in (NORMAL, DEAD_RECKONING) and self.manoeuvre is None:  # a trial leaves the route
                 self.alarms.track(t_s, guidance.cross_track_m,
                                   wrap_deg(guidance.psi_k_deg - estimate.psi_deg))
@@ -354,16 +351,13 @@ class Gateway:
         return ActuatorCommand(rudder_cmd_deg=output.rudder_cmd_deg,
                                propeller_cmd=self.speed.feed_forward(self.mission.trial.approach_speed_m_s))
 
-    def _bounded(self, command: ActuatorCommand) -> ActuatorCommand:
+    def _slewed(self, command: ActuatorCommand) -> ActuatorCommand:
         """After a change of action the rudder command moves at the steering gear's rate, never in
-        a step; once it has reached what the action asks, it is free again."""
-        if self._slewing:
-            rudder_deg = bounded_rudder(self._last_rudder_cmd_deg, command.rudder_cmd_deg,
-                                        self.mission.failsafe.steering_rate_deg_s, self.dt_s)
-            self._slewing = abs(rudder_deg - command.rudder_cmd_deg) > 1e-9
-            command = ActuatorCommand(rudder_deg, command.propeller_cmd)
-        self._last_rudder_cmd_deg = command.rudder_cmd_deg
-        return command
+        a step; once it has reached what the action asks, it is free again (``_slewing`` False)."""
+        rudder_deg = bounded_rudder(self._last_rudder_cmd_deg, command.rudder_cmd_deg,
+                                    self.mission.failsafe.steering_rate_deg_s, self.dt_s)
+        self._slewing = abs(rudder_deg - command.rudder_cmd_deg) > 1e-9
+        return ActuatorCommand(rudder_deg, command.propeller_cmd)
 
     # -- inputs from outside the tick ----------------------------------------------------------
     def observe(self, name: str, cause: str | None) -> None:
