@@ -91,8 +91,11 @@ class LocalFrame:
     def to_geodetic(self, north_m: float, east_m: float) -> tuple[float, float]:
         """(lat_deg, lon_deg) of a local point."""
         lat = self.origin_lat_deg + math.degrees(north_m / self._m_per_rad_north)
-        lon = wrap_deg(self.origin_lon_deg + math.degrees(east_m / self._m_per_rad_east))
-        return lat, lon
+        # wrap_deg written out: the step converts its estimate every tick
+        lon = math.fmod(self.origin_lon_deg + math.degrees(east_m / self._m_per_rad_east) + 180.0, 360.0)
+        if lon <= 0.0:
+            lon += 360.0
+        return lat, lon - 180.0
 
 
 # -- the viewers' frame (ENU) ------------------------------------------------------------------

@@ -287,6 +287,8 @@ class FailsafeSettings:
         return Acceptance.of(self.fix_qualities, self.heading_modes)
 
 
+_NEVER_S = -math.inf
+"""The time of what has not happened yet (a module name: update() compares with it every tick)."""
 _EPSILON_S = 1e-6
 """Times on the run clock are whole nanoseconds in floats: a timeout of exactly 0.5 s is not passed
 at 0.5 s plus a rounding error."""
@@ -471,11 +473,11 @@ class AlarmMatrix:
         s = self.settings
         if self._expected_rudder_deg is None or self._commanded_rudder_deg is None:
             self._expected_rudder_deg = rudder_deg
-        else:
-            dt_s = max(0.0, t_s - self._last_feedback_s)
-            self._expected_rudder_deg = bounded_rudder(self._expected_rudder_deg,
-                                                       self._commanded_rudder_deg,
-                                                       s.steering_rate_deg_s, dt_s)
+        else:  # bounded_rudder written out (every feedback, ten a second)
+            step_deg = s.steering_rate_deg_s * max(0.0, t_s - self._last_feedback_s)
+            previous_deg = self._expected_rudder_deg
+            self._expected_rudder_deg = previous_deg + max(
+                -step_deg, min(step_deg, self._commanded_rudder_deg - previous_deg))
         self._last_feedback_s = t_s
         error_deg = rudder_deg - self._expected_rudder_deg
         if abs(error_deg) > s.rudder_tolerance_deg:
@@ -536,9 +538,9 @@ class AlarmMatrix:
         s = self.settings
         if self._external or self._observed:  # nothing was ever observed in most runs
             self._log_observations(t_s)
-        if self._last_fix_s == -math.inf:  # timeouts count from the first tick (the step waits
+        if self._last_fix_s == _NEVER_S:  # timeouts count from the first tick (the step waits
             self._last_fix_s = t_s         # for a first fix and heading before it asks)
-        if self._last_heading_rx_s == -math.inf:
+        if self._last_heading_rx_s == _NEVER_S:
             self._last_heading_rx_s = t_s
         if t_s - self._last_fix_s > s.dgps_timeout_s + _EPSILON_S:
             self._fixes_in_row = 0
@@ -546,7 +548,7 @@ class AlarmMatrix:
         if t_s - self._last_heading_rx_s > s.heading_timeout_s + _EPSILON_S:
             self._set(t_s, MISSING, True,
                       f"no heading for {t_s - self._last_heading_rx_s:.2f} s")
-        stale = (self._last_feedback_s > -math.inf
+        stale = (self._last_feedback_s > _NEVER_S
                  and t_s - self._last_feedback_s > s.actuator_timeout_s + _EPSILON_S)
         external, active = self._external, self.active
         link_cause = external.get(LINK_LOST) if external else None

@@ -195,9 +195,9 @@ class FrozenHeading:
         previous_s, self._last_t_s = self._last_t_s, t_s
         same = heading_deg == self._last_deg
         self._last_deg = heading_deg
-        turning = self.rate_deg_s is not None and abs(self.rate_deg_s) >= self.min_rate_deg_s
-        if not (same and (turning or self.frozen)):
-            self._since_s, self.frozen = None, False
+        if not same or not (self.frozen or (self.rate_deg_s is not None
+                                            and abs(self.rate_deg_s) >= self.min_rate_deg_s)):
+            self._since_s, self.frozen = None, False  # moving, or not turning: not frozen
             return None
         if self._since_s is None:
             self._since_s = previous_s

@@ -56,6 +56,7 @@ SIGMA_MAX_AGE_S = 5.0
 THS_PREFERRED_S = 1.0
 
 
+_NEVER_S = -math.inf  # the time of what has not happened yet (a module name: read every tick)
 _ARRIVAL = attrgetter("t_s")  # a tick takes its samples in time order (stable for equal times)
 
 
@@ -115,8 +116,8 @@ class Gateway:
         self._sigma: PositionSigma | None = None
         self._rate_of_turn_deg_s: float | None = None
         self._last_ths_s: float | None = None
-        self._last_fix_s = -math.inf
-        self._last_heading_s = -math.inf
+        self._last_fix_s = _NEVER_S
+        self._last_heading_s = _NEVER_S
         self.alarms = AlarmMatrix(mission.failsafe)
         self.mode = NORMAL
         self._last_rudder_cmd_deg = 0.0
@@ -236,7 +237,7 @@ class Gateway:
         if self.finished:
             records.append(self._control_record(t_s, SAFE_COMMAND))
             return StepResult(SAFE_COMMAND, records, None, True, self.mode)
-        if self._last_fix_s == -math.inf or self._last_heading_s == -math.inf:
+        if self._last_fix_s == _NEVER_S or self._last_heading_s == _NEVER_S:
             if not self._waiting_reported:
                 records.append(event(t_s, "info", "gateway.waiting",
                                      "waiting for a first position fix and heading"))
