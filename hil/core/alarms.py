@@ -347,6 +347,10 @@ class AlarmMatrix:
 
     def __init__(self, settings: FailsafeSettings) -> None:
         self.settings = settings
+        # the timeouts update() compares with every tick, each with its _EPSILON_S added once
+        self._fix_timeout_s = settings.dgps_timeout_s + _EPSILON_S
+        self._heading_timeout_s = settings.heading_timeout_s + _EPSILON_S
+        self._feedback_timeout_s = settings.actuator_timeout_s + _EPSILON_S
         # name -> (raised at, cause); an Alarm and its string are the same key
         self.active: dict[str, tuple[float, str]] = {}
         self.action = NORMAL
@@ -535,21 +539,20 @@ class AlarmMatrix:
     # -- the tick ------------------------------------------------------------------------------
     def update(self, t_s: float) -> tuple[Action, list[Record]]:
         """Evaluate the timeouts at tick t_s; return the action and the events since the last tick."""
-        s = self.settings
         if self._external or self._observed:  # nothing was ever observed in most runs
             self._log_observations(t_s)
         if self._last_fix_s == _NEVER_S:  # timeouts count from the first tick (the step waits
             self._last_fix_s = t_s         # for a first fix and heading before it asks)
         if self._last_heading_rx_s == _NEVER_S:
             self._last_heading_rx_s = t_s
-        if t_s - self._last_fix_s > s.dgps_timeout_s + _EPSILON_S:
+        if t_s - self._last_fix_s > self._fix_timeout_s:
             self._fixes_in_row = 0
             self._set(t_s, NO_FIX, True, f"no fix for {t_s - self._last_fix_s:.2f} s")
-        if t_s - self._last_heading_rx_s > s.heading_timeout_s + _EPSILON_S:
+        if t_s - self._last_heading_rx_s > self._heading_timeout_s:
             self._set(t_s, MISSING, True,
                       f"no heading for {t_s - self._last_heading_rx_s:.2f} s")
         stale = (self._last_feedback_s > _NEVER_S
-                 and t_s - self._last_feedback_s > s.actuator_timeout_s + _EPSILON_S)
+                 and t_s - self._last_feedback_s > self._feedback_timeout_s)
         external, active = self._external, self.active
         link_cause = external.get(LINK_LOST) if external else None
         if stale or link_cause is not None:
