@@ -250,3 +250,14 @@ def test_the_speed_integral_written_out_is_the_conditional_integral() -> None:
         if not controller.saturated:
             assert controller.speed_error_integral_m == _conditional_integral(
                 before_m, set_m_s - u_m_s, 0.1, 0.0, controller.integral_limit_m)
+
+
+@pytest.mark.parametrize("value", [0.0, -0.0, 1e-300, -1e-300, 7.5, -7.5, 35.0, -35.0, 35.000001, -1e9,
+                                   math.inf, -math.inf, math.nan])
+@pytest.mark.parametrize("limit", [35.0, 0.0, math.inf])
+def test_the_clamp_written_out_is_min_of_max(value: float, limit: float) -> None:
+    """_conditional_integral's clamp (the form the tick's code writes out) gives min(max(x, -l), l):
+    the same float, its sign of zero and NaN included."""
+    clamped = _conditional_integral(value, 0.0, 0.1, 0.0, limit)  # value + 0.0 * dt is value
+    expected = min(max(value + 0.0 * 0.1, -limit), limit)
+    assert repr(clamped) == repr(expected) and math.copysign(1.0, clamped) == math.copysign(1.0, expected)

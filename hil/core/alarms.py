@@ -477,11 +477,13 @@ class AlarmMatrix:
         s = self.settings
         if self._expected_rudder_deg is None or self._commanded_rudder_deg is None:
             self._expected_rudder_deg = rudder_deg
-        else:  # bounded_rudder written out (every feedback, ten a second)
-            step_deg = s.steering_rate_deg_s * max(0.0, t_s - self._last_feedback_s)
+        else:  # bounded_rudder written out, min and max too (hil/core/controllers.py: clamps written out)
+            dt_s = t_s - self._last_feedback_s
+            step_deg = s.steering_rate_deg_s * (dt_s if dt_s > 0.0 else 0.0)
             previous_deg = self._expected_rudder_deg
-            self._expected_rudder_deg = previous_deg + max(
-                -step_deg, min(step_deg, self._commanded_rudder_deg - previous_deg))
+            move_deg = self._commanded_rudder_deg - previous_deg
+            move_deg = move_deg if move_deg < step_deg else step_deg
+            self._expected_rudder_deg = previous_deg + (move_deg if move_deg > -step_deg else -step_deg)
         self._last_feedback_s = t_s
         error_deg = rudder_deg - self._expected_rudder_deg
         if abs(error_deg) > s.rudder_tolerance_deg:

@@ -111,12 +111,21 @@ def pd_gains_from_nomoto(K: float, T: float, bandwidth_rad_s: float = 0.0247, da
     return PdpiGains(kp=natural ** 2 * T / gain, kd=(2.0 * damping * natural * T - 1.0) / gain, k4=k4, k5=k5)
 
 
+# Clamps written out: min(max(x, low), high) is written in the tick's code as
+# ``x = low if low > x else x; x = high if high < x else x``, the same value (max and min keep their
+# first argument unless the other compares greater, or less: the same for ties, -0.0 and NaN), for on
+# this interpreter each builtin min or max call first builds a tuple of its arguments, five times the
+# cost of the comparison, and the tick made a dozen (tests/test_controllers.py holds the two together).
+
+
 def _conditional_integral(integral: float, rate: float, dt_s: float, saturated_sign: float,
                           limit: float) -> float:
     """Integrate unless the output is saturated (sign ±1, 0 if not) and `rate` pushes it further."""
     if saturated_sign != 0.0 and math.copysign(1.0, rate) == saturated_sign and rate != 0.0:
         return integral
-    return min(max(integral + rate * dt_s, -limit), limit)
+    value, low = integral + rate * dt_s, -limit
+    value = low if low > value else value  # min(max(value, low), limit): clamps written out, above
+    return limit if limit < value else value
 
 
 class _StateFeedbackTrackController:
@@ -150,7 +159,9 @@ class _StateFeedbackTrackController:
         k1, k2, k3, k4, k5 = self._gains  # K · x, x over STATE_NAMES
         unsaturated = (k1 * est.v_m_s + k2 * est.r_deg_s + k3 * wrap_deg(est.psi_deg - guidance.psi_k_deg)
                        + k4 * guidance.cross_track_m + k5 * self.cross_track_integral_m_s)
-        command = min(max(unsaturated, -self.rudder_limit_deg), self.rudder_limit_deg)
+        low, high = -self.rudder_limit_deg, self.rudder_limit_deg
+        command = low if low > unsaturated else unsaturated  # min(max(...)): clamps written out, above
+        command = high if high < command else command
         self.saturated = command != unsaturated
         if self.saturated:  # the integral's effect on δ has the sign of k5 · y
             self.cross_track_integral_m_s = _conditional_integral(
@@ -158,8 +169,9 @@ class _StateFeedbackTrackController:
                 math.copysign(1.0, unsaturated) * self._integral_sign, self.integral_limit_m_s)
         else:  # _conditional_integral when not saturated, written out (every tick)
             limit = self.integral_limit_m_s
-            self.cross_track_integral_m_s = min(
-                max(self.cross_track_integral_m_s + guidance.cross_track_m * dt_s, -limit), limit)
+            value = self.cross_track_integral_m_s + guidance.cross_track_m * dt_s
+            value = -limit if -limit > value else value
+            self.cross_track_integral_m_s = limit if limit < value else value
         return command
 
 
@@ -219,7 +231,8 @@ class SpeedController:
         unsaturated = (self.map_a * speed_set_m_s + self.map_b  # feed_forward(speed_set_m_s)
                        + gains.kp * error + gains.ki * self.speed_error_integral_m)
         low, high = self.limits
-        command = min(max(unsaturated, low), high)
+        command = low if low > unsaturated else unsaturated  # min(max(...)): clamps written out, above
+        command = high if high < command else command
         self.saturated = command != unsaturated
         if self.saturated:
             self.speed_error_integral_m = _conditional_integral(
@@ -227,6 +240,7 @@ class SpeedController:
                 math.copysign(1.0, unsaturated - command) * math.copysign(1.0, gains.ki),
                 self.integral_limit_m)
         else:  # as the track controller's
-            limit = self.integral_limit_m
-            self.speed_error_integral_m = min(max(self.speed_error_integral_m + error * dt_s, -limit), limit)
+            value, limit = self.speed_error_integral_m + error * dt_s, self.integral_limit_m
+            value = -limit if -limit > value else value
+            self.speed_error_integral_m = limit if limit < value else value
         return command

@@ -370,8 +370,10 @@ class Plausibility:
                 f"THS {name} is not used for steering")
         last = self._last_heading
         if last is not None:
-            # _turn_allowed_deg written out (every heading, ten a second)
-            allowed_deg = settings.heading_noise_deg + settings.max_yaw_rate_deg_s * max(0.0, t_s - last[0])
+            # _turn_allowed_deg written out, max too (every heading; hil/core/controllers.py, clamps)
+            dt_s = t_s - last[0]
+            allowed_deg = (settings.heading_noise_deg
+                           + settings.max_yaw_rate_deg_s * (dt_s if dt_s > 0.0 else 0.0))
             change_deg = wrap_deg(psi - last[1])
             if abs(change_deg) > allowed_deg:
                 self._refused_headings.append((t_s, psi))
