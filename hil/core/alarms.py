@@ -145,6 +145,7 @@ ALARMS = {kind.name: kind for kind in (
 NO_FIX, MISSING = Alarm.POSITION_NO_FIX, Alarm.HEADING_MISSING
 LINK_LOST, NOT_FOLLOWING = Alarm.ACTUATOR_LINK_LOST, Alarm.ACTUATOR_NOT_FOLLOWING
 CROSS_TRACK, COURSE_DIFFERENCE = Alarm.TRACK_CROSS_TRACK, Alarm.TRACK_COURSE_DIFFERENCE
+_VALUE, _JUMP, _MODE, _FROZEN = Reason.VALUE, Reason.JUMP, Reason.MODE, Reason.FROZEN
 
 POSITION_ALARMS = (Alarm.POSITION_NO_FIX, Alarm.POSITION_DEGRADED, Alarm.POSITION_REFUSED)
 EXTERNAL_ALARMS = (Alarm.LOOP_OVERRUN_STREAK, Alarm.LOG_WRITER, Alarm.LOG_FAILED,
@@ -286,6 +287,8 @@ class FailsafeSettings:
         return Acceptance.of(self.fix_qualities, self.heading_modes)
 
 
+_NEVER_S = -math.inf
+"""The time of what has not happened yet (a module name: update() compares with it every tick)."""
 _EPSILON_S = 1e-6
 """Times on the run clock are whole nanoseconds in floats: a timeout of exactly 0.5 s is not passed
 at 0.5 s plus a rounding error."""
@@ -344,6 +347,10 @@ class AlarmMatrix:
 
     def __init__(self, settings: FailsafeSettings) -> None:
         self.settings = settings
+        # the timeouts update() compares with every tick, each with its _EPSILON_S added once
+        self._fix_timeout_s = settings.dgps_timeout_s + _EPSILON_S
+        self._heading_timeout_s = settings.heading_timeout_s + _EPSILON_S
+        self._feedback_timeout_s = settings.actuator_timeout_s + _EPSILON_S
         # name -> (raised at, cause); an Alarm and its string are the same key
         self.active: dict[str, tuple[float, str]] = {}
         self.action = NORMAL
@@ -437,15 +444,20 @@ class AlarmMatrix:
     def heading(self, t_s: float, verdict: Verdict) -> None:
         """A heading arrived (HDT or THS) and the gates judged it (verdict). One refused for its
         value or a jump is not heard at all (the heading goes missing by its timeout)."""
-        if verdict.reason in (Reason.VALUE, Reason.JUMP):
+        reason = verdict.reason
+        if reason is None:  # usable: the heading is there (every heading)
+            self._last_heading_rx_s = t_s
+            if not self.active:
+                return  # no alarm to clear
+        elif reason is _VALUE or reason is _JUMP:
             return
-        if verdict.reason is Reason.MODE:
+        elif reason is _MODE:
             self.heading_invalid(t_s, verdict.text)
             return
         self._last_heading_rx_s = t_s
         # _set of an alarm to False that is not active does nothing: not called (every heading)
         active = self.active
-        if verdict.reason is Reason.FROZEN:
+        if reason is _FROZEN:
             self._set(t_s, "heading.frozen", True, verdict.text)
         elif "heading.frozen" in active:
             self._set(t_s, "heading.frozen", False, "the heading changes again")
@@ -465,11 +477,13 @@ class AlarmMatrix:
         s = self.settings
         if self._expected_rudder_deg is None or self._commanded_rudder_deg is None:
             self._expected_rudder_deg = rudder_deg
-        else:
-            dt_s = max(0.0, t_s - self._last_feedback_s)
-            self._expected_rudder_deg = bounded_rudder(self._expected_rudder_deg,
-                                                       self._commanded_rudder_deg,
-                                                       s.steering_rate_deg_s, dt_s)
+        else:  # bounded_rudder written out, min and max too (hil/core/controllers.py: clamps written out)
+            dt_s = t_s - self._last_feedback_s
+            step_deg = s.steering_rate_deg_s * (dt_s if dt_s > 0.0 else 0.0)
+            previous_deg = self._expected_rudder_deg
+            move_deg = self._commanded_rudder_deg - previous_deg
+            move_deg = move_deg if move_deg < step_deg else step_deg
+            self._expected_rudder_deg = previous_deg + (move_deg if move_deg > -step_deg else -step_deg)
         self._last_feedback_s = t_s
         error_deg = rudder_deg - self._expected_rudder_deg
         if abs(error_deg) > s.rudder_tolerance_deg:
@@ -492,18 +506,19 @@ class AlarmMatrix:
     def track(self, t_s: float, cross_track_m: float, course_difference_deg: float) -> None:
         """Cross-track error (m) and track course minus heading (deg), once per tick."""
         s = self.settings
+        active = self.active
         if self._cross_track.exceeded(t_s, abs(cross_track_m)):
             self._set(t_s, CROSS_TRACK, True,
                       f"{cross_track_m:+.1f} m off track (limit {s.cross_track_limit_m:g} m), "
                       f"not closing for {s.cross_track_s:g} s")
-        elif abs(cross_track_m) < 0.8 * s.cross_track_limit_m and CROSS_TRACK in self.active:
+        elif CROSS_TRACK in active and abs(cross_track_m) < 0.8 * s.cross_track_limit_m:
             self._set(t_s, CROSS_TRACK, False, f"{cross_track_m:+.1f} m off track")
         if self._course.exceeded(t_s, abs(course_difference_deg)):
             self._set(t_s, COURSE_DIFFERENCE, True,
                       f"heading {course_difference_deg:+.1f}° off the track course (limit "
                       f"{s.course_difference_limit_deg:g}°), not closing for {s.course_difference_s:g} s")
-        elif (abs(course_difference_deg) < 0.8 * s.course_difference_limit_deg
-              and COURSE_DIFFERENCE in self.active):
+        elif (COURSE_DIFFERENCE in active
+              and abs(course_difference_deg) < 0.8 * s.course_difference_limit_deg):
             self._set(t_s, COURSE_DIFFERENCE, False,
                       f"{course_difference_deg:+.1f}° off the track course")
 
@@ -526,32 +541,35 @@ class AlarmMatrix:
     # -- the tick ------------------------------------------------------------------------------
     def update(self, t_s: float) -> tuple[Action, list[Record]]:
         """Evaluate the timeouts at tick t_s; return the action and the events since the last tick."""
-        s = self.settings
-        self._log_observations(t_s)
-        if self._last_fix_s == -math.inf:  # timeouts count from the first tick (the step waits
+        if self._external or self._observed:  # nothing was ever observed in most runs
+            self._log_observations(t_s)
+        if self._last_fix_s == _NEVER_S:  # timeouts count from the first tick (the step waits
             self._last_fix_s = t_s         # for a first fix and heading before it asks)
-        if self._last_heading_rx_s == -math.inf:
+        if self._last_heading_rx_s == _NEVER_S:
             self._last_heading_rx_s = t_s
-        if t_s - self._last_fix_s > s.dgps_timeout_s + _EPSILON_S:
+        if t_s - self._last_fix_s > self._fix_timeout_s:
             self._fixes_in_row = 0
             self._set(t_s, NO_FIX, True, f"no fix for {t_s - self._last_fix_s:.2f} s")
-        if t_s - self._last_heading_rx_s > s.heading_timeout_s + _EPSILON_S:
+        if t_s - self._last_heading_rx_s > self._heading_timeout_s:
             self._set(t_s, MISSING, True,
                       f"no heading for {t_s - self._last_heading_rx_s:.2f} s")
-        stale = (self._last_feedback_s > -math.inf
-                 and t_s - self._last_feedback_s > s.actuator_timeout_s + _EPSILON_S)
-        link_cause = self._external.get(LINK_LOST)
+        stale = (self._last_feedback_s > _NEVER_S
+                 and t_s - self._last_feedback_s > self._feedback_timeout_s)
+        external, active = self._external, self.active
+        link_cause = external.get(LINK_LOST) if external else None
         if stale or link_cause is not None:
             self._set(t_s, LINK_LOST, True,
                       link_cause if link_cause is not None else
                       f"no actuator feedback for {t_s - self._last_feedback_s:.2f} s")
-        elif LINK_LOST in self.active:
+        elif LINK_LOST in active:
             self._set(t_s, LINK_LOST, False, "feedback again")
-        for name in OBSERVED_ONLY:
-            cause = self._external.get(name)
-            if (cause is not None) != (name in self.active):
-                self._set(t_s, name, cause is not None, cause or "")
-        self._choose_action(t_s)
+        if external or active:  # else no observed alarm to raise or clear
+            for name in OBSERVED_ONLY:
+                cause = external.get(name)
+                if (cause is not None) != (name in active):
+                    self._set(t_s, name, cause is not None, cause or "")
+        if active or self.action != NORMAL or self.awaiting_ack:
+            self._choose_action(t_s)
         records, self._pending = self._pending, []
         return self.action, records
 
