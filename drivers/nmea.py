@@ -88,7 +88,13 @@ from pynmeagps.nmeatypes_core import CH, DE, DM, DT, HX, IN, LAD, LND, QS, ST, T
 from pynmeagps.nmeatypes_get import NMEA_PAYLOADS_GET
 
 from drivers.lines import MAX_SENTENCE_BYTES
-from drivers.nmea_direct import KNOT_M_S, MAX_RATE_OF_TURN_DEG_MIN, nmea_checksum, read_direct
+from drivers.nmea_direct import (
+    CHECKSUM_VALUES,
+    KNOT_M_S,
+    MAX_RATE_OF_TURN_DEG_MIN,
+    nmea_checksum,
+    read_direct,
+)
 from hil.base.fix_quality import GGA_QUALITIES, HIGHEST_QUALITY, RMC_MODES, RMC_NO_FIX_MODES, THS_MODES
 from hil.base.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn, Sample
 
@@ -123,10 +129,6 @@ never needed, so it never refuses the sentence, however it is written (RMC's fie
 variation's E/W, or the mode where a receiver writes it there: :func:`_rmc_mode`)."""
 
 _HEADER = re.compile(r"[A-Z0-9]{5}")
-_CHECKSUM_VALUES = {f"{high}{low}": int(f"{high}{low}", 16)
-                    for high in "0123456789ABCDEFabcdef" for low in "0123456789ABCDEFabcdef"}
-"""Every two-hex-digit checksum field (either case) and its value: one lookup checks the form and
-reads the number (a regex and int() cost five times as much, and decoding runs every tick)."""
 
 
 class _Rejected(Exception):
@@ -167,18 +169,31 @@ class NmeaDecoder:
     reference tests/test_nmea_direct.py holds the direct reader to."""
 
     def __init__(self, direct: bool = True) -> None:
-        self.counts: Counter[str] = Counter()
+        self._accepted = 0   # an int, not a Counter key: counted on every sentence
+        self._rejections: Counter[str] = Counter()
         self._direct = direct
+
+    @property
+    def counts(self) -> Counter[str]:
+        """The lines so far: "accepted" and one key per rejection reason, those seen (a copy)."""
+        counts = Counter({"accepted": self._accepted} if self._accepted else {})
+        counts.update(self._rejections)
+        return counts
 
     @property
     def rejected(self) -> int:
         """Total number of rejected lines."""
-        return sum(n for reason, n in self.counts.items() if reason != "accepted")
+        return sum(self._rejections.values())
 
     def decode(self, line: bytes, t_s: float) -> Decoded:
         """Decode one line received at t_s (s, clock of the run). Never raises."""
         raw, talker_sentence = "", ""
         try:
+            if self._direct:
+                direct = read_direct(line, t_s)
+                if direct is not None:
+                    self._accepted += 1
+                    return _decoded(direct)
             if not isinstance(line, (bytes, bytearray, memoryview)):
                 raise _Rejected("not bytes")
             data = bytes(line)
@@ -186,12 +201,6 @@ class NmeaDecoder:
                 data = data[:-1]
             if data.endswith(b"\r"):
                 data = data[:-1]
-            if self._direct and len(data) <= MAX_SENTENCE_BYTES and data.isascii():
-                raw = data.decode("ascii")
-                sample = read_direct(raw, data, t_s)
-                if sample is not None:
-                    self.counts["accepted"] += 1
-                    return _decoded((raw, raw[1:6], sample, None))
             raw = data[:MAX_RAW_CHARS].decode("ascii", errors="backslashreplace")
             talker_sentence, payload = _checked_frame(data)
             sample = _to_sample(data, talker_sentence, payload, t_s)
@@ -199,11 +208,11 @@ class NmeaDecoder:
             return self._reject(raw, talker_sentence, rejection.reason)
         except Exception:  # noqa: BLE001 - the contract is: never raise, count instead
             return self._reject(raw, talker_sentence, "parse error")
-        self.counts["accepted"] += 1
+        self._accepted += 1
         return Decoded(raw, talker_sentence, sample, None)
 
     def _reject(self, raw: str, talker_sentence: str, reason: str) -> Decoded:
-        self.counts[reason] += 1
+        self._rejections[reason] += 1
         return Decoded(raw, talker_sentence, None, reason)
 
 
@@ -223,7 +232,7 @@ def _checked_frame(data: bytes) -> tuple[str, str]:
     star = text.find("*")
     if star < 0:
         raise _Rejected("no checksum")
-    if star != len(text) - 3 or _CHECKSUM_VALUES.get(text[star + 1:]) != nmea_checksum(data[1:star]):
+    if star != len(text) - 3 or CHECKSUM_VALUES.get(text[star + 1:]) != nmea_checksum(data[1:star]):
         raise _Rejected("bad checksum")
     header, _, payload = text[1:star].partition(",")
     return header, payload

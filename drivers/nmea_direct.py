@@ -23,8 +23,16 @@ The fields the sample is not made of (:data:`drivers.nmea.SAMPLE_FIELDS`'s compl
 corrections, date, variation, error ellipse), and any number of fields after the last one read, are
 taken as they come: the general path never refuses a sentence for them either.
 
-Cost (timeit on this machine, 20 Dec 2026): a simulated GGA 7 µs, RMC 6 µs, GST 4 µs, HDT/THS/ROT
-2.5 µs, against 31, 24, 14 and 7 µs by the general path.
+Why it is written as it is: lockstep decodes 2.2 sentences every 0.1 s tick, so each step is the
+cheapest form that gives the same value (tests/bench/decode_counts.py counts the instructions):
+possessive quantifiers (``*+``, ``?+``) where backtracking can never find another match (every
+field ends at a ',' or '*' its characters exclude), which halves the regular expressions' cost;
+the groups read in one ``match.groups()``; two- and three-digit numbers looked up in a table
+instead of ``int()``; the frames' wrap of an angle written out in the reader that needs it.
+
+Cost (callgrind, instructions, 20 Dec 2026, NmeaDecoder.decode included): a simulated GGA 60 000,
+RMC 57 000, GST 34 000, HDT/THS/ROT 20 000, against 104 000, 86 000, 55 000 and 31 000 before
+these forms, and 250 000 to 600 000 by the general path.
 """
 from __future__ import annotations
 
@@ -33,6 +41,7 @@ import re
 from functools import reduce
 from operator import xor
 
+from drivers.lines import MAX_SENTENCE_BYTES
 from hil.base.fix_quality import RMC_MODES, RMC_NO_FIX_MODES
 from hil.base.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn, Sample
 
@@ -42,101 +51,128 @@ KNOT_M_S = 1852.0 / 3600.0
 MAX_RATE_OF_TURN_DEG_MIN = 3600.0
 """Largest believable |ROT| (60 °/s): a 1:24 model turns at a few °/s; beyond this it is noise."""
 
-_BYTES_64, _BYTES_32, _BYTES_16, _BYTES_8, _BYTES_4, _BYTES_2, _BYTE = (
-    (1 << (8 << k)) - 1 for k in range(6, -1, -1))  # masks of the low 64, 32 ... 1 bytes
+_from_bytes = int.from_bytes  # a module global: looked up once, not as an attribute per call
 
 
 def nmea_checksum(body: bytes) -> int:
     """XOR of every byte between the start character and '*' (NMEA 0183 checksum).
 
-    A body of 33 to 128 bytes (a DGPS sentence) is read as one integer and folded in halves, the
-    high 64 bytes onto the low 64 and so on down to one byte (the stages above the body's length
-    skipped): a few shifts and XORs instead of one XOR per byte, 10 500 against 18 500
-    instructions for a GGA (callgrind). A shorter body (a gyro's) or a longer one, byte by byte."""
+    A body of 17 to 128 bytes (a DGPS sentence) is read as one integer and folded onto itself in
+    halves (the high 64 bytes onto the low 64, ... down to the lowest byte; the folds above the
+    body's length skipped): a few shifts and XORs instead of one per byte, 7 000 against 22 000
+    instructions for a GGA (callgrind). A shorter body (a gyro's) or a longer one, byte by byte:
+    for 16 bytes or fewer that is as cheap as the folds."""
     length = len(body)
-    if not 32 < length <= 128:
+    if not 16 < length <= 128:
         return reduce(xor, body, 0)
-    value = int.from_bytes(body, "little")
+    value = _from_bytes(body, "little")
     if length > 64:
-        value = (value >> 512) ^ (value & _BYTES_64)
+        value ^= value >> 512
     if length > 32:
-        value = (value >> 256) ^ (value & _BYTES_32)
+        value ^= value >> 256
     if length > 16:
-        value = (value >> 128) ^ (value & _BYTES_16)
-    if length > 8:
-        value = (value >> 64) ^ (value & _BYTES_8)
-    value = (value >> 32) ^ (value & _BYTES_4)
-    value = (value >> 16) ^ (value & _BYTES_2)
-    return (value >> 8) ^ (value & _BYTE)
+        value ^= value >> 128
+    value ^= value >> 64
+    value ^= value >> 32
+    value ^= value >> 16
+    value ^= value >> 8
+    return value & 0xFF
 
 
-_TALKER = r"\$(?P<header>(?!P)[A-Z0-9]{2}"  # '$', a talker (not proprietary $P...), the type
-_TIME = r"(?:(?P<hh>[01][0-9]|2[0-3])(?P<mi>[0-5][0-9])(?P<ss>[0-5][0-9])(?:\.(?P<fr>[0-9]{1,6}))?)?"
-_NUMBER = r"-?[0-9]{1,9}(?:\.[0-9]{1,9})?"   # what float() reads; never beyond a double's range
-_OTHER = r"[\x20-\x29\x2b\x2d-\x7e]*"        # a field not read: printable, no ',' and no '*'
-_END = rf"(?:,{_OTHER})*\*(?P<checksum>[0-9A-Fa-f]{{2}})"
+CHECKSUM_VALUES = {f"{high}{low}": int(f"{high}{low}", 16)
+                   for high in "0123456789ABCDEFabcdef" for low in "0123456789ABCDEFabcdef"}
+"""Every two-hex-digit checksum field (either case) and its value: one lookup checks the form and
+reads the number (a regex and int() cost five times as much)."""
 
+_DIGITS = {text: int(text) for width in (1, 2, 3)
+           for text in (f"{n:0{width}d}" for n in range(10 ** width))}
+"""``int(text)`` of every text of one to three decimal digits ("7", "09", "123")."""
 
-def _position(lat: str, lon: str) -> str:
-    """(d)ddmm.mm latitude and longitude fields with their hemispheres, in named groups."""
-    return (rf"(?P<{lat}>(?P<{lat}_deg>[0-9]{{2,4}})(?P<{lat}_min>[0-9]{{2}}\.[0-9]{{1,10}})),(?P<ns>[NS]),"
-            rf"(?P<{lon}>(?P<{lon}_deg>[0-9]{{2,4}})(?P<{lon}_min>[0-9]{{2}}\.[0-9]{{1,10}})),(?P<ew>[EW])")
+_MICROSECONDS = {None: 0, **{text: int(text.ljust(6, "0")) for width in (1, 2)
+                             for text in (f"{n:0{width}d}" for n in range(10 ** width))}}
+"""A time's fraction of a second (one or two digits, None when absent) in whole µs, as
+``int(fraction.ljust(6, "0"))`` reads it; longer fractions are converted."""
+
+_TALKER = r"\$(?P<header>[A-OQ-Z0-9][A-Z0-9]"  # '$', a talker (not proprietary $P...), the type
+_TIME = (r"(?:(?P<hh>[01][0-9]|2[0-3])(?P<mi>[0-5][0-9])(?P<ss>[0-5][0-9])"
+         r"(?:\.(?P<fr>[0-9]{1,6}+))?+)?+")
+_NUMBER = r"-?+[0-9]{1,9}+(?:\.[0-9]{1,9}+)?+"   # what float() reads; never beyond a double's range
+_OTHER = r"[\x20-\x29\x2b\x2d-\x7e]*+"          # a field not read: printable, no ',' and no '*'
+_CHECKSUM = r"\*(?P<checksum>[0-9A-Fa-f]{2})\r?\n?"  # what decode strips: LF, then CR
+_END = rf"(?:,{_OTHER})*+{_CHECKSUM}"
+_POSITION = (r"(?P<lat>(?P<lat_deg>[0-9]{2})(?P<lat_min>[0-9]{2}\.[0-9]{1,10}+)),(?P<ns>[NS]),"
+             r"(?P<lon>(?P<lon_deg>[0-9]{3})(?P<lon_min>[0-9]{2}\.[0-9]{1,10}+)),(?P<ew>[EW])")
+"""ddmm.mm latitude and dddmm.mm longitude (NMEA's widths; the general path reads the others),
+with their hemispheres."""
 
 
 _PATTERNS = {kind: re.compile(pattern) for kind, pattern in {
-    "GGA": rf"{_TALKER}GGA),{_TIME},{_position('lat', 'lon')},(?P<quality>[1-8]),"
-           rf"(?P<satellites>[0-9]{{1,3}})?,(?P<hdop>{_NUMBER})?,(?P<alt>{_NUMBER})?,{_OTHER},"
-           rf"(?P<sep>{_NUMBER})?{_END}",
-    "RMC": rf"{_TALKER}RMC),{_TIME},A,{_position('lat', 'lon')},(?P<sog>{_NUMBER})?,"
-           rf"(?P<cog>{_NUMBER})?,{_OTHER},(?P<mv>{_OTHER}),(?P<mv_ew>{_OTHER})"
-           rf"(?:,(?P<mode>{_OTHER})(?:,{_OTHER})*)?\*(?P<checksum>[0-9A-Fa-f]{{2}})",
+    "GGA": rf"{_TALKER}GGA),{_TIME},{_POSITION},(?P<quality>[1-8]),"
+           rf"(?P<satellites>[0-9]{{1,3}}+)?+,(?P<hdop>{_NUMBER})?+,(?P<alt>{_NUMBER})?+,{_OTHER},"
+           rf"(?P<sep>{_NUMBER})?+{_END}",
+    "RMC": rf"{_TALKER}RMC),{_TIME},A,{_POSITION},(?P<sog>{_NUMBER})?+,"
+           rf"(?P<cog>{_NUMBER})?+,{_OTHER},(?P<mv>{_OTHER}),(?P<mv_ew>{_OTHER})"
+           rf"(?:,(?P<mode>{_OTHER})(?:,{_OTHER})*+)?+{_CHECKSUM}",
     "GST": rf"{_TALKER}GST),{_TIME},{_OTHER},{_OTHER},{_OTHER},{_OTHER},(?P<sigma_lat>{_NUMBER}),"
-           rf"(?P<sigma_lon>{_NUMBER}),(?P<sigma_alt>{_NUMBER})?{_END}",
+           rf"(?P<sigma_lon>{_NUMBER}),(?P<sigma_alt>{_NUMBER})?+{_END}",
     "HDT": rf"{_TALKER}HDT),(?P<heading>{_NUMBER}),T{_END}",
     "THS": rf"{_TALKER}THS),(?P<heading>{_NUMBER}),(?P<mode>[AEMS]){_END}",
     "ROT": rf"{_TALKER}ROT),(?P<rate>{_NUMBER}),A{_END}",
 }.items()}
+"""One regular expression per type, for the whole line (CR LF included). Its groups, in order: the
+header (talker and type), the fields its reader below unpacks, the checksum."""
 
 _BEYOND = object()
 """What _optional gives for a number outside its range (None is an empty field)."""
 
 
-def read_direct(text: str, data: bytes, t_s: float) -> Sample | None:
-    """The sample of one line (its text and bytes, CR LF stripped, at most 128 bytes) received at
-    t_s (s), when it is a sentence of a form read here that the general path accepts; else None."""
-    pattern = _PATTERNS.get(text[3:6])
-    if pattern is None:
-        return None
+def read_direct(line: bytes, t_s: float) -> tuple[str, str, Sample, None] | None:
+    """A :class:`drivers.nmea.Decoded`'s fields (the raw text, CR LF stripped as the decoder strips
+    them, the header such as "GPGGA", the sample, no error) of one line received at t_s (s), when
+    it is a sentence of a form read here, at most :data:`drivers.lines.MAX_SENTENCE_BYTES` long,
+    that the general path accepts; else None."""
+    try:
+        text = line.decode("ascii")
+        pattern, reader = _BY_MIDDLE_LETTER[text[4]]
+    except (AttributeError, UnicodeDecodeError, IndexError, KeyError):
+        return None   # not bytes, not ASCII, too short, or not of these types: the general path's
     match = pattern.fullmatch(text)
-    if match is None or int(match["checksum"], 16) != nmea_checksum(data[1:-3]):
+    if match is None:
         return None
-    return _READERS[text[3:6]](match, t_s)
+    raw = text.rstrip("\r\n")
+    groups = match.groups()
+    if (len(raw) > MAX_SENTENCE_BYTES
+            or CHECKSUM_VALUES[groups[-1]] != nmea_checksum(line[1:len(raw) - 3])):
+        return None
+    sample = reader(groups, t_s)
+    return None if sample is None else (raw, groups[0], sample, None)
 
 
-def _utc_s(match: re.Match) -> float | None:
+def _utc_s(hours: str | None, minutes: str, seconds: str, fraction: str | None) -> float | None:
     """Seconds since midnight UTC, as drivers.nmea._utc_s forms them from pynmeagps's time."""
-    hours = match["hh"]
     if hours is None:
         return None
-    fraction = match["fr"]
-    micro = int(fraction.ljust(6, "0")) if fraction else 0
-    return int(hours) * 3600.0 + int(match["mi"]) * 60.0 + int(match["ss"]) + micro * 1e-6
+    micro = _MICROSECONDS.get(fraction)
+    if micro is None:
+        micro = int(fraction.ljust(6, "0"))
+    return _DIGITS[hours] * 3600.0 + _DIGITS[minutes] * 60.0 + _DIGITS[seconds] + micro * 1e-6
 
 
-def _degrees(match: re.Match, name: str) -> float | None:
-    """pynmeagps's dmm2ddd of a (d)ddmm.mm field, None when its minutes are 60 or more (the
-    general path refuses those)."""
-    if not float(match[name]) % 100.0 < 60.0:
+def _degrees(field: str, degrees: str, minutes: str) -> float | None:
+    """pynmeagps's dmm2ddd of a (d)ddmm.mm field (its degrees' and minutes' parts given), None
+    when its minutes are 60 or more (the general path refuses those)."""
+    if not float(field) % 100.0 < 60.0:
         return None
-    return round(abs(float(match[name + "_deg"])) + float(match[name + "_min"]) / 60, 10)
+    return round(abs(float(degrees)) + float(minutes) / 60, 10)
 
 
-def _lat_lon(match: re.Match) -> tuple[float, float] | None:
+def _lat_lon(lat: str, lat_deg: str, lat_min: str, ns: str,
+             lon: str, lon_deg: str, lon_min: str, ew: str) -> tuple[float, float] | None:
     """Latitude and longitude (deg, signed by N/S and E/W) within ±90° and ±180°, else None."""
-    lat, lon = _degrees(match, "lat"), _degrees(match, "lon")
-    if lat is None or lon is None or not (lat <= 90.0 and lon <= 180.0):
+    lat_value, lon_value = _degrees(lat, lat_deg, lat_min), _degrees(lon, lon_deg, lon_min)
+    if lat_value is None or lon_value is None or not (lat_value <= 90.0 and lon_value <= 180.0):
         return None
-    return (-lat if match["ns"] == "S" else lat), (-lon if match["ew"] == "W" else lon)
+    return (-lat_value if ns == "S" else lat_value), (-lon_value if ew == "W" else lon_value)
 
 
 def _optional(text: str | None, low: float, high: float = math.inf) -> float | None | object:
@@ -147,65 +183,70 @@ def _optional(text: str | None, low: float, high: float = math.inf) -> float | N
     return value if low <= value <= high else _BEYOND
 
 
-def _gga(match: re.Match, t_s: float) -> PositionFix | None:
-    position = _lat_lon(match)
-    hdop = _optional(match["hdop"], 0.0)
-    altitude = _optional(match["alt"], -1e4, 1e5)
-    separation = _optional(match["sep"], -200.0, 200.0)
-    if position is None or _BEYOND in (hdop, altitude, separation):
+def _gga(groups: tuple, t_s: float) -> PositionFix | None:
+    (_, hours, minutes, seconds, fraction, lat, lat_deg, lat_min, ns, lon, lon_deg, lon_min, ew,
+     quality, satellites, hdop_text, altitude_text, separation_text, _) = groups
+    position = _lat_lon(lat, lat_deg, lat_min, ns, lon, lon_deg, lon_min, ew)
+    hdop = _optional(hdop_text, 0.0)
+    altitude = _optional(altitude_text, -1e4, 1e5)
+    separation = _optional(separation_text, -200.0, 200.0)
+    if position is None or hdop is _BEYOND or altitude is _BEYOND or separation is _BEYOND:
         return None
-    satellites = match["satellites"]
-    return PositionFix(t_s, position[0], position[1], int(match["quality"]),
-                       None if satellites is None else int(satellites), hdop, _utc_s(match),
-                       altitude, separation)
+    return PositionFix(t_s, position[0], position[1], _DIGITS[quality],
+                       None if satellites is None else _DIGITS[satellites], hdop,
+                       _utc_s(hours, minutes, seconds, fraction), altitude, separation)
 
 
-def _rmc(match: re.Match, t_s: float) -> CourseSpeed | None:
-    mode = match["mode"]
+def _rmc(groups: tuple, t_s: float) -> CourseSpeed | None:
+    (_, hours, minutes, seconds, fraction, lat, lat_deg, lat_min, ns, lon, lon_deg, lon_min, ew,
+     speed_text, course_text, variation, variation_ew, mode, _) = groups
     if mode is None:  # 11 fields: a mode letter in place of the variation's E/W (drivers.nmea._rmc_mode)
-        mode = match["mv_ew"] if not match["mv"] and match["mv_ew"] in RMC_MODES else ""
-    position = _lat_lon(match)
-    speed_kn = _optional(match["sog"], 0.0)
-    course = _optional(match["cog"], 0.0, 360.0)
-    if mode in RMC_NO_FIX_MODES or position is None or _BEYOND in (speed_kn, course):
+        mode = variation_ew if not variation and variation_ew in RMC_MODES else ""
+    position = _lat_lon(lat, lat_deg, lat_min, ns, lon, lon_deg, lon_min, ew)
+    speed_kn = _optional(speed_text, 0.0)
+    course = _optional(course_text, 0.0, 360.0)
+    if mode in RMC_NO_FIX_MODES or position is None or speed_kn is _BEYOND or course is _BEYOND:
         return None
+    if course is not None and course > 180.0:  # hil.base.frames' (-180, 180] (exact, unlike fmod)
+        course = course - 360.0
     return CourseSpeed(t_s, True, position[0], position[1],
-                       None if speed_kn is None else speed_kn * KNOT_M_S,
-                       None if course is None else _frames_deg(course), _utc_s(match))
+                       None if speed_kn is None else speed_kn * KNOT_M_S, course,
+                       _utc_s(hours, minutes, seconds, fraction))
 
 
-def _gst(match: re.Match, t_s: float) -> PositionSigma | None:
-    sigma_lat, sigma_lon = float(match["sigma_lat"]), float(match["sigma_lon"])
-    sigma_alt = _optional(match["sigma_alt"], 0.0)
+def _gst(groups: tuple, t_s: float) -> PositionSigma | None:
+    _, hours, minutes, seconds, fraction, sigma_lat_text, sigma_lon_text, sigma_alt_text, _ = groups
+    sigma_lat, sigma_lon = float(sigma_lat_text), float(sigma_lon_text)
+    sigma_alt = _optional(sigma_alt_text, 0.0)
     if not (sigma_lat >= 0.0 and sigma_lon >= 0.0) or sigma_alt is _BEYOND:
         return None
-    return PositionSigma(t_s, sigma_lat, sigma_lon, _utc_s(match), sigma_alt)
+    return PositionSigma(t_s, sigma_lat, sigma_lon, _utc_s(hours, minutes, seconds, fraction),
+                         sigma_alt)
 
 
-def _hdt(match: re.Match, t_s: float) -> Heading | None:
-    heading = float(match["heading"])
+def _hdt(groups: tuple, t_s: float) -> Heading | None:
+    heading = float(groups[1])
     if not 0.0 <= heading <= 360.0:
         return None
-    return Heading(t_s, _frames_deg(heading), "")
+    return Heading(t_s, heading - 360.0 if heading > 180.0 else heading, "")
 
 
-def _ths(match: re.Match, t_s: float) -> Heading | None:
-    heading = float(match["heading"])
+def _ths(groups: tuple, t_s: float) -> Heading | None:
+    _, heading_text, mode, _ = groups
+    heading = float(heading_text)
     if not 0.0 <= heading <= 360.0:
         return None
-    return Heading(t_s, _frames_deg(heading), match["mode"])
+    return Heading(t_s, heading - 360.0 if heading > 180.0 else heading, mode)
 
 
-def _rot(match: re.Match, t_s: float) -> RateOfTurn | None:
-    rate_deg_min = float(match["rate"])
+def _rot(groups: tuple, t_s: float) -> RateOfTurn | None:
+    rate_deg_min = float(groups[1])
     if not -MAX_RATE_OF_TURN_DEG_MIN <= rate_deg_min <= MAX_RATE_OF_TURN_DEG_MIN:
         return None
     return RateOfTurn(t_s, rate_deg_min / 60.0)
 
 
-def _frames_deg(nmea_deg: float) -> float:
-    """An NMEA angle in [0, 360] as hil.base.frames wants it, (-180, 180] (exact, unlike fmod)."""
-    return nmea_deg - 360.0 if nmea_deg > 180.0 else nmea_deg
-
-
-_READERS = {"GGA": _gga, "RMC": _rmc, "GST": _gst, "HDT": _hdt, "THS": _ths, "ROT": _rot}
+_BY_MIDDLE_LETTER = {kind[1]: (_PATTERNS[kind], reader) for kind, reader in {
+    "GGA": _gga, "RMC": _rmc, "GST": _gst, "HDT": _hdt, "THS": _ths, "ROT": _rot}.items()}
+"""Pattern and reader by the type's middle letter, which tells the six apart (one character is
+cheaper to look up than a slice of three; the pattern checks the type whole)."""

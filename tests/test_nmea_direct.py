@@ -42,11 +42,15 @@ def corpus_lines() -> list[bytes]:
 
 
 def direct(line: bytes):
-    """read_direct's sample of a line (CR LF stripped as the decoder strips it), or None."""
-    data = line.removesuffix(b"\n").removesuffix(b"\r")
-    if len(data) > 128 or not data.isascii():
+    """read_direct's sample of a line, or None; its raw text is the line as the decoder strips it
+    (LF, then CR)."""
+    read = read_direct(line, T_S)
+    if read is None:
         return None
-    return read_direct(data.decode("ascii"), data, T_S)
+    raw, header, sample, error = read
+    assert raw == line.removesuffix(b"\n").removesuffix(b"\r").decode("ascii"), line
+    assert header == raw[1:6] and error is None, line
+    return sample
 
 
 def pynmeagps_sample(line: bytes):
