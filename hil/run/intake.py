@@ -57,8 +57,12 @@ class Intake:
         self.roles = {source: frozenset((roles or DEFAULT_ROLES).get(source, ()))
                       for source in SOURCES}
         self.rejected: Counter[str] = Counter()
-        self.counts: dict[str, dict[str, Counter[str]]] = {
-            source: {category: Counter() for category in CATEGORIES} for source in SOURCES}
+        # per source and category, the count by kind: plain dicts, whose increment costs half a
+        # Counter's, and one is counted per sentence
+        self.counts: dict[str, dict[str, dict[str, int]]] = {
+            source: {category: {} for category in CATEGORIES} for source in SOURCES}
+        self._ports = {source: (self.decoders[source], self.counts[source]["used"])
+                       for source in SOURCES}
         self._limiter = EventLimiter()
         self._last_diagnostics_s: float | None = None
         self._no_fix_reported = False
@@ -67,39 +71,52 @@ class Intake:
         """Decode one sentence received at t_s; never raises for any bytes. A sensor's own report
         of no valid value (no fix, invalid) is logged as a rejection and handed on as a
         SensorInvalid sample, so the alarms hear it at once."""
-        decoded = self.decoders[source].decode(line, t_s)
-        records = [make_record((_RAW_TOPICS[source], t_s, {"sentence": decoded.raw}))]
-        sentence, error = decoded.talker_sentence, decoded.error
-        sentence_type = decoded.sentence_type
+        decoder, used = self._ports[source]
+        raw, sentence, sample, error = decoder.decode(line, t_s)
+        records = [make_record((_RAW_TOPICS[source], t_s, {"sentence": raw}))]
+        if error is None:
+            count = used.get(sentence)
+            if count is not None:   # nearly every sentence: one used before, so one of the port's
+                used[sentence] = count + 1
+                return sample, records
+        return self._first_or_not_used(source, t_s, raw, sentence, sample, error, records), records
+
+    def _first_or_not_used(self, source: str, t_s: float, raw: str, sentence: str,
+                           sample: Sample | None, error: str | None,
+                           records: list[Record]) -> Sample | None:
+        """Count a decoded sentence that is not one used before (by header): the sample when the
+        port is configured for its type; else (with a rate-limited event in records) the
+        SensorInvalid sample of a sensor's own no-fix or invalid report, or None."""
+        sentence_type = sentence[2:]
         if (sentence_type in SENTENCE_TYPES and sentence_type not in self.roles[source]
                 and error not in (*FRAME_REASONS, *CHECKSUM_REASONS, "bad header", "unsupported")):
             # the port should not carry it at all, whether it holds a fix or not
             self._count(source, "wrong_port", sentence, t_s, records,
                         f"{sentence} on the {source} port, which is not configured for "
                         f"{sentence_type} (devices file 'sentences'): not used")
-            return None, records
+            return None
         if error is None:
-            self.counts[source]["used"][sentence] += 1
-            return decoded.sample, records
+            self.counts[source]["used"][sentence] = 1
+            return sample
         self.rejected[f"{source}: {error}"] += 1
         if error in FRAME_REASONS:
             self._count(source, "non_nmea", error, t_s, records,
-                        f"not an NMEA sentence ({error}): {decoded.raw[:60]}")
+                        f"not an NMEA sentence ({error}): {raw[:60]}")
         elif error == "unsupported" and sentence:
             self._count(source, "unused", sentence, t_s, records,
                         f"{sentence} is valid NMEA the gateway does not use")
         else:
             kind = f"{sentence}: {error}" if sentence and error not in CHECKSUM_REASONS else error
             self._count(source, "rejected", kind, t_s, records,
-                        f"rejected {source} sentence ({error}): {decoded.raw[:90]}")
+                        f"rejected {source} sentence ({error}): {raw[:90]}")
             if error in (NO_FIX, INVALID):  # the sensor's own report: the alarms hear it at once
-                return SensorInvalid(t_s, source, decoded.sentence_type, error), records
-        return None, records
+                return SensorInvalid(t_s, source, sentence_type, error)
+        return None
 
     def _count(self, source: str, category: str, kind: str, t_s: float, records: list[Record],
                text: str) -> None:
         counter = self.counts[source][category]
-        counter[kind] += 1
+        counter[kind] = counter.get(kind, 0) + 1
         record = self._limiter.event(t_s, "warning", f"{source}.{category}",
                                      f"{text}; {counter[kind]} so far",
                                      key=f"{source}.{category}.{kind}")
