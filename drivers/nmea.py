@@ -165,7 +165,7 @@ class NmeaDecoder:
     """Decode NMEA 0183 sentences into samples; ``counts``: "accepted" and one key per reason.
 
     direct: read the sentences of the simulator's forms by :mod:`drivers.nmea_direct` first (the
-    same samples, a fifth of the time); False sends every line down the general path, the
+    same samples, a tenth of the cost); False sends every line down the general path, the
     reference tests/test_nmea_direct.py holds the direct reader to."""
 
     def __init__(self, direct: bool = True) -> None:

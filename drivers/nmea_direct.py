@@ -59,9 +59,9 @@ def nmea_checksum(body: bytes) -> int:
 
     A body of 17 to 128 bytes (a DGPS sentence) is read as one integer and folded onto itself in
     halves (the high 64 bytes onto the low 64, ... down to the lowest byte; the folds above the
-    body's length skipped): a few shifts and XORs instead of one per byte, 7 000 against 22 000
-    instructions for a GGA (callgrind). A shorter body (a gyro's) or a longer one, byte by byte:
-    for 16 bytes or fewer that is as cheap as the folds."""
+    body's length skipped): a few shifts and XORs instead of one per byte, 8 800 against 17 200
+    instructions for a GGA (callgrind). A shorter body (a gyro's, 4 900) or a longer one, byte by
+    byte: for 16 bytes or fewer that is as cheap as the folds."""
     length = len(body)
     if not 16 < length <= 128:
         return reduce(xor, body, 0)
