@@ -1,4 +1,5 @@
-"""hil.base.quick_init: the frozen values built every tick keep every behaviour of a frozen dataclass."""
+"""hil.base.quick_init: the frozen values built every tick (the verdicts) keep every behaviour of a
+frozen dataclass."""
 from __future__ import annotations
 
 import dataclasses
@@ -8,28 +9,37 @@ from dataclasses import dataclass
 import pytest
 
 from hil.base.quick_init import quick_init
-from hil.base.samples import ActuatorCommand, PositionFix
+from hil.core.verdict import USABLE, Reason, Verdict
+
+
+@quick_init
+@dataclass(frozen=True, slots=True)
+class Pair:
+    first: float
+    second: float = 2.0
+    label: str | None = None
 
 
 def test_fields_and_defaults_are_set_in_order():
-    fix = PositionFix(1.5, 53.6, 19.5, 2, 9, 0.9, 3600.0)
-    assert (fix.t_s, fix.lat_deg, fix.quality, fix.altitude_msl_m, fix.geoid_separation_m) == (
-        1.5, 53.6, 2, None, None)
-    assert PositionFix(1.5, 53.6, 19.5, 2, 9, 0.9, 3600.0, geoid_separation_m=29.0).geoid_separation_m == 29.0
-    assert ActuatorCommand(propeller_cmd=2.0, rudder_cmd_deg=1.0) == ActuatorCommand(1.0, 2.0)
+    assert (Pair(1.0).first, Pair(1.0).second, Pair(1.0).label) == (1.0, 2.0, None)
+    assert Pair(second=3.0, first=1.0) == Pair(1.0, 3.0)
+    assert Verdict(False, Reason.JUMP, "far").text == "far"
     with pytest.raises(TypeError):
-        ActuatorCommand(1.0)
+        Pair()
 
 
 def test_the_values_stay_frozen_hashable_replaceable_and_picklable():
-    fix = PositionFix(1.5, 53.6, 19.5, 2, 9, 0.9, 3600.0)
+    verdict = Verdict(False, Reason.AREA, "outside", local_m=(1.0, 2.0))
     with pytest.raises(dataclasses.FrozenInstanceError):
-        fix.lat_deg = 5.0
-    assert hash(fix) == hash(PositionFix(1.5, 53.6, 19.5, 2, 9, 0.9, 3600.0))
-    assert dataclasses.replace(fix, quality=4) == PositionFix(1.5, 53.6, 19.5, 4, 9, 0.9, 3600.0)
-    assert pickle.loads(pickle.dumps(fix)) == fix
-    assert repr(ActuatorCommand(1.0, 2.0)) == "ActuatorCommand(rudder_cmd_deg=1.0, propeller_cmd=2.0)"
-    assert ActuatorCommand.__init__.__qualname__ == "ActuatorCommand.__init__"
+        USABLE.usable = False
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        verdict.text = ""
+    assert hash(verdict) == hash(Verdict(False, Reason.AREA, "outside", local_m=(1.0, 2.0)))
+    assert dataclasses.replace(verdict, usable=True) == Verdict(True, Reason.AREA, "outside",
+                                                                local_m=(1.0, 2.0))
+    assert pickle.loads(pickle.dumps(verdict)) == verdict
+    assert repr(Pair(1.0)) == "Pair(first=1.0, second=2.0, label=None)"
+    assert Pair.__init__.__qualname__ == "Pair.__init__"
 
 
 def test_a_class_it_cannot_serve_is_refused():

@@ -3,9 +3,9 @@
 A frozen dataclass's generated ``__init__`` sets each field with ``object.__setattr__(self, name,
 value)`` (its own ``__setattr__`` refuses), which looks the slot up by name on every call: about
 three times the cost of writing the slot through its descriptor, and the tick builds several
-such values (verdicts, the estimate, the guidance, the step's result). A value that need not be
-frozen is cheaper still as a plain slotted dataclass, whose ``__init__`` assigns (the samples of
-hil/base/samples.py: half the cost of this one).
+such values (the plausibility verdicts, hil/core/verdict.py, frozen because the shared USABLE must
+not change). A value that need not be frozen is cheaper still as a plain slotted dataclass, whose
+``__init__`` assigns (the samples, the estimate, the guidance, the step's result: half the cost).
 ``quick_init`` replaces only ``__init__``, with one that writes each slot through the slot's own
 descriptor, in field order, with the same parameters and defaults. The class stays frozen (setting
 a field still raises ``FrozenInstanceError``), hashable, comparable, and ``dataclasses.replace``,
