@@ -5,9 +5,9 @@ instants t_k = k / rate_hz (the first poll at or after t_k supplies the state, s
 is at most one plant step), adds Gaussian noise, and hands back the sentences whose emission time
 t_k + latency_s has come, as (t_emit_s, sentence bytes with CR LF). The bytes are those
 pynmeagps's ``NMEAMessage(...).serialize()`` gives for the same fields (tests/test_sensors.py
-compares them), formatted here directly because building a pynmeagps message per sentence was a
-fifth of a lockstep run; the decoder (:mod:`drivers.nmea`) reads them exactly as it reads a real
-receiver's.
+compares them), formatted directly (``sim.nmea_text``) because building a pynmeagps message per
+sentence was a fifth of a lockstep run; the decoder (:mod:`drivers.nmea`) reads them exactly as it
+reads a real receiver's.
 
 Noise is white and Gaussian, drawn from the ``numpy.random.Generator`` given (the sensor's own: it
 draws a block ahead, see ``_GaussianNoise``): the same seed and the same sequence of polls give the
@@ -36,14 +36,23 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from datetime import UTC, datetime, timedelta
+from datetime import datetime
 from typing import Annotated
 
 import numpy as np
 
-from drivers.nmea import nmea_checksum
 from hil.base.frames import LocalFrame
 from hil.base.ranges import Range
+from sim.nmea_text import (
+    TAILS,
+    UtcClock,
+    angle_field,
+    nmea_sentence,
+    on_dmm_grid,
+    position_text,
+    sealed,
+    xor_checksum,
+)
 from sim.truth import Truth
 
 KNOT_M_S = 1852.0 / 3600.0
@@ -136,29 +145,28 @@ class GyroConfig:
         _check_outages(self.outages)
 
 
-_NONE_DUE = ()
-
-
 class _Schedule:
-    """Sample instants k / rate_hz; the first poll starts at the first instant not yet past."""
+    """Sample instants k / rate_hz; the first poll starts at the first instant not yet past.
+
+    ``next_s`` is the next instant (−inf before the first poll): a sensor compares its poll time
+    with it and calls ``due`` only when it is reached, so a poll between samples costs one compare.
+    """
 
     def __init__(self, rate_hz: float) -> None:
         self._rate_hz = rate_hz
         self._next_index: int | None = None
-        self._next_s = math.inf  # next_index / rate_hz, kept so a poll between samples costs one compare
+        self.next_s = -math.inf
 
-    def due(self, t_s: float) -> list[float] | tuple[()]:
-        """Sample instants reached by t_s and not yet taken, in order."""
+    def due(self, t_s: float) -> list[tuple[int, float]]:
+        """(k, k / rate_hz) of the sample instants reached by t_s and not yet taken, in order."""
         if self._next_index is None:
             self._next_index = max(0, math.ceil(t_s * self._rate_hz - _SCHEDULE_TOLERANCE_S))
-            self._next_s = self._next_index / self._rate_hz
-        if self._next_s > t_s + _SCHEDULE_TOLERANCE_S:
-            return _NONE_DUE  # most polls fall between samples: no list to build
+            self.next_s = self._next_index / self._rate_hz
         instants = []
-        while self._next_s <= t_s + _SCHEDULE_TOLERANCE_S:
-            instants.append(self._next_s)
+        while self.next_s <= t_s + _SCHEDULE_TOLERANCE_S:
+            instants.append((self._next_index, self.next_s))
             self._next_index += 1
-            self._next_s = self._next_index / self._rate_hz
+            self.next_s = self._next_index / self._rate_hz
         return instants
 
 
@@ -167,26 +175,37 @@ class _Outbox:
 
     The latency is constant, so new sentences almost always come after the pending ones; the list is
     sorted only when they do not. A stable sort at every put gives the same order as one at take.
+    ``first_s`` is the earliest pending emission time (inf when none is pending), so that a poll
+    with nothing due costs one compare.
     """
 
     def __init__(self) -> None:
         self._pending: list[Sentence] = []
+        self.first_s = math.inf
 
     def put(self, t_emit_s: float, sentences: list[bytes]) -> None:
-        in_order = not self._pending or self._pending[-1][0] <= t_emit_s
-        self._pending.extend((t_emit_s, sentence) for sentence in sentences)
+        pending = self._pending
+        in_order = not pending or pending[-1][0] <= t_emit_s
+        for sentence in sentences:
+            pending.append((t_emit_s, sentence))
         if not in_order:
-            self._pending.sort(key=lambda entry: entry[0])
+            pending.sort(key=lambda entry: entry[0])
+        self.first_s = pending[0][0] if pending else math.inf
 
     def take(self, t_s: float) -> list[Sentence]:
         """Sentences with t_emit_s <= t_s, by emission time."""
         pending = self._pending
-        if not pending or pending[0][0] > t_s + _SCHEDULE_TOLERANCE_S:
+        limit_s = t_s + _SCHEDULE_TOLERANCE_S
+        if not pending or pending[0][0] > limit_s:
             return []
+        if pending[-1][0] <= limit_s:  # the usual case: everything pending is due
+            self._pending, self.first_s = [], math.inf
+            return pending
         n_due = 1
-        while n_due < len(pending) and pending[n_due][0] <= t_s + _SCHEDULE_TOLERANCE_S:
+        while pending[n_due][0] <= limit_s:
             n_due += 1
         due, self._pending = pending[:n_due], pending[n_due:]
+        self.first_s = self._pending[0][0]
         return due
 
 
@@ -217,65 +236,19 @@ class _GaussianNoise:
         self._next += 1
         return 0.0 + sigma * z
 
+    def standard(self, count: int) -> list[float]:
+        """The next count standard normals z, in the order ``normal`` would take them (a fix takes
+        its five in one call); the next block is drawn as soon as this one runs short."""
+        start, end = self._next, self._next + count
+        if end > len(self._block):
+            self._block = self._block[start:] + self._rng.standard_normal(self._BLOCK).tolist()
+            start, end = 0, count
+        self._next = end
+        return self._block[start:end]
+
 
 def _in_outage(t_s: float, outages: tuple[tuple[float, float], ...]) -> bool:
-    if not outages:  # the usual case: no generator to build
-        return False
     return any(t_start_s <= t_s < t_end_s for t_start_s, t_end_s in outages)
-
-
-def _utc(epoch_utc: datetime) -> datetime:
-    """The epoch as an aware UTC datetime (a naive one is taken to be UTC already)."""
-    if epoch_utc.tzinfo is None:
-        return epoch_utc.replace(tzinfo=UTC)
-    return epoch_utc.astimezone(UTC)
-
-
-def _nmea_time(utc: datetime) -> tuple[str, datetime]:
-    """hhmmss.ss rounded to the centisecond, and the rounded instant (for the RMC date)."""
-    rounded = utc + timedelta(microseconds=5000)
-    rounded = rounded.replace(microsecond=rounded.microsecond // 10000 * 10000)
-    # the fields formatted directly: strftime costs about 5 µs a call
-    return (f"{rounded.hour:02d}{rounded.minute:02d}{rounded.second:02d}.{rounded.microsecond // 10000:02d}",
-            rounded)
-
-
-def _nmea_date(utc: datetime) -> str:
-    """ddmmyy (as strftime's %d%m%y)."""
-    return f"{utc.day:02d}{utc.month:02d}{utc.year % 100:02d}"
-
-
-def _angle_field(angle_deg: float) -> str:
-    """An angle as NMEA sends it: [0, 360) with two decimals (never "360.00")."""
-    return f"{round(angle_deg % 360.0, 2) % 360.0:.2f}"
-
-
-def _on_dmm_grid(angle_deg: float) -> float:
-    """Round to the 0.00001' grid of NMEA ddmm.mmmmm before it is formatted.
-
-    The field is divmod(deg · 60, 60) with 5 decimals (as pynmeagps formats it); a value within
-    0.5e-5' below a whole degree would print as "..60.00000" minutes. On the grid, no value lies
-    in that gap.
-    """
-    return math.copysign(round(abs(angle_deg) * 6.0e6) / 6.0e6, angle_deg)
-
-
-def _dmm(angle_deg: float, degree_digits: int) -> str:
-    """|angle| as (d)ddmm.mmmmm, formatted as pynmeagps's ddd2dmm does (same float operations)."""
-    degrees, minutes = divmod(abs(angle_deg) * 60, 60)
-    return f"{int(degrees * 100) + minutes:.5f}".zfill(degree_digits + 8)
-
-
-def _position_fields(lat_deg: float, lon_deg: float) -> list[str]:
-    """Latitude, N/S, longitude, E/W."""
-    return [_dmm(lat_deg, 2), "S" if lat_deg < 0 else "N", _dmm(lon_deg, 3), "W" if lon_deg < 0 else "E"]
-
-
-def nmea_sentence(talker: str, sentence_type: str, fields: list[str]) -> bytes:
-    """$TTSSS,f1,...,fn*HH CR LF with the checksum in upper-case hex (the XOR of the bytes between
-    $ and *), as pynmeagps serializes a message of these payload fields."""
-    body = ",".join([talker + sentence_type, *fields]).encode("ascii")
-    return b"$%s*%02X\r\n" % (body, nmea_checksum(body))
 
 
 _RMC_MODE = {1: "A", 2: "D", 4: "R", 5: "F", 6: "E"}
@@ -287,7 +260,7 @@ class DgpsSim:
 
     Field resolutions: time 0.01 s, position 0.00001' (1.9 cm north, 1.1 cm east here), HDOP and
     altitude 0.1, SOG 0.001 kn, COG 0.01°, σ 0.001 m. With them a GGA is 81 bytes with CR LF,
-    inside NMEA's 82.
+    inside NMEA's 82. The fields that only the configuration sets are formatted once, here.
     """
 
     def __init__(self, config: DgpsConfig, frame: LocalFrame, rng: np.random.Generator,
@@ -295,56 +268,63 @@ class DgpsSim:
         self.config = config
         self._frame = frame
         self._noise = _GaussianNoise(rng)
-        self._epoch_utc = _utc(epoch_utc)
+        self._clock = UtcClock(epoch_utc)
         self._schedule = _Schedule(config.rate_hz)
         self._outbox = _Outbox()
+        cfg, sigma = config, f"{config.sigma_m:.3f}"
+        self._gga_head = f"{cfg.talker}GGA,"
+        self._gga_middle = f"{cfg.quality},{cfg.num_satellites:02d},{cfg.hdop:.1f},"
+        self._gga_tail = f",M,{cfg.geoid_separation_m:.1f},M,{cfg.diff_age_s:.1f},{cfg.diff_station_id:04d}"
+        self._rmc_head = f"{cfg.talker}RMC,"
+        self._rmc_tail = f",,,{_RMC_MODE.get(cfg.quality, 'A')},"
+        self._gst_head = f"{cfg.talker}GST,"
+        self._gst_tail = (f",{cfg.range_rms_m:.3f},{sigma},{sigma},0.0,{sigma},{sigma},"
+                          f"{cfg.sigma_altitude_m:.3f}")
 
     def poll(self, truth: Truth) -> list[Sentence]:
         """Sample the truth at any fix instant reached; return sentences now due."""
-        for t_sample_s in self._schedule.due(truth.t_s):
-            self._outbox.put(t_sample_s + self.config.latency_s, self._fix(truth, t_sample_s))
-        return self._outbox.take(truth.t_s)
+        t_s = truth.t_s
+        limit_s = t_s + _SCHEDULE_TOLERANCE_S
+        if self._schedule.next_s <= limit_s:
+            for _, t_sample_s in self._schedule.due(t_s):
+                self._outbox.put(t_sample_s + self.config.latency_s, self._fix(truth, t_sample_s))
+        if self._outbox.first_s > limit_s:
+            return []
+        return self._outbox.take(t_s)
 
     def _fix(self, truth: Truth, t_sample_s: float) -> list[bytes]:
         cfg = self.config
-        time_field, utc = _nmea_time(self._epoch_utc + timedelta(seconds=t_sample_s))
-        if _in_outage(t_sample_s, cfg.outages):
-            return self._no_fix(time_field, utc)
-        noise = self._noise
-        north_err_m, east_err_m = noise.normal(cfg.sigma_m), noise.normal(cfg.sigma_m)
-        up_err_m = noise.normal(cfg.sigma_altitude_m)
-        lat_deg, lon_deg = self._frame.to_geodetic(truth.north_m + north_err_m,
-                                                   truth.east_m + east_err_m)
-        lat_deg, lon_deg = _on_dmm_grid(lat_deg), _on_dmm_grid(lon_deg)
+        time_field, date_field = self._clock.fields(t_sample_s)
+        if cfg.outages and _in_outage(t_sample_s, cfg.outages):
+            return self._no_fix(time_field, date_field)
+        # the draws in their order: north, east, up, then the velocity's north and east
+        z_north, z_east, z_up, z_velocity_north, z_velocity_east = self._noise.standard(5)
+        sigma_m, sigma_velocity_m_s = cfg.sigma_m, cfg.sigma_velocity_m_s
+        lat_deg, lon_deg = self._frame.to_geodetic(truth.north_m + (0.0 + sigma_m * z_north),
+                                                   truth.east_m + (0.0 + sigma_m * z_east))
+        position = position_text(on_dmm_grid(lat_deg), on_dmm_grid(lon_deg))
         course_rad = math.radians(truth.course_over_ground_deg)
-        north_vel_err, east_vel_err = (noise.normal(cfg.sigma_velocity_m_s),
-                                       noise.normal(cfg.sigma_velocity_m_s))
-        velocity_north_m_s = truth.speed_over_ground_m_s * math.cos(course_rad) + north_vel_err
-        velocity_east_m_s = truth.speed_over_ground_m_s * math.sin(course_rad) + east_vel_err
+        velocity_north_m_s = (truth.speed_over_ground_m_s * math.cos(course_rad)
+                              + (0.0 + sigma_velocity_m_s * z_velocity_north))
+        velocity_east_m_s = (truth.speed_over_ground_m_s * math.sin(course_rad)
+                             + (0.0 + sigma_velocity_m_s * z_velocity_east))
         speed_kn = math.hypot(velocity_north_m_s, velocity_east_m_s) / KNOT_M_S
         course_deg = math.degrees(math.atan2(velocity_east_m_s, velocity_north_m_s))
-        sigma = f"{cfg.sigma_m:.3f}"
-        position = _position_fields(lat_deg, lon_deg)
-        talker = cfg.talker
-        gga = nmea_sentence(talker, "GGA", [
-            time_field, *position, str(cfg.quality), f"{cfg.num_satellites:02d}", f"{cfg.hdop:.1f}",
-            f"{cfg.altitude_m + up_err_m:.1f}", "M", f"{cfg.geoid_separation_m:.1f}", "M",
-            f"{cfg.diff_age_s:.1f}", f"{cfg.diff_station_id:04d}"])
-        rmc = nmea_sentence(talker, "RMC", [
-            time_field, "A", *position, f"{speed_kn:.3f}", _angle_field(course_deg),
-            _nmea_date(utc), "", "", _RMC_MODE.get(cfg.quality, "A"), ""])
-        gst = nmea_sentence(talker, "GST", [
-            time_field, f"{cfg.range_rms_m:.3f}", sigma, sigma, "0.0", sigma, sigma,
-            f"{cfg.sigma_altitude_m:.3f}"])
-        return [gga, rmc, gst]
+        altitude_m = cfg.altitude_m + (0.0 + cfg.sigma_altitude_m * z_up)
+        return [
+            sealed(f"{self._gga_head}{time_field},{position},{self._gga_middle}{altitude_m:.1f}"
+                   f"{self._gga_tail}".encode("ascii")),
+            sealed(f"{self._rmc_head}{time_field},A,{position},{speed_kn:.3f},{angle_field(course_deg)},"
+                   f"{date_field}{self._rmc_tail}".encode("ascii")),
+            sealed(f"{self._gst_head}{time_field}{self._gst_tail}".encode("ascii"))]
 
-    def _no_fix(self, time_field: str, utc: datetime) -> list[bytes]:
+    def _no_fix(self, time_field: str, date_field: str) -> list[bytes]:
         """What a receiver without a fix sends: quality 0 and status V, the position empty (N/S
         and E/W too)."""
         gga = nmea_sentence(self.config.talker, "GGA", [
             time_field, "", "", "", "", "0", "00", "99.99", "", "", "", "", "", ""])
         rmc = nmea_sentence(self.config.talker, "RMC", [
-            time_field, "V", "", "", "", "", "", "", _nmea_date(utc), "", "", "N", ""])
+            time_field, "V", "", "", "", "", "", "", date_field, "", "", "N", ""])
         return [gga, rmc]
 
 
@@ -358,32 +338,49 @@ class GyroSim:
     def __init__(self, config: GyroConfig, rng: np.random.Generator, epoch_utc: datetime) -> None:
         self.config = config
         self._noise = _GaussianNoise(rng)
-        self._epoch_utc = _utc(epoch_utc)
         self._heading_schedule = _Schedule(config.rate_hz)
         self._rot_schedule = _Schedule(config.rot_rate_hz)
         self._outbox = _Outbox()
+        # THS, HDT and ROT each carry one field between constant parts: a sentence's checksum is
+        # that of its constant parts (here, once) XOR that of the field (one short fold a sample)
+        talker = config.talker
+        self._ths = (f"${talker}THS,".encode("ascii"), b",A", xor_checksum(f"{talker}THS,,A".encode("ascii")))
+        self._hdt = (f"${talker}HDT,".encode("ascii"), b",T", xor_checksum(f"{talker}HDT,,T".encode("ascii")))
+        self._rot = (f"${talker}ROT,".encode("ascii"), b",A", xor_checksum(f"{talker}ROT,,A".encode("ascii")))
 
     def poll(self, truth: Truth) -> list[Sentence]:
         """Sample the truth at any heading or ROT instant reached; return sentences now due."""
-        for t_sample_s in self._heading_schedule.due(truth.t_s):
-            self._outbox.put(t_sample_s + self.config.latency_s, self._heading(truth, t_sample_s))
-        for t_sample_s in self._rot_schedule.due(truth.t_s):
-            self._outbox.put(t_sample_s + self.config.latency_s, self._rate_of_turn(truth, t_sample_s))
-        return self._outbox.take(truth.t_s)
+        t_s = truth.t_s
+        limit_s = t_s + _SCHEDULE_TOLERANCE_S
+        if self._heading_schedule.next_s <= limit_s:
+            for index, t_sample_s in self._heading_schedule.due(t_s):
+                self._outbox.put(t_sample_s + self.config.latency_s, self._heading(truth, t_sample_s, index))
+        if self._rot_schedule.next_s <= limit_s:
+            for _, t_sample_s in self._rot_schedule.due(t_s):
+                self._outbox.put(t_sample_s + self.config.latency_s, self._rate_of_turn(truth, t_sample_s))
+        if self._outbox.first_s > limit_s:
+            return []
+        return self._outbox.take(t_s)
 
-    def _heading(self, truth: Truth, t_sample_s: float) -> list[bytes]:
+    def _heading(self, truth: Truth, t_sample_s: float, index: int) -> list[bytes]:
+        """THS, and HDT with every hdt_every-th sample (k of t_sample_s = k / rate_hz)."""
         cfg = self.config
-        if _in_outage(t_sample_s, cfg.outages):
+        if cfg.outages and _in_outage(t_sample_s, cfg.outages):
             return [nmea_sentence(cfg.talker, "THS", ["", "V"])]
-        heading = _angle_field(truth.psi_deg + self._noise.normal(cfg.sigma_deg))
-        sentences = [nmea_sentence(cfg.talker, "THS", [heading, "A"])]
-        if cfg.hdt_every and round(t_sample_s * cfg.rate_hz) % cfg.hdt_every == 0:
-            sentences.append(nmea_sentence(cfg.talker, "HDT", [heading, "T"]))
-        return sentences
+        heading = angle_field(truth.psi_deg + self._noise.normal(cfg.sigma_deg)).encode("ascii")
+        heading_xor = xor_checksum(heading)
+        head, tail, checksum = self._ths
+        ths = head + heading + tail + TAILS[checksum ^ heading_xor]
+        if cfg.hdt_every and index % cfg.hdt_every == 0:
+            head, tail, checksum = self._hdt
+            return [ths, head + heading + tail + TAILS[checksum ^ heading_xor]]
+        return [ths]
 
     def _rate_of_turn(self, truth: Truth, t_sample_s: float) -> list[bytes]:
         cfg = self.config
-        if _in_outage(t_sample_s, cfg.outages):
+        if cfg.outages and _in_outage(t_sample_s, cfg.outages):
             return [nmea_sentence(cfg.talker, "ROT", ["", "V"])]
         rate_deg_s = truth.r_deg_s + self._noise.normal(cfg.rot_sigma_deg_s)
-        return [nmea_sentence(cfg.talker, "ROT", [f"{rate_deg_s * 60.0:.2f}", "A"])]
+        rate = f"{rate_deg_s * 60.0:.2f}".encode("ascii")
+        head, tail, checksum = self._rot
+        return [head + rate + tail + TAILS[checksum ^ xor_checksum(rate)]]

@@ -14,16 +14,8 @@ from pynmeagps.nmeatypes_core import GET, VALCKSUM, VALMSGID
 from drivers.nmea import NmeaDecoder
 from hil.base.frames import LocalFrame, wrap_deg
 from hil.base.samples import CourseSpeed, Heading, PositionFix, PositionSigma, RateOfTurn
-from sim.sensors import (
-    DgpsConfig,
-    DgpsSim,
-    GyroConfig,
-    GyroSim,
-    _GaussianNoise,
-    _on_dmm_grid,
-    _position_fields,
-    nmea_sentence,
-)
+from sim.nmea_text import nmea_sentence, on_dmm_grid, position_text
+from sim.sensors import DgpsConfig, DgpsSim, GyroConfig, GyroSim, _GaussianNoise
 from sim.truth import Truth
 
 # Lake Silm, near 53.6° N, 19.6° E (brief §1: where Blue Lady sails)
@@ -299,6 +291,31 @@ def test_block_drawn_noise_is_numpys_normal_bit_for_bit():
     assert [x.hex() for x in drawn] == [x.hex() for x in expected]
 
 
+def test_five_draws_at_once_are_the_stream_in_order_across_blocks():
+    """A fix takes its five standard normals in one call (``standard``), the gyro one at a time
+    (``normal``): mixed, they hand out the generator's stream in order, over block ends too."""
+    stream = np.random.default_rng(99).standard_normal(40 * _GaussianNoise._BLOCK).tolist()
+    noise, drawn = _GaussianNoise(np.random.default_rng(99)), []
+    while len(drawn) < len(stream) - 10:
+        drawn.extend(noise.standard(5))
+        drawn.append(noise.normal(1.0) - 0.0)  # 0.0 + 1.0 · z is z (a z of -0.0 comes back 0.0)
+    assert [x.hex() for x in drawn] == [abs(x).hex() if x == 0.0 else x.hex() for x in stream[:len(drawn)]]
+
+
+def test_the_simulators_sentences_are_nmea_sentence_of_their_own_fields():
+    """The simulators build each sentence from parts formatted once (their talker, the settings'
+    fields) and a checksum folded from the constant parts' and the changing field's: the same
+    bytes as nmea_sentence (which pynmeagps checks below) gives for the fields the sentence holds."""
+    sentences = [s for *_, s in run(dgps(outages=((3.0, 4.0),), quality=4, talker="GN"),
+                                    duration_s=10.0, step_s=0.05)]
+    sentences += [s for *_, s in run(gyro(outages=((3.0, 4.0),), hdt_every=3, talker="HC"),
+                                     duration_s=10.0, step_s=0.05)]
+    assert {s[3:6] for s in sentences} == {b"GGA", b"RMC", b"GST", b"HDT", b"THS", b"ROT"}
+    for sentence in sentences:
+        header, *fields = sentence[1:].split(b"*")[0].decode().split(",")
+        assert nmea_sentence(header[:2], header[2:], fields) == sentence
+
+
 def test_pynmeagps_and_a_hand_xor_both_accept_every_sentence():
     sentences = [s for *_, s in run(dgps(outages=((3.0, 4.0),)), duration_s=10.0, step_s=0.05)]
     sentences += [s for *_, s in run(gyro(outages=((3.0, 4.0),)), duration_s=10.0, step_s=0.05)]
@@ -316,8 +333,8 @@ def test_pynmeagps_and_a_hand_xor_both_accept_every_sentence():
 def test_sentences_are_the_bytes_pynmeagps_serializes(lat_deg, lon_deg, heading_deg, talker):
     """The simulators format sentences themselves (for speed); pynmeagps's serializer, given the
     same fields in its keyword form, is the oracle, down to the byte and the checksum."""
-    lat_deg, lon_deg = _on_dmm_grid(lat_deg), _on_dmm_grid(lon_deg)
-    ours = nmea_sentence(talker, "GGA", ["101502.25", *_position_fields(lat_deg, lon_deg), "2",
+    lat_deg, lon_deg = on_dmm_grid(lat_deg), on_dmm_grid(lon_deg)
+    ours = nmea_sentence(talker, "GGA", ["101502.25", *position_text(lat_deg, lon_deg).split(","), "2",
                                          "09", "0.9", "100.3", "M", "29.0", "M", "1.0", "0000"])
     theirs = NMEAMessage(talker, "GGA", GET, time="101502.25", lat=lat_deg, lon=lon_deg, quality=2,
                          numSV="09", HDOP="0.9", alt="100.3", altUnit="M", sep="29.0",
