@@ -37,7 +37,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hil.base.frames import wrap_deg
 from sim.actuators import ActuatorConfig, steady_state_propeller
 from sim.blue_lady import BLUE_LADY, HullParameters, hull_terms, relative_accelerations
 from sim.environment import Environment, wind_velocity_ned
@@ -62,7 +61,9 @@ class PlantState:
 
 
 class BlueLadyPlant:
-    """Blue Lady in the water: ``set_command`` then ``advance``; read ``state`` or ``truth()``."""
+    """Blue Lady in the water: ``set_command`` then ``advance``; read ``state``, ``truth()`` or
+    ``t_s``, the simulated time (s), which only ``advance`` moves (a plain attribute, not a
+    property: the lockstep loop reads it three times a plant step)."""
 
     def __init__(self, hull: HullParameters = BLUE_LADY, actuators: ActuatorConfig = ActuatorConfig(),
                  environment: Environment = Environment(), step_s: float = 0.02,
@@ -84,7 +85,7 @@ class BlueLadyPlant:
             self._weather = Weather(environment, weather_rng if weather_rng is not None
                                     else np.random.default_rng(0))
             self._hold_weather()
-        self._t = float(t_s)
+        self.t_s = float(t_s)
         self._north, self._east, self._psi = initial.north_m, initial.east_m, initial.psi_rad
         self._u, self._v, self._r = initial.u_m_s, initial.v_m_s, initial.r_rad_s
         self._rudder = math.radians(initial.rudder_deg)
@@ -112,11 +113,6 @@ class BlueLadyPlant:
         self._wave_sway_n, self._wave_yaw_nm = sample.wave_sway_n, sample.wave_yaw_nm
 
     @property
-    def t_s(self) -> float:
-        """Simulated time (s)."""
-        return self._t
-
-    @property
     def state(self) -> PlantState:
         """Current state (ψ wrapped to [−π, π])."""
         return PlantState(self._north, self._east, self._psi, self._u, self._v, self._r,
@@ -136,9 +132,14 @@ class BlueLadyPlant:
 
     def advance(self, duration_s: float) -> None:
         """Integrate for duration_s (s ≥ 0): whole steps of step_s, then one step of the remainder."""
+        if duration_s == self.step_s:  # the lockstep loop's usual call: one whole step, no remainder
+            self._step(duration_s, self._full_step_decays)
+            self._psi = math.remainder(self._psi, math.tau)
+            self.t_s += duration_s
+            return
         if duration_s < 0.0:
             raise ValueError(f"cannot advance by a negative duration {duration_s}")
-        t_end = self._t + duration_s
+        t_end = self.t_s + duration_s
         whole_steps = math.floor(duration_s / self.step_s + 1e-9)
         remainder_s = duration_s - whole_steps * self.step_s
         for _ in range(whole_steps):
@@ -146,7 +147,7 @@ class BlueLadyPlant:
         if remainder_s > 1e-12:
             self._step(remainder_s, self._propeller_decays(remainder_s))
         self._psi = math.remainder(self._psi, math.tau)
-        self._t = t_end
+        self.t_s = t_end
 
     def truth(self) -> Truth:
         """True state for sensors and log: ψ in degrees wrapped, r in deg/s, SOG/COG including current."""
@@ -155,10 +156,16 @@ class BlueLadyPlant:
         north_rate = c * u - s * v
         east_rate = s * u + c * v
         speed = math.hypot(north_rate, east_rate)
-        psi_deg = wrap_deg(math.degrees(psi))
-        course = wrap_deg(math.degrees(math.atan2(east_rate, north_rate))) if speed > 1e-9 else psi_deg
+        # hil.base.frames.wrap_deg written out (the same operations): two calls fewer a truth
+        psi_deg = math.fmod(math.degrees(psi) + 180.0, 360.0)
+        psi_deg = (psi_deg + 360.0 if psi_deg <= 0.0 else psi_deg) - 180.0
+        if speed > 1e-9:
+            course = math.fmod(math.degrees(math.atan2(east_rate, north_rate)) + 180.0, 360.0)
+            course = (course + 360.0 if course <= 0.0 else course) - 180.0
+        else:
+            course = psi_deg
         # Truth's fields by position (t_s, north, east, psi, u, v, r, SOG, COG, rudder, propeller)
-        return Truth(self._t, self._north, self._east, psi_deg, u, v, math.degrees(self._r), speed,
+        return Truth(self.t_s, self._north, self._east, psi_deg, u, v, math.degrees(self._r), speed,
                      course, math.degrees(self._rudder), self._propeller)
 
     def _propeller_decays(self, h: float) -> tuple[float, float]:
@@ -207,13 +214,21 @@ class BlueLadyPlant:
         rudder0 = self._rudder
         rudder_error = self._rudder_target - rudder0
         rate = self._rudder_rate_rad_s
-        half_move = min(max(rudder_error, -0.5 * rate * h), 0.5 * rate * h)
-        full_move = min(max(rudder_error, -rate * h), rate * h)
+        # min(max(error, -limit), limit) as the comparisons min and max make (the same float, without
+        # four builtin calls); -0.5 * rate * h is exactly -(0.5 * rate * h), rounding being symmetric
+        half_limit, full_limit = 0.5 * rate * h, rate * h
+        half_move = -half_limit if -half_limit > rudder_error else rudder_error
+        if half_limit < half_move:
+            half_move = half_limit
+        full_move = -full_limit if -full_limit > rudder_error else rudder_error
+        if full_limit < full_move:
+            full_move = full_limit
         rudder_mid, rudder_end = rudder0 + half_move, rudder0 + full_move
         target = self._propeller_target
         propeller0 = self._propeller
-        propeller_mid = target + (propeller0 - target) * decays[0]
-        propeller_end = target + (propeller0 - target) * decays[1]
+        decay_mid, decay_end = decays
+        propeller_mid = target + (propeller0 - target) * decay_mid
+        propeller_end = target + (propeller0 - target) * decay_end
 
         derivative = self._derivative or self.state_derivative
         x0, y0, p0, u0, v0, r0 = self._north, self._east, self._psi, self._u, self._v, self._r

@@ -290,3 +290,19 @@ def test_the_bound_right_hand_side_gives_state_derivative_bit_for_bit(current_sp
         fast = plant._derivative(*args)
         assert [x.hex() for x in fast] == [x.hex() for x in plant.state_derivative(*args)], args
     assert BlueLadyPlant(environment=Environment(wind_speed_m_s=3.0))._derivative is None
+
+
+def test_a_whole_step_is_the_general_paths_step():
+    # advance(step_s), the lockstep loop's call, skips the split into whole steps and a remainder:
+    # a duration a hair longer takes the general path through the same one step (the hair is below
+    # the remainder the plant integrates), so the states agree bit for bit
+    fast, general = (BlueLadyPlant(step_s=0.05, initial=PlantState(u_m_s=0.8, propeller=speed_map(0.8)))
+                     for _ in range(2))
+    for k in range(400):
+        for plant in (fast, general):
+            plant.set_command(25.0 * math.sin(k / 30.0), speed_map(0.8) + 80.0 * math.cos(k / 70.0))
+        fast.advance(0.05)
+        general.advance(0.05 + 1e-13)
+        assert [float(x).hex() for x in dataclasses.astuple(fast.state)] == \
+            [float(x).hex() for x in dataclasses.astuple(general.state)]
+    assert fast.t_s == pytest.approx(20.0) and general.t_s == pytest.approx(20.0)
