@@ -9,15 +9,15 @@ The bytes are those pynmeagps's ``NMEAMessage(...).serialize()`` gives for the s
 (tests/test_sensors.py compares them). The simulators send about two sentences every 0.1 s tick of a
 lockstep run, so each step here is written for the instructions it costs (callgrind counts in
 tests/test_nmea_text.py's docstring): a sentence is one f-string from the sensor's constant parts,
-its checksum folded from one integer, its tail looked up; the UTC time is integer arithmetic on the
-microseconds datetime would add, not a datetime per fix.
+its checksum ``drivers.nmea.nmea_checksum`` (the decoder's), its tail looked up; the UTC time is
+integer arithmetic on the microseconds datetime would add, not a datetime per fix.
 """
 from __future__ import annotations
 
 import math
 from datetime import UTC, date, datetime, timedelta
-from functools import reduce
-from operator import xor
+
+from drivers.nmea import nmea_checksum
 
 TAILS = tuple(b"*%02X\r\n" % checksum for checksum in range(256))
 """b"*HH\\r\\n" of every checksum: a lookup instead of a format per sentence."""
@@ -25,35 +25,9 @@ TAILS = tuple(b"*%02X\r\n" % checksum for checksum in range(256))
 _CENTISECONDS = tuple(f".{centiseconds:02d}" for centiseconds in range(100))
 
 
-def xor_checksum(body: bytes) -> int:
-    """XOR of every byte of body: the NMEA checksum of the bytes between '$' and '*'.
-
-    The body is read as one little-endian integer and folded in halves down to one byte (from the
-    first power of two at or above its length: the bytes above each half land on the bytes below),
-    a few shifts and XORs instead of one XOR per byte. Nothing is masked: what lies above the half
-    being folded is never read again. Equal to ``drivers.nmea.nmea_checksum`` for every body
-    (tests/test_nmea_text.py)."""
-    value = int.from_bytes(body, "little")
-    length = len(body)
-    if length > 8:
-        if length > 16:
-            if length > 32:
-                if length > 64:
-                    if length > 128:  # longer than any NMEA sentence: byte by byte
-                        return reduce(xor, body, 0)
-                    value ^= value >> 512
-                value ^= value >> 256
-            value ^= value >> 128
-        value ^= value >> 64
-    value ^= value >> 32
-    value ^= value >> 16
-    value ^= value >> 8
-    return value & 0xFF
-
-
 def sealed(body: bytes) -> bytes:
     """$body*HH CR LF, HH the checksum of body in upper-case hex."""
-    return b"$" + body + TAILS[xor_checksum(body)]
+    return b"$" + body + TAILS[nmea_checksum(body)]
 
 
 def nmea_sentence(talker: str, sentence_type: str, fields: list[str]) -> bytes:

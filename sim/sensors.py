@@ -41,6 +41,7 @@ from typing import Annotated
 
 import numpy as np
 
+from drivers.nmea import nmea_checksum
 from hil.base.frames import LocalFrame
 from hil.base.ranges import Range
 from sim.nmea_text import (
@@ -51,7 +52,6 @@ from sim.nmea_text import (
     on_dmm_grid,
     position_text,
     sealed,
-    xor_checksum,
 )
 from sim.truth import Truth
 
@@ -328,6 +328,13 @@ class DgpsSim:
         return [gga, rmc]
 
 
+def _one_field_sentence(talker: str, sentence_type: str, tail: str) -> tuple[bytes, bytes, int]:
+    """(b"$TTSSS,", tail, their checksum) of a sentence whose one changing field goes between them:
+    its checksum is theirs XOR the field's (the XOR of a few bytes instead of the whole body's)."""
+    head = f"{talker}{sentence_type},"
+    return f"${head}".encode("ascii"), tail.encode("ascii"), nmea_checksum(f"{head}{tail}".encode("ascii"))
+
+
 class GyroSim:
     """Gyrocompass: per heading sample THS (mode A), HDT with every hdt_every-th, ROT at its own rate.
 
@@ -341,12 +348,9 @@ class GyroSim:
         self._heading_schedule = _Schedule(config.rate_hz)
         self._rot_schedule = _Schedule(config.rot_rate_hz)
         self._outbox = _Outbox()
-        # THS, HDT and ROT each carry one field between constant parts: a sentence's checksum is
-        # that of its constant parts (here, once) XOR that of the field (one short fold a sample)
-        talker = config.talker
-        self._ths = (f"${talker}THS,".encode("ascii"), b",A", xor_checksum(f"{talker}THS,,A".encode("ascii")))
-        self._hdt = (f"${talker}HDT,".encode("ascii"), b",T", xor_checksum(f"{talker}HDT,,T".encode("ascii")))
-        self._rot = (f"${talker}ROT,".encode("ascii"), b",A", xor_checksum(f"{talker}ROT,,A".encode("ascii")))
+        self._ths = _one_field_sentence(config.talker, "THS", ",A")
+        self._hdt = _one_field_sentence(config.talker, "HDT", ",T")
+        self._rot = _one_field_sentence(config.talker, "ROT", ",A")
 
     def poll(self, truth: Truth) -> list[Sentence]:
         """Sample the truth at any heading or ROT instant reached; return sentences now due."""
@@ -368,7 +372,7 @@ class GyroSim:
         if cfg.outages and _in_outage(t_sample_s, cfg.outages):
             return [nmea_sentence(cfg.talker, "THS", ["", "V"])]
         heading = angle_field(truth.psi_deg + self._noise.normal(cfg.sigma_deg)).encode("ascii")
-        heading_xor = xor_checksum(heading)
+        heading_xor = nmea_checksum(heading)
         head, tail, checksum = self._ths
         ths = head + heading + tail + TAILS[checksum ^ heading_xor]
         if cfg.hdt_every and index % cfg.hdt_every == 0:
@@ -383,4 +387,4 @@ class GyroSim:
         rate_deg_s = truth.r_deg_s + self._noise.normal(cfg.rot_sigma_deg_s)
         rate = f"{rate_deg_s * 60.0:.2f}".encode("ascii")
         head, tail, checksum = self._rot
-        return [head + rate + tail + TAILS[checksum ^ xor_checksum(rate)]]
+        return [head + rate + tail + TAILS[checksum ^ nmea_checksum(rate)]]

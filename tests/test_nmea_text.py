@@ -1,9 +1,8 @@
 """sim.nmea_text: each fast form of a field or checksum against the plain form it replaced.
 
-Instructions per call (callgrind, CPython 3.11) that made the forms worth it: the checksum of a
-GGA body 9 300 by halving folds against 18 500 byte by byte; the UTC fields of a fix 10 000 against
-42 000 through datetime and strftime-like formatting; an angle field 2 900 against 6 400 with
-round().
+Instructions per call (callgrind, CPython 3.11) that made the forms worth it: the UTC fields of a
+fix 10 000 against 42 000 through datetimes; an angle field 2 900 against 6 400 with round(); a
+THS 12 400 against 21 000 (its checksum from the heading's bytes and the constant parts').
 """
 from __future__ import annotations
 
@@ -17,8 +16,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from drivers.nmea import nmea_checksum
-from sim.nmea_text import UtcClock, angle_field, nmea_date, sealed, xor_checksum
+from sim.nmea_text import UtcClock, angle_field, nmea_date, sealed
 
 
 def plain_angle_field(angle_deg: float) -> str:
@@ -33,20 +31,6 @@ def plain_utc_fields(epoch_utc: datetime, t_s: float) -> tuple[str, str]:
     rounded = rounded.replace(microsecond=rounded.microsecond // 10000 * 10000)
     return (f"{rounded.hour:02d}{rounded.minute:02d}{rounded.second:02d}."
             f"{rounded.microsecond // 10000:02d}", rounded.strftime("%d%m%y"))
-
-
-def test_checksum_is_the_xor_of_every_byte_at_every_length():
-    chooser = random.Random(24)
-    for length in range(0, 300):
-        for _ in range(5):
-            body = bytes(chooser.randrange(256) for _ in range(length))
-            assert xor_checksum(body) == reduce(xor, body, 0) == nmea_checksum(body)
-    assert xor_checksum(b"\xff" * 128) == 0 and xor_checksum(b"\xff" * 127) == 0xFF
-
-
-@given(st.binary(max_size=200))
-def test_checksum_agrees_with_the_decoders(body):
-    assert xor_checksum(body) == nmea_checksum(body)
 
 
 def test_sealed_frames_a_body_as_nmea_does():
