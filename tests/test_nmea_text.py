@@ -1,8 +1,9 @@
-"""sim.nmea_text: each fast form of a field or checksum against the plain form it replaced.
+"""sim.nmea_text: each fast form of a field or sentence against the plain form it replaced.
 
 Instructions per call (callgrind, CPython 3.11) that made the forms worth it: the UTC fields of a
 fix 10 000 against 42 000 through datetimes; an angle field 2 900 against 6 400 with round(); a
-THS 12 400 against 21 000 (its checksum from the heading's bytes and the constant parts').
+heading sample (THS) 11 100 against 20 400 (its checksum from the heading's bytes and the
+constant parts'); a whole DGPS fix 82 000 against 148 000.
 """
 from __future__ import annotations
 
