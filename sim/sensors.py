@@ -297,7 +297,8 @@ class DgpsSim:
         time_field, date_field = self._clock.fields(t_sample_s)
         if cfg.outages and _in_outage(t_sample_s, cfg.outages):
             return self._no_fix(time_field, date_field)
-        # the draws in their order: north, east, up, then the velocity's north and east
+        # the draws in their order (north, east, up, the velocity's north and east), each error formed
+        # as _GaussianNoise.normal forms it: 0.0 + σ z
         z_north, z_east, z_up, z_velocity_north, z_velocity_east = self._noise.standard(5)
         sigma_m, sigma_velocity_m_s = cfg.sigma_m, cfg.sigma_velocity_m_s
         lat_deg, lon_deg = self._frame.to_geodetic(truth.north_m + (0.0 + sigma_m * z_north),
