@@ -6,9 +6,10 @@ dataclass, the statistics, the chunk builder's index, a ``RecordBuilder`` writin
 its own ``struct.pack`` and seeking back for the length): some 20 µs a message on this machine,
 which made the log writer, not the closed loop, the ceiling of a lockstep run. Here a message is
 one ``struct.pack`` of its 31-byte head appended to the open chunk, and a chunk's message indexes
-one pack per channel. Every other record (header, schema, channel, metadata, chunk, chunk index,
-statistics, summary offsets, footer) is written by mcap's own record classes, so the format is
-the library's; tests/test_mcap_writer.py holds the two writers to the same bytes.
+one pack per channel, a chunk's record one pack. Every other record (header, schema, channel,
+metadata, chunk index, statistics, summary offsets, footer) is written by mcap's own record
+classes, so the format is the library's; tests/test_mcap_writer.py holds the two writers to the
+same bytes.
 
 What it does is what McapLog asks of mcap's writer with ``compression=ZSTD`` and a chunk size
 never reached (chunks close by log time, McapLog.flush): schemas and channels go into the open
@@ -27,7 +28,6 @@ from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
     Channel,
-    Chunk,
     ChunkIndex,
     DataEnd,
     Footer,
@@ -46,6 +46,12 @@ _MESSAGE_FIELDS_BYTES = 2 + 4 + 8 + 8
 _MESSAGE_OPCODE = int(Opcode.MESSAGE)
 _COMPRESSOR = zstandard.ZstdCompressor(level=3)
 """What zstandard.compress(data) builds for every call (its documented equivalent), built once."""
+_ZSTD = b"zstd"
+_CHUNK_HEAD = struct.Struct(f"<BQQQQII{len(_ZSTD)}sQ")
+"""Opcode, record length, then the Chunk fields message_start_time, message_end_time,
+uncompressed_size, uncompressed_crc, compression (length, text) and the records' length, as
+mcap's Chunk.write writes them (through a RecordBuilder call per field)."""
+_CHUNK_FIELDS_BYTES = _CHUNK_HEAD.size - 1 - 8
 _INDEX_HEAD = struct.Struct("<BQHI")
 """Opcode, record length, then the MessageIndex fields channel_id and the entries' byte length."""
 
@@ -138,18 +144,16 @@ class ChunkedMcapWriter:
         if not self._chunk_index:
             return
         start_ns, end_ns = self._count_chunk()
-        uncompressed = bytes(self._chunk)
+        uncompressed = self._chunk
         compressed = _COMPRESSOR.compress(uncompressed)
-        chunk = Chunk(compression="zstd", data=compressed, message_start_time=start_ns,
-                      message_end_time=end_ns,
-                      uncompressed_crc=zlib.crc32(uncompressed),
-                      uncompressed_size=len(uncompressed))
         self._write_records()
         chunk_offset = self._stream.tell()
-        chunk.write(self._records)
-        chunk_length = self._records.count
-        self._write_records()
-        index_offset = self._stream.tell()
+        self._stream.write(_CHUNK_HEAD.pack(
+            Opcode.CHUNK, _CHUNK_FIELDS_BYTES + len(compressed), start_ns, end_ns,
+            len(uncompressed), zlib.crc32(uncompressed), len(_ZSTD), _ZSTD, len(compressed)))
+        self._stream.write(compressed)
+        chunk_length = _CHUNK_HEAD.size + len(compressed)
+        index_offset = chunk_offset + chunk_length
         offsets, indexes = {}, bytearray()
         for channel_id, entries in self._chunk_index.items():
             offsets[channel_id] = index_offset + len(indexes)
@@ -158,11 +162,11 @@ class ChunkedMcapWriter:
             indexes += struct.pack(f"<{len(entries)}Q", *entries)
         self._stream.write(indexes)
         self._chunk_indexes.append(ChunkIndex(
-            message_start_time=chunk.message_start_time, message_end_time=chunk.message_end_time,
+            message_start_time=start_ns, message_end_time=end_ns,
             chunk_start_offset=chunk_offset, chunk_length=chunk_length,
             message_index_offsets=offsets, message_index_length=len(indexes),
-            compression=chunk.compression, compressed_size=len(compressed),
-            uncompressed_size=chunk.uncompressed_size))
+            compression="zstd", compressed_size=len(compressed),
+            uncompressed_size=len(uncompressed)))
         self._chunk = bytearray()
         self._reset_chunk()
 
