@@ -120,3 +120,23 @@ def test_the_file_is_finished_when_the_caller_is_interrupted_or_killed(tmp_path,
         except LogError:
             return False
     wait_until(finished, "the finished log")
+
+
+def test_a_message_that_cannot_be_encoded_fails_at_close_with_the_in_process_writers_file(tmp_path):
+    """The caller encodes the messages now: the one refused (on a topic not seen before) ends
+    the log as when the child encoded it, the records before it written, the error at close."""
+    batch = records(40)
+    refused = Record("/guidance", 1.55, {"leg": b"no JSON for bytes"})
+    with McapLog(tmp_path / "in.mcap", METADATA, epoch_ns=EPOCH_NS) as log:
+        log.write_records(batch[:10])
+        with pytest.raises(TypeError, match="not JSON serializable: bytes"):
+            log.write_records(batch[10:20] + [refused] + batch[20:])
+    log = LogProcess(tmp_path / "child.mcap", METADATA, epoch_ns=EPOCH_NS)
+    log.write_records(batch[:10])
+    log.write_records(batch[10:20] + [refused] + batch[20:])
+    log.write_records(records(3))                    # after the refusal: nothing more
+    with pytest.raises(LogError, match=r"child.mcap: writing the log failed \(TypeError: "
+                                       r"Type is not JSON serializable: bytes\)"):
+        log.close()
+    assert (tmp_path / "child.mcap").read_bytes() == (tmp_path / "in.mcap").read_bytes()
+    assert len(list(read_messages(tmp_path / "child.mcap"))) == 20

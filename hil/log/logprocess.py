@@ -1,15 +1,19 @@
 """An MCAP log written by a process of its own, for runs bound by one core (lockstep).
 
-Encoding the records as JSON and framing them as MCAP is about a quarter of a lockstep run; here it
-happens in a child process on the other core while the caller only batches records and pickles
-them. The file is the one McapLog writes in-process, byte for byte (the child *is* an McapLog).
+Encoding the records as JSON and framing them as MCAP is about a quarter of a lockstep run; here
+the framing (the sort buffer, chunks, zstd) happens in a child process on the other core while the
+caller batches the records and encodes each batch's messages in one orjson call (cheaper than
+pickling them, and it spares the child unpickling and encoding them). The file is the one McapLog
+writes in-process, byte for byte (the child *is* an McapLog).
 
 The child is ``python -m hil.log.logprocess PATH EPOCH_NS`` in a session of its own: it does not
 re-import the caller's main module (as multiprocessing would), Ctrl-C on the terminal does not
 reach it, and when the caller dies its stdin ends and it still finishes the file. Protocol: the
-metadata and then batches of (topic, t_s, message) tuples as pickles on its stdin, None to end;
-one status line back on its stdout after opening (``ready`` or ``error TEXT``) and one at the end
-(``done MESSAGES`` or ``error TEXT``), both read by the caller at close.
+metadata and then batches as pickles on its stdin, None to end (a batch: topics, times_s, the
+messages' JSON, a refusal: LogProcess._send_batch); one status line back on its stdout after
+opening (``ready`` or ``error TEXT``) and one at the end (``done MESSAGES`` or ``error TEXT``),
+both read by the caller at close. A message that cannot be encoded (a type JSON has no form for)
+is reported so too, at close, the records before it written, as when the child encoded them.
 
 Not for the real-time loop: there the writer must drop records when it falls behind
 (hil/run/realtime.py), whereas this one never drops and makes the caller wait when the child is busy.
@@ -31,6 +35,7 @@ from pathlib import Path
 from typing import BinaryIO
 
 from hil.core.records import Record
+from hil.log.json_message import encode_batch, encode_until_refused, split_batch
 from hil.log.mcaplog import LogError, McapLog
 
 BATCH_RECORDS = 2000   # about 0.1 MB pickled: few writes, and the child starts early
@@ -50,7 +55,8 @@ class LogProcess:
                  epoch_ns: int = 0) -> None:
         self.path = Path(path)
         self.messages_written = 0
-        self._batch: list[tuple] = []
+        self._batch: list[Record] = []
+        self._refused = False   # a message could not be encoded: nothing more is sent
         self._closed = False
         self._child_gone = False
         # the caller finds out at once whether the file can be written (McapLog's own checks), and
@@ -94,21 +100,31 @@ class LogProcess:
             self._child_gone = True
 
     def write_record(self, record: Record) -> None:
-        self._batch.append(tuple(record))
-        self._send_when_due()
+        self.write_records((record,))
 
     def write_records(self, records: Iterable[Record]) -> None:
-        self._batch.extend(map(tuple, records))
-        self._send_when_due()
-
-    def _send_when_due(self) -> None:
         batch = self._batch
+        batch.extend(records)
         if batch and (len(batch) >= BATCH_RECORDS or batch[-1][1] - batch[0][1] >= BATCH_SPAN_S):
             self._send_batch()
 
     def _send_batch(self) -> None:
+        """The batch's topics, times and messages' JSON (hil.log.json_message.encode_batch: one
+        encoder call for all, cheaper here than pickling the messages and cheaper for the child
+        than unpickling and encoding them); after a message that cannot be encoded, the refusal
+        (the child writes what came before it and reports the error at close) and nothing more."""
         batch, self._batch = self._batch, []
-        self._send(batch)
+        if not batch or self._refused:
+            return
+        topics, times_s, messages = zip(*batch)
+        try:
+            self._send((topics, times_s, encode_batch(messages), None))
+        except TypeError:
+            encoded, refused = encode_until_refused(messages)
+            self._refused = True
+            count = len(encoded) + 1
+            self._send((topics[:count], times_s[:count], encoded,
+                        f"{type(refused).__name__}: {refused}"))
 
     def _finish_process(self) -> None:
         try:
@@ -171,10 +187,22 @@ def _serve(path: str, epoch_ns: int, requests: BinaryIO, answers: BinaryIO) -> N
             if failure:
                 continue  # keep reading so the caller never blocks on a full pipe
             try:
-                log.write_records(batch)  # (topic, t_s, message) tuples, as Records
+                failure = _write_batch(log, *batch)
             except Exception as exc:  # reported to the caller at close, with the file named
-                failure = f"{path}: writing the log failed ({type(exc).__name__}: {exc})"
+                failure = f"{type(exc).__name__}: {exc}"
+            if failure:
+                failure = f"{path}: writing the log failed ({failure})"
     answer(f"error {failure}" if failure else f"done {log.messages_written}")
+
+
+def _write_batch(log: McapLog, topics: tuple[str, ...], times_s: tuple[float, ...],
+                 encoded: bytes | list[bytes], refusal: str | None) -> str | None:
+    """Write one batch of LogProcess._send_batch; the refusal it carries, if any."""
+    datas = split_batch(encoded, len(topics) - (refusal is not None))
+    log.write_encoded(topics, times_s, datas)
+    if refusal is not None:
+        log.refuse(topics[len(datas)], times_s[len(datas)])
+    return refusal
 
 
 def main(argv: list[str]) -> int:

@@ -26,7 +26,7 @@ import heapq
 import json
 import os
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -34,7 +34,13 @@ from mcap.reader import make_reader
 
 from hil.core.records import Record
 from hil.log.contract import foxglove_time, schema_for, stamped
-from hil.log.json_message import decode_message, encode_message
+from hil.log.json_message import (
+    decode_message,
+    encode_batch,
+    encode_message,
+    encode_until_refused,
+    split_batch,
+)
 from hil.log.mcap_writer import ChunkedMcapWriter
 
 CHUNK_S = 0.5
@@ -84,7 +90,7 @@ class McapLog:
         self._chunk_ns = round(chunk_s * 1e9)
         self._window_ns = round(reorder_window_s * 1e9)
         self._fsync_period_s = fsync_period_s
-        self._held: list[tuple[int, int, str, bytes]] = []   # heap of (log_time_ns, sequence, ...)
+        self._held: list[tuple[int, int, int, bytes]] = []   # heap of (log_time_ns, sequence, ...)
         self._newest_ns: int | None = None
         self._written_ns: int | None = None
         self._chunk_start_ns: int | None = None
@@ -113,32 +119,72 @@ class McapLog:
 
     def write(self, topic: str, log_time_ns: int, message: dict[str, Any]) -> None:
         """Append one message; log_time_ns is when the value was produced (ns since the epoch)."""
-        self._hold(((topic, log_time_ns, message),), records=False)
+        try:
+            data = encode_message(message)
+        except TypeError:
+            self.refuse(topic, None)
+            raise
+        self._hold_each((topic,), (log_time_ns,), (data,), records=False)
 
-    def _hold(self, messages: Iterable[tuple[str, Any, dict[str, Any]]], records: bool) -> None:
-        """Put (topic, log_time_ns, message) into the sort buffer, encoded, each one releasing what
-        it leaves behind the reorder window; records: (topic, t_s, message) instead, the log time
-        epoch_ns + t_s and a stamped topic's message given its foxglove timestamp from it. One
-        loop for every message of a call, with the buffer's state in locals: this runs for every
-        record of a run."""
+    def write_records(self, records: Iterable[Record | tuple[str, float, dict[str, Any]]]) -> None:
+        """Append gateway records (or plain (topic, t_s, message) tuples) in order; a message
+        that cannot be encoded raises TypeError, the records before it written."""
+        records = records if isinstance(records, (list, tuple)) else list(records)
+        if not records:
+            return
+        topics, times_s, messages = zip(*records)
+        try:
+            datas = split_batch(encode_batch(messages), len(messages))
+        except TypeError:
+            datas, _ = encode_until_refused(messages)
+            self.write_encoded(topics[:len(datas)], times_s[:len(datas)], datas)
+            self.refuse(topics[len(datas)], times_s[len(datas)])
+            raise
+        self.write_encoded(topics, times_s, datas)
+
+    def write_encoded(self, topics: Sequence[str], times_s: Sequence[float],
+                      datas: Sequence[bytes]) -> None:
+        """Append records whose messages are JSON already (hil.log.json_message.encode_batch,
+        split_batch): what write_records does with them once they are encoded. The lockstep
+        log writer's child is handed its records so, encoded by the caller."""
+        self._hold_each(topics, times_s, datas, records=True)
+
+    def refuse(self, topic: str, t_s: float | None) -> None:
+        """What writing a message that cannot be encoded does before the error is raised: it
+        takes its sequence number, its time is converted (t_s, of a record: raising as that
+        does), its topic's channel registered. The file is then the one the message-by-message
+        writer left, whichever process encoded the message."""
+        self._sequence += 1
+        if t_s is not None:
+            round(t_s * 1e9)
+        if topic not in self._channels:
+            self._channel(topic)
+
+    def _hold_each(self, topics: Iterable[str], times: Iterable[Any], datas: Iterable[bytes],
+                   records: bool) -> None:
+        """The sort buffer's rule, one message at a time: put (topic, log_time_ns, JSON) into the
+        buffer, each one releasing what it leaves behind the reorder window; records: times are
+        t_s instead, the log time epoch_ns + t_s and a stamped topic's message given its foxglove
+        timestamp from it. One loop for every message of a call, with the buffer's state in
+        locals: this runs for every record of a run."""
         held, channels, stamped_topics = self._held, self._channels, self._stamped_topics
         newest_ns, window_ns, sequence = self._newest_ns, self._window_ns, self._sequence
         epoch_ns = self.epoch_ns
         try:
-            for topic, time_value, message in messages:
+            for topic, time_value, data in zip(topics, times, datas):
                 sequence += 1
                 log_time_ns = epoch_ns + round(time_value * 1e9) if records else time_value
                 channel = channels.get(topic)
                 if channel is None:
                     channel = self._channel(topic)
                 if records and topic in stamped_topics:
-                    message = {"timestamp": foxglove_time(log_time_ns), **message}
-                heapq.heappush(held, (log_time_ns, sequence, channel, encode_message(message)))
+                    data = with_timestamp(data, log_time_ns)
+                heapq.heappush(held, (log_time_ns, sequence, channel, data))
                 if newest_ns is None or log_time_ns > newest_ns:
                     newest_ns = log_time_ns
                 if held[0][0] <= newest_ns - window_ns:
                     self._release(newest_ns - window_ns)
-        finally:  # a message that cannot be encoded has still taken its sequence number
+        finally:  # a message that cannot be written has still taken its sequence number
             self._sequence, self._newest_ns = sequence, newest_ns
 
     def _release(self, up_to_ns: int | None) -> None:
@@ -183,10 +229,6 @@ class McapLog:
         """Append a gateway record, mapping its run-clock time to epoch nanoseconds."""
         self.write_records((record,))
 
-    def write_records(self, records: Iterable[Record | tuple[str, float, dict[str, Any]]]) -> None:
-        """Append gateway records (or plain (topic, t_s, message) tuples) in order."""
-        self._hold(records, records=True)
-
     def close(self) -> None:
         """Finish the file (summary, index, footer). Safe to call twice."""
         if self._closed:
@@ -205,6 +247,17 @@ class McapLog:
 
     def __exit__(self, *exc_info: object) -> None:
         self.close()
+
+
+def with_timestamp(data: bytes, log_time_ns: int) -> bytes:
+    """The JSON of {"timestamp": foxglove_time(log_time_ns), **message} from the message's JSON
+    data: the time object put in front of the fields (what orjson writes for that dict, without
+    decoding the message); a message that holds a "timestamp" of its own or is no JSON object
+    is decoded and encoded again (a non-mapping raises TypeError, as the dict display does)."""
+    if data[:1] == b"{" and b'"timestamp"' not in data:
+        head = b'{"timestamp":{"sec":%d,"nsec":%d}' % divmod(log_time_ns, 1_000_000_000)
+        return head + b"}" if data == b"{}" else head + b"," + data[1:]
+    return encode_message({"timestamp": foxglove_time(log_time_ns), **json.loads(data)})
 
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
