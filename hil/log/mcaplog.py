@@ -22,11 +22,12 @@ LogError for files that are not readable MCAP logs of ours.
 """
 from __future__ import annotations
 
-import heapq
 import json
 import os
 import time
+from bisect import bisect_right, insort
 from collections.abc import Iterable, Iterator, Sequence
+from operator import itemgetter
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -54,6 +55,9 @@ FSYNC_PERIOD_S = 1.0
 WRITER_LIBRARY = "bluelady-hil"
 """The MCAP header's library of files written here: their messages are in non-decreasing log
 time in file order (the module docstring), so a reader need not merge them by time."""
+
+
+_LOG_TIME = itemgetter(0)
 
 
 class LogError(Exception):
@@ -90,7 +94,9 @@ class McapLog:
         self._chunk_ns = round(chunk_s * 1e9)
         self._window_ns = round(reorder_window_s * 1e9)
         self._fsync_period_s = fsync_period_s
-        self._held: list[tuple[int, int, int, bytes]] = []   # heap of (log_time_ns, sequence, ...)
+        # the sort buffer: (log_time_ns, sequence, channel, JSON), sorted (a record mostly comes
+        # after the newest held, and a tick's records leave it together: cheaper than a heap)
+        self._held: list[tuple[int, int, int, bytes]] = []
         self._newest_ns: int | None = None
         self._written_ns: int | None = None
         self._chunk_start_ns: int | None = None
@@ -179,7 +185,10 @@ class McapLog:
                     channel = self._channel(topic)
                 if records and topic in stamped_topics:
                     data = with_timestamp(data, log_time_ns)
-                heapq.heappush(held, (log_time_ns, sequence, channel, data))
+                if not held or log_time_ns >= held[-1][0]:
+                    held.append((log_time_ns, sequence, channel, data))
+                else:  # one more record behind the newest: rare, a step's records come in order
+                    insort(held, (log_time_ns, sequence, channel, data))
                 if newest_ns is None or log_time_ns > newest_ns:
                     newest_ns = log_time_ns
                 if held[0][0] <= newest_ns - window_ns:
@@ -191,9 +200,9 @@ class McapLog:
         """Write the held messages up to up_to_ns (all when None) in log-time order."""
         held, add_message = self._held, self._writer.add_message
         written_ns, chunk_start_ns, chunk_ns = self._written_ns, self._chunk_start_ns, self._chunk_ns
-        released = 0
-        while held and (up_to_ns is None or held[0][0] <= up_to_ns):
-            log_time_ns, sequence, channel, data = heapq.heappop(held)
+        count = len(held) if up_to_ns is None else bisect_right(held, up_to_ns, key=_LOG_TIME)
+        released, held[:count] = held[:count], ()
+        for log_time_ns, sequence, channel, data in released:
             publish_ns = log_time_ns
             if written_ns is not None and log_time_ns < written_ns:
                 log_time_ns = written_ns      # later than the window allows: keep the order
@@ -205,9 +214,8 @@ class McapLog:
                 chunk_start_ns = log_time_ns
             add_message(channel, log_time_ns, data, publish_ns, sequence)
             written_ns = log_time_ns
-            released += 1
         self._written_ns, self._chunk_start_ns = written_ns, chunk_start_ns
-        self.messages_written += released
+        self.messages_written += count
 
     def _end_chunk(self) -> None:
         """Close the open chunk onto the file, flush it to the OS, fsync when the period is up."""
