@@ -25,6 +25,7 @@ after the caller's run has ended.
 from __future__ import annotations
 
 import fcntl
+import gc
 import os
 import pickle
 import signal
@@ -207,6 +208,10 @@ def _write_batch(log: McapLog, topics: tuple[str, ...], times_s: tuple[float, ..
 
 def main(argv: list[str]) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # what is imported lives to the end and the batches make no cycles: collect rarely, never
+    # through the modules (as the lockstep loop does, hil/run/lockstep.py)
+    gc.freeze()
+    gc.set_threshold(50_000, 50, 50)
     try:
         _serve(argv[0], int(argv[1]), sys.stdin.buffer, sys.stdout.buffer)
     except Exception as exc:  # the caller reports it as a LogError naming the file
