@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 from collections.abc import Iterable, Sequence
 from functools import partial
+from itertools import repeat
 from typing import Any
 
 import orjson
@@ -50,9 +51,9 @@ _MARK = b"}\n{"
 def encode_batch(messages: Sequence[Any]) -> bytes | list[bytes]:
     """The messages' JSON, as split_batch(encode_batch(messages), len(messages)) ==
     [encode_message(m) for m in messages]: one encoded list when every message is a dict (each
-    begins and ends with a brace, so the lists's separators are where two braces meet), else
+    begins and ends with a brace, so the list's separators are where two braces meet), else
     each encoded alone. Raises what encode_message raises for the first message it refuses."""
-    if not messages or not _DICT.issuperset(map(type, messages)):
+    if not messages or not all(map(isinstance, messages, repeat(dict))):
         return [*map(encode_message, messages)]
     try:
         return encode_message(messages)
@@ -84,5 +85,3 @@ def encode_until_refused(messages: Iterable[Any]) -> tuple[list[bytes], TypeErro
             return encoded, refused
     return encoded, None
 
-
-_DICT = frozenset({dict})
