@@ -77,6 +77,7 @@ class LogProcess:
             start_new_session=True)
         assert self._process.stdin is not None and self._process.stdout is not None
         self._stdin: BinaryIO = self._process.stdin
+        self._pickler = pickle.Pickler(self._stdin, protocol=pickle.HIGHEST_PROTOCOL)
         try:
             fcntl.fcntl(self._stdin.fileno(), fcntl.F_SETPIPE_SZ, PIPE_BYTES)
         except OSError:
@@ -95,7 +96,8 @@ class LogProcess:
         if self._child_gone:
             return
         try:
-            pickle.dump(item, self._stdin, protocol=pickle.HIGHEST_PROTOCOL)
+            self._pickler.dump(item)
+            self._pickler.clear_memo()   # each item a pickle of its own, as pickle.load reads them
             self._stdin.flush()
         except OSError:  # BrokenPipeError and kin: the child is gone, close() says so
             self._child_gone = True
