@@ -4,6 +4,7 @@ SIGKILL at random moments losing at most one second, never touching earlier logs
 from __future__ import annotations
 
 import hashlib
+import heapq
 import json
 import random
 import signal
@@ -12,7 +13,11 @@ import time
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from mcap.reader import make_reader
+from mcap.records import Message
+from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
 
 from hil.core.records import Record
@@ -246,3 +251,41 @@ def test_the_durability_bounds_are_set_in_the_devices_file(tmp_path):
             out.write_record(Record("/loop", k * 0.1, {"tick": k}))
         chunks = out.chunks_written
     assert chunks >= 10 and message_order(tmp_path / "f.mcap").ok
+
+
+def rule_by_heap(times_ns: list[int], window_ns: int) -> list[tuple[int, int, int]]:
+    """The sort buffer's rule written out with a heap (as McapLog had it): (log_time, publish_time,
+    sequence) of each message in the order it is written."""
+    held: list[tuple[int, int]] = []
+    newest = written = None
+    out: list[tuple[int, int, int]] = []
+
+    def release(up_to: int | None) -> None:
+        nonlocal written
+        while held and (up_to is None or held[0][0] <= up_to):
+            t_ns, sequence = heapq.heappop(held)
+            log_time = t_ns if written is None or t_ns >= written else written
+            out.append((log_time, t_ns, sequence))
+            written = log_time
+
+    for sequence, t_ns in enumerate(times_ns, start=1):
+        heapq.heappush(held, (t_ns, sequence))
+        newest = t_ns if newest is None else max(newest, t_ns)
+        if held[0][0] <= newest - window_ns:
+            release(newest - window_ns)
+    release(None)
+    return out
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.integers(0, 3_000_000_000), max_size=120))
+def test_the_sort_buffer_writes_in_the_order_of_the_rule(tmp_path_factory, times_ns):
+    """McapLog's sorted-list buffer against the rule by a heap: any arrival order, late ones too."""
+    path = tmp_path_factory.mktemp("rule") / "rule.mcap"
+    with McapLog(path, epoch_ns=EPOCH_NS) as log:
+        for t_ns in times_ns:
+            log.write("/events", EPOCH_NS + t_ns, {"message": "m"})
+    with open(path, "rb") as stream:
+        written = [(m.log_time - EPOCH_NS, m.publish_time - EPOCH_NS, m.sequence)
+                   for m in StreamReader(stream).records if isinstance(m, Message)]
+    assert written == rule_by_heap(times_ns, round(REORDER_WINDOW_S * 1e9))
