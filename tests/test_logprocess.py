@@ -51,6 +51,19 @@ def test_same_file_as_the_in_process_writer(tmp_path):
     assert len(back) == 2 * BATCH_RECORDS and back[-1][1] == EPOCH_NS + round(batch[-1].t_s * 1e9)
 
 
+def test_the_child_runs_the_callers_code_whatever_the_working_directory_holds(tmp_path, monkeypatch):
+    """`python -m` puts the working directory first on sys.path: a run started beside another
+    checkout (or any directory named hil) must not have its writer import that one's code."""
+    decoy = tmp_path / "elsewhere" / "hil"
+    decoy.mkdir(parents=True)
+    (decoy / "__init__.py").write_text("raise ImportError('the decoy hil package was imported')\n")
+    monkeypatch.chdir(decoy.parent)
+    with LogProcess(tmp_path / "run.mcap", METADATA, epoch_ns=EPOCH_NS) as log:
+        log.write_records(records(20))
+    assert log.messages_written == len(records(20))
+    assert len(list(read_messages(tmp_path / "run.mcap", ["/estimate"]))) == 20
+
+
 def test_a_log_that_cannot_be_opened_is_refused_at_once(tmp_path):
     (tmp_path / "a-file").write_text("")
     with pytest.raises(LogError, match=r"a-file/run.mcap: cannot write the log"):

@@ -42,7 +42,7 @@ class LiveProcess:
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(
             p for p in (_PACKAGE_ROOT, os.environ.get("PYTHONPATH")) if p))
         self._process = subprocess.Popen(
-            [sys.executable, "-m", "hil.log.liveprocess", host, str(port), str(epoch_ns)],
+            [sys.executable, "-P", "-m", "hil.log.liveprocess", host, str(port), str(epoch_ns)],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env,
             start_new_session=True)
         assert self._process.stdin is not None and self._process.stdout is not None

@@ -72,7 +72,7 @@ class LogProcess:
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(
             p for p in (_PACKAGE_ROOT, os.environ.get("PYTHONPATH")) if p))
         self._process = subprocess.Popen(
-            [sys.executable, "-m", "hil.log.logprocess", str(self.path), str(epoch_ns)],
+            [sys.executable, "-P", "-m", "hil.log.logprocess", str(self.path), str(epoch_ns)],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env,
             start_new_session=True)
         assert self._process.stdin is not None and self._process.stdout is not None

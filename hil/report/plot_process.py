@@ -47,7 +47,7 @@ class PlotProcess:
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(
             p for p in (_PACKAGE_ROOT, os.environ.get("PYTHONPATH")) if p))
         self._process = subprocess.Popen(
-            [sys.executable, "-m", "hil.report.plot_process", *(["--route-from-log"] if route_from_log
+            [sys.executable, "-P", "-m", "hil.report.plot_process", *(["--route-from-log"] if route_from_log
                                                                  else [])], stdin=subprocess.PIPE,
             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env, start_new_session=True)
         self._paths: list[Path] = []
