@@ -124,8 +124,9 @@ print(json.dumps(result.run_seconds / result.wall_seconds))
 
 def sail_tree(tree: str, controller: str, duration_s: float, log_path: Path,
               python: str = sys.executable) -> float:
+    # in the tree: a tree whose log child is started without -P imports from the working directory
     done = subprocess.run([python, "-c", SAIL, tree, controller, str(duration_s),
-                           str(log_path)], capture_output=True, text=True, check=True)
+                           str(log_path)], capture_output=True, text=True, check=True, cwd=tree)
     return json.loads(done.stdout.splitlines()[-1])
 
 
