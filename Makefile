@@ -1,11 +1,8 @@
 VENV ?= .venv
-# The interpreter the venv is made from (`make PYTHON=/path/to/python3 demo` to choose): by default
-# the distribution's own /usr/bin/python3 when it is 3.11 or newer, else the first python3 on PATH.
-# Debian and Ubuntu build theirs with PGO and LTO; a pyenv or source build without
-# --enable-optimizations (the one first on this project's machine's PATH) runs the lockstep loop
-# about 1.4 times slower (docs/benchmarks.md, "The interpreter").
-PYTHON ?= $(shell /usr/bin/python3 -c 'import sys; sys.exit(sys.version_info < (3, 11))' 2>/dev/null \
-	&& echo /usr/bin/python3 || echo python3)
+# The interpreter the venv is made from: `make PYTHON=/path/to/python3 demo` to choose another.
+# Its build matters less than it seems: Debian's PGO+LTO python3.11 runs a pure-Python loop 1.5x
+# as fast as this project's machine's pyenv 3.11.7, the lockstep loop only 1.06x (docs/benchmarks.md).
+PYTHON ?= python3
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
