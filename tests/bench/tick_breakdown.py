@@ -173,7 +173,7 @@ def callgrind_counts(tree: str, seconds: float, tmp: str) -> tuple[int, dict[str
     out = str(Path(tmp, f"callgrind.{seconds:.0f}"))
     subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", sys.executable,
                     "-c", COUNTED, tree, str(seconds), str(Path(tmp, "run.mcap"))],
-                   capture_output=True, check=True)
+                   capture_output=True, check=True, cwd=tree)
     text = subprocess.run(["callgrind_annotate", "--inclusive=yes", "--threshold=100", out],
                           capture_output=True, text=True, check=True).stdout
     total, groups = 0, dict.fromkeys(SYMBOLS, 0)
@@ -245,7 +245,7 @@ def profiled_groups(stats_path: str) -> dict[str, float]:
 def print_wrapped(tree: str, seconds: float, repeats: int) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         done = subprocess.run([sys.executable, "-c", WRAPPED, tree, str(seconds), str(repeats), tmp],
-                              capture_output=True, text=True, check=True)
+                              capture_output=True, text=True, check=True, cwd=tree)
     measured = json.loads(done.stdout.splitlines()[-1])
     runs, overhead_s = measured["runs"], measured["timer_overhead_s"]
     ticks = runs[0]["ticks"]
@@ -269,7 +269,7 @@ def print_profiled(tree: str, seconds: float) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         out = str(Path(tmp, "profile.out"))
         done = subprocess.run([sys.executable, "-c", PROFILED, tree, str(seconds), out, tmp],
-                              capture_output=True, text=True, check=True)
+                              capture_output=True, text=True, check=True, cwd=tree)
         ticks = int(done.stdout.splitlines()[-1])
         totals = profiled_groups(out)
     total_s = sum(totals.values())
