@@ -96,7 +96,8 @@ def feed(tree: str, captured: Path, ticks: int, log_path: Path, prefix: list[str
          count: bool = False) -> dict:
     command = [sys.executable, "-c", FEED, tree, str(captured), str(ticks), str(log_path),
                json.dumps(prefix) if prefix else ""] + (["--count"] if count else [])
-    done = subprocess.run(command, capture_output=True, text=True, check=True)
+    # from the tree's root: a tree whose log child is started without -P imports from there
+    done = subprocess.run(command, capture_output=True, text=True, check=True, cwd=tree)
     return json.loads(done.stdout.splitlines()[-1])
 
 
@@ -139,7 +140,7 @@ def counted(tree: str, captured: Path, ticks: int, tmp: Path, side: str) -> int:
     else:
         subprocess.run(valgrind + [sys.executable, "-c", FEED, tree, str(captured), str(ticks),
                                    str(tmp / "run.mcap"), "", "--count"],
-                       capture_output=True, check=True)
+                       capture_output=True, check=True, cwd=tree)
     return instructions(out)
 
 
