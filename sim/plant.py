@@ -40,7 +40,7 @@ import numpy as np
 from sim.actuators import ActuatorConfig, steady_state_propeller
 from sim.blue_lady import BLUE_LADY, HullParameters, hull_terms, relative_accelerations
 from sim.environment import Environment, wind_velocity_ned
-from sim.plant_rhs import bound_derivative
+from sim.plant_rhs import constant_derivative
 from sim.truth import Truth
 from sim.weather import Weather
 
@@ -96,9 +96,10 @@ class BlueLadyPlant:
         self._full_step_decays = self._propeller_decays(step_s)
         self._rudder_rate_rad_s = math.radians(actuators.rudder_rate_deg_s)
         # without wind or random weather the right-hand side runs on bound constants (same floats)
-        self._derivative = None if self._weather is not None or self._has_wind else bound_derivative(
-            hull, self._terms, actuators.propulsion, self._current_north, self._current_east,
-            (self._u, self._v, self._r))
+        # (a variant for still water without the terms that are then zero was 3 % of a lockstep
+        # tick: not worth the equations of motion written a third time)
+        self._derivative = None if self._weather is not None or self._has_wind else constant_derivative(
+            hull, self._terms, actuators.propulsion, self._current_north, self._current_east)
 
     @property
     def weather(self) -> Weather | None:

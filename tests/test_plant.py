@@ -12,7 +12,7 @@ from sim.actuators import ActuatorConfig, propulsion_forces
 from sim.blue_lady import BLUE_LADY, coriolis_matrix, current_in_body, damping_matrix, dynamics, hull_terms
 from sim.environment import Environment
 from sim.plant import BlueLadyPlant, PlantState
-from sim.plant_rhs import constant_derivative, still_water_derivative
+from sim.plant_rhs import constant_derivative
 
 SPEED_MAP_SLOPE, SPEED_MAP_OFFSET = 292.0, 84.8  # eq. 47 / Table 6: n = 292.0 u + 84.8
 RUDDER_RATE_DEG_S = 11.4  # chosen in sim.actuators: 2.32 °/s full scale × √24
@@ -298,60 +298,6 @@ def test_the_constant_current_right_hand_side_gives_state_derivative_bit_for_bit
     for args in derivative_arguments(600, 11, plant.actuators.propulsion.zero_thrust_propeller):
         assert [x.hex() for x in bound(*args)] == [x.hex() for x in plant.state_derivative(*args)], args
     assert BlueLadyPlant(environment=Environment(wind_speed_m_s=3.0))._derivative is None
-
-
-def same_but_for_zero_signs(a: float, b: float) -> bool:
-    return a.hex() == b.hex() or a == b == 0.0
-
-
-def test_the_still_water_right_hand_side_differs_only_in_the_sign_of_a_zero():
-    plant = BlueLadyPlant()
-    model = plant.actuators.propulsion
-    still = still_water_derivative(plant.hull, hull_terms(plant.hull), model)
-    differing_signs = 0
-    for args in derivative_arguments(3000, 12, model.zero_thrust_propeller):
-        fast, reference = still(*args), plant.state_derivative(*args)
-        assert all(same_but_for_zero_signs(a, b) for a, b in zip(fast, reference)), args
-        differing_signs += [a.hex() for a in fast] != [b.hex() for b in reference]
-    assert differing_signs > 0  # the cases the RK4 test below must show harmless are there
-
-
-def sail(derivative_choice: str, initial: PlantState, seed: int, steps: int = 1500) -> list[str]:
-    """The states (hex) of a plant in still water whose RK4 runs on the named right-hand side,
-    under random commands that hold midships and the zero-thrust propeller now and then."""
-    plant = BlueLadyPlant(step_s=0.05, initial=initial)
-    if derivative_choice == "constant":
-        model = plant.actuators.propulsion
-        plant._derivative = constant_derivative(plant.hull, hull_terms(plant.hull), model, 0.0, 0.0)
-    rng, states = np.random.default_rng(seed), []
-    zero_thrust = plant.actuators.propulsion.zero_thrust_propeller
-    for k in range(steps):
-        if k % 40 == 0:
-            rudder_deg = float(rng.choice([0.0, -0.0, rng.uniform(-35.0, 35.0)]))
-            propeller = float(rng.choice([zero_thrust, rng.uniform(-150.0, 600.0)]))
-            plant.set_command(rudder_deg, propeller)
-        plant.advance(0.05)
-        states.append(",".join(float(x).hex() for x in dataclasses.astuple(plant.state)))
-    return states
-
-
-@pytest.mark.parametrize("initial", [
-    PlantState(), PlantState(propeller=84.8), PlantState(u_m_s=0.8, propeller=318.4, psi_rad=-0.0),
-    PlantState(u_m_s=-0.2, v_m_s=0.05, r_rad_s=-0.01, rudder_deg=-20.0, propeller=-100.0)])
-def test_still_water_sails_the_constant_current_rk4_bit_for_bit(initial):
-    # the zero signs the still-water right-hand side may give differently never reach a state
-    assert BlueLadyPlant(initial=initial)._derivative.__qualname__.startswith("still_water_derivative")
-    for seed in (1, 2, 3):
-        assert sail("still", initial, seed) == sail("constant", initial, seed)
-
-
-def test_a_negative_zero_start_keeps_the_constant_current_right_hand_side():
-    for initial in (PlantState(u_m_s=-0.0), PlantState(v_m_s=-0.0), PlantState(r_rad_s=-0.0)):
-        assert BlueLadyPlant(initial=initial)._derivative.__qualname__.startswith("constant_derivative")
-    shifted = dataclasses.replace(BLUE_LADY, x_G=0.1)
-    assert BlueLadyPlant(hull=shifted)._derivative.__qualname__.startswith("constant_derivative")
-    with pytest.raises(ValueError, match="x_G"):
-        still_water_derivative(shifted, hull_terms(shifted), BlueLadyPlant().actuators.propulsion)
 
 
 def test_a_whole_step_is_the_general_paths_step():
