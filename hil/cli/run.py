@@ -342,6 +342,7 @@ class StandinProcess:
 
     def __init__(self, mission: Any, truth_log: Path, duration_s: float | None,
                  faults: str | None = None, autopilot: str = "standin") -> None:
+        from hil.base.own_process import module_command
         from hil.config.devices import devices_toml
 
         self.workdir = Path(tempfile.mkdtemp(prefix="hil-sim-"))
@@ -352,9 +353,9 @@ class StandinProcess:
             gyro=f"{self.workdir / 'gyro'}?baud={STANDIN_BAUD}",
             actuators=f"udpout:127.0.0.1:{port}",
             comment="written by `hil run --sim`: the stand-in devices' endpoints"))
-        command = [sys.executable, "-m", "hil.cli", "devices", mission.source_path,
-                   "--devices", str(self.devices_path), "--truth-log", str(truth_log), "--json",
-                   "--until-stdin-closes"]
+        command, env = module_command("hil.cli", "devices", str(mission.source_path),
+                                      "--devices", str(self.devices_path), "--truth-log",
+                                      str(truth_log), "--json", "--until-stdin-closes")
         if faults is not None:
             command += ["--faults", str(Path(faults).resolve())]
         if duration_s is not None:  # a safety net only: close() ends it first
@@ -362,7 +363,7 @@ class StandinProcess:
         if autopilot == "ardupilot":  # the firmware boots and its EKF converges in real time first
             command += ["--autopilot", "ardupilot"]
         self._process = subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                         text=True, start_new_session=True)
+                                         text=True, env=env, start_new_session=True)
         try:
             ready = self._read_line(STANDIN_READY_TIMEOUT_S if autopilot == "standin"
                                     else FIRMWARE_READY_TIMEOUT_S)

@@ -15,7 +15,6 @@ the constructor turns into a LiveError. Closing ends its input; it stops the ser
 """
 from __future__ import annotations
 
-import os
 import pickle
 import queue
 import signal
@@ -23,28 +22,25 @@ import subprocess
 import sys
 import threading
 from collections.abc import Iterable
-from pathlib import Path
 from typing import BinaryIO
 
+from hil.base.own_process import module_command
 from hil.core.records import Record
 from hil.log.live import LiveError, LiveServer
 
 QUEUE_RECORDS = 20_000
 """Records waiting for the child before new ones are dropped (a few seconds of a 50 Hz run)."""
 BATCH_RECORDS = 500
-_PACKAGE_ROOT = str(Path(__file__).resolve().parents[2])
 
 
 class LiveProcess:
     """LiveServer's writing interface (write_record, write_records, close) over a child process."""
 
     def __init__(self, host: str, port: int, epoch_ns: int = 0, topics: Iterable[str] = ()) -> None:
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-            p for p in (_PACKAGE_ROOT, os.environ.get("PYTHONPATH")) if p))
+        command, env = module_command("hil.log.liveprocess", host, str(port), str(epoch_ns))
         self._process = subprocess.Popen(
-            [sys.executable, "-P", "-m", "hil.log.liveprocess", host, str(port), str(epoch_ns)],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env,
-            start_new_session=True)
+            command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+            env=env, start_new_session=True)
         assert self._process.stdin is not None and self._process.stdout is not None
         self._stdin: BinaryIO = self._process.stdin
         self._send(list(topics))

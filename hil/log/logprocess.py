@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import fcntl
 import gc
-import os
 import pickle
 import signal
 import subprocess
@@ -35,6 +34,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import BinaryIO
 
+from hil.base.own_process import module_command
 from hil.core.records import Record
 from hil.log.json_message import encode_batch, encode_until_refused, split_batch
 from hil.log.mcaplog import LogError, McapLog
@@ -46,7 +46,6 @@ child holds (McapLog's reorder window and open chunk), so the log's 1 s bound ho
 PIPE_BYTES = 1 << 20
 """The pipe to the child (Linux's default ceiling for a user, fs.pipe-max-size): room for the
 batches of the child's start-up, about a second of a lockstep run's records."""
-_PACKAGE_ROOT = str(Path(__file__).resolve().parents[2])
 
 
 class LogProcess:
@@ -69,12 +68,10 @@ class LogProcess:
                 pass
         except OSError as exc:
             raise LogError(f"{self.path}: cannot write the log ({exc.strerror or exc})") from None
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-            p for p in (_PACKAGE_ROOT, os.environ.get("PYTHONPATH")) if p))
+        command, env = module_command("hil.log.logprocess", str(self.path), str(epoch_ns))
         self._process = subprocess.Popen(
-            [sys.executable, "-P", "-m", "hil.log.logprocess", str(self.path), str(epoch_ns)],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env,
-            start_new_session=True)
+            command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+            env=env, start_new_session=True)
         assert self._process.stdin is not None and self._process.stdout is not None
         self._stdin: BinaryIO = self._process.stdin
         self._pickler = pickle.Pickler(self._stdin, protocol=pickle.HIGHEST_PROTOCOL)

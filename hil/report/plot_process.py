@@ -21,9 +21,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from hil.base.own_process import module_command
 from hil.report.run_report import plot_paths
 
-_PACKAGE_ROOT = str(Path(__file__).resolve().parents[2])
 FIGURES = ("route", "signals")
 """The figures of a run, in the order of plot_paths."""
 
@@ -44,12 +44,10 @@ class PlotProcess:
         """route_from_log: the run handed over will not carry its Route (a RunData of load_run),
         so the child reads it from the mission logged with it and imports the mission reader (a
         second or so on a busy machine) while it waits, not after."""
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-            p for p in (_PACKAGE_ROOT, os.environ.get("PYTHONPATH")) if p))
-        self._process = subprocess.Popen(
-            [sys.executable, "-P", "-m", "hil.report.plot_process", *(["--route-from-log"] if route_from_log
-                                                                 else [])], stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env, start_new_session=True)
+        command, env = module_command("hil.report.plot_process",
+                                      *(["--route-from-log"] if route_from_log else []))
+        self._process = subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                         stderr=subprocess.DEVNULL, env=env, start_new_session=True)
         self._paths: list[Path] = []
 
     def __enter__(self) -> PlotProcess:
