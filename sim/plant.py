@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hil.base.frames import wrap_deg
 from sim.actuators import ActuatorConfig, steady_state_propeller
 from sim.blue_lady import BLUE_LADY, HullParameters, hull_terms, relative_accelerations
 from sim.environment import Environment, wind_velocity_ned
@@ -158,14 +159,8 @@ class BlueLadyPlant:
         north_rate = c * u - s * v
         east_rate = s * u + c * v
         speed = math.hypot(north_rate, east_rate)
-        # hil.base.frames.wrap_deg written out (the same operations): two calls fewer a truth
-        psi_deg = math.fmod(math.degrees(psi) + 180.0, 360.0)
-        psi_deg = (psi_deg + 360.0 if psi_deg <= 0.0 else psi_deg) - 180.0
-        if speed > 1e-9:
-            course = math.fmod(math.degrees(math.atan2(east_rate, north_rate)) + 180.0, 360.0)
-            course = (course + 360.0 if course <= 0.0 else course) - 180.0
-        else:
-            course = psi_deg
+        psi_deg = wrap_deg(math.degrees(psi))
+        course = wrap_deg(math.degrees(math.atan2(east_rate, north_rate))) if speed > 1e-9 else psi_deg
         # Truth's fields by position (t_s, north, east, psi, u, v, r, SOG, COG, rudder, propeller)
         return Truth(self.t_s, self._north, self._east, psi_deg, u, v, math.degrees(self._r), speed,
                      course, math.degrees(self._rudder), self._propeller)

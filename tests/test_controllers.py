@@ -3,7 +3,6 @@ tuning rule."""
 from __future__ import annotations
 
 import math
-import random
 
 import numpy as np
 import pytest
@@ -221,35 +220,6 @@ def test_speed_limits_and_anti_windup() -> None:
     assert controller.speed_error_integral_m == 0.0
     with pytest.raises(ValueError):
         SpeedController(limits=(10.0, 10.0))
-
-
-@pytest.mark.parametrize("make", [LqgTrackController, PdpiTrackController])
-def test_the_integral_written_out_for_an_unsaturated_tick_is_the_conditional_integral(make) -> None:
-    """update() integrates the cross-track error itself when the rudder is not saturated: the very
-    float _conditional_integral gives (saturated ticks still go through it)."""
-    rng = random.Random(5)
-    controller = make()
-    for _ in range(2000):
-        before_m_s = controller.cross_track_integral_m_s
-        guidance = guide(cross_track_m=rng.uniform(-30.0, 30.0))
-        controller.update(0.1, est(psi_deg=rng.uniform(-40.0, 40.0), r_deg_s=rng.uniform(-1.0, 1.0)),
-                          guidance)
-        unsaturated = not controller.saturated
-        if unsaturated:
-            assert controller.cross_track_integral_m_s == _conditional_integral(
-                before_m_s, guidance.cross_track_m, 0.1, 0.0, controller.integral_limit_m_s)
-
-
-def test_the_speed_integral_written_out_is_the_conditional_integral() -> None:
-    rng = random.Random(6)
-    controller = SpeedController()
-    for _ in range(2000):
-        before_m = controller.speed_error_integral_m
-        u_m_s, set_m_s = rng.uniform(0.0, 1.5), rng.uniform(0.0, 1.5)
-        controller.update(0.1, u_m_s, set_m_s)
-        if not controller.saturated:
-            assert controller.speed_error_integral_m == _conditional_integral(
-                before_m, set_m_s - u_m_s, 0.1, 0.0, controller.integral_limit_m)
 
 
 @pytest.mark.parametrize("value", [0.0, -0.0, 1e-300, -1e-300, 7.5, -7.5, 35.0, -35.0, 35.000001, -1e9,

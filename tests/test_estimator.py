@@ -8,9 +8,7 @@ the gain and check the simulated errors against them.
 """
 from __future__ import annotations
 
-import copy
 import math
-import random
 
 import numpy as np
 import pytest
@@ -371,26 +369,3 @@ def test_ground_to_body_is_the_transpose_of_the_frames_rotation(psi_deg):
 def test_ground_to_body_signs_heading_east():
     assert ground_to_body_m_s(math.radians(90.0), 0.0, 1.0) == pytest.approx((1.0, 0.0))   # ahead
     assert ground_to_body_m_s(math.radians(90.0), -1.0, 0.0) == pytest.approx((0.0, 1.0))  # to starboard
-
-
-def test_paper_kalman_predicts_each_axis_as_the_axis_alone_does() -> None:
-    """PaperKalman.predict writes the three axes' prediction out: the same floats as _Axis.predict,
-    across the heading's wrap at ±180° and for steps of any length."""
-    rng = random.Random(7)
-    kalman = PaperKalman()
-    t_s = 0.0
-    for k in range(400):
-        t_s += rng.choice((0.0, 0.1, 0.1003, 0.5, 2.7))
-        if k % 3 == 0:
-            kalman.update_heading(t_s, rng.uniform(170.0, 190.0))
-        if k % 5 == 0:
-            kalman.update_position(t_s, rng.uniform(-50.0, 50.0), rng.uniform(-50.0, 50.0))
-        axes = [copy.copy(axis) for axis in (kalman._north, kalman._east, kalman._psi)]
-        last_t_s = kalman._t_s
-        target_s = t_s + rng.choice((0.0, 0.05, 0.1, 13.0))
-        kalman.predict(target_s)
-        for axis, predicted in zip(axes, (kalman._north, kalman._east, kalman._psi)):
-            if last_t_s is not None and target_s > last_t_s:
-                axis.predict(target_s - last_t_s)
-            assert (predicted.position, predicted.rate) == (axis.position, axis.rate)
-        t_s = target_s

@@ -53,7 +53,14 @@ def cross_track_m(north_m: float, east_m: float, start_north_m: float, start_eas
     e_y = -(x - x_k) sin ψ_k + (y - y_k) cos ψ_k.
     """
     course = math.radians(course_deg)
-    return -(north_m - start_north_m) * math.sin(course) + (east_m - start_east_m) * math.cos(course)
+    return cross_track_on_leg_m(north_m, east_m, start_north_m, start_east_m, math.sin(course),
+                                math.cos(course))
+
+
+def cross_track_on_leg_m(north_m: float, east_m: float, start_north_m: float, start_east_m: float,
+                         sin_course: float, cos_course: float) -> float:
+    """cross_track_m with the leg's sin ψ_k and cos ψ_k given (worked out once per leg by guidance)."""
+    return -(north_m - start_north_m) * sin_course + (east_m - start_east_m) * cos_course
 
 
 def along_track_m(north_m: float, east_m: float, start_north_m: float, start_east_m: float,
@@ -91,11 +98,8 @@ class LocalFrame:
     def to_geodetic(self, north_m: float, east_m: float) -> tuple[float, float]:
         """(lat_deg, lon_deg) of a local point."""
         lat = self.origin_lat_deg + math.degrees(north_m / self._m_per_rad_north)
-        # wrap_deg written out: the step converts its estimate every tick
-        lon = math.fmod(self.origin_lon_deg + math.degrees(east_m / self._m_per_rad_east) + 180.0, 360.0)
-        if lon <= 0.0:
-            lon += 360.0
-        return lat, lon - 180.0
+        lon = wrap_deg(self.origin_lon_deg + math.degrees(east_m / self._m_per_rad_east))
+        return lat, lon
 
 
 # -- the viewers' frame (ENU) ------------------------------------------------------------------

@@ -163,15 +163,11 @@ class _StateFeedbackTrackController:
         command = low if low > unsaturated else unsaturated  # min(max(...)): clamps written out, above
         command = high if high < command else command
         self.saturated = command != unsaturated
-        if self.saturated:  # the integral's effect on δ has the sign of k5 · y
-            self.cross_track_integral_m_s = _conditional_integral(
-                self.cross_track_integral_m_s, guidance.cross_track_m, dt_s,
-                math.copysign(1.0, unsaturated) * self._integral_sign, self.integral_limit_m_s)
-        else:  # _conditional_integral when not saturated, written out (every tick)
-            limit = self.integral_limit_m_s
-            value = self.cross_track_integral_m_s + guidance.cross_track_m * dt_s
-            value = -limit if -limit > value else value
-            self.cross_track_integral_m_s = limit if limit < value else value
+        saturated_sign = math.copysign(1.0, unsaturated) if self.saturated else 0.0
+        # the integral's effect on δ has the sign of k5 · y
+        self.cross_track_integral_m_s = _conditional_integral(
+            self.cross_track_integral_m_s, guidance.cross_track_m, dt_s,
+            saturated_sign * self._integral_sign, self.integral_limit_m_s)
         return command
 
 
@@ -228,19 +224,14 @@ class SpeedController:
             raise ValueError(f"dt must be >= 0, got {dt_s}")
         error = speed_set_m_s - u_m_s
         gains = self.gains
-        unsaturated = (self.map_a * speed_set_m_s + self.map_b  # feed_forward(speed_set_m_s)
-                       + gains.kp * error + gains.ki * self.speed_error_integral_m)
+        unsaturated = (self.feed_forward(speed_set_m_s) + gains.kp * error
+                       + gains.ki * self.speed_error_integral_m)
         low, high = self.limits
         command = low if low > unsaturated else unsaturated  # min(max(...)): clamps written out, above
         command = high if high < command else command
         self.saturated = command != unsaturated
-        if self.saturated:
-            self.speed_error_integral_m = _conditional_integral(
-                self.speed_error_integral_m, error, dt_s,
-                math.copysign(1.0, unsaturated - command) * math.copysign(1.0, gains.ki),
-                self.integral_limit_m)
-        else:  # as the track controller's
-            value, limit = self.speed_error_integral_m + error * dt_s, self.integral_limit_m
-            value = -limit if -limit > value else value
-            self.speed_error_integral_m = limit if limit < value else value
+        saturated_sign = math.copysign(1.0, unsaturated - command) if self.saturated else 0.0
+        self.speed_error_integral_m = _conditional_integral(
+            self.speed_error_integral_m, error, dt_s,
+            saturated_sign * math.copysign(1.0, gains.ki), self.integral_limit_m)
         return command

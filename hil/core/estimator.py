@@ -250,17 +250,9 @@ class PaperKalman:
             self._t_s = t_s
         elif t_s > last_t_s:
             dt = t_s - last_t_s
-            # _Axis.predict of the three axes written out: about three predictions a tick
-            north, east, psi = self._north, self._east, self._psi
-            if north.initialised:
-                north.position = north.position + north.rate * dt
-            if east.initialised:
-                east.position = east.position + east.rate * dt
-            if psi.initialised:
-                position = math.fmod(psi.position + psi.rate * dt + 180.0, 360.0)  # wrap_deg
-                if position <= 0.0:
-                    position += 360.0
-                psi.position = position - 180.0
+            self._north.predict(dt)
+            self._east.predict(dt)
+            self._psi.predict(dt)
             self._t_s = t_s
 
     def update_position(self, t_s: float, north_m: float, east_m: float,

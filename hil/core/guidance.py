@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from hil.base.frames import along_track_m, course_deg
+from hil.base.frames import along_track_m, course_deg, cross_track_on_leg_m
 
 
 @dataclass(frozen=True)
@@ -140,7 +140,8 @@ class WaypointGuidance:
             self.leg,
             len(legs),
             leg.course_deg,
-            -(north_m - leg.start_n) * leg.sin_course + (east_m - leg.start_e) * leg.cos_course,
+            cross_track_on_leg_m(north_m, east_m, leg.start_n, leg.start_e, leg.sin_course,
+                                 leg.cos_course),
             leg.speed_m_s,
             math.hypot(leg.end_n - north_m, leg.end_e - east_m),
             switched,

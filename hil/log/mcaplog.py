@@ -263,7 +263,7 @@ def with_timestamp(data: bytes, log_time_ns: int) -> bytes:
     decoding the message); a message that holds a "timestamp" of its own or is no JSON object
     is decoded and encoded again (a non-mapping raises TypeError, as the dict display does)."""
     if data[:1] == b"{" and b'"timestamp"' not in data:
-        head = b'{"timestamp":{"sec":%d,"nsec":%d}' % divmod(log_time_ns, 1_000_000_000)
+        head = b'{"timestamp":' + encode_message(foxglove_time(log_time_ns))
         return head + b"}" if data == b"{}" else head + b"," + data[1:]
     return encode_message({"timestamp": foxglove_time(log_time_ns), **json.loads(data)})
 
