@@ -147,12 +147,7 @@ class _Axis:
     def predict(self, dt_s: float) -> None:
         if self.initialised:
             position = self.position + self.rate * dt_s
-            if self.angle:  # wrap_deg written out: three axes, about three predictions a tick
-                position = math.fmod(position + 180.0, 360.0)
-                if position <= 0.0:
-                    position += 360.0
-                position -= 180.0
-            self.position = position
+            self.position = wrap_deg(position) if self.angle else position
 
     def _learn_interval(self, t_s: float) -> None:
         if t_s <= self._last_t_s:
